@@ -1,0 +1,8 @@
+//! `unigesture eval` (not built yet: owned by the issue that provides it).
+
+#[derive(clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`unigesture eval` is not built yet")
+}

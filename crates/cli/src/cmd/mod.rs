@@ -1,0 +1,10 @@
+pub mod demo;
+pub mod generate;
+pub mod index;
+pub mod synth;
+pub mod inspect;
+pub mod features;
+pub mod prepare;
+pub mod train;
+pub mod eval;
+pub mod metrics;

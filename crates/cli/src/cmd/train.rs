@@ -1,0 +1,8 @@
+//! `unigesture train` (not built yet: owned by the issue that provides it).
+
+#[derive(clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`unigesture train` is not built yet")
+}
