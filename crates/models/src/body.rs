@@ -1,0 +1,1 @@
+//! (owned by the body-diffusion helper; being written)

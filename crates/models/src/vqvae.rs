@@ -1,0 +1,1 @@
+//! (owned by the face/VQ-VAE helper; being written)
