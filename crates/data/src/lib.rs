@@ -1,1 +1,31 @@
-//! unigesture-data
+//! unigesture-data: the BEAT dataset as the rest of unigesture sees it.
+//!
+//! - [`beat`]: take names (`{spk}_{name}_{type}_{start}_{end}`), the English speaker
+//!   table, language / take type, emotion from the speech id, and the two
+//!   deterministic splits (BEAT's own and the paper's 8:1:1).
+//! - [`index`]: walk a folder, pair each take's `.bvh/.json/.wav/.TextGrid/.csv/.txt`,
+//!   report missing parts and stray files.
+//! - [`synth`]: a synthetic corpus in BEAT's exact layout and formats whose motion is
+//!   a learnable function of its audio (the learning tests of later crates train on it).
+
+pub mod beat;
+pub mod index;
+pub mod synth;
+
+pub use beat::{Emotion, Language, Speaker, Split, SplitScheme, TakeId, TakeType, SPEAKERS};
+pub use index::{index_dir, Index, Part, Problem, TakeFiles};
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in this crate; every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum DataError {
+    #[error(transparent)]
+    Io(#[from] unigesture_io::IoError),
+    #[error("{path}: not a BEAT take name ({reason}); expected {{spk}}_{{name}}_{{type}}_{{start}}_{{end}}, e.g. 2_scott_0_1_1")]
+    TakeName { path: PathBuf, reason: String },
+    #[error("{path}: {message}")]
+    Format { path: PathBuf, message: String },
+    #[error("{0}")]
+    Invalid(String),
+}
