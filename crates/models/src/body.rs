@@ -1,1 +1,546 @@
-//! (owned by the body-diffusion helper; being written)
+//! The body denoiser of UnifiedGesture-F (SPEC §6, paper §2.2.1, eq. 4):
+//! `x̂0 = Denoise(x_t, t, c)`, `c = [seed d, style s, audio a]`.
+//!
+//! # Network (B batch, T frames, D pose dim, widths of the paper preset)
+//! ```text
+//! t ─► sinusoidal(256) ─► Linear 256 ─► SiLU ─► Linear 256 ───────────────┐ T_emb
+//! s [B,S] ─► Linear 64 (× keep_style) ─┐                                   │
+//! d [B,n_seed·D] (× keep_seed) ─► Linear 192 ─┴─ concat ─► + T_emb = Z [B,256]
+//! x_t [B,T,D] ─► Linear 256 = G ; a [B,T,A] ─► Linear 64 = A
+//! concat(Z repeated, G, A) [B,T,576] ─► Linear 256 ─► cross-local attention (8×32, window 6)
+//! ─► prepend Z as token [B,T+1,256] ─► global attention × 8 ─► drop token ─► Linear D = x̂0
+//! ```
+//! Classifier-free masking (reference `mask_cond`): a dropped style zeroes the style
+//! *embedding* (after its linear layer); a dropped seed zeroes the seed *input* (before its
+//! linear layer, so its bias stays). Masks are explicit inputs ([`CondMask`]); training draws
+//! them with [`CondMask::sample`] (each of seed and style with probability `cond_mask_prob`,
+//! independently; audio is never dropped); `c2 = [∅, ∅, a]` of eq. 5 is [`CondMask::drop_all`].
+//!
+//! Global attention: [`GlobalAttention::TransformerXl`] (paper; relative encodings, `u`/`v`
+//! biases, segment memory) or [`GlobalAttention::Rotary`] (reference code = ablation
+//! "- long-term attention": rotary applied once to the token sequence, vanilla post-norm encoder).
+//! See [`crate::attention`] for the formulas.
+//!
+//! # Memory (Transformer-XL segment recurrence)
+//! [`Memory`] holds, per global layer `l`, the input of layer `l` for the last `mem_len` frames
+//! of the previous segment (the Z token excluded), detached. It is computed by
+//! [`BodyDenoiser::memory`] on the previous segment's *clean* motion at `t = 0` with that
+//! segment's conditions and the same [`CondMask`] as the current call, and fed to the next
+//! call through [`BodyCond::memory`]. In the keys/values the memory precedes the current
+//! segment `[Z, frame 0, …]`; query `i` of the current segment sits at position `M + i`.
+//! The rotary variant ignores memory and [`BodyDenoiser::memory`] returns `None` for it.
+//!
+//! # Public API
+//! * [`BodyDenoiserConfig`] (`paper()`, `tiny()`, burn `Config` + serde), `init(&device)`.
+//! * [`BodyDenoiser::forward`]`(x_t [B,T,D], t: &[usize], &BodyCond) -> BodyOutput { x0, memory }`.
+//! * [`BodyDenoiser::memory`]`(x0_clean, &BodyCond) -> Option<Memory>`.
+//! * [`BodyDenoiser::save`]`(path)` / [`BodyDenoiser::load`]`(path, &device)`: safetensors at
+//!   `path` (burn-store) plus the config as JSON at `path.with_extension("json")`, both written
+//!   atomically.
+//! * [`BodyCond`], [`CondMask`] (`keep_all`, `drop_all`, `sample`), [`Memory`].
+//! The diffusion process, samplers, guidance and losses are in [`crate::diffusion`].
+
+use std::path::{Path, PathBuf};
+
+use burn::nn::{Linear, LinearConfig};
+use burn::prelude::*;
+use burn::store::{ModuleSnapshot, SafetensorsStore};
+use burn::tensor::activation::silu;
+use burn::tensor::TensorData;
+use rand::Rng;
+
+use crate::attention::{
+    merge_heads, relative_encodings, rotary, rotary_tables, split_heads, CrossLocalAttention, GlobalLayer, LayerKind,
+};
+
+/// Errors of building, saving and loading a body denoiser.
+#[derive(Debug, thiserror::Error)]
+pub enum BodyModelError {
+    #[error(transparent)]
+    Io(#[from] unigesture_io::IoError),
+    #[error("{path}: not a body denoiser config: {msg}")]
+    ConfigFile { path: PathBuf, msg: String },
+    #[error("{path}: cannot use body denoiser weights: {msg}")]
+    Weights { path: PathBuf, msg: String },
+    #[error("invalid body denoiser config: {0}")]
+    Invalid(String),
+    #[error("body denoiser input: {0}")]
+    Input(String),
+}
+
+/// The global attention of the denoiser.
+#[derive(Config, Debug, Copy, PartialEq, Eq)]
+pub enum GlobalAttention {
+    /// Paper: Transformer-XL relative attention with segment memory.
+    TransformerXl,
+    /// Reference code (ablation "- long-term attention"): rotary + vanilla encoder.
+    Rotary,
+}
+
+/// Every hyperparameter of the body denoiser. Defaults are the paper preset.
+#[derive(Config, Debug, PartialEq)]
+pub struct BodyDenoiserConfig {
+    /// Pose features per frame (3 root + 75 × 6D = 453).
+    #[config(default = 453)]
+    pub pose_dim: usize,
+    /// Audio features per frame (WavLM-Large: 1024).
+    #[config(default = 1024)]
+    pub audio_dim: usize,
+    /// Number of styles (speakers) of the one-hot.
+    #[config(default = 30)]
+    pub n_styles: usize,
+    /// Seed frames `N_seed`.
+    #[config(default = 24)]
+    pub n_seed: usize,
+    /// Frames per chunk `N` (training window and sampling chunk).
+    #[config(default = 144)]
+    pub chunk_len: usize,
+    /// Model width.
+    #[config(default = 256)]
+    pub latent_dim: usize,
+    /// Style embedding width (the seed gets `latent_dim − style_dim`).
+    #[config(default = 64)]
+    pub style_dim: usize,
+    /// Audio embedding width.
+    #[config(default = 64)]
+    pub audio_latent_dim: usize,
+    #[config(default = 8)]
+    pub n_heads: usize,
+    #[config(default = 32)]
+    pub head_dim: usize,
+    /// Global attention layers.
+    #[config(default = 8)]
+    pub n_layers: usize,
+    #[config(default = 1024)]
+    pub ff_dim: usize,
+    #[config(default = 0.1)]
+    pub dropout: f64,
+    /// Cross-local attention window (frames).
+    #[config(default = 6)]
+    pub local_window: usize,
+    #[config(default = "GlobalAttention::TransformerXl")]
+    pub global_attention: GlobalAttention,
+    /// Transformer-XL memory length (frames of the previous segment kept).
+    #[config(default = 144)]
+    pub mem_len: usize,
+    /// Classifier-free training: probability of dropping seed, and (independently) style.
+    #[config(default = 0.1)]
+    pub cond_mask_prob: f64,
+}
+
+impl BodyDenoiserConfig {
+    /// The paper's setting (SPEC §6).
+    pub fn paper() -> Self {
+        Self::new()
+    }
+
+    /// A small network with the same structure for CPU tests and smoke runs: data dimensions as
+    /// the paper, widths 32 (4 heads × 8), 2 layers, FF 64, chunks of 24 frames with 4 seed frames.
+    pub fn tiny() -> Self {
+        Self::new()
+            .with_n_seed(4)
+            .with_chunk_len(24)
+            .with_latent_dim(32)
+            .with_style_dim(8)
+            .with_audio_latent_dim(8)
+            .with_n_heads(4)
+            .with_head_dim(8)
+            .with_n_layers(2)
+            .with_ff_dim(64)
+            .with_mem_len(24)
+    }
+
+    /// Checks the widths fit together.
+    pub fn validate(&self) -> Result<(), BodyModelError> {
+        let bad = |m: String| Err(BodyModelError::Invalid(m));
+        if self.n_heads * self.head_dim != self.latent_dim {
+            return bad(format!("n_heads {} × head_dim {} != latent_dim {}", self.n_heads, self.head_dim, self.latent_dim));
+        }
+        if self.head_dim % 2 != 0 || self.latent_dim % 2 != 0 {
+            return bad("head_dim and latent_dim must be even (rotary and sinusoidal encodings)".into());
+        }
+        if self.style_dim >= self.latent_dim {
+            return bad(format!("style_dim {} must be below latent_dim {}", self.style_dim, self.latent_dim));
+        }
+        if self.pose_dim == 0 || self.audio_dim == 0 || self.n_styles == 0 || self.n_layers == 0 {
+            return bad("pose_dim, audio_dim, n_styles and n_layers must be positive".into());
+        }
+        if self.n_seed == 0 || self.n_seed >= self.chunk_len {
+            return bad(format!("n_seed {} must be in 1..chunk_len ({})", self.n_seed, self.chunk_len));
+        }
+        if self.local_window == 0 {
+            return bad("local_window must be positive".into());
+        }
+        if !(0.0..1.0).contains(&self.dropout) || !(0.0..=1.0).contains(&self.cond_mask_prob) {
+            return bad("dropout must be in [0, 1) and cond_mask_prob in [0, 1]".into());
+        }
+        Ok(())
+    }
+
+    /// Builds the network (panics on an invalid config: call [`Self::validate`] first on
+    /// user-supplied configs; [`BodyDenoiser::load`] does).
+    pub fn init(&self, device: &Device) -> BodyDenoiser {
+        if let Err(e) = self.validate() {
+            panic!("{e}");
+        }
+        let c = self.latent_dim;
+        let kind = match self.global_attention {
+            GlobalAttention::TransformerXl => LayerKind::TransformerXl,
+            GlobalAttention::Rotary => LayerKind::Rotary,
+        };
+        BodyDenoiser {
+            time_mlp1: LinearConfig::new(c, c).init(device),
+            time_mlp2: LinearConfig::new(c, c).init(device),
+            style: LinearConfig::new(self.n_styles, self.style_dim).init(device),
+            seed: LinearConfig::new(self.n_seed * self.pose_dim, c - self.style_dim).init(device),
+            pose: LinearConfig::new(self.pose_dim, c).init(device),
+            audio: LinearConfig::new(self.audio_dim, self.audio_latent_dim).init(device),
+            fuse: LinearConfig::new(2 * c + self.audio_latent_dim, c).init(device),
+            local: CrossLocalAttention::new(self.n_heads, self.local_window, self.dropout),
+            layers: (0..self.n_layers)
+                .map(|_| GlobalLayer::new(kind, c, self.n_heads, self.head_dim, self.ff_dim, self.dropout, device))
+                .collect(),
+            out: LinearConfig::new(c, self.pose_dim).init(device),
+            config: self.clone(),
+        }
+    }
+}
+
+/// Which samples of a batch drop their seed / style (classifier-free guidance).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CondMask {
+    pub drop_seed: Vec<bool>,
+    pub drop_style: Vec<bool>,
+}
+
+impl CondMask {
+    /// Every condition kept (`c1 = [d, s, a]`).
+    pub fn keep_all(batch: usize) -> Self {
+        Self { drop_seed: vec![false; batch], drop_style: vec![false; batch] }
+    }
+
+    /// Seed and style dropped (`c2 = [∅, ∅, a]`).
+    pub fn drop_all(batch: usize) -> Self {
+        Self { drop_seed: vec![true; batch], drop_style: vec![true; batch] }
+    }
+
+    /// Training draw: each sample drops its seed with probability `p` and, independently, its
+    /// style with probability `p` (two Bernoulli draws per sample, seed first).
+    pub fn sample<R: Rng>(batch: usize, p: f64, rng: &mut R) -> Self {
+        let mut m = Self::keep_all(batch);
+        for i in 0..batch {
+            m.drop_seed[i] = rng.random_bool(p);
+            m.drop_style[i] = rng.random_bool(p);
+        }
+        m
+    }
+
+    pub fn batch(&self) -> usize {
+        self.drop_seed.len()
+    }
+
+    /// Samples of `self` followed by those of `other`.
+    pub fn concat(&self, other: &Self) -> Self {
+        let mut m = self.clone();
+        m.drop_seed.extend_from_slice(&other.drop_seed);
+        m.drop_style.extend_from_slice(&other.drop_style);
+        m
+    }
+
+    fn keep_tensor(drop: &[bool], device: &Device) -> Tensor<2> {
+        let v: Vec<f32> = drop.iter().map(|&d| if d { 0.0 } else { 1.0 }).collect();
+        Tensor::<2>::from_data(TensorData::new(v, [drop.len(), 1]), device)
+    }
+}
+
+/// Transformer-XL memory: per global layer, `[B, M, latent]` detached hidden states.
+#[derive(Clone, Debug)]
+pub struct Memory {
+    pub layers: Vec<Tensor<3>>,
+}
+
+impl Memory {
+    /// Frames held (`M`).
+    pub fn len(&self) -> usize {
+        self.layers.first().map(|t| t.dims()[1]).unwrap_or(0)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Samples of `self` followed by those of `other` (batch concat).
+    pub fn concat(&self, other: &Self) -> Self {
+        Self {
+            layers: self.layers.iter().zip(&other.layers).map(|(a, b)| Tensor::cat(vec![a.clone(), b.clone()], 0)).collect(),
+        }
+    }
+}
+
+/// Conditions of one denoiser call.
+#[derive(Clone, Debug)]
+pub struct BodyCond {
+    /// Seed pose `d`: `[B, n_seed, D]`.
+    pub seed: Tensor<3>,
+    /// Style one-hot `s`: `[B, n_styles]`.
+    pub style: Tensor<2>,
+    /// Audio features `a`: `[B, T, audio_dim]`, aligned with the frames.
+    pub audio: Tensor<3>,
+    /// Which samples drop seed / style.
+    pub mask: CondMask,
+    /// Transformer-XL memory of the previous segment (ignored by the rotary variant).
+    pub memory: Option<Memory>,
+}
+
+impl BodyCond {
+    /// Conditions with everything kept and no memory.
+    pub fn new(seed: Tensor<3>, style: Tensor<2>, audio: Tensor<3>) -> Self {
+        let b = seed.dims()[0];
+        Self { seed, style, audio, mask: CondMask::keep_all(b), memory: None }
+    }
+
+    pub fn with_mask(mut self, mask: CondMask) -> Self {
+        self.mask = mask;
+        self
+    }
+
+    pub fn with_memory(mut self, memory: Option<Memory>) -> Self {
+        self.memory = memory;
+        self
+    }
+
+    pub fn batch(&self) -> usize {
+        self.seed.dims()[0]
+    }
+
+    /// Samples of `self` followed by those of `other` (memories concatenated when both have one).
+    pub fn concat(&self, other: &Self) -> Self {
+        Self {
+            seed: Tensor::cat(vec![self.seed.clone(), other.seed.clone()], 0),
+            style: Tensor::cat(vec![self.style.clone(), other.style.clone()], 0),
+            audio: Tensor::cat(vec![self.audio.clone(), other.audio.clone()], 0),
+            mask: self.mask.concat(&other.mask),
+            memory: match (&self.memory, &other.memory) {
+                (Some(a), Some(b)) => Some(a.concat(b)),
+                _ => None,
+            },
+        }
+    }
+}
+
+/// Output of [`BodyDenoiser::forward`].
+#[derive(Clone, Debug)]
+pub struct BodyOutput {
+    /// `x̂0: [B, T, D]`.
+    pub x0: Tensor<3>,
+    /// The hidden states of this call as memory for a next segment (Transformer-XL only,
+    /// detached). Meaningful as memory only when `x_t` was clean motion at `t = 0`; see
+    /// [`BodyDenoiser::memory`].
+    pub memory: Option<Memory>,
+}
+
+/// The body denoiser network. Built by [`BodyDenoiserConfig::init`].
+#[derive(Module, Debug)]
+pub struct BodyDenoiser {
+    pub time_mlp1: Linear,
+    pub time_mlp2: Linear,
+    pub style: Linear,
+    pub seed: Linear,
+    pub pose: Linear,
+    pub audio: Linear,
+    pub fuse: Linear,
+    pub local: CrossLocalAttention,
+    pub layers: Vec<GlobalLayer>,
+    pub out: Linear,
+    #[module(skip)]
+    pub config: BodyDenoiserConfig,
+}
+
+/// Sinusoidal timestep encoding of the reference (`PositionalEncoding.pe[t]`, interleaved):
+/// `pe[t, 2k] = sin(t·10000^(−2k/d))`, `pe[t, 2k+1] = cos(t·10000^(−2k/d))`.
+pub fn timestep_encoding(t: &[usize], d: usize, device: &Device) -> Tensor<2> {
+    let mut v = Vec::with_capacity(t.len() * d);
+    for &step in t {
+        for k in 0..d / 2 {
+            let a = step as f64 * (-(2.0 * k as f64) * (10000f64).ln() / d as f64).exp();
+            v.push(a.sin() as f32);
+            v.push(a.cos() as f32);
+        }
+    }
+    Tensor::<2>::from_data(TensorData::new(v, [t.len(), d]), device)
+}
+
+impl BodyDenoiser {
+    pub fn config(&self) -> &BodyDenoiserConfig {
+        &self.config
+    }
+
+    /// Checks the shapes of a call against the config (for data coming from users or files).
+    pub fn check_inputs(&self, x_t: &Tensor<3>, t: &[usize], cond: &BodyCond) -> Result<(), BodyModelError> {
+        let c = &self.config;
+        let [b, frames, d] = x_t.dims();
+        let err = |m: String| Err(BodyModelError::Input(m));
+        if d != c.pose_dim {
+            return err(format!("x_t has {d} features per frame, the model expects {}", c.pose_dim));
+        }
+        if t.len() != b {
+            return err(format!("{} timesteps for a batch of {b}", t.len()));
+        }
+        if cond.seed.dims() != [b, c.n_seed, c.pose_dim] {
+            return err(format!("seed has shape {:?}, expected {:?}", cond.seed.dims(), [b, c.n_seed, c.pose_dim]));
+        }
+        if cond.style.dims() != [b, c.n_styles] {
+            return err(format!("style has shape {:?}, expected {:?}", cond.style.dims(), [b, c.n_styles]));
+        }
+        if cond.audio.dims() != [b, frames, c.audio_dim] {
+            return err(format!("audio has shape {:?}, expected {:?}", cond.audio.dims(), [b, frames, c.audio_dim]));
+        }
+        if cond.mask.batch() != b || cond.mask.drop_style.len() != b {
+            return err(format!("condition mask for {} samples, batch is {b}", cond.mask.batch()));
+        }
+        if let Some(m) = &cond.memory {
+            if m.layers.len() != c.n_layers || m.layers.iter().any(|l| l.dims()[0] != b || l.dims()[2] != c.latent_dim) {
+                return err("memory does not match the model (layers, batch or width)".into());
+            }
+        }
+        Ok(())
+    }
+
+    /// `x̂0 = Denoise(x_t, t, c)` (eq. 4). `x_t: [B, T, D]`, `t`: one diffusion step per sample
+    /// (0-based, `0..1000`). Returns `x̂0` and this call's memory (see [`BodyOutput::memory`]).
+    pub fn forward(&self, x_t: Tensor<3>, t: &[usize], cond: &BodyCond) -> BodyOutput {
+        let (out, inputs) = self.trunk(x_t, t, cond, false);
+        let x0 = out.expect("full trunk gives an output");
+        BodyOutput { x0, memory: self.memory_from(inputs, cond.memory.as_ref()) }
+    }
+
+    /// Memory for the next segment, computed on this segment's clean motion `x0: [B, T, D]` at
+    /// `t = 0` with `cond` (its own seed/style/audio, the mask of the next call, and normally
+    /// no memory). Detached. `None` for the rotary variant.
+    pub fn memory(&self, x0: Tensor<3>, cond: &BodyCond) -> Option<Memory> {
+        if self.config.global_attention != GlobalAttention::TransformerXl {
+            return None;
+        }
+        let b = x0.dims()[0];
+        let (_, inputs) = self.trunk(x0, &vec![0; b], cond, true);
+        self.memory_from(inputs, cond.memory.as_ref())
+    }
+
+    fn memory_from(&self, inputs: Vec<Tensor<3>>, old: Option<&Memory>) -> Option<Memory> {
+        if self.config.global_attention != GlobalAttention::TransformerXl {
+            return None;
+        }
+        let m = self.config.mem_len;
+        let layers = inputs
+            .into_iter()
+            .enumerate()
+            .map(|(l, h)| {
+                let [_, q, _] = h.dims();
+                let frames = h.slice_dim(1, 1..q); // drop the Z token
+                let all = match old {
+                    Some(o) if o.len() > 0 => Tensor::cat(vec![o.layers[l].clone(), frames], 1),
+                    _ => frames,
+                };
+                let n = all.dims()[1];
+                all.slice_dim(1, n.saturating_sub(m)..n).detach()
+            })
+            .collect();
+        Some(Memory { layers })
+    }
+
+    /// Runs the network; returns the output (unless `memory_only`) and the input of every
+    /// global layer (the last one is skipped when `memory_only`).
+    fn trunk(&self, x_t: Tensor<3>, t: &[usize], cond: &BodyCond, memory_only: bool) -> (Option<Tensor<3>>, Vec<Tensor<3>>) {
+        let c = &self.config;
+        let device = x_t.device();
+        let [b, frames, _] = x_t.dims();
+
+        // T_emb = MLP(sinusoidal(t))
+        let temb = self.time_mlp2.forward(silu(self.time_mlp1.forward(timestep_encoding(t, c.latent_dim, &device))));
+        // S (masked after the linear) and D (seed masked before the linear), reference mask_cond.
+        let keep_style = CondMask::keep_tensor(&cond.mask.drop_style, &device);
+        let keep_seed = CondMask::keep_tensor(&cond.mask.drop_seed, &device);
+        let s = self.style.forward(cond.style.clone()) * keep_style;
+        let d = self.seed.forward(cond.seed.clone().reshape([b, c.n_seed * c.pose_dim]) * keep_seed);
+        let z = Tensor::cat(vec![s, d], 1) + temb; // [B, C]
+
+        let g = self.pose.forward(x_t);
+        let a = self.audio.forward(cond.audio.clone());
+        let zt = z.clone().unsqueeze_dim::<3>(1).expand([b, frames, c.latent_dim]);
+        let h = self.fuse.forward(Tensor::cat(vec![zt, g, a], 2));
+        let h = self.local.forward(h);
+
+        let mut seq = Tensor::cat(vec![z.unsqueeze_dim::<3>(1), h], 1); // [B, T+1, C]
+        let q_len = frames + 1;
+        let mut inputs = Vec::with_capacity(self.layers.len());
+        let n_run = if memory_only { self.layers.len() - 1 } else { self.layers.len() };
+        match c.global_attention {
+            GlobalAttention::Rotary => {
+                let (cos, sin) = rotary_tables(q_len, 0, c.head_dim, &device);
+                seq = merge_heads(rotary(split_heads(seq, c.n_heads), &cos, &sin));
+                for layer in &self.layers[..n_run] {
+                    inputs.push(seq.clone());
+                    seq = layer.forward(seq, None, None);
+                }
+            }
+            GlobalAttention::TransformerXl => {
+                let mem = cond.memory.as_ref().filter(|m| !m.is_empty());
+                let m_len = mem.map(|m| m.len()).unwrap_or(0);
+                let rel = relative_encodings(q_len, m_len + q_len, c.latent_dim, &device);
+                for (l, layer) in self.layers[..n_run].iter().enumerate() {
+                    inputs.push(seq.clone());
+                    seq = layer.forward(seq, mem.map(|m| m.layers[l].clone()), Some(&rel));
+                }
+                if memory_only {
+                    inputs.push(seq.clone());
+                }
+            }
+        }
+        if memory_only {
+            return (None, inputs);
+        }
+        let out = self.out.forward(seq.slice_dim(1, 1..q_len));
+        (Some(out), inputs)
+    }
+
+    /// Saves the weights as safetensors at `path` and the config as JSON at
+    /// `path.with_extension("json")`, each atomically.
+    pub fn save(&self, path: &Path) -> Result<(), BodyModelError> {
+        let werr = |msg: String| BodyModelError::Weights { path: path.to_path_buf(), msg };
+        let mut store = SafetensorsStore::from_bytes(None);
+        self.save_into(&mut store).map_err(|e| werr(e.to_string()))?;
+        let bytes = store.get_bytes().map_err(|e| werr(e.to_string()))?;
+        let json = serde_json::to_string_pretty(&self.config).map_err(|e| werr(e.to_string()))?;
+        unigesture_io::write_atomic(&config_path(path), json.as_bytes())?;
+        unigesture_io::write_atomic(path, &bytes)?;
+        Ok(())
+    }
+
+    /// Loads a denoiser saved by [`Self::save`]: config from `path.with_extension("json")`,
+    /// then every weight from `path` (a missing or misshapen tensor is an error).
+    pub fn load(path: &Path, device: &Device) -> Result<Self, BodyModelError> {
+        let cpath = config_path(path);
+        let text = unigesture_io::read_to_string(&cpath)?;
+        let config: BodyDenoiserConfig =
+            serde_json::from_str(&text).map_err(|e| BodyModelError::ConfigFile { path: cpath.clone(), msg: e.to_string() })?;
+        config.validate().map_err(|e| BodyModelError::ConfigFile { path: cpath.clone(), msg: e.to_string() })?;
+        let bytes = unigesture_io::read(path)?;
+        let mut model = config.init(device);
+        let werr = |msg: String| BodyModelError::Weights { path: path.to_path_buf(), msg };
+        let mut store = SafetensorsStore::from_bytes(Some(bytes));
+        let result = model.load_from(&mut store).map_err(|e| werr(e.to_string()))?;
+        if !result.missing.is_empty() || !result.errors.is_empty() {
+            return Err(werr(format!(
+                "missing tensors {:?}, errors {:?}",
+                result.missing.iter().map(|m| &m.0).collect::<Vec<_>>(),
+                result.errors
+            )));
+        }
+        Ok(model)
+    }
+}
+
+/// `model.safetensors` -> `model.json`.
+pub fn config_path(weights: &Path) -> PathBuf {
+    weights.with_extension("json")
+}
