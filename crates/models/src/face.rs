@@ -1,1 +1,410 @@
-//! (owned by the face/VQ-VAE helper; being written)
+//! Face generator (SPEC §5, paper §2.1): audio features → 51 ARKit blendshape weights per frame.
+//!
+//! ```text
+//! F_a [B,T,A] ─┐
+//! E_s [B,S] ───┴─ concat at every frame (eq. 1) F'_a [B,T,A+S]
+//!   → linear A+S → H·d_h (8 × 64 = 512)                                  "projection"
+//!   → x = LayerNorm(x + Dropout(MHA(x, x, x)))  (H heads × d_h, post-norm residual)
+//!   → TCN: per layer l (dilation δ_l ∈ {1,2,4,8}):
+//!       y = ReLU(conv_k,δ(Dropout(ReLU(conv_k,δ(x)))));  x = ReLU(y + R(x))
+//!       (R = 1×1 conv where the channel count changes, identity otherwise)
+//!   → linear C → 51                                                      F̂ [B,T,51]
+//! ```
+//! Loss: MSE `mean((F̂ − F)²)` ([`mse_loss`]); the paper trains with Adam lr 1e-4, β (0.9, 0.999).
+//!
+//! Decisions where the paper is silent:
+//! - The generator takes *features*, not audio: the wav2vec 2.0 encoder (crates/encoders) sits in
+//!   front and is fine-tuned end to end by the trainer when the user gives a checkpoint; otherwise
+//!   the built-in features are used. `audio_dim` is the feature width.
+//! - The TCN is non-causal: each dilated conv pads `δ·(k−1)/2` frames on both sides, so the
+//!   output has the input's length and frame t sees `t ± Σ_l 2·δ_l·(k−1)/2` frames (±30 for the
+//!   paper preset). Generation is offline and mouth shapes anticipate the sound (coarticulation),
+//!   so future context helps; a causal TCN would only be needed for streaming.
+//! - No positional encoding before the attention: the attention acts as sequence-wide context
+//!   and stays length-agnostic (a whole take can be generated at once); the TCN supplies order.
+//! - Outputs are in the normalised space of the face stats (crate `stats`); the caller
+//!   denormalises and clamps to [0, 1].
+//!
+//! API:
+//! - `FaceGeneratorConfig::{paper(), tiny()}`, `.validate()`, `.init(&device) -> FaceGenerator`
+//! - `FaceGenerator::forward(&self, features [B,T,A], style [B,S]) -> [B,T,out_dim]`
+//! - `FaceGenerator::check_inputs(&self, features_dims, style_dims) -> Result<(), ModelError>`
+//! - `style_one_hot(ids, n_styles, &device) -> Result<Tensor<2>, ModelError>`
+//! - `mse_loss(pred, target) -> Tensor<1>`
+//! - `FaceGenerator::save(&self, dir)`, `FaceGenerator::load(dir, &device) -> (FaceGenerator, config)`
+
+use std::path::Path;
+
+use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
+use burn::nn::conv::{Conv1d, Conv1dConfig};
+use burn::nn::{Dropout, DropoutConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig1d};
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+use serde::{Deserialize, Serialize};
+
+use crate::stats::checkpoint::{self, CheckpointError};
+
+/// Errors of model inputs and configs (shape mismatches the caller can trigger with user data).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    #[error("invalid config: {0}")]
+    Config(String),
+    #[error("input shape: {0}")]
+    Shape(String),
+}
+
+/// Hyperparameters of the face generator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaceGeneratorConfig {
+    /// Width of the audio features per frame (768 for wav2vec 2.0 base, 1024 large).
+    pub audio_dim: usize,
+    /// Number of style (speaker) classes of the one-hot code.
+    pub n_styles: usize,
+    /// Attention heads (paper 8).
+    pub n_heads: usize,
+    /// Width of each head (paper 64); the model width is `n_heads · head_dim`.
+    pub head_dim: usize,
+    /// Channels of every TCN layer (paper 64).
+    pub tcn_channels: usize,
+    /// Kernel size of the TCN convs (paper 3; odd).
+    pub tcn_kernel: usize,
+    /// One dilation per TCN layer (paper 4 layers: 1, 2, 4, 8).
+    pub tcn_dilations: Vec<usize>,
+    /// Output channels (51 ARKit blendshapes).
+    pub out_dim: usize,
+    /// Dropout after attention and inside TCN blocks (paper silent; 0.1).
+    pub dropout: f64,
+}
+
+impl FaceGeneratorConfig {
+    /// The paper's setting, with wav2vec 2.0 base features (768) and BEAT's 30 English speakers.
+    pub fn paper() -> Self {
+        Self {
+            audio_dim: 768,
+            n_styles: 30,
+            n_heads: 8,
+            head_dim: 64,
+            tcn_channels: 64,
+            tcn_kernel: 3,
+            tcn_dilations: vec![1, 2, 4, 8],
+            out_dim: 51,
+            dropout: 0.1,
+        }
+    }
+
+    /// A small model for CPU tests.
+    pub fn tiny() -> Self {
+        Self {
+            audio_dim: 16,
+            n_styles: 4,
+            n_heads: 2,
+            head_dim: 8,
+            tcn_channels: 16,
+            tcn_kernel: 3,
+            tcn_dilations: vec![1, 2],
+            out_dim: 51,
+            dropout: 0.0,
+        }
+    }
+
+    /// Model width `n_heads · head_dim`.
+    pub fn d_model(&self) -> usize {
+        self.n_heads * self.head_dim
+    }
+
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |m: &str| Err(ModelError::Config(format!("face generator: {m}")));
+        if self.audio_dim == 0 || self.out_dim == 0 || self.n_heads == 0 || self.head_dim == 0 {
+            return bad("audio_dim, out_dim, n_heads and head_dim must be positive");
+        }
+        if self.tcn_channels == 0 || self.tcn_dilations.is_empty() || self.tcn_dilations.contains(&0) {
+            return bad("the TCN needs positive channels and at least one positive dilation");
+        }
+        if self.tcn_kernel % 2 == 0 {
+            return bad("tcn_kernel must be odd (same-length non-causal padding)");
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad("dropout must be in [0, 1)");
+        }
+        Ok(())
+    }
+
+    /// Build the network (weights from the device's RNG: seed it with `device.seed(s)` first).
+    /// Panics on an invalid config; call [`FaceGeneratorConfig::validate`] for user configs
+    /// ([`FaceGenerator::load`] does).
+    pub fn init(&self, device: &Device) -> FaceGenerator {
+        self.validate().expect("face generator config");
+        let d = self.d_model();
+        let mut tcn = Vec::new();
+        let mut c_in = d;
+        for &dil in &self.tcn_dilations {
+            tcn.push(TemporalBlock::new(c_in, self.tcn_channels, self.tcn_kernel, dil, self.dropout, device));
+            c_in = self.tcn_channels;
+        }
+        FaceGenerator {
+            input: LinearConfig::new(self.audio_dim + self.n_styles, d).init(device),
+            attention: MultiHeadAttentionConfig::new(d, self.n_heads).with_dropout(self.dropout).init(device),
+            attention_norm: LayerNormConfig::new(d).init(device),
+            attention_dropout: DropoutConfig::new(self.dropout).init(),
+            tcn,
+            output: LinearConfig::new(self.tcn_channels, self.out_dim).init(device),
+            audio_dim: self.audio_dim,
+            n_styles: self.n_styles,
+        }
+    }
+}
+
+/// One residual TCN block (Bai et al. 2018): two dilated convs, ReLU, dropout, residual.
+#[derive(Module, Debug)]
+pub struct TemporalBlock {
+    pub conv1: Conv1d,
+    pub conv2: Conv1d,
+    /// 1×1 conv on the residual path when the channel count changes.
+    pub residual: Option<Conv1d>,
+    pub dropout: Dropout,
+}
+
+impl TemporalBlock {
+    /// `kernel` must be odd; the output has the input's length (non-causal, see the module docs).
+    pub fn new(c_in: usize, c_out: usize, kernel: usize, dilation: usize, dropout: f64, device: &Device) -> Self {
+        let pad = dilation * (kernel - 1) / 2;
+        let conv = |ci| {
+            Conv1dConfig::new(ci, c_out, kernel)
+                .with_dilation(dilation)
+                .with_padding(PaddingConfig1d::Explicit(pad, pad))
+                .init(device)
+        };
+        Self {
+            conv1: conv(c_in),
+            conv2: conv(c_out),
+            residual: (c_in != c_out).then(|| Conv1dConfig::new(c_in, c_out, 1).init(device)),
+            dropout: DropoutConfig::new(dropout).init(),
+        }
+    }
+
+    /// `[B, C_in, T] → [B, C_out, T]`.
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        let y = self.dropout.forward(relu(self.conv1.forward(x.clone())));
+        let y = self.dropout.forward(relu(self.conv2.forward(y)));
+        let r = match &self.residual {
+            Some(c) => c.forward(x),
+            None => x,
+        };
+        relu(y + r)
+    }
+}
+
+/// The face generator network (see the module docs for the layer order).
+#[derive(Module, Debug)]
+pub struct FaceGenerator {
+    pub input: Linear,
+    pub attention: MultiHeadAttention,
+    pub attention_norm: LayerNorm,
+    pub attention_dropout: Dropout,
+    pub tcn: Vec<TemporalBlock>,
+    pub output: Linear,
+    audio_dim: usize,
+    n_styles: usize,
+}
+
+impl FaceGenerator {
+    /// Check input shapes: features `[B, T, audio_dim]` with `T ≥ 1`, style `[B, n_styles]`.
+    pub fn check_inputs(&self, features: [usize; 3], style: [usize; 2]) -> Result<(), ModelError> {
+        let [b, t, a] = features;
+        if a != self.audio_dim {
+            return Err(ModelError::Shape(format!(
+                "face generator expects {}-d audio features per frame, got {a}",
+                self.audio_dim
+            )));
+        }
+        if t == 0 || b == 0 {
+            return Err(ModelError::Shape("face generator got an empty batch or sequence".into()));
+        }
+        if style != [b, self.n_styles] {
+            return Err(ModelError::Shape(format!(
+                "style must be [{b}, {}] (one-hot per sample), got {style:?}",
+                self.n_styles
+            )));
+        }
+        Ok(())
+    }
+
+    /// `features [B,T,audio_dim]`, `style [B,n_styles]` (one-hot, or all zeros for "no style")
+    /// → normalised blendshapes `[B,T,out_dim]`. Panics on shapes [`Self::check_inputs`] refuses.
+    pub fn forward(&self, features: Tensor<3>, style: Tensor<2>) -> Tensor<3> {
+        if let Err(e) = self.check_inputs(features.dims(), style.dims()) {
+            panic!("{e}");
+        }
+        let [b, t, _] = features.dims();
+        let style = style.unsqueeze_dim::<3>(1).expand([b, t, self.n_styles]);
+        let x = self.input.forward(Tensor::cat(vec![features, style], 2)); // eq. 1
+        let a = self.attention.forward(MhaInput::self_attn(x.clone())).context;
+        let x = self.attention_norm.forward(x + self.attention_dropout.forward(a));
+        let mut h = x.swap_dims(1, 2); // [B, C, T]
+        for block in &self.tcn {
+            h = block.forward(h);
+        }
+        self.output.forward(h.swap_dims(1, 2))
+    }
+
+    /// Write `dir/config.json` + `dir/model.safetensors`.
+    pub fn save(&self, config: &FaceGeneratorConfig, dir: &Path) -> Result<(), CheckpointError> {
+        checkpoint::save(dir, config, self)
+    }
+
+    /// Load a folder written by [`FaceGenerator::save`].
+    pub fn load(dir: &Path, device: &Device) -> Result<(Self, FaceGeneratorConfig), CheckpointError> {
+        let config: FaceGeneratorConfig = checkpoint::load_config(dir)?;
+        let model = Self::load_with_config(dir, &config, device)?;
+        Ok((model, config))
+    }
+
+    /// Apply the weights of `dir` to a network built from `config` (error if they do not fit).
+    pub fn load_with_config(dir: &Path, config: &FaceGeneratorConfig, device: &Device) -> Result<Self, CheckpointError> {
+        config.validate().map_err(|e| CheckpointError::Config {
+            path: dir.join(checkpoint::CONFIG_FILE),
+            msg: e.to_string(),
+        })?;
+        checkpoint::load_weights(config.init(device), dir)
+    }
+}
+
+/// One-hot style codes `[ids.len(), n_styles]`; an id ≥ `n_styles` is an error.
+pub fn style_one_hot(ids: &[usize], n_styles: usize, device: &Device) -> Result<Tensor<2>, ModelError> {
+    let mut v = vec![0f32; ids.len() * n_styles];
+    for (i, &id) in ids.iter().enumerate() {
+        if id >= n_styles {
+            return Err(ModelError::Shape(format!("style id {id} out of range (the model has {n_styles} styles)")));
+        }
+        v[i * n_styles + id] = 1.0;
+    }
+    Ok(Tensor::<1>::from_floats(v.as_slice(), device).reshape([ids.len(), n_styles]))
+}
+
+/// Mean squared error over all elements.
+pub fn mse_loss<const D: usize>(pred: Tensor<D>, target: Tensor<D>) -> Tensor<1> {
+    (pred - target).square().mean()
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use burn::module::{ModuleVisitor, Param};
+    use burn::optim::{AdamConfig, GradientsParams};
+    use burn::tensor::{Distribution, Gradients};
+
+    /// Paths of float parameters that got no gradient (or a non-finite / all-zero one).
+    pub(crate) fn params_without_grad<M: Module>(m: &M, grads: &Gradients) -> Vec<String> {
+        struct V<'a> {
+            grads: &'a Gradients,
+            path: Vec<String>,
+            bad: Vec<String>,
+        }
+        impl ModuleVisitor for V<'_> {
+            fn enter_module(&mut self, name: &str, _: &str) {
+                self.path.push(name.to_string());
+            }
+            fn exit_module(&mut self, _: &str, _: &str) {
+                self.path.pop();
+            }
+            fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+                let ok = match p.val().grad(self.grads) {
+                    Some(g) => {
+                        let a: f32 = g.abs().sum().into_scalar();
+                        a.is_finite() && a > 0.0
+                    }
+                    None => false,
+                };
+                if !ok {
+                    self.bad.push(format!("{} ({:?})", self.path.join("."), p.val().dims()));
+                }
+            }
+        }
+        let mut v = V { grads, path: vec![], bad: vec![] };
+        m.visit(&mut v);
+        v.bad
+    }
+
+    fn batch(cfg: &FaceGeneratorConfig, b: usize, t: usize, device: &Device) -> (Tensor<3>, Tensor<2>, Tensor<3>) {
+        let x = Tensor::<3>::random([b, t, cfg.audio_dim], Distribution::Normal(0.0, 1.0), device);
+        let ids: Vec<usize> = (0..b).map(|i| i % cfg.n_styles).collect();
+        let s = style_one_hot(&ids, cfg.n_styles, device).unwrap();
+        // a learnable target: a fixed random map of each frame's features and its neighbours
+        // plus a per-style offset (what a face generator must do), not unlearnable noise
+        let w = Tensor::<2>::random([cfg.audio_dim, cfg.out_dim], Distribution::Normal(0.0, 0.3), device);
+        let o = Tensor::<2>::random([cfg.n_styles, cfg.out_dim], Distribution::Normal(0.0, 1.0), device);
+        let h = x.clone().matmul(w.unsqueeze::<3>());
+        let prev = Tensor::cat(vec![h.clone().slice([0..b, 0..1]), h.clone().slice([0..b, 0..t - 1])], 1);
+        let y = (h + prev).tanh() + s.clone().matmul(o).unsqueeze_dim::<3>(1);
+        (x, s, y)
+    }
+
+    #[test]
+    fn shapes_and_input_errors() {
+        let device = Device::flex();
+        device.seed(1);
+        let cfg = FaceGeneratorConfig::tiny();
+        let m = cfg.init(&device);
+        let (x, s, _) = batch(&cfg, 3, 17, &device);
+        assert_eq!(m.forward(x, s).dims(), [3, 17, 51]);
+        assert!(m.check_inputs([3, 17, 15], [3, 4]).is_err());
+        assert!(m.check_inputs([3, 17, 16], [2, 4]).is_err());
+        assert!(style_one_hot(&[4], 4, &device).is_err());
+        let mut bad = cfg.clone();
+        bad.tcn_kernel = 4;
+        assert!(bad.validate().is_err());
+        // the paper preset builds and runs (one short sequence)
+        let p = FaceGeneratorConfig::paper().init(&device);
+        let x = Tensor::<3>::zeros([1, 8, 768], &device);
+        assert_eq!(p.forward(x, Tensor::zeros([1, 30], &device)).dims(), [1, 8, 51]);
+    }
+
+    #[test]
+    fn every_parameter_gets_gradient_and_one_batch_overfits() {
+        let device = Device::flex().autodiff();
+        device.seed(2);
+        let cfg = FaceGeneratorConfig::tiny();
+        let mut m = cfg.init(&device);
+        let (x, s, y) = batch(&cfg, 4, 24, &device);
+        let loss = mse_loss(m.forward(x.clone(), s.clone()), y.clone());
+        let grads = loss.backward();
+        assert_eq!(params_without_grad(&m, &grads), Vec::<String>::new());
+        let mut opt = AdamConfig::new().init();
+        let first: f32 = loss.into_scalar();
+        let mut last = first;
+        for _ in 0..300 {
+            let loss = mse_loss(m.forward(x.clone(), s.clone()), y.clone());
+            last = loss.clone().into_scalar();
+            let gp = GradientsParams::from_grads(loss.backward(), &m);
+            m = opt.step(3e-3, m, gp);
+        }
+        assert!(last < first / 10.0, "loss {first} -> {last}");
+    }
+
+    #[test]
+    fn save_load_round_trip_and_wrong_config_is_an_error() {
+        let device = Device::flex();
+        device.seed(3);
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = FaceGeneratorConfig::tiny();
+        let m = cfg.init(&device);
+        m.save(&cfg, dir.path()).unwrap();
+        let (m2, cfg2) = FaceGenerator::load(dir.path(), &device).unwrap();
+        assert_eq!(cfg2, cfg);
+        let (x, s, _) = batch(&cfg, 2, 9, &device);
+        let a: Vec<f32> = m.forward(x.clone(), s.clone()).into_data().try_to_vec::<f32>().unwrap();
+        let b: Vec<f32> = m2.forward(x, s).into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(a, b);
+        let mut wrong = cfg.clone();
+        wrong.tcn_channels = 12;
+        let e = FaceGenerator::load_with_config(dir.path(), &wrong, &device).unwrap_err();
+        assert!(e.to_string().contains("model.safetensors"), "{e}");
+        let mut more = cfg.clone();
+        more.tcn_dilations.push(4);
+        assert!(FaceGenerator::load_with_config(dir.path(), &more, &device).is_err());
+        let mut fewer = cfg;
+        fewer.tcn_dilations.pop();
+        assert!(FaceGenerator::load_with_config(dir.path(), &fewer, &device).is_err());
+    }
+}
