@@ -292,7 +292,8 @@ mod tests {
         assert!(!has(&|p| matches!(p, Problem::Stray { path, .. } if path.ends_with(".DS_Store"))));
         let missing = idx.problems.iter().filter(|p| matches!(p, Problem::Missing { .. })).count();
         assert_eq!(missing, 4 + 5);
-        assert!(format!("{}", idx.problems[0]).contains(".bvh") || !idx.problems.is_empty());
+        let shown: Vec<String> = idx.problems.iter().map(|p| p.to_string()).collect();
+        assert!(shown.iter().any(|s| s == "5_stewart_0_9_9: missing .json (face blendshapes)"), "{shown:?}");
     }
 
     #[test]
