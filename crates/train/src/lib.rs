@@ -6,3 +6,6 @@ pub mod error;
 pub mod optim;
 
 pub use error::{Result, TrainError};
+pub mod checkpoint;
+pub mod curves;
+pub mod trainer;
