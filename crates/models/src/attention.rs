@@ -282,7 +282,7 @@ mod tests {
             }
         }
         let full = Tensor::<4>::from_data(TensorData::new(v, [1, 1, q, l]), &device);
-        let out: Vec<f32> = rel_shift(full, k).into_data().to_vec().unwrap();
+        let out: Vec<f32> = rel_shift(full, k).try_into_vec_as::<f32>().unwrap();
         let m = k - q;
         for i in 0..q {
             for j in 0..k {
@@ -294,7 +294,7 @@ mod tests {
     #[test]
     fn local_window_rule() {
         let device = Device::flex();
-        let b: Vec<f32> = local_window_bias(13, 3, &device).into_data().to_vec().unwrap();
+        let b: Vec<f32> = local_window_bias(13, 3, &device).try_into_vec_as::<f32>().unwrap();
         let visible = |i: usize, j: usize| b[i * 13 + j] == 0.0;
         assert!(visible(0, 0) && !visible(0, 1));
         assert!(visible(4, 0) && visible(4, 4) && !visible(4, 5)); // window 1 sees window 0

@@ -544,3 +544,222 @@ impl BodyDenoiser {
 pub fn config_path(weights: &Path) -> PathBuf {
     weights.with_extension("json")
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use burn::module::{ModuleVisitor, Param, ParamId};
+    use burn::optim::GradientsParams;
+    use burn::tensor::Distribution;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// The tiny preset with small data dimensions, for fast tests.
+    pub(crate) fn test_config(kind: GlobalAttention) -> BodyDenoiserConfig {
+        BodyDenoiserConfig::tiny()
+            .with_pose_dim(12)
+            .with_audio_dim(6)
+            .with_n_styles(3)
+            .with_global_attention(kind)
+    }
+
+    pub(crate) fn random_cond(cfg: &BodyDenoiserConfig, b: usize, t: usize, device: &Device) -> BodyCond {
+        let n = Distribution::Normal(0.0, 1.0);
+        let style_v: Vec<f32> = (0..b * cfg.n_styles).map(|i| if i % cfg.n_styles == (i / cfg.n_styles) % cfg.n_styles { 1.0 } else { 0.0 }).collect();
+        BodyCond::new(
+            Tensor::<3>::random([b, cfg.n_seed, cfg.pose_dim], n, device),
+            Tensor::<2>::from_data(TensorData::new(style_v, [b, cfg.n_styles]), device),
+            Tensor::<3>::random([b, t, cfg.audio_dim], n, device),
+        )
+    }
+
+    fn max_abs_diff(a: &Tensor<3>, b: &Tensor<3>) -> f32 {
+        (a.clone() - b.clone()).abs().max().into_scalar()
+    }
+
+    #[test]
+    fn shapes_and_memory_layout() {
+        let device = Device::flex();
+        for kind in [GlobalAttention::TransformerXl, GlobalAttention::Rotary] {
+            let cfg = test_config(kind);
+            let model = cfg.init(&device);
+            let (b, t) = (2, cfg.chunk_len);
+            let cond = random_cond(&cfg, b, t, &device);
+            let x = Tensor::<3>::random([b, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+            model.check_inputs(&x, &[5, 900], &cond).unwrap();
+            let out = model.forward(x.clone(), &[5, 900], &cond);
+            assert_eq!(out.x0.dims(), [b, t, cfg.pose_dim]);
+            // Frames need not be a multiple of the window.
+            let cond13 = random_cond(&cfg, b, 13, &device);
+            let x13 = Tensor::<3>::random([b, 13, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+            assert_eq!(model.forward(x13, &[1, 2], &cond13).x0.dims(), [b, 13, cfg.pose_dim]);
+            match kind {
+                GlobalAttention::TransformerXl => {
+                    let mem = model.memory(x.clone(), &cond).expect("xl memory");
+                    assert_eq!(mem.layers.len(), cfg.n_layers);
+                    for l in &mem.layers {
+                        assert_eq!(l.dims(), [b, cfg.mem_len.min(t), cfg.latent_dim]);
+                    }
+                    // memory() equals the memory a full t = 0 forward reports.
+                    let full = model.forward(x.clone(), &[0, 0], &cond).memory.unwrap();
+                    for (a, f) in mem.layers.iter().zip(&full.layers) {
+                        assert!(max_abs_diff(a, f) < 1e-6);
+                    }
+                    // With memory the shapes stay.
+                    let with = cond.clone().with_memory(Some(mem));
+                    assert_eq!(model.forward(x, &[5, 900], &with).x0.dims(), [b, t, cfg.pose_dim]);
+                }
+                GlobalAttention::Rotary => assert!(model.memory(x, &cond).is_none()),
+            }
+            // Wrong shapes are reported, not panicked on.
+            let bad = Tensor::<3>::zeros([b, t, cfg.pose_dim + 1], &device);
+            assert!(matches!(model.check_inputs(&bad, &[0, 0], &cond), Err(BodyModelError::Input(_))));
+        }
+    }
+
+    #[test]
+    fn xl_memory_changes_output_and_rotary_ignores_it() {
+        let device = Device::flex();
+        for kind in [GlobalAttention::TransformerXl, GlobalAttention::Rotary] {
+            let cfg = test_config(kind);
+            let model = cfg.init(&device);
+            let t = cfg.chunk_len;
+            let cond = random_cond(&cfg, 1, t, &device);
+            let x = Tensor::<3>::random([1, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+            let prev = Tensor::<3>::random([1, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+            let xl_cfg = test_config(GlobalAttention::TransformerXl);
+            let xl = xl_cfg.init(&device);
+            // A memory of the right shape (from the XL model for the rotary case).
+            let mem = if kind == GlobalAttention::TransformerXl { model.memory(prev, &cond) } else { xl.memory(prev, &cond) };
+            let a = model.forward(x.clone(), &[300], &cond).x0;
+            let b = model.forward(x.clone(), &[300], &cond.clone().with_memory(mem)).x0;
+            let d = max_abs_diff(&a, &b);
+            match kind {
+                GlobalAttention::TransformerXl => assert!(d > 1e-3, "memory had no effect ({d})"),
+                GlobalAttention::Rotary => assert_eq!(d, 0.0),
+            }
+        }
+    }
+
+    #[test]
+    fn masks_remove_the_dropped_condition() {
+        let device = Device::flex();
+        let cfg = test_config(GlobalAttention::TransformerXl);
+        let model = cfg.init(&device);
+        let t = cfg.chunk_len;
+        let x = Tensor::<3>::random([1, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+        let c1 = random_cond(&cfg, 1, t, &device);
+        let mut c2 = random_cond(&cfg, 1, t, &device);
+        c2.audio = c1.audio.clone();
+        c2.style = Tensor::<2>::from_data(TensorData::new(vec![0.0f32, 0.0, 1.0], [1, 3]), &device);
+        let f = |c: &BodyCond, m: CondMask| model.forward(x.clone(), &[10], &c.clone().with_mask(m)).x0;
+        // Different seed and style: outputs differ when kept, agree when both are dropped.
+        assert!(max_abs_diff(&f(&c1, CondMask::keep_all(1)), &f(&c2, CondMask::keep_all(1))) > 1e-3);
+        assert!(max_abs_diff(&f(&c1, CondMask::drop_all(1)), &f(&c2, CondMask::drop_all(1))) < 1e-6);
+        // Only the seed dropped: a different seed with the same style changes nothing.
+        let c3 = BodyCond { seed: c2.seed.clone(), ..c1.clone() };
+        let seed_only = CondMask { drop_seed: vec![true], drop_style: vec![false] };
+        assert!(max_abs_diff(&f(&c1, seed_only.clone()), &f(&c3, seed_only)) < 1e-6);
+        assert!(max_abs_diff(&f(&c1, CondMask::keep_all(1)), &f(&c3, CondMask::keep_all(1))) > 1e-3);
+    }
+
+    #[test]
+    fn masking_rate_is_about_the_configured_probability() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let n = 200_000;
+        let m = CondMask::sample(n, 0.1, &mut rng);
+        let seed = m.drop_seed.iter().filter(|&&d| d).count() as f64 / n as f64;
+        let style = m.drop_style.iter().filter(|&&d| d).count() as f64 / n as f64;
+        let both = m.drop_seed.iter().zip(&m.drop_style).filter(|(a, b)| **a && **b).count() as f64 / n as f64;
+        // Binomial std at n = 2e5 is 6.7e-4; 4 sigma bounds.
+        assert!((seed - 0.1).abs() < 0.003, "seed rate {seed}");
+        assert!((style - 0.1).abs() < 0.003, "style rate {style}");
+        assert!((both - 0.01).abs() < 0.001, "joint rate {both} (independence)");
+        // And the default config asks for 0.1.
+        assert_eq!(BodyDenoiserConfig::paper().cond_mask_prob, 0.1);
+    }
+
+    struct Ids(Vec<(ParamId, usize)>);
+    impl ModuleVisitor for Ids {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            self.0.push((param.id, D));
+        }
+    }
+
+    #[test]
+    fn every_parameter_receives_gradient() {
+        let device = Device::flex().autodiff();
+        device.seed(3);
+        for kind in [GlobalAttention::TransformerXl, GlobalAttention::Rotary] {
+            let cfg = test_config(kind);
+            let model = cfg.init(&device);
+            let diffusion = crate::diffusion::GaussianDiffusion::cosine(1000);
+            let (b, t) = (3, cfg.chunk_len);
+            let c = random_cond(&cfg, b, t, &device);
+            let p = random_cond(&cfg, b, t, &device);
+            let n = Distribution::Normal(0.0, 1.0);
+            let batch = crate::diffusion::BodyBatch {
+                motion: Tensor::<3>::random([b, t, cfg.pose_dim], n, &device),
+                seed: c.seed,
+                style: c.style,
+                audio: c.audio,
+                prev: Some(crate::diffusion::PrevWindow {
+                    motion: Tensor::<3>::random([b, t, cfg.pose_dim], n, &device),
+                    seed: p.seed,
+                    audio: p.audio,
+                }),
+            };
+            let mut rng = ChaCha8Rng::seed_from_u64(1);
+            let out = crate::diffusion::body_loss(&model, &diffusion, &batch, &mut rng);
+            let grads = GradientsParams::from_grads(out.loss.backward(), &model);
+            let mut ids = Ids(Vec::new());
+            model.visit(&mut ids);
+            assert!(ids.0.len() > 20);
+            for (id, rank) in ids.0 {
+                let norm: f32 = match rank {
+                    1 => grads.get::<1>(id).map(|g| g.abs().sum().into_scalar()),
+                    2 => grads.get::<2>(id).map(|g| g.abs().sum().into_scalar()),
+                    _ => unreachable!(),
+                }
+                .unwrap_or_else(|| panic!("{kind:?}: parameter {id} got no gradient"));
+                assert!(norm > 0.0 && norm.is_finite(), "{kind:?}: parameter {id} gradient {norm}");
+            }
+        }
+    }
+
+    #[test]
+    fn save_load_roundtrip() {
+        let device = Device::flex();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("body.safetensors");
+        let cfg = test_config(GlobalAttention::TransformerXl);
+        let model = cfg.init(&device);
+        model.save(&path).unwrap();
+        assert!(config_path(&path).exists());
+        let back = BodyDenoiser::load(&path, &device).unwrap();
+        assert_eq!(back.config(), &cfg);
+        let cond = random_cond(&cfg, 1, cfg.chunk_len, &device);
+        let x = Tensor::<3>::random([1, cfg.chunk_len, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+        assert_eq!(max_abs_diff(&model.forward(x.clone(), &[7], &cond).x0, &back.forward(x, &[7], &cond).x0), 0.0);
+        // A config of another shape does not silently load these weights.
+        let other = test_config(GlobalAttention::TransformerXl).with_pose_dim(13);
+        std::fs::write(config_path(&path), serde_json::to_string(&other).unwrap()).unwrap();
+        let err = BodyDenoiser::load(&path, &device).unwrap_err();
+        assert!(err.to_string().contains("body.safetensors"), "{err}");
+        std::fs::write(config_path(&path), "{ not json").unwrap();
+        let err = BodyDenoiser::load(&path, &device).unwrap_err();
+        assert!(err.to_string().contains("body.json"), "{err}");
+    }
+
+    #[test]
+    fn presets_are_valid() {
+        BodyDenoiserConfig::paper().validate().unwrap();
+        BodyDenoiserConfig::tiny().validate().unwrap();
+        assert!(BodyDenoiserConfig::paper().with_head_dim(16).validate().is_err());
+        let p = BodyDenoiserConfig::paper();
+        assert_eq!((p.latent_dim, p.n_heads, p.head_dim, p.n_layers, p.ff_dim, p.local_window), (256, 8, 32, 8, 1024, 6));
+        assert_eq!((p.n_seed, p.chunk_len, p.pose_dim, p.style_dim, p.audio_latent_dim), (24, 144, 453, 64, 64));
+        let json = serde_json::to_string(&p).unwrap();
+        assert_eq!(serde_json::from_str::<BodyDenoiserConfig>(&json).unwrap(), p);
+    }
+}
