@@ -1,8 +1,45 @@
-//! `unigesture synth` (not built yet: owned by the issue that provides it).
+//! `unigesture synth`: write a synthetic corpus in BEAT's exact layout and formats
+//! (rules: `unigesture_data::synth`).
+
+use anyhow::Context;
+use std::path::PathBuf;
+use unigesture_data::synth::{write_corpus, SynthConfig, SynthRules};
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Output folder (created); takes go to OUT/{speaker id}/{take}.{bvh,json,wav,TextGrid,csv,txt}.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of speakers (BEAT's English speakers 1..=N, at most 30).
+    #[arg(long, default_value_t = 2)]
+    pub speakers: usize,
+    /// Takes per speaker (ids chosen so every split of both schemes is non-empty).
+    #[arg(long, default_value_t = 6)]
+    pub takes: usize,
+    /// Seconds per take.
+    #[arg(long, default_value_t = 20.0)]
+    pub seconds: f64,
+    /// Random seed: the same seed writes identical files.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`unigesture synth` is not built yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let cfg = SynthConfig { speakers: args.speakers, takes: args.takes, seconds: args.seconds, seed: args.seed };
+    let t0 = std::time::Instant::now();
+    let report = write_corpus(&args.out, &cfg, &SynthRules::default())
+        .with_context(|| format!("writing the synthetic corpus to {}", args.out.display()))?;
+    println!(
+        "wrote {} takes ({} speakers x {} takes x {} s, seed {}) = {} files, {:.1} MB in {:.2} s to {}",
+        report.takes.len(),
+        cfg.speakers,
+        cfg.takes,
+        cfg.seconds,
+        cfg.seed,
+        report.files,
+        report.bytes as f64 / 1e6,
+        t0.elapsed().as_secs_f64(),
+        report.root.display()
+    );
+    Ok(())
 }
