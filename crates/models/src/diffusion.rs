@@ -480,3 +480,287 @@ where
     }
     Ok(Tensor::cat(pieces, 1))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::body::tests::{random_cond, test_config};
+    use crate::body::{BodyDenoiserConfig, GlobalAttention};
+    use burn::optim::{AdamWConfig, GradientsParams};
+    use burn::tensor::Distribution;
+
+    fn max_abs_diff(a: &Tensor<3>, b: &Tensor<3>) -> f32 {
+        (a.clone() - b.clone()).abs().max().into_scalar()
+    }
+
+    #[test]
+    fn cosine_schedule_matches_closed_form() {
+        let d = GaussianDiffusion::cosine(1000);
+        assert_eq!(d.num_steps(), 1000);
+        let f = |s: f64| ((s + 0.008) / 1.008 * std::f64::consts::FRAC_PI_2).cos().powi(2);
+        for t in [0usize, 1, 10, 500, 900, 990] {
+            let want = f((t + 1) as f64 / 1000.0) / f(0.0);
+            assert!((d.alphas_cumprod[t] - want).abs() < 1e-9 * want.max(1e-3), "t={t}");
+        }
+        assert!(d.betas.iter().all(|&b| b > 0.0 && b <= 0.999));
+        assert!(d.alphas_cumprod.windows(2).all(|w| w[1] < w[0]));
+        assert!(d.alphas_cumprod[999] < 1e-6 && d.alphas_cumprod[0] > 0.9999);
+        assert_eq!(*d.betas.last().unwrap(), 0.999); // the clip
+    }
+
+    #[test]
+    fn q_sample_and_huber() {
+        let device = Device::flex();
+        let d = GaussianDiffusion::cosine(1000);
+        let x0 = Tensor::<3>::ones([2, 3, 4], &device);
+        let eps = Tensor::<3>::ones([2, 3, 4], &device).mul_scalar(2.0);
+        let xt: Vec<f32> = d.q_sample(x0, &[0, 600], eps).try_into_vec_as::<f32>().unwrap();
+        let want = |t: usize| (d.alphas_cumprod[t].sqrt() + 2.0 * (1.0 - d.alphas_cumprod[t]).sqrt()) as f32;
+        assert!((xt[0] - want(0)).abs() < 1e-5 && (xt[12] - want(600)).abs() < 1e-5);
+        // smooth L1, β = 1: d = 0.5 -> 0.125, d = -3 -> 2.5; mean 1.3125
+        let p = Tensor::<3>::from_data(TensorData::new(vec![0.5f32, -3.0], [1, 1, 2]), &device);
+        let l: f32 = huber_loss(p, Tensor::<3>::zeros([1, 1, 2], &device)).into_scalar();
+        assert!((l - 1.3125).abs() < 1e-6);
+    }
+
+    #[test]
+    fn respacing() {
+        assert_eq!(respaced_timesteps(1000, 1000), (0..1000).collect::<Vec<_>>());
+        let r = respaced_timesteps(1000, 50);
+        assert_eq!((r.len(), r[0], r[49]), (50, 0, 999));
+        assert!(r.windows(2).all(|w| w[1] > w[0]));
+        assert_eq!(respaced_timesteps(1000, 1), vec![999]);
+    }
+
+    /// DDIM(η = 1, all 1000 steps) equals DDPM: (a) per step, the DDIM update written in
+    /// `(x̂0, x_t)` has exactly the posterior coefficients and `σ² = β̃_t` (f64, every t);
+    /// (b) whole trajectories with a real (tiny, untrained) denoiser from the same `x_T`:
+    /// noise-free mean paths agree, and with noise from identically seeded streams they agree.
+    #[test]
+    fn ddim_all_steps_eta_one_equals_ddpm() {
+        let d = GaussianDiffusion::cosine(1000);
+        for t in 0..1000 {
+            let (c0, ct, var) = d.posterior_coefficients(t);
+            let prev = (t > 0).then(|| t - 1);
+            let (d0, de, sigma) = d.ddim_coefficients(t, prev, 1.0);
+            let abar = d.alphas_cumprod[t];
+            // x_prev = d0 x0 + de (x_t - √ᾱ x0)/√(1-ᾱ)
+            let dx0 = d0 - de * abar.sqrt() / (1.0 - abar).sqrt();
+            let dxt = de / (1.0 - abar).sqrt();
+            assert!((dx0 - c0).abs() < 1e-9 && (dxt - ct).abs() < 1e-9, "t={t}: {dx0} {c0} {dxt} {ct}");
+            assert!((sigma * sigma - var).abs() < 1e-12, "t={t}");
+        }
+        let device = Device::flex();
+        let cfg = test_config(GlobalAttention::TransformerXl);
+        let model = cfg.init(&device);
+        let cond = random_cond(&cfg, 1, cfg.chunk_len, &device);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let xt = gaussian([1, cfg.chunk_len, cfg.pose_dim], &mut rng, &device);
+        let a = d.ddpm_sample(&model, &cond, xt.clone(), None);
+        let b = d.ddim_sample(&model, &cond, xt.clone(), 1000, 1.0, None);
+        let scale: f32 = a.clone().abs().max().into_scalar();
+        assert!(max_abs_diff(&a, &b) < 1e-4 * scale.max(1.0), "mean paths differ by {}", max_abs_diff(&a, &b));
+        let a = d.ddpm_sample(&model, &cond, xt.clone(), Some(&mut ChaCha8Rng::seed_from_u64(5)));
+        let b = d.ddim_sample(&model, &cond, xt.clone(), 1000, 1.0, Some(&mut ChaCha8Rng::seed_from_u64(5)));
+        assert!(max_abs_diff(&a, &b) < 1e-3 * scale.max(1.0), "noisy paths differ by {}", max_abs_diff(&a, &b));
+        // And DDIM with η = 0 is a different (deterministic) sampler.
+        let c = d.ddim_sample(&model, &cond, xt, 1000, 0.0, None);
+        assert!(max_abs_diff(&a, &c) > 1e-3);
+    }
+
+    #[test]
+    fn guidance_is_eq5() {
+        let device = Device::flex();
+        let cfg = test_config(GlobalAttention::TransformerXl);
+        let model = cfg.init(&device);
+        let t = cfg.chunk_len;
+        let cond = random_cond(&cfg, 2, t, &device);
+        let x = Tensor::<3>::random([2, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+        let c1 = model.denoise(x.clone(), &[50, 50], &cond);
+        let c2 = model.denoise(x.clone(), &[50, 50], &cond.clone().with_mask(CondMask::drop_all(2)));
+        for gamma in [1.0, 0.0, 2.5] {
+            let g = Guided { model: &model, gamma }.denoise(x.clone(), &[50, 50], &cond);
+            let want = c1.clone().mul_scalar(gamma) + c2.clone().mul_scalar(1.0 - gamma);
+            assert!(max_abs_diff(&g, &want) < 1e-4, "gamma {gamma}");
+        }
+        // The guided memory has the doubled batch and its c2 half is the dropped-condition one.
+        let x0 = Tensor::<3>::random([2, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+        let m = Guided { model: &model, gamma: 2.0 }.memory(x0.clone(), &cond).unwrap();
+        assert_eq!(m.layers[0].dims()[0], 4);
+        let m2 = model.memory(x0, &cond.clone().with_mask(CondMask::drop_all(2))).unwrap();
+        assert!(max_abs_diff(&m.layers[1].clone().slice_dim(0, 2..4), &m2.layers[1]) < 1e-5);
+    }
+
+    /// Smooth training windows: `x[f, k] = sin(0.25 (f + offset) + 0.7 k + phase_b)`.
+    fn smooth(b: usize, frames: usize, dim: usize, offset: usize, device: &Device) -> Tensor<3> {
+        let mut v = Vec::with_capacity(b * frames * dim);
+        for i in 0..b {
+            for f in 0..frames {
+                for k in 0..dim {
+                    v.push((0.25 * (f + offset) as f32 + 0.7 * k as f32 + 1.3 * i as f32).sin());
+                }
+            }
+        }
+        Tensor::<3>::from_data(TensorData::new(v, [b, frames, dim]), device)
+    }
+
+    /// Learning test: the tiny model (dropout and condition dropping off) overfits one batch of
+    /// window pairs; the loss on a fixed evaluation draw falls at least 10×.
+    #[test]
+    fn overfits_one_batch() {
+        let device = Device::flex().autodiff();
+        device.seed(1);
+        let cfg: BodyDenoiserConfig = test_config(GlobalAttention::TransformerXl).with_dropout(0.0).with_cond_mask_prob(0.0);
+        let mut model = cfg.init(&device);
+        let d = GaussianDiffusion::cosine(1000);
+        let (b, n, ns) = (4, cfg.chunk_len, cfg.n_seed);
+        let stride = n - ns;
+        let whole = smooth(b, n + stride, cfg.pose_dim, 0, &device);
+        let audio = Tensor::<3>::random([b, n + stride, cfg.audio_dim], Distribution::Normal(0.0, 1.0), &device);
+        let prev_m = whole.clone().slice_dim(1, 0..n);
+        let motion = whole.slice_dim(1, stride..stride + n);
+        let style_v: Vec<f32> = (0..b * 3).map(|i| if i % 3 == (i / 3) % 3 { 1.0 } else { 0.0 }).collect();
+        let batch = BodyBatch {
+            seed: motion.clone().slice_dim(1, 0..ns),
+            style: Tensor::<2>::from_data(TensorData::new(style_v, [b, 3]), &device),
+            audio: audio.clone().slice_dim(1, stride..stride + n),
+            prev: Some(PrevWindow { seed: prev_m.clone().slice_dim(1, 0..ns), motion: prev_m, audio: audio.slice_dim(1, 0..n) }),
+            motion,
+        };
+        let eval = |m: &BodyDenoiser| -> f32 {
+            let mut rng = ChaCha8Rng::seed_from_u64(99);
+            (0..4).map(|_| body_loss(m, &d, &batch, &mut rng).loss.into_scalar::<f32>()).sum::<f32>() / 4.0
+        };
+        let before = eval(&model);
+        let mut opt = AdamWConfig::new().init();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        for _ in 0..300 {
+            let out = body_loss(&model, &d, &batch, &mut rng);
+            let grads = GradientsParams::from_grads(out.loss.backward(), &model);
+            model = opt.step(2e-3, model, grads);
+        }
+        let after = eval(&model);
+        eprintln!("overfit: loss {before:.4} -> {after:.4} ({:.1}x)", before / after);
+        assert!(after * 10.0 <= before, "loss fell only from {before} to {after}");
+    }
+
+    fn frame_diffs(x: &Tensor<3>) -> Vec<f32> {
+        let [_, t, _] = x.dims();
+        let d = (x.clone().slice_dim(1, 1..t) - x.clone().slice_dim(1, 0..t - 1)).abs().mean_dim(2).mean_dim(0);
+        d.try_into_vec_as::<f32>().unwrap()
+    }
+
+    /// Trains the tiny model (no dropout, no condition dropping) on the windows of one smooth
+    /// sequence of three chunks, laid out exactly as [`sample_long`] will visit them: window `i`
+    /// starts at `i·(N − N_seed)`, its seed is its own first `N_seed` frames, windows 1 and 2
+    /// carry the previous window as memory source. Returns the model (plain device), the
+    /// sequence `[1, L, D]`, its audio and style.
+    fn train_chain(steps: usize) -> (BodyDenoiser, Tensor<3>, Tensor<3>, Tensor<2>) {
+        let device = Device::flex().autodiff();
+        device.seed(2);
+        let cfg = test_config(GlobalAttention::TransformerXl).with_dropout(0.0).with_cond_mask_prob(0.0);
+        let mut model = cfg.init(&device);
+        let d = GaussianDiffusion::cosine(1000);
+        let (n, ns) = (cfg.chunk_len, cfg.n_seed);
+        let stride = n - ns;
+        let len = n + 2 * stride;
+        let whole = smooth(1, len, cfg.pose_dim, 0, &device);
+        let audio = Tensor::<3>::random([1, len, cfg.audio_dim], Distribution::Normal(0.0, 1.0), &device);
+        let style = Tensor::<2>::from_data(TensorData::new(vec![1.0f32, 0.0, 0.0], [1, 3]), &device);
+        let win = |x: &Tensor<3>, i: usize| x.clone().slice_dim(1, i * stride..i * stride + n);
+        let first = BodyBatch {
+            motion: win(&whole, 0),
+            seed: win(&whole, 0).slice_dim(1, 0..ns),
+            style: style.clone(),
+            audio: win(&audio, 0),
+            prev: None,
+        };
+        let cat = |a: Tensor<3>, b: Tensor<3>| Tensor::cat(vec![a, b], 0);
+        let later = BodyBatch {
+            motion: cat(win(&whole, 1), win(&whole, 2)),
+            seed: cat(win(&whole, 1), win(&whole, 2)).slice_dim(1, 0..ns),
+            style: Tensor::cat(vec![style.clone(), style.clone()], 0),
+            audio: cat(win(&audio, 1), win(&audio, 2)),
+            prev: Some(PrevWindow {
+                motion: cat(win(&whole, 0), win(&whole, 1)),
+                seed: cat(win(&whole, 0), win(&whole, 1)).slice_dim(1, 0..ns),
+                audio: cat(win(&audio, 0), win(&audio, 1)),
+            }),
+        };
+        let mut opt = AdamWConfig::new().init();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        for step in 0..steps {
+            let batch = if step % 3 == 0 { &first } else { &later };
+            let out = body_loss(&model, &d, batch, &mut rng);
+            let grads = GradientsParams::from_grads(out.loss.backward(), &model);
+            model = opt.step(2e-3, model, grads);
+        }
+        let plain = Device::flex();
+        (model.valid(), whole.inner().to_device(&plain), audio.inner().to_device(&plain), style.inner().to_device(&plain))
+    }
+
+    /// Chunked sampling with a model that has learned the seed convention: the sequence is
+    /// continuous at chunk borders (the step into each border frame is at most 1.5× the median
+    /// frame-to-frame step inside chunks) and follows the training sequence.
+    #[test]
+    fn chunked_sampling_is_continuous_at_borders() {
+        let (model, whole, audio, style) = train_chain(450);
+        let cfg = model.config().clone();
+        let d = GaussianDiffusion::cosine(1000);
+        let (n, ns) = (cfg.chunk_len, cfg.n_seed);
+        let seed = whole.clone().slice_dim(1, 0..ns);
+        let opts = LongSampleOptions { sampler: Sampler::Ddim { steps: 25, eta: 0.0 }, gamma: 1.0, seed: 4 };
+        let out = sample_long(&model, &d, audio, style, seed, &opts, |_, _| {}).unwrap();
+        let err: f32 = (out.clone() - whole.clone()).abs().mean().into_scalar();
+        let diffs = frame_diffs(&out);
+        let stride = n - ns;
+        let borders: Vec<usize> = (1..3).map(|i| i * stride - 1).collect();
+        let mut inner: Vec<f32> = diffs.iter().enumerate().filter(|(i, _)| !borders.contains(i)).map(|(_, v)| *v).collect();
+        inner.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        let median = inner[inner.len() / 2];
+        eprintln!("chunked: mean |out - train| {err:.4}, median inner step {median:.4}, border steps {:?}", borders.iter().map(|&b| diffs[b]).collect::<Vec<_>>());
+        assert!(err < 0.15, "sampled sequence strays from the learned one ({err})");
+        for &bi in &borders {
+            assert!(diffs[bi] <= 1.5 * median, "jump {} into border frame {} vs median step {median}", diffs[bi], bi + 1);
+        }
+    }
+
+    #[test]
+    fn chunked_sampling_streams_and_is_deterministic() {
+        let device = Device::flex();
+        let cfg = test_config(GlobalAttention::TransformerXl);
+        let model = cfg.init(&device);
+        let d = GaussianDiffusion::cosine(1000);
+        let (n, ns) = (cfg.chunk_len, cfg.n_seed);
+        let total = 3 * n + 5; // not a whole number of chunks
+        let audio = Tensor::<3>::random([1, total, cfg.audio_dim], Distribution::Normal(0.0, 1.0), &device);
+        let style = Tensor::<2>::from_data(TensorData::new(vec![1.0f32, 0.0, 0.0], [1, 3]), &device);
+        let seed = Tensor::<3>::zeros([1, ns, cfg.pose_dim], &device);
+        let opts = LongSampleOptions { sampler: Sampler::Ddim { steps: 10, eta: 0.5 }, gamma: 1.5, seed: 4 };
+        let mut runs: Vec<(ChunkInfo, Tensor<3>)> = Vec::new();
+        let out = sample_long(&model, &d, audio.clone(), style.clone(), seed.clone(), &opts, |i, x| runs.push((i.clone(), x))).unwrap();
+        assert_eq!(out.dims(), [1, total, cfg.pose_dim]);
+        assert_eq!(runs[0].0.n_chunks, (total - ns).div_ceil(n - ns));
+        // Streaming: the runs are contiguous, in order, and concatenate to the result.
+        let mut next = 0;
+        for (info, x) in &runs {
+            assert_eq!(info.start, next);
+            next += x.dims()[1];
+        }
+        assert_eq!(next, total);
+        let cat = Tensor::cat(runs.iter().map(|r| r.1.clone()).collect(), 1);
+        assert_eq!(max_abs_diff(&cat, &out), 0.0);
+        // Deterministic for a seed, different for another.
+        let again = sample_long(&model, &d, audio.clone(), style.clone(), seed.clone(), &opts, |_, _| {}).unwrap();
+        assert_eq!(max_abs_diff(&again, &out), 0.0);
+        let other = LongSampleOptions { seed: 5, ..opts.clone() };
+        let diff = sample_long(&model, &d, audio.clone(), style.clone(), seed.clone(), &other, |_, _| {}).unwrap();
+        assert!(max_abs_diff(&diff, &out) > 1e-3);
+        // A sequence shorter than one chunk works too.
+        let short = sample_long(&model, &d, audio.clone().slice_dim(1, 0..7), style.clone(), seed.clone(), &opts, |_, _| {}).unwrap();
+        assert_eq!(short.dims(), [1, 7, cfg.pose_dim]);
+        // Bad input is an error, not a panic.
+        let bad = Tensor::<3>::zeros([1, total, cfg.audio_dim + 1], &device);
+        assert!(sample_long(&model, &d, bad, style, seed, &opts, |_, _| {}).is_err());
+    }
+}
