@@ -37,13 +37,6 @@ impl FaceCurves {
     }
 }
 
-/// Mono audio to embed (the HTML viewer plays it in sync).
-#[derive(Debug, Clone, Copy)]
-pub struct AudioRef<'a> {
-    pub sample_rate: u32,
-    pub samples: &'a [f32],
-}
-
 /// Skeleton + body motion (+ optional face) in plain arrays; see the module docs for conventions.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Clip {

@@ -14,12 +14,12 @@
 //! weights as base64 of little-endian f32 (a third of the size of decimal text); the audio as a
 //! base64 16-bit PCM WAV `data:` URL.
 
-use std::io::Cursor;
-
 use base64::Engine;
 use serde_json::json;
 
-use crate::clip::{AudioRef, Clip};
+use unigesture_audio::{encode_wav, Waveform};
+
+use crate::clip::Clip;
 use crate::glb::head_joint;
 use crate::ExportError;
 
@@ -34,25 +34,8 @@ fn escape_html(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-/// 16-bit PCM mono WAV bytes (samples clipped to [-1, 1]).
-pub fn wav_bytes(audio: AudioRef<'_>) -> Result<Vec<u8>, ExportError> {
-    if audio.sample_rate == 0 {
-        return Err(ExportError::invalid("audio", "sample rate is 0"));
-    }
-    let spec = hound::WavSpec { channels: 1, sample_rate: audio.sample_rate, bits_per_sample: 16, sample_format: hound::SampleFormat::Int };
-    let mut out = Cursor::new(Vec::new());
-    let herr = |e: hound::Error| ExportError::invalid("audio", format!("WAV encoding: {e}"));
-    let mut w = hound::WavWriter::new(&mut out, spec).map_err(herr)?;
-    for &x in audio.samples {
-        let x = if x.is_finite() { x.clamp(-1.0, 1.0) } else { 0.0 };
-        w.write_sample((x * 32767.0).round() as i16).map_err(herr)?;
-    }
-    w.finalize().map_err(herr)?;
-    Ok(out.into_inner())
-}
-
 /// The viewer page for `clip` with optional `audio`, titled `title`.
-pub fn html_bytes(clip: &Clip, audio: Option<AudioRef<'_>>, title: &str) -> Result<Vec<u8>, ExportError> {
+pub fn html_bytes(clip: &Clip, audio: Option<&Waveform>, title: &str) -> Result<Vec<u8>, ExportError> {
     clip.validate()?;
     let face = clip.face.as_ref().map(|f| {
         json!({"fps": f.fps, "names": f.names, "frames": f.frames(), "weights": b64_f32(f.weights.iter().copied())})
@@ -72,7 +55,7 @@ pub fn html_bytes(clip: &Clip, audio: Option<AudioRef<'_>>, title: &str) -> Resu
     let audio_tag = match audio {
         Some(a) => format!(
             "<audio id=\"ug-audio\" preload=\"auto\" src=\"data:audio/wav;base64,{}\"></audio>",
-            base64::engine::general_purpose::STANDARD.encode(wav_bytes(a)?)
+            base64::engine::general_purpose::STANDARD.encode(encode_wav(a, 16).map_err(|e| ExportError::invalid("audio", e))?)
         ),
         None => String::new(),
     };
@@ -88,7 +71,7 @@ mod tests {
     #[test]
     fn page_is_self_contained_and_carries_the_data() {
         let samples: Vec<f32> = (0..16000).map(|i| (i as f32 * 0.05).sin() * 0.3).collect();
-        let page = String::from_utf8(html_bytes(&waving(30, false), Some(AudioRef { sample_rate: 16000, samples: &samples }), "a <b> & c").unwrap()).unwrap();
+        let page = String::from_utf8(html_bytes(&waving(30, false), Some(&Waveform::new(samples, 16000)), "a <b> & c").unwrap()).unwrap();
         assert!(!page.contains("__DATA__") && !page.contains("__AUDIO__") && !page.contains("__TITLE__"));
         assert!(page.contains("a &lt;b&gt; &amp; c"));
         for bad in ["http://", "https://", "<script src", "<link"] {
@@ -102,7 +85,8 @@ mod tests {
         assert_eq!(pos.len(), 30 * 9 * 3 * 4);
         let wav_b64 = page.split("data:audio/wav;base64,").nth(1).unwrap().split('"').next().unwrap();
         let wav = base64::engine::general_purpose::STANDARD.decode(wav_b64).unwrap();
-        let r = hound::WavReader::new(Cursor::new(wav)).unwrap();
-        assert_eq!((r.spec().sample_rate, r.len()), (16000, 16000));
+        assert_eq!(&wav[..4], b"RIFF");
+        assert_eq!(u32::from_le_bytes(wav[24..28].try_into().unwrap()), 16000, "sample rate");
+        assert_eq!(wav.len(), 44 + 2 * 16000, "16-bit mono, one second");
     }
 }

@@ -18,9 +18,12 @@ pub mod html;
 pub mod npz;
 pub mod preview;
 
+mod pipeline;
+
 use std::path::PathBuf;
 
-pub use clip::{AudioRef, Clip, FaceCurves};
+pub use clip::{Clip, FaceCurves};
+pub use pipeline::{write_outputs, Animation, OutputOptions, PreviewKind};
 pub use glb::glb_bytes;
 pub use html::html_bytes;
 pub use npz::{npz_bytes, read_npz, NpyArray, NpyData};
@@ -35,8 +38,15 @@ pub enum ExportError {
     #[error("{what}: {problem}")]
     Invalid { what: String, problem: String },
     /// A file read back (e.g. an `.npz`) is not what it should be.
-    #[error("{path}: {problem}")]
+    #[error("{}: {problem}", path.display())]
     Format { path: PathBuf, problem: String },
+    /// Writing one output failed (the motion/face writers' own error inside).
+    #[error("{}: {source}", path.display())]
+    Output {
+        path: PathBuf,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
 }
 
 impl ExportError {
