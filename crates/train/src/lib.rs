@@ -1,11 +1,22 @@
 //! unigesture-train: the prepared training cache, the training loops of the three networks
 //! (+ the FGD encoder), checkpoints with exact resume, and the model bundle.
+//!
+//! - [`cache`]: the cache layout (`meta.json`, per-take safetensors, stats);
+//! - [`dataset`]: [`dataset::CacheDataset`] and its windows;
+//! - [`trainer`]: the generic loop ([`trainer::Task`], [`trainer::train`]);
+//! - [`tasks`]: face, body (and VQ-VAE, FGD) configs, tasks and `train_*` entry points;
+//! - [`checkpoint`], [`curves`], [`optim`], [`run`]: what the loop writes and uses.
 
 pub mod arrays;
+pub mod cache;
+pub mod checkpoint;
+pub mod config;
+pub mod curves;
+pub mod dataset;
 pub mod error;
 pub mod optim;
+pub mod run;
+pub mod tasks;
+pub mod trainer;
 
 pub use error::{Result, TrainError};
-pub mod checkpoint;
-pub mod curves;
-pub mod trainer;

@@ -1,0 +1,78 @@
+//! The run folder: self-describing output of one training run.
+//!
+//! ```text
+//! RUN/train.json     the full training config (model + windows + optimiser + schedule + loop)
+//! RUN/data.json      DataInfo of the cache it trained on (feature spec, dims, fps, style table)
+//! RUN/stats/         the cache's NormStats (body, face, audio)
+//! RUN/config.json    the network's config  ┐ the network's own checkpoint folder format
+//! RUN/model.safetensors                    ┘ (models crate), written at the end / on stop
+//! RUN/losses.csv, RUN/loss.png, RUN/checkpoint/
+//! RUN/args.json      the command line (written by the CLI)
+//! ```
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::cache::{CacheMeta, CacheStats, Dims};
+use crate::error::{Result, TrainError};
+
+/// What a trained network needs to know about the data it was trained on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DataInfo {
+    pub audio_features: String,
+    pub fps: f64,
+    pub dims: Dims,
+    pub styles: Vec<String>,
+    pub face_names: Vec<String>,
+}
+
+impl DataInfo {
+    pub fn from_meta(m: &CacheMeta) -> Self {
+        Self {
+            audio_features: m.audio_features.clone(),
+            fps: m.fps,
+            dims: m.dims,
+            styles: m.styles.clone(),
+            face_names: m.face_names.clone(),
+        }
+    }
+
+    pub fn read(dir: &Path) -> Result<Self> {
+        let p = dir.join("data.json");
+        serde_json::from_slice(&unigesture_io::read(&p)?).map_err(|e| TrainError::parse(&p, e))
+    }
+
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        unigesture_io::write_atomic(&dir.join("data.json"), &serde_json::to_vec_pretty(self).expect("json"))?;
+        Ok(())
+    }
+}
+
+/// Create (or, resuming, check) the run folder: `train.json`, `data.json`, `stats/`.
+///
+/// Resuming requires the same network and windows (`train.json` keys `model` and `data`) and the
+/// same data; the loop settings (epochs, max steps) may change.
+pub fn setup_run_dir(run_dir: &Path, train_json: &serde_json::Value, info: &DataInfo, stats: &CacheStats, resume: bool) -> Result<()> {
+    let tp = run_dir.join("train.json");
+    if resume && tp.is_file() {
+        let old: serde_json::Value =
+            serde_json::from_slice(&unigesture_io::read(&tp)?).map_err(|e| TrainError::parse(&tp, e))?;
+        for key in ["task", "model", "data"] {
+            if old.get(key) != train_json.get(key) {
+                return Err(TrainError::checkpoint(
+                    run_dir,
+                    format!("cannot resume: `{key}` in train.json differs from the config given now"),
+                ));
+            }
+        }
+        let old_info = DataInfo::read(run_dir)?;
+        if &old_info != info {
+            return Err(TrainError::checkpoint(run_dir, "cannot resume: the cache differs from the one this run trained on"));
+        }
+    }
+    unigesture_io::write_atomic(&tp, &serde_json::to_vec_pretty(train_json).expect("json"))?;
+    info.write(run_dir)?;
+    stats.write(run_dir)?;
+    Ok(())
+}

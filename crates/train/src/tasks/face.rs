@@ -1,0 +1,150 @@
+//! Face generator training (SPEC §5): windows of `T` frames → features `[B,T,A]` + style
+//! one-hot → predicted normalised blendshapes; loss MSE against the normalised targets.
+//! Paper optimiser: Adam lr 1e-4, β (0.9, 0.999).
+
+use std::path::Path;
+
+use burn::prelude::*;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use unigesture_data::Split;
+use unigesture_models::face::{mse_loss, style_one_hot, FaceGenerator, FaceGeneratorConfig};
+
+use super::{tensor3, TrainReport};
+use crate::config::{fit_dim, read_file, ConfigSource};
+use crate::dataset::{CacheDataset, Window};
+use crate::error::{Result, TrainError};
+use crate::optim::{OptimConfig, ScheduleConfig};
+use crate::run::{setup_run_dir, DataInfo};
+use crate::trainer::{self, LoopConfig, Part, RunOptions, Task};
+
+/// Windows of the face generator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaceData {
+    /// Frames per training window.
+    pub window: usize,
+    /// Frames between training window starts (validation windows do not overlap).
+    pub stride: usize,
+}
+
+/// Everything that defines a face training run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaceTrainConfig {
+    pub model: FaceGeneratorConfig,
+    pub data: FaceData,
+    pub optim: OptimConfig,
+    pub schedule: ScheduleConfig,
+    #[serde(rename = "loop")]
+    pub train: LoopConfig,
+}
+
+impl FaceTrainConfig {
+    /// Paper: Adam 1e-4 (0.9, 0.999); window 4 s (120 frames) every 1 s (paper silent).
+    pub fn paper() -> Self {
+        Self {
+            model: FaceGeneratorConfig::paper(),
+            data: FaceData { window: 120, stride: 30 },
+            optim: OptimConfig::adam(1e-4, 0.9, 0.999),
+            schedule: ScheduleConfig::constant(),
+            train: LoopConfig { batch: 64, epochs: 100, max_steps: None, checkpoint_every: 1000, max_valid_batches: 50, seed: 0 },
+        }
+    }
+
+    /// CPU smoke preset: the tiny network, 1.6 s windows, a higher rate to learn in minutes.
+    pub fn tiny() -> Self {
+        Self {
+            model: FaceGeneratorConfig::tiny(),
+            data: FaceData { window: 48, stride: 8 },
+            optim: OptimConfig::adam(2e-3, 0.9, 0.999),
+            schedule: ScheduleConfig::cosine(20, 0.1),
+            train: LoopConfig { batch: 16, epochs: 20, max_steps: None, checkpoint_every: 200, max_valid_batches: 8, seed: 0 },
+        }
+    }
+
+    /// The config named by `src`, fitted to the cache's widths.
+    pub fn resolve(src: &ConfigSource, info: &DataInfo) -> Result<Self> {
+        let mut c = match src {
+            ConfigSource::Paper => Self::paper(),
+            ConfigSource::Tiny => Self::tiny(),
+            ConfigSource::File(p) => read_file(p)?,
+        };
+        fit_dim(&mut c.model.audio_dim, info.dims.audio, "model.audio_dim", src)?;
+        fit_dim(&mut c.model.n_styles, info.styles.len(), "model.n_styles", src)?;
+        fit_dim(&mut c.model.out_dim, info.dims.face, "model.out_dim", src)?;
+        c.model.validate().map_err(|e| TrainError::config(src.name(), e))?;
+        if c.data.window == 0 || c.data.stride == 0 {
+            return Err(TrainError::config(src.name(), "data.window and data.stride must be positive"));
+        }
+        Ok(c)
+    }
+}
+
+/// A face batch (CPU).
+pub struct FaceBatch {
+    pub shape: [usize; 3],
+    pub audio: Vec<f32>,
+    pub face: Vec<f32>,
+    pub style: Vec<usize>,
+}
+
+/// The face generator over cache windows.
+pub struct FaceTask<'a> {
+    pub ds: &'a CacheDataset,
+    pub cfg: &'a FaceTrainConfig,
+    pub train: Vec<Window>,
+    pub valid: Vec<Window>,
+}
+
+impl<'a> FaceTask<'a> {
+    pub fn new(ds: &'a CacheDataset, cfg: &'a FaceTrainConfig) -> Self {
+        let w = cfg.data.window;
+        Self { ds, cfg, train: ds.windows(Split::Train, w, cfg.data.stride), valid: ds.windows(Split::Val, w, w) }
+    }
+}
+
+impl Task for FaceTask<'_> {
+    type Model = FaceGenerator;
+    type Batch = FaceBatch;
+
+    fn len(&self, part: Part) -> usize {
+        match part {
+            Part::Train => self.train.len(),
+            Part::Valid => self.valid.len(),
+        }
+    }
+
+    fn batch(&self, part: Part, indices: &[usize]) -> FaceBatch {
+        let src = if part == Part::Train { &self.train } else { &self.valid };
+        let ws: Vec<Window> = indices.iter().map(|&i| src[i]).collect();
+        let t = self.cfg.data.window;
+        FaceBatch {
+            shape: [ws.len(), t, self.ds.meta.dims.audio],
+            audio: self.ds.stack(&ws, t, 0, |k| &k.audio),
+            face: self.ds.stack(&ws, t, 0, |k| &k.face),
+            style: self.ds.styles(&ws),
+        }
+    }
+
+    fn loss(&self, model: &FaceGenerator, b: &FaceBatch, device: &Device, _rng: &mut ChaCha8Rng) -> Tensor<1> {
+        let [n, t, a] = b.shape;
+        let x = tensor3(b.audio.clone(), [n, t, a], device);
+        let y = tensor3(b.face.clone(), [n, t, self.ds.meta.dims.face], device);
+        let s = style_one_hot(&b.style, self.cfg.model.n_styles, device).expect("style ids come from the cache's table");
+        mse_loss(model.forward(x, s), y)
+    }
+}
+
+/// Train the face generator on `cache` into `opts.run_dir`.
+pub fn train_face(cache: &Path, cfg_src: &ConfigSource, adjust: impl FnOnce(&mut FaceTrainConfig), opts: &RunOptions) -> Result<TrainReport> {
+    let ds = CacheDataset::open_splits(cache, &[Split::Train, Split::Val])?;
+    let info = DataInfo::from_meta(&ds.meta);
+    let mut cfg = FaceTrainConfig::resolve(cfg_src, &info)?;
+    adjust(&mut cfg);
+    let task = FaceTask::new(&ds, &cfg);
+    let mut json = serde_json::to_value(&cfg).expect("config serialises");
+    json["task"] = "face".into();
+    setup_run_dir(&opts.run_dir, &json, &info, &ds.stats, opts.resume)?;
+    let out = trainer::train(&task, |d| cfg.model.init(d), &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
+    out.model.valid().save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
+    Ok(TrainReport::new(opts.run_dir.clone(), &out, task.train.len(), task.valid.len()))
+}
