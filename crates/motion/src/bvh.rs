@@ -192,12 +192,6 @@ impl<'a> Tokens<'a> {
     fn peek(&self) -> Option<(usize, &'a str)> {
         self.toks.get(self.pos).copied()
     }
-    fn number(&mut self, what: &str) -> Result<f64, BvhError> {
-        let (line, t) = self.next(what)?;
-        parse_finite(t).ok_or_else(|| {
-            BvhError::at(self.source, line, format!("expected {what}, found '{}'", clip(t)))
-        })
-    }
     /// The rest of the tokens on `line` joined with single spaces (a joint name).
     fn rest_of_line(&mut self, line: usize) -> String {
         let mut parts = Vec::new();
@@ -635,8 +629,19 @@ fn parse_hierarchy(tk: &mut Tokens) -> Result<Vec<Joint>, BvhError> {
             }
             "OFFSET" => {
                 let mut o = [0.0; 3];
-                for v in o.iter_mut() {
-                    *v = tk.number("an OFFSET value")?;
+                for (k, v) in o.iter_mut().enumerate() {
+                    // The three numbers belong on the OFFSET's line; say so at that line.
+                    match tk.peek() {
+                        Some((l, t)) if l == line => {
+                            tk.pos += 1;
+                            *v = parse_finite(t).ok_or_else(|| {
+                                BvhError::at(source, line, format!("OFFSET value {} is not a number: '{}'", k + 1, clip(t)))
+                            })?;
+                        }
+                        _ => {
+                            return Err(BvhError::at(source, line, format!("OFFSET has {k} of 3 values")));
+                        }
+                    }
                 }
                 match stack.last() {
                     Some(Some(j)) => joints[*j].offset = o,
