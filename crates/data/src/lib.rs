@@ -5,15 +5,19 @@
 //!   deterministic splits (BEAT's own and the paper's 8:1:1).
 //! - [`index`]: walk a folder, pair each take's `.bvh/.json/.wav/.TextGrid/.csv/.txt`,
 //!   report missing parts and stray files.
+//! - [`take`]: load a take's body, face and audio at the model rate, truncated to the
+//!   common duration.
 //! - [`synth`]: a synthetic corpus in BEAT's exact layout and formats whose motion is
 //!   a learnable function of its audio (the learning tests of later crates train on it).
 
 pub mod beat;
 pub mod index;
 pub mod synth;
+pub mod take;
 
 pub use beat::{Emotion, Language, Speaker, Split, SplitScheme, TakeId, TakeType, SPEAKERS};
 pub use index::{index_dir, Index, Part, Problem, TakeFiles};
+pub use take::{load_take, Take};
 
 use std::path::PathBuf;
 
@@ -26,6 +30,14 @@ pub enum DataError {
     TakeName { path: PathBuf, reason: String },
     #[error("{path}: {message}")]
     Format { path: PathBuf, message: String },
+    #[error("{take}: no .{part} file")]
+    MissingPart { take: String, part: &'static str },
+    #[error(transparent)]
+    Bvh(#[from] unigesture_motion::BvhError),
+    #[error(transparent)]
+    Face(#[from] unigesture_face::FaceError),
+    #[error(transparent)]
+    Audio(#[from] unigesture_audio::AudioError),
     #[error("{0}")]
     Invalid(String),
 }

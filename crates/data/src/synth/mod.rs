@@ -393,3 +393,6 @@ pub fn write_corpus(out: &Path, cfg: &SynthConfig, rules: &SynthRules) -> Result
     }
     Ok(SynthReport { root: out.to_path_buf(), files: ids.len() * 6, takes: ids, bytes })
 }
+
+#[cfg(test)]
+mod tests;

@@ -15,6 +15,9 @@
 //!   2.7 kHz, f 4 kHz broad) under a raised-cosine envelope; plosives are 70 % silence
 //!   (closure) then a 20 ms decaying noise burst (p low, t high, k mid); nasals a voiced
 //!   murmur through a 250 Hz resonator.
+//! - Levels: each component is rendered raw, then scaled to a fixed RMS relative to a
+//!   vowel's (fricatives 0.35 s/sh, 0.2 f; bursts 0.6; nasals 0.3), times the syllable
+//!   gain; so loudness is set by the plan, not by the resonators' peak gains.
 //! - The take is scaled so its peak is `0.9 · min(1, loudness / 1.35)` (emotion
 //!   loudness survives across takes, nothing clips).
 
@@ -22,6 +25,10 @@ use super::plan::{Consonant, Plan, Syllable};
 use super::rng::Rng;
 use super::SynthRules;
 use std::f64::consts::PI;
+
+/// RMS of a sustained unstressed vowel before the take's peak normalisation; every
+/// component is scaled relative to it (fricatives 0.35 / 0.2, bursts 0.6, nasals 0.3).
+const VOWEL_RMS: f32 = 0.1;
 
 struct Resonator {
     a: f32,
@@ -113,7 +120,8 @@ fn render_vowel(syl: &Syllable, plan: &Plan, rules: &SynthRules, rng: &mut Rng, 
     let i1 = (((syl.vowel_end + rules.release_s) * fs).ceil() as usize).min(out.len());
     let dur = (syl.vowel_end - syl.vowel_start).max(1e-3);
     let mut jitter = 1.0;
-    for (i, o) in out.iter_mut().enumerate().take(i1).skip(i0) {
+    let mut raw = Vec::with_capacity(i1.saturating_sub(i0));
+    for i in i0..i1 {
         let t = i as f64 / fs;
         let u = ((t - syl.vowel_start) / dur).clamp(0.0, 1.0);
         if i % 160 == 0 {
@@ -124,8 +132,19 @@ fn render_vowel(syl: &Syllable, plan: &Plan, rules: &SynthRules, rng: &mut Rng, 
         for r in res.iter_mut() {
             x = r.tick(x);
         }
-        *o += x * syl.envelope(t, rules);
+        raw.push(x);
     }
+    let scale = VOWEL_RMS / rms(&raw);
+    for (k, x) in raw.iter().enumerate() {
+        let i = i0 + k;
+        out[i] += scale * x * syl.envelope(i as f64 / fs, rules);
+    }
+}
+
+/// Root mean square (floored so that silence does not divide by zero).
+fn rms(x: &[f32]) -> f32 {
+    let n = x.len().max(1) as f64;
+    ((x.iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / n).sqrt() as f32).max(1e-9)
 }
 
 fn render_consonant(syl: &Syllable, plan: &Plan, rules: &SynthRules, rng: &mut Rng, out: &mut [f32]) {
@@ -141,14 +160,16 @@ fn render_consonant(syl: &Syllable, plan: &Plan, rules: &SynthRules, rng: &mut R
         Consonant::None => {}
         Consonant::S | Consonant::Sh | Consonant::F => {
             let (f, bw, amp) = match syl.consonant {
-                Consonant::S => (5500.0, 2000.0, 0.25),
-                Consonant::Sh => (2700.0, 1000.0, 0.25),
-                _ => (4000.0, 4000.0, 0.15),
+                Consonant::S => (5500.0, 2000.0, 0.35),
+                Consonant::Sh => (2700.0, 1000.0, 0.35),
+                _ => (4000.0, 4000.0, 0.2),
             };
             let mut r = Resonator::new(f, bw, fs as f32);
+            let raw: Vec<f32> = (i0..i1).map(|_| r.tick(rng.normal() as f32)).collect();
+            let scale = amp * VOWEL_RMS / rms(&raw);
             for (j, o) in out[i0..i1].iter_mut().enumerate() {
                 let e = 0.5 - 0.5 * (2.0 * PI * j as f64 / len).cos();
-                *o += amp * gain * e as f32 * r.tick(rng.normal() as f32);
+                *o += scale * gain * e as f32 * raw[j];
             }
         }
         Consonant::P | Consonant::T | Consonant::K => {
@@ -159,9 +180,11 @@ fn render_consonant(syl: &Syllable, plan: &Plan, rules: &SynthRules, rng: &mut R
             };
             let mut r = Resonator::new(f, bw, fs as f32);
             let burst = i0 + (0.7 * len) as usize;
+            let raw: Vec<f32> = (burst..i1).map(|_| r.tick(rng.normal() as f32)).collect();
+            let scale = 0.6 * VOWEL_RMS / rms(&raw);
             for (j, o) in out[burst..i1].iter_mut().enumerate() {
                 let e = (-(j as f64) / (0.005 * fs)).exp();
-                *o += 0.5 * gain * e as f32 * r.tick(rng.normal() as f32);
+                *o += scale * gain * e as f32 * raw[j];
             }
         }
         Consonant::M | Consonant::N => {
@@ -169,11 +192,16 @@ fn render_consonant(syl: &Syllable, plan: &Plan, rules: &SynthRules, rng: &mut R
             let k = plan.voice.formant_scale;
             let mut r1 = Resonator::new(250.0 * k, 100.0, fs as f32);
             let mut r2 = Resonator::new(2500.0 * k, 300.0, fs as f32);
+            let raw: Vec<f32> = (i0..i1)
+                .map(|_| {
+                    let x = g.tick(syl.f0[0] as f64, fs, rng.normal() as f32);
+                    r1.tick(x) + 0.1 * r2.tick(x)
+                })
+                .collect();
+            let scale = 0.3 * VOWEL_RMS / rms(&raw);
             for (j, o) in out[i0..i1].iter_mut().enumerate() {
                 let e = (0.5 - 0.5 * (PI * j as f64 / len * 2.0).cos()).max(0.0).sqrt();
-                let x = g.tick(syl.f0[0] as f64, fs, rng.normal() as f32);
-                let y = r1.tick(x);
-                *o += 0.35 * gain * e as f32 * (y + 0.1 * r2.tick(x));
+                *o += scale * gain * e as f32 * raw[j];
             }
         }
     }

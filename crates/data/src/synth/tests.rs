@@ -1,0 +1,173 @@
+use super::*;
+use crate::beat::{assign_splits, Split, SplitScheme};
+use crate::index::index_dir;
+use unigesture_face::ARKIT_51;
+
+fn rms_frames(audio: &[f32], sr: f64, fps: f64, frames: usize) -> Vec<f64> {
+    (0..frames)
+        .map(|f| {
+            let a = (f as f64 * sr / fps) as usize;
+            let b = (((f + 1) as f64 * sr / fps) as usize).min(audio.len());
+            if b <= a {
+                return 0.0;
+            }
+            (audio[a..b].iter().map(|x| (*x as f64).powi(2)).sum::<f64>() / (b - a) as f64).sqrt()
+        })
+        .collect()
+}
+
+fn corr(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let ma = a.iter().sum::<f64>() / n as f64;
+    let mb = b.iter().sum::<f64>() / n as f64;
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+    cov / (va * vb).sqrt().max(1e-300)
+}
+
+fn face_channel(face: &FaceAnim, name: &str) -> Vec<f64> {
+    let k = face.index_of(name).unwrap();
+    (0..face.frames).map(|f| face.frame(f)[k] as f64).collect()
+}
+
+fn all_files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let idx = index_dir(dir).unwrap();
+    let mut out = Vec::new();
+    for t in &idx.takes {
+        for p in crate::Part::ALL {
+            let path = t.get(p).unwrap().to_path_buf();
+            let rel = path.strip_prefix(dir).unwrap().to_path_buf();
+            out.push((rel, std::fs::read(&path).unwrap()));
+        }
+    }
+    out
+}
+
+#[test]
+fn same_seed_same_bytes_other_seed_differs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = SynthConfig { speakers: 1, takes: 3, seconds: 3.0, seed: 7 };
+    let rules = SynthRules::default();
+    for (name, seed) in [("a", 7), ("b", 7), ("c", 8)] {
+        write_corpus(&tmp.path().join(name), &SynthConfig { seed, ..cfg.clone() }, &rules).unwrap();
+    }
+    let a = all_files(&tmp.path().join("a"));
+    let b = all_files(&tmp.path().join("b"));
+    let c = all_files(&tmp.path().join("c"));
+    assert_eq!(a.len(), 18);
+    assert_eq!(a, b, "same seed must give identical files");
+    for ((pa, da), (pc, dc)) in a.iter().zip(&c) {
+        assert_eq!(pa, pc);
+        let ext = pa.extension().unwrap().to_string_lossy();
+        if ext == "bvh" || ext == "json" || ext == "wav" || ext == "TextGrid" {
+            assert_ne!(da, dc, "{} identical under another seed", pa.display());
+        }
+    }
+}
+
+#[test]
+fn synth_files_read_back_with_the_readers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = SynthConfig { speakers: 1, takes: 3, seconds: 3.0, seed: 1 };
+    let report = write_corpus(tmp.path(), &cfg, &SynthRules::default()).unwrap();
+    assert_eq!(report.files, 18);
+    let idx = index_dir(tmp.path()).unwrap();
+    assert!(idx.problems.is_empty(), "{:?}", idx.problems);
+    assert_eq!(idx.takes.len(), 3);
+    assert!(idx.takes[0].bvh.as_ref().unwrap().ends_with("1/1_wayne_0_1_1.bvh"));
+    for t in &idx.takes {
+        let (bvh, warn) = unigesture_motion::Bvh::read(t.bvh.as_ref().unwrap()).unwrap();
+        assert!(warn.is_empty(), "{warn:?}");
+        assert_eq!(bvh.joints.len(), 75);
+        assert_eq!(bvh.num_channels(), 228);
+        assert_eq!(bvh.fps(), 120.0);
+        assert_eq!(bvh.frames, 360);
+        let (face, fw) = unigesture_face::read_beat_json_checked(t.json.as_ref().unwrap()).unwrap();
+        assert!(fw.is_empty(), "{fw:?}");
+        assert_eq!(face.fps, 60.0);
+        assert_eq!(face.frames, 180);
+        assert_eq!(face.names, ARKIT_51.map(String::from).to_vec());
+        let dec = unigesture_audio::decode_file(t.wav.as_ref().unwrap()).unwrap();
+        assert_eq!((dec.waveform.sample_rate, dec.channels, dec.bits_per_sample), (16_000, 1, Some(16)));
+        assert_eq!(dec.waveform.samples.len(), 48_000);
+        let peak = dec.waveform.samples.iter().fold(0.0f32, |m, s| m.max(s.abs()));
+        assert!(peak > 0.2 && peak < 1.0, "peak {peak}");
+        let tg = std::fs::read_to_string(t.textgrid.as_ref().unwrap()).unwrap();
+        assert!(tg.starts_with("File type = \"ooTextFile\"") && tg.contains("name = \"words\""));
+        let take = crate::load_take(t, 30.0).unwrap();
+        assert!(take.warnings.is_empty(), "{:?}", take.warnings);
+        assert_eq!(take.frames(), 90);
+        assert_eq!(take.face.frames, 90);
+        assert_eq!(take.audio.samples.len(), 48_000);
+    }
+}
+
+#[test]
+fn take_ids_make_every_split_non_empty() {
+    for (s, k) in [(1, 3), (2, 6), (1, 13), (3, 4), (30, 3)] {
+        let ids = take_ids(s, k);
+        assert_eq!(ids.len(), s * k);
+        for scheme in [SplitScheme::Beat, SplitScheme::Paper] {
+            let splits = assign_splits(&ids, scheme);
+            for want in Split::ALL {
+                assert!(splits.contains(&want), "{s}x{k} {scheme}: {want} empty");
+            }
+        }
+        let mut sorted = ids.clone();
+        sorted.sort();
+        sorted.dedup();
+        assert_eq!(sorted.len(), ids.len(), "duplicate take ids");
+    }
+    let emotions: std::collections::HashSet<_> = take_ids(1, 11).iter().filter_map(|t| t.emotion()).collect();
+    assert_eq!(emotions.len(), 8, "11 takes per speaker cover the 8 emotions");
+}
+
+#[test]
+fn motion_is_predictable_from_audio_and_not_without_it() {
+    let rules = SynthRules::default();
+    let a = synth_take(&rules, &TakeId::new(2, "scott", 0, 9, 9), 20.0, 3);
+    let b = synth_take(&rules, &TakeId::new(2, "scott", 0, 10, 10), 20.0, 3);
+    let rms_a = rms_frames(&a.audio.samples, 16_000.0, 60.0, a.face.frames);
+    let jaw_a = face_channel(&a.face, "jawOpen");
+    let jaw_b = face_channel(&b.face, "jawOpen");
+    let matched = corr(&rms_a, &jaw_a);
+    let shuffled = corr(&rms_a, &jaw_b);
+    assert!(matched > 0.5, "audio RMS vs jawOpen correlation {matched}");
+    assert!(shuffled.abs() < 0.25 && shuffled.abs() < matched / 3.0, "shuffled pairing {shuffled} vs {matched}");
+
+    // Arms: the dominant hand's displacement from the rest pose follows a causal,
+    // low-passed loudness of the audio; a mismatched take's does not.
+    let hand = |t: &SynthTake| -> Vec<f64> {
+        let sk = unigesture_motion::beat_skeleton();
+        let name = match t.plan.voice.hand {
+            plan::Handedness::Left => "LeftHand",
+            _ => "RightHand",
+        };
+        let j = sk.joint_index(name).unwrap();
+        let rest = sk.fk(t.body.position_channels(0, 0), &t.body.local_rotations(0));
+        let _ = rest;
+        (0..t.body.frames)
+            .step_by(2)
+            .map(|f| sk.fk(t.body.position_channels(f, 0), &t.body.local_rotations(f))[j][1])
+            .collect()
+    };
+    let loud = |t: &SynthTake| -> Vec<f64> {
+        let r = rms_frames(&t.audio.samples, 16_000.0, 60.0, t.body.frames / 2);
+        let mut s = 0.0;
+        let a = 1.0 - (-1.0f64 / 60.0 / 0.25).exp();
+        r.iter()
+            .map(|x| {
+                s += a * (x * x - s);
+                s
+            })
+            .collect()
+    };
+    let (ha, hb, la) = (hand(&a), hand(&b), loud(&a));
+    let arm_matched = corr(&la, &ha);
+    let arm_shuffled = corr(&la, &hb);
+    println!("jaw {matched:.3} / shuffled {shuffled:.3}; hand height {arm_matched:.3} / shuffled {arm_shuffled:.3}");
+    assert!(arm_matched > 0.3, "loudness vs hand height {arm_matched}");
+    assert!(arm_shuffled.abs() < arm_matched / 2.0, "shuffled {arm_shuffled} vs {arm_matched}");
+}
