@@ -1,0 +1,35 @@
+//! The one error type of this crate; every variant names the file (or stream) concerned.
+
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+pub enum AudioError {
+    /// The file could not be read or written.
+    #[error(transparent)]
+    Io(#[from] unigesture_io::IoError),
+    /// Zero bytes.
+    #[error("{name}: empty file (0 bytes)")]
+    Empty { name: String },
+    /// Not a container/codec this crate decodes (WAV, FLAC, MP3, OGG/Vorbis, and what else
+    /// symphonia's default registry knows).
+    #[error("{name}: unsupported or unrecognised audio: {reason}")]
+    Unsupported { name: String, reason: String },
+    /// The stream is malformed in a way decoding cannot get past (e.g. a header cut short).
+    #[error("{name}: corrupt audio: {reason}")]
+    Corrupt { name: String, reason: String },
+    /// The header declares more sample frames than the file holds.
+    #[error("{name}: truncated: header declares {declared} sample frames, only {got} present")]
+    Truncated { name: String, declared: u64, got: u64 },
+    /// The stream decodes to no samples at all.
+    #[error("{name}: no audio samples (zero-length stream)")]
+    NoSamples { name: String },
+    /// A sample rate of 0 or one the resampler cannot handle.
+    #[error("{name}: bad sample rate {rate} Hz")]
+    BadSampleRate { name: String, rate: u32 },
+    /// The resampler refused its parameters or failed.
+    #[error("resampling {from} Hz -> {to} Hz: {reason}")]
+    Resample { from: u32, to: u32, reason: String },
+    /// WAV writing failed or was asked for an unsupported format.
+    #[error("{path}: cannot write WAV: {reason}")]
+    Write { path: PathBuf, reason: String },
+}
