@@ -3,6 +3,8 @@
 
 pub mod body;
 pub mod face;
+pub mod fgd;
+pub mod vqvae;
 
 use std::path::PathBuf;
 

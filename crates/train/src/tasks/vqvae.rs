@@ -1,0 +1,184 @@
+//! VQ-VAE fusion training (SPEC §7): windows of ground-truth body B₀ and face F₀ (normalised);
+//! the target is M₀ = [B₀ ; F₀] (body columns first, as `split_motion` expects); the loss is the
+//! models crate's eq. 18 ([`VqVae::loss`]). After every step the codebook monitor observes the
+//! step's codes and dead codes are restarted ([`VqVae::restart_dead_codes`]); codebook usage is
+//! written to `RUN/codebook.json`. Paper optimiser: Adam lr 1e-4, β (0.5, 0.98), batch 256.
+//!
+//! Resume caveat: the models crate's `CodebookMonitor` has no serialisable state, so after a
+//! resume its dead-code timers start from zero; the run is exactly the uninterrupted one when
+//! `restart_after = 0` or no restart would have happened in the replayed span.
+
+use std::cell::RefCell;
+use std::path::Path;
+
+use burn::prelude::*;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use unigesture_data::Split;
+use unigesture_models::vqvae::{CodebookMonitor, CodebookReport, VqVae, VqVaeConfig, VqVaeOutput};
+
+use super::{tensor3, TrainReport};
+use crate::config::{fit_dim, read_file, ConfigSource};
+use crate::dataset::{CacheDataset, Window};
+use crate::error::{Result, TrainError};
+use crate::optim::{OptimConfig, ScheduleConfig};
+use crate::run::{setup_run_dir, DataInfo};
+use crate::trainer::{self, LoopConfig, Part, RunOptions, Task};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VqData {
+    /// Frames per window (a multiple of the model's `downsample`).
+    pub window: usize,
+    pub stride: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VqTrainConfig {
+    pub model: VqVaeConfig,
+    pub data: VqData,
+    pub optim: OptimConfig,
+    pub schedule: ScheduleConfig,
+    #[serde(rename = "loop")]
+    pub train: LoopConfig,
+}
+
+impl VqTrainConfig {
+    /// Paper: Adam 1e-4 β (0.5, 0.98), batch 256, 200 epochs; windows of 64 frames (paper silent).
+    pub fn paper() -> Self {
+        Self {
+            model: VqVaeConfig::paper(),
+            data: VqData { window: 64, stride: 8 },
+            optim: OptimConfig::adam(1e-4, 0.5, 0.98),
+            schedule: ScheduleConfig::constant(),
+            train: LoopConfig { batch: 256, epochs: 200, max_steps: None, checkpoint_every: 1000, max_valid_batches: 20, seed: 0 },
+        }
+    }
+
+    pub fn tiny() -> Self {
+        Self {
+            model: VqVaeConfig::tiny(),
+            data: VqData { window: 32, stride: 8 },
+            optim: OptimConfig::adam(1e-3, 0.5, 0.98),
+            schedule: ScheduleConfig::cosine(20, 0.1),
+            train: LoopConfig { batch: 16, epochs: 20, max_steps: None, checkpoint_every: 200, max_valid_batches: 8, seed: 0 },
+        }
+    }
+
+    pub fn resolve(src: &ConfigSource, info: &DataInfo) -> Result<Self> {
+        let mut c = match src {
+            ConfigSource::Paper => Self::paper(),
+            ConfigSource::Tiny => Self::tiny(),
+            ConfigSource::File(p) => read_file(p)?,
+        };
+        fit_dim(&mut c.model.body_dim, info.dims.body, "model.body_dim", src)?;
+        fit_dim(&mut c.model.face_dim, info.dims.face, "model.face_dim", src)?;
+        c.model.validate().map_err(|e| TrainError::config(src.name(), e))?;
+        if c.data.window == 0 || c.data.stride == 0 || c.data.window % c.model.downsample != 0 {
+            return Err(TrainError::config(
+                src.name(),
+                format!("data.window ({}) must be a positive multiple of model.downsample ({})", c.data.window, c.model.downsample),
+            ));
+        }
+        Ok(c)
+    }
+}
+
+pub struct VqBatch {
+    pub b: usize,
+    pub body: Vec<f32>,
+    pub face: Vec<f32>,
+}
+
+pub struct VqTask<'a> {
+    pub ds: &'a CacheDataset,
+    pub cfg: &'a VqTrainConfig,
+    pub train: Vec<Window>,
+    pub valid: Vec<Window>,
+    monitor: RefCell<CodebookMonitor>,
+    last: RefCell<Option<VqVaeOutput>>,
+    restarted: RefCell<u64>,
+}
+
+impl<'a> VqTask<'a> {
+    pub fn new(ds: &'a CacheDataset, cfg: &'a VqTrainConfig) -> Self {
+        let w = cfg.data.window;
+        Self {
+            ds,
+            cfg,
+            train: ds.windows(Split::Train, w, cfg.data.stride),
+            valid: ds.windows(Split::Val, w, w),
+            monitor: RefCell::new(CodebookMonitor::new(&cfg.model)),
+            last: RefCell::new(None),
+            restarted: RefCell::new(0),
+        }
+    }
+
+    /// Codebook usage since the start of this invocation.
+    pub fn codebook_report(&self) -> Vec<CodebookReport> {
+        self.monitor.borrow().report()
+    }
+}
+
+impl Task for VqTask<'_> {
+    type Model = VqVae;
+    type Batch = VqBatch;
+
+    fn len(&self, part: Part) -> usize {
+        match part {
+            Part::Train => self.train.len(),
+            Part::Valid => self.valid.len(),
+        }
+    }
+
+    fn batch(&self, part: Part, indices: &[usize]) -> VqBatch {
+        let src = if part == Part::Train { &self.train } else { &self.valid };
+        let ws: Vec<Window> = indices.iter().map(|&i| src[i]).collect();
+        let t = self.cfg.data.window;
+        VqBatch { b: ws.len(), body: self.ds.stack(&ws, t, 0, |k| &k.body), face: self.ds.stack(&ws, t, 0, |k| &k.face) }
+    }
+
+    fn loss(&self, model: &VqVae, b: &VqBatch, device: &Device, rng: &mut ChaCha8Rng) -> Tensor<1> {
+        let (t, bd, fd) = (self.cfg.data.window, self.cfg.model.body_dim, self.cfg.model.face_dim);
+        let body = tensor3(b.body.clone(), [b.b, t, bd], device);
+        let face = tensor3(b.face.clone(), [b.b, t, fd], device);
+        let target = Tensor::cat(vec![body.clone(), face.clone()], 2);
+        let out = model.forward(face, body);
+        let loss = model.loss(&out, target, rng).total;
+        if device.is_autodiff() {
+            *self.last.borrow_mut() = Some(out);
+        }
+        loss
+    }
+
+    fn after_step(&self, model: VqVae, _step: u64, rng: &mut ChaCha8Rng) -> VqVae {
+        let Some(out) = self.last.borrow_mut().take() else { return model };
+        let mut mon = self.monitor.borrow_mut();
+        mon.observe(&out);
+        let (model, n) = model.restart_dead_codes(&mut mon, &out, rng);
+        *self.restarted.borrow_mut() += n as u64;
+        model
+    }
+}
+
+/// Train the VQ-VAE on `cache` into `opts.run_dir`; also writes `codebook.json`.
+pub fn train_vqvae(cache: &Path, cfg_src: &ConfigSource, adjust: impl FnOnce(&mut VqTrainConfig), opts: &RunOptions) -> Result<(TrainReport, Vec<CodebookReport>)> {
+    let ds = CacheDataset::open_splits(cache, &[Split::Train, Split::Val])?;
+    let info = DataInfo::from_meta(&ds.meta);
+    let mut cfg = VqTrainConfig::resolve(cfg_src, &info)?;
+    adjust(&mut cfg);
+    let task = VqTask::new(&ds, &cfg);
+    let mut json = serde_json::to_value(&cfg).expect("config serialises");
+    json["task"] = "vqvae".into();
+    setup_run_dir(&opts.run_dir, &json, &info, &ds.stats, opts.resume)?;
+    let out = trainer::train(&task, |d| cfg.model.init(d), &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
+    out.model.valid().save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
+    let report = task.codebook_report();
+    let usage = serde_json::json!({
+        "restarted_codes": *task.restarted.borrow(),
+        "codebooks": report.iter().map(|r| serde_json::json!({
+            "name": r.name, "size": r.size, "used": r.used, "perplexity": r.perplexity,
+        })).collect::<Vec<_>>(),
+    });
+    unigesture_io::write_atomic(&opts.run_dir.join("codebook.json"), &serde_json::to_vec_pretty(&usage).expect("json"))?;
+    Ok((TrainReport::new(opts.run_dir.clone(), &out, task.train.len(), task.valid.len()), report))
+}
