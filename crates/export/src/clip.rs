@@ -52,6 +52,10 @@ pub struct Clip {
     /// Global joint positions, `frames × joints` (skeleton units).
     pub positions: Vec<[f32; 3]>,
     pub face: Option<FaceCurves>,
+    /// Joints that carry a BVH End Site (drawn as a last bone by the viewer and previews).
+    pub end_site_parents: Vec<usize>,
+    /// Global End Site positions, `frames × end_site_parents.len()` (skeleton units).
+    pub end_site_positions: Vec<[f32; 3]>,
     /// Skeleton units per metre (100 for centimetres).
     pub units_per_meter: f32,
 }
@@ -73,6 +77,12 @@ impl Clip {
     pub fn frame_positions(&self, f: usize) -> &[[f32; 3]] {
         let j = self.joints();
         &self.positions[f * j..(f + 1) * j]
+    }
+
+    /// End Site positions of frame `f`.
+    pub fn frame_end_sites(&self, f: usize) -> &[[f32; 3]] {
+        let e = self.end_site_parents.len();
+        &self.end_site_positions[f * e..(f + 1) * e]
     }
 
     /// Check every invariant the writers rely on; the error says which array is wrong and how.
@@ -125,6 +135,17 @@ impl Clip {
             if !n.is_finite() || (n - 1.0).abs() > 1e-3 {
                 return bad(format!("rotation of frame {} joint {} is not a unit quaternion (norm {n})", i / j, i % j));
             }
+        }
+        let ne = self.end_site_parents.len();
+        if self.end_site_positions.len() != f * ne || self.end_site_parents.iter().any(|&p| p >= j) {
+            return bad(format!(
+                "{ne} end sites (parents < {j}) need {} positions, got {}",
+                f * ne,
+                self.end_site_positions.len()
+            ));
+        }
+        if !finite3(&self.end_site_positions) {
+            return bad("end site positions contain NaN or infinity".into());
         }
         if let Some(face) = &self.face {
             if !(face.fps.is_finite() && face.fps > 0.0) {

@@ -103,6 +103,18 @@ pub fn waving(frames: usize, still: bool) -> Clip {
         }
     }
     let positions = fk(&parents, &offsets, &root, &rot);
+    // the head's End Site, 15 cm above it in its own frame
+    let head_top = |pos: &[[f32; 3]], rot: &[[f32; 4]], parents: &[Option<usize>]| {
+        let mut g = rot[2];
+        let mut p = parents[2];
+        while let Some(i) = p {
+            g = quat::mul(rot[i], g);
+            p = parents[i];
+        }
+        let o = quat::rotate(g, [0.0, 15.0, 0.0]);
+        [pos[2][0] + o[0], pos[2][1] + o[1], pos[2][2] + o[2]]
+    };
+    let ends = (0..frames).map(|f| head_top(&positions[f * names.len()..], &rot[f * names.len()..], &parents)).collect();
     let face_names = ["jawOpen", "eyeBlinkLeft", "eyeBlinkRight", "mouthSmileLeft", "browInnerUp"];
     let mut w = Vec::new();
     for f in 0..frames {
@@ -118,6 +130,8 @@ pub fn waving(frames: usize, still: bool) -> Clip {
         rotations: rot,
         positions,
         face: Some(FaceCurves { fps, names: face_names.iter().map(|s| s.to_string()).collect(), weights: w }),
+        end_site_parents: vec![2],
+        end_site_positions: ends,
         units_per_meter: 100.0,
     }
 }

@@ -49,6 +49,8 @@ pub fn html_bytes(clip: &Clip, audio: Option<&Waveform>, title: &str) -> Result<
         "units_per_meter": clip.units_per_meter,
         "positions": b64_f32(clip.positions.iter().flatten().copied()),
         "face": face,
+        "end_parents": clip.end_site_parents,
+        "end_positions": b64_f32(clip.end_site_positions.iter().flatten().copied()),
     });
     // "</" inside a <script> would end it; "<\/" is the same JSON string
     let data = serde_json::to_string(&data).expect("json of plain values").replace("</", "<\\/");

@@ -126,6 +126,14 @@ impl Animation<'_> {
                 .collect(),
             positions: b.global_positions(&skel).iter().map(f32x3).collect(),
             face,
+            end_site_parents: (0..nj).filter(|&j| skel.end_sites[j].is_some()).collect(),
+            end_site_positions: (0..b.frames())
+                .flat_map(|f| {
+                    let (gpos, grot) = skel.fk_with_rotations(b.root[f], &b.rotations[f * nj..(f + 1) * nj]);
+                    skel.end_site_positions(&gpos, &grot)
+                })
+                .map(|p| f32x3(&p))
+                .collect(),
             units_per_meter,
         };
         clip.validate()?;

@@ -100,7 +100,7 @@ impl Projection {
     fn fit(clip: &Clip, o: &PreviewOptions) -> Self {
         let (sin, cos) = o.yaw_deg.to_radians().sin_cos();
         let (mut x0, mut x1, mut y0, mut y1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
-        for p in &clip.positions {
+        for p in clip.positions.iter().chain(&clip.end_site_positions) {
             let x = cos * p[0] + sin * p[2];
             x0 = x0.min(x);
             x1 = x1.max(x);
@@ -136,6 +136,9 @@ fn draw_frame(clip: &Clip, proj: &Projection, f: usize, o: &PreviewOptions) -> C
     for j in 1..clip.joints() {
         let p = clip.parents[j].expect("validated clip");
         c.line(proj.px(pos[p]), proj.px(pos[j]), r, side_colour(&clip.joint_names[j]));
+    }
+    for (&j, e) in clip.end_site_parents.iter().zip(clip.frame_end_sites(f)) {
+        c.line(proj.px(pos[j]), proj.px(*e), r, side_colour(&clip.joint_names[j]));
     }
     c
 }

@@ -83,7 +83,13 @@ fn run(s: &Setup, preview: Option<PreviewKind>) -> Vec<PathBuf> {
         meta: serde_json::json!({"model": "test-model", "seed": 7, "timings_s": {"total": 1.5}}),
     };
     let opts = OutputOptions { preview, ..Default::default() };
-    write_outputs(s.dir.path(), "take", &anim, &opts).unwrap()
+    let files = write_outputs(s.dir.path(), "take", &anim, &opts).unwrap();
+    if let Ok(keep) = std::env::var("UNIGESTURE_KEEP_SHOTS") {
+        for f in &files {
+            std::fs::copy(f, std::path::Path::new(&keep).join(f.file_name().unwrap())).unwrap();
+        }
+    }
+    files
 }
 
 #[test]
