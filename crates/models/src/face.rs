@@ -121,7 +121,7 @@ impl FaceGeneratorConfig {
         if self.tcn_channels == 0 || self.tcn_dilations.is_empty() || self.tcn_dilations.contains(&0) {
             return bad("the TCN needs positive channels and at least one positive dilation");
         }
-        if self.tcn_kernel % 2 == 0 {
+        if self.tcn_kernel.is_multiple_of(2) {
             return bad("tcn_kernel must be odd (same-length non-causal padding)");
         }
         if !(0.0..1.0).contains(&self.dropout) {

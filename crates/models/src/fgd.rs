@@ -251,7 +251,7 @@ impl FgdAutoencoder {
 /// frames (`⌊(T − W)/stride⌋ + 1` windows, none if `T < W`). Returns the windows row-major
 /// `[n, window, dim]` and `n`.
 pub fn windows_of(frames: &[f32], dim: usize, window: usize, stride: usize) -> Result<(Vec<f32>, usize), ModelError> {
-    if dim == 0 || frames.len() % dim != 0 {
+    if dim == 0 || !frames.len().is_multiple_of(dim) {
         return Err(ModelError::Shape(format!("{} values are not whole frames of {dim}", frames.len())));
     }
     if window == 0 || stride == 0 {

@@ -102,7 +102,7 @@ impl StatsAccumulator {
     /// Push `frames.len() / dim` frames stored row-major (`[T, dim]`).
     pub fn push_frames(&mut self, frames: &[f32]) -> Result<(), StatsError> {
         let dim = self.dim();
-        if dim == 0 || frames.len() % dim != 0 {
+        if dim == 0 || !frames.len().is_multiple_of(dim) {
             return Err(StatsError::Dim { expected: dim, got: frames.len() });
         }
         for f in frames.chunks_exact(dim) {
@@ -192,7 +192,7 @@ impl NormStats {
     }
 
     fn check_frames(&self, len: usize) -> Result<(), StatsError> {
-        if self.dim() == 0 || len % self.dim() != 0 {
+        if self.dim() == 0 || !len.is_multiple_of(self.dim()) {
             return Err(StatsError::Dim { expected: self.dim(), got: len });
         }
         Ok(())

@@ -489,7 +489,7 @@ impl VqVae {
                 "face {face:?} and body {body:?} must share a non-empty batch and length"
             )));
         }
-        if need_multiple && face[1] % self.downsample != 0 {
+        if need_multiple && !face[1].is_multiple_of(self.downsample) {
             return Err(ModelError::Shape(format!(
                 "sequence length {} is not a multiple of the downsampling {}",
                 face[1], self.downsample
@@ -696,10 +696,11 @@ pub struct CodebookReport {
     pub restarts: u64,
 }
 
-/// Host-side bookkeeping of code usage for reports and dead-code restart.
-#[derive(Debug, Clone)]
+/// Host-side bookkeeping of code usage for reports and dead-code restart. Serde, so a trainer
+/// can store it with a checkpoint and resume with the same restart timers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CodebookMonitor {
-    names: Vec<&'static str>,
+    names: Vec<String>,
     size: usize,
     restart_after: usize,
     step: u64,
@@ -710,10 +711,10 @@ pub struct CodebookMonitor {
 
 impl CodebookMonitor {
     pub fn new(config: &VqVaeConfig) -> Self {
-        let names: Vec<&'static str> = match (config.use_vq, config.shared_codebook) {
+        let names: Vec<String> = match (config.use_vq, config.shared_codebook) {
             (false, _) => vec![],
-            (true, true) => vec!["shared"],
-            (true, false) => vec!["face", "body"],
+            (true, true) => vec!["shared".into()],
+            (true, false) => vec!["face".into(), "body".into()],
         };
         let n = names.len();
         let k = config.codebook_size;
@@ -726,6 +727,11 @@ impl CodebookMonitor {
             last_used: vec![vec![0; k]; n],
             restarts: vec![0; n],
         }
+    }
+
+    /// Steps observed so far.
+    pub fn steps(&self) -> u64 {
+        self.step
     }
 
     /// Count the codes chosen in one training step.
@@ -790,7 +796,7 @@ impl CodebookMonitor {
                     })
                     .sum();
                 CodebookReport {
-                    name: self.names[b].to_string(),
+                    name: self.names[b].clone(),
                     size: self.size,
                     used: self.counts[b].iter().filter(|&&c| c > 0).count(),
                     perplexity: if total > 0 { entropy.exp() } else { 0.0 },
@@ -852,6 +858,12 @@ mod tests {
         let mut bad = VqVaeConfig::tiny();
         bad.downsample = 3;
         assert!(bad.validate().is_err());
+        // the paper preset builds and runs on a short window
+        let p = VqVaeConfig::paper().init(&device);
+        let out = p.forward(Tensor::zeros([1, 8, 51], &device), Tensor::zeros([1, 8, 453], &device));
+        assert_eq!(out.motion.dims(), [1, 8, 504]);
+        assert_eq!(out.zq_face.dims(), [1, 4, 512]);
+        assert_eq!(p.codebooks[0].codes.dims(), [512, 512]);
     }
 
     #[test]
@@ -920,6 +932,43 @@ mod tests {
     }
 
     #[test]
+    fn contrastive_terms_match_a_host_computation_of_eq_16_17() {
+        let device = Device::flex();
+        device.seed(9);
+        // without VQ z_q = z is continuous, and a wide margin keeps every hinge active
+        let cfg = VqVaeConfig { use_vq: false, margin: 3.0, n_pos: 40, n_neg: 40, ..VqVaeConfig::tiny() };
+        let m = cfg.init(&device);
+        let (f, b, target) = motion(&cfg, 3, 16, &device);
+        let out = m.forward(f, b);
+        let l = m.loss(&out, target, &mut ChaCha8Rng::seed_from_u64(11)).breakdown();
+        let zf: Vec<f32> = out.zq_face.into_data().try_to_vec_as::<f32>().unwrap();
+        let zb: Vec<f32> = out.zq_body.into_data().try_to_vec_as::<f32>().unwrap();
+        let (bs, len, c) = (3, 8, cfg.code_dim);
+        let d2 = |i: usize, k: usize| -> f64 {
+            (0..c).map(|j| (zf[i * c + j] as f64 - zb[k * c + j] as f64).powi(2)).sum()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut lp = 0.0;
+        for _ in 0..cfg.n_pos {
+            let i = rng.random_range(0..bs * len);
+            lp += d2(i, i);
+        }
+        let mut ln = 0.0;
+        for _ in 0..cfg.n_neg {
+            let (s, p) = (rng.random_range(0..bs), rng.random_range(0..len));
+            let o = (s + 1 + rng.random_range(0..bs - 1)) % bs;
+            assert_ne!(o, s);
+            ln += (cfg.margin - d2(s * len + p, o * len + p).sqrt()).max(0.0).powi(2);
+        }
+        let lp = cfg.lambda_pos * lp / cfg.n_pos as f64;
+        let ln = cfg.lambda_neg * ln / cfg.n_neg as f64;
+        assert!(ln > 0.0);
+        assert!((l.con_pos as f64 - lp).abs() < 1e-4 * lp.max(1.0), "{} vs {lp}", l.con_pos);
+        assert!((l.con_neg as f64 - ln).abs() < 1e-4 * ln.max(1.0), "{} vs {ln}", l.con_neg);
+        assert_eq!((l.vq_face, l.vq_body), (0.0, 0.0));
+    }
+
+    #[test]
     fn one_batch_overfits() {
         let device = Device::flex().autodiff();
         device.seed(5);
@@ -946,6 +995,13 @@ mod tests {
         assert!(last < first / 10.0, "reconstruction L1 {first} -> {last}");
         let r = &mon.report()[0];
         assert!(r.used > 1 && r.perplexity > 1.0, "{r:?}");
+        assert!(r.restarts > 0, "the near-zero initial codebook needs restarts: {r:?}");
+        // restarted codebooks stay trainable parameters
+        let out = m.forward(f, b);
+        let grads = m.loss(&out, target, &mut rng).total.backward();
+        assert_eq!(params_without_grad(&m, &grads), Vec::<String>::new());
+        let json = serde_json::to_string(&mon).unwrap();
+        assert_eq!(serde_json::from_str::<CodebookMonitor>(&json).unwrap(), mon);
     }
 
     #[test]
