@@ -28,6 +28,8 @@
 //! API:
 //! - `FaceGeneratorConfig::{paper(), tiny()}`, `.validate()`, `.init(&device) -> FaceGenerator`
 //! - `FaceGenerator::forward(&self, features [B,T,A], style [B,S]) -> [B,T,out_dim]`
+//! - `FaceGenerator::forward_chunked(&self, features, style, chunk, overlap) -> [B,T,out_dim]`
+//!   (long takes in overlapping windows, linear cross-fade)
 //! - `FaceGenerator::check_inputs(&self, features_dims, style_dims) -> Result<(), ModelError>`
 //! - `style_one_hot(ids, n_styles, &device) -> Result<Tensor<2>, ModelError>`
 //! - `mse_loss(pred, target) -> Tensor<1>`
@@ -248,6 +250,50 @@ impl FaceGenerator {
         self.output.forward(h.swap_dims(1, 2))
     }
 
+    /// Long sequences with bounded memory (attention is quadratic in T): run
+    /// [`Self::forward`] on windows of `chunk` frames that overlap by `overlap` frames and
+    /// cross-fade the overlaps linearly (frame weights rise `1/(o+1), 2/(o+1), …` into a window
+    /// and fall out of it, normalised by their sum). The last window is aligned to end at T.
+    /// `T ≤ chunk` is a single plain forward. Panics on `overlap ≥ chunk` or bad shapes.
+    pub fn forward_chunked(&self, features: Tensor<3>, style: Tensor<2>, chunk: usize, overlap: usize) -> Tensor<3> {
+        assert!(overlap < chunk, "overlap {overlap} must be smaller than chunk {chunk}");
+        let [b, t, a] = features.dims();
+        if t <= chunk {
+            return self.forward(features, style);
+        }
+        let mut starts: Vec<usize> = (0..).map(|i| i * (chunk - overlap)).take_while(|&s| s + chunk < t).collect();
+        starts.push(t - chunk);
+        starts.dedup();
+        let o_dim = self.output.weight.dims()[1];
+        let mut sum = vec![0f32; b * t * o_dim];
+        let mut wsum = vec![0f32; t];
+        let device = features.device();
+        for (ci, &s) in starts.iter().enumerate() {
+            let x = features.clone().slice([0..b, s..s + chunk, 0..a]);
+            let y = self.forward(x, style.clone()).into_data().try_to_vec_as::<f32>().expect("face output to host");
+            for f in 0..chunk {
+                let rise = if ci == 0 { 1.0 } else { ((f + 1) as f32 / (overlap + 1) as f32).min(1.0) };
+                let fall = if ci + 1 == starts.len() { 1.0 } else { ((chunk - f) as f32 / (overlap + 1) as f32).min(1.0) };
+                let w = rise.min(fall);
+                wsum[s + f] += w;
+                for bi in 0..b {
+                    let dst = (bi * t + s + f) * o_dim;
+                    let src = (bi * chunk + f) * o_dim;
+                    for k in 0..o_dim {
+                        sum[dst + k] += w * y[src + k];
+                    }
+                }
+            }
+        }
+        for bi in 0..b {
+            for f in 0..t {
+                let dst = (bi * t + f) * o_dim;
+                sum[dst..dst + o_dim].iter_mut().for_each(|v| *v /= wsum[f]);
+            }
+        }
+        Tensor::<1>::from_floats(sum.as_slice(), &device).reshape([b, t, o_dim])
+    }
+
     /// Write `dir/config.json` + `dir/model.safetensors`.
     pub fn save(&self, config: &FaceGeneratorConfig, dir: &Path) -> Result<(), CheckpointError> {
         checkpoint::save(dir, config, self)
@@ -358,6 +404,33 @@ pub(crate) mod tests {
         let p = FaceGeneratorConfig::paper().init(&device);
         let x = Tensor::<3>::zeros([1, 8, 768], &device);
         assert_eq!(p.forward(x, Tensor::zeros([1, 30], &device)).dims(), [1, 8, 51]);
+    }
+
+    #[test]
+    fn chunked_forward_matches_plain_forward_where_one_window_covers() {
+        let device = Device::flex();
+        device.seed(4);
+        let cfg = FaceGeneratorConfig::tiny();
+        let m = cfg.init(&device);
+        let (x, s, _) = batch(&cfg, 2, 50, &device);
+        let host = |t: Tensor<3>| t.into_data().try_to_vec_as::<f32>().unwrap();
+        // one window: identical to forward
+        assert_eq!(host(m.forward_chunked(x.clone(), s.clone(), 64, 8)), host(m.forward(x.clone(), s.clone())));
+        let y = m.forward_chunked(x.clone(), s.clone(), 20, 4);
+        assert_eq!(y.dims(), [2, 50, 51]);
+        // frames 0..16 are covered by the first window [0, 20) only
+        let first = host(m.forward(x.clone().slice([0..2, 0..20, 0..16]), s.clone()));
+        let yv = host(y);
+        for bi in 0..2 {
+            for f in 0..16 {
+                for k in 0..51 {
+                    let a = yv[(bi * 50 + f) * 51 + k];
+                    let b = first[(bi * 20 + f) * 51 + k];
+                    assert!((a - b).abs() < 1e-5, "sample {bi} frame {f}");
+                }
+            }
+        }
+        assert!(yv.iter().all(|v| v.is_finite()));
     }
 
     #[test]
