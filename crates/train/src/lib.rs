@@ -8,6 +8,7 @@
 //! - [`checkpoint`], [`curves`], [`optim`], [`run`]: what the loop writes and uses.
 
 pub mod arrays;
+pub mod bundle;
 pub mod cache;
 pub mod checkpoint;
 pub mod config;
@@ -15,6 +16,7 @@ pub mod curves;
 pub mod dataset;
 pub mod error;
 pub mod optim;
+pub mod prepare;
 pub mod run;
 pub mod tasks;
 pub mod trainer;
