@@ -95,3 +95,53 @@ pub fn load_take(files: &TakeFiles, fps: f64) -> Result<Take, DataError> {
     audio.samples.truncate((t as f64 / fps * audio.sample_rate as f64).round() as usize);
     Ok(Take { id: files.id.clone(), fps, body, face, audio, warnings })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{synth_take, write_take, SynthRules};
+
+    fn one_take(dir: &std::path::Path, seconds: f64) -> TakeFiles {
+        let rules = SynthRules::default();
+        let id = TakeId::new(2, "scott", 0, 9, 9);
+        let take = synth_take(&rules, &id, seconds, 5);
+        write_take(dir, &take, &rules).unwrap();
+        TakeFiles::beat_layout(dir, id)
+    }
+
+    #[test]
+    fn truncates_to_the_common_duration_and_says_so() {
+        let tmp = tempfile::tempdir().unwrap();
+        let files = one_take(tmp.path(), 4.0);
+        // Replace the audio by its first 1.5 s: body and face are 2.5 s longer.
+        let (wav, _) = unigesture_audio::load_speech(files.wav.as_ref().unwrap()).unwrap();
+        let short = Waveform::new(wav.samples[..24_000].to_vec(), 16_000);
+        unigesture_audio::write_wav(files.wav.as_ref().unwrap(), &short, 16).unwrap();
+        let take = load_take(&files, 30.0).unwrap();
+        assert_eq!(take.frames(), 45);
+        assert_eq!(take.face.frames, 45);
+        assert_eq!(take.face.weights.len(), 45 * 51);
+        assert_eq!(take.body.rotations.len(), 45 * 75);
+        assert_eq!(take.audio.samples.len(), 24_000);
+        assert_eq!(take.warnings.len(), 2, "{:?}", take.warnings);
+        assert!(take.warnings[0].contains(".bvh") && take.warnings[0].contains("body is 2.50 s longer"), "{:?}", take.warnings);
+        assert!(take.warnings[1].contains(".json"), "{:?}", take.warnings);
+    }
+
+    #[test]
+    fn errors_name_the_file() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut files = one_take(tmp.path(), 2.0);
+        let bvh = files.bvh.clone().unwrap();
+        std::fs::write(&bvh, "HIERARCHY\nROOT Hips\n{\n\tOFFSET 0 zero 0\n").unwrap();
+        let e = load_take(&files, 30.0).unwrap_err().to_string();
+        assert!(e.contains("2_scott_0_9_9.bvh"), "{e}");
+        files.json = None;
+        let e = load_take(&files, 30.0).unwrap_err().to_string();
+        assert_eq!(e, "2_scott_0_9_9: no .json file");
+        let files = one_take(tmp.path(), 2.0);
+        std::fs::write(files.wav.as_ref().unwrap(), b"").unwrap();
+        let e = load_take(&files, 30.0).unwrap_err().to_string();
+        assert!(e.contains("2_scott_0_9_9.wav"), "{e}");
+    }
+}

@@ -2,6 +2,8 @@
 //! emotion and split, and the problems found.
 
 use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::PathBuf;
 use unigesture_data::{index_dir, Part, Split, SplitScheme};
 
@@ -20,6 +22,7 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let index = index_dir(&args.dir)?;
     let splits = index.splits(args.split);
+    let mut o = String::new();
     if args.json {
         let takes: Vec<serde_json::Value> = index
             .takes
@@ -46,10 +49,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "takes": takes,
             "problems": problems,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
-        return Ok(());
+        return emit(&serde_json::to_string_pretty(&out)?);
     }
-    println!("{:<28} {:>3} {:<10} {:<12} {:<10} {:<6} parts", "take", "spk", "type", "emotion", "language", "split");
+    let _ = writeln!(o, "{:<28} {:>3} {:<10} {:<12} {:<10} {:<6} parts", "take", "spk", "type", "emotion", "language", "split");
     for (t, s) in index.takes.iter().zip(&splits) {
         let kind = match t.id.take_type {
             0 => "speech".to_string(),
@@ -58,7 +60,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         };
         let parts: Vec<&str> =
             Part::ALL.iter().map(|p| if t.get(*p).is_some() { p.ext() } else { "-" }).collect();
-        println!(
+        let _ = writeln!(
+            o,
             "{:<28} {:>3} {:<10} {:<12} {:<10} {:<6} {}",
             t.id.to_string(),
             t.id.speaker,
@@ -76,7 +79,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut speakers: Vec<u32> = index.takes.iter().map(|t| t.id.speaker).collect();
     speakers.dedup();
     let complete = index.takes.iter().filter(|t| t.missing().is_empty()).count();
-    println!(
+    let _ = writeln!(
+            o,
         "\n{} takes ({} complete) from {} speakers under {}; split '{}': train {}, val {}, test {}",
         index.takes.len(),
         complete,
@@ -88,12 +92,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         per_split.get(&Split::Test).unwrap_or(&0),
     );
     if index.problems.is_empty() {
-        println!("no problems found");
+        let _ = writeln!(o, "no problems found");
     } else {
-        println!("{} problems:", index.problems.len());
+        let _ = writeln!(o, "{} problems:", index.problems.len());
         for p in &index.problems {
-            println!("  {p}");
+            let _ = writeln!(o, "  {p}");
         }
     }
-    Ok(())
+    emit(&o)
+}
+
+/// Print `text`; a reader that closed the pipe early (`| head`) is not an error.
+fn emit(text: &str) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.write_all(b"\n")).and_then(|_| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        r => Ok(r?),
+    }
 }

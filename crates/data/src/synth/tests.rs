@@ -146,8 +146,6 @@ fn motion_is_predictable_from_audio_and_not_without_it() {
             _ => "RightHand",
         };
         let j = sk.joint_index(name).unwrap();
-        let rest = sk.fk(t.body.position_channels(0, 0), &t.body.local_rotations(0));
-        let _ = rest;
         (0..t.body.frames)
             .step_by(2)
             .map(|f| sk.fk(t.body.position_channels(f, 0), &t.body.local_rotations(f))[j][1])
