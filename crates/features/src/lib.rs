@@ -7,10 +7,14 @@
 //! semantics, SPEC §4).
 
 mod align;
+pub mod cache;
 mod matrix;
+pub mod mel;
 
 pub use align::{align_to, frames_for};
+pub use cache::{read_features, write_features, FeatureCache};
 pub use matrix::FeatureMatrix;
+pub use mel::{MelConfig, MelFeatures};
 
 use unigesture_audio::Waveform;
 
