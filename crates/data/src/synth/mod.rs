@@ -37,7 +37,8 @@
 //! - arm strokes: `stroke = 1.5·tanh(Σ stressed pulses / 1.5)`, pulse peak
 //!   `0.25 s / tempo` after the stressed vowel starts, weighted by the syllable's
 //!   loudness; shoulder flexion / abduction, elbow and wrist rotations
-//!   ([`GestureAxes`]) times speaker amplitude (0.6-1.4) × emotion gesture scale;
+//!   ([`GestureAxes`]) times speaker amplitude (0.6-1.4) × emotion gesture scale
+//!   (capped at 1.6); pulses are `h(τ) = (τ/tp)²·e^(2(1−τ/tp))` ([`motion::pulse`]);
 //!   dominant hand per speaker (right 50 %, left 30 %, both 20 %; off hand 0.3);
 //! - head nods (Head, Neck pitch) on stressed syllables, tp `0.15 s / tempo`;
 //! - slow sway (Spine roll 1.5°, 0.15 Hz), breathing (Spine1 pitch 0.6°, 0.25 Hz);
@@ -105,6 +106,8 @@ pub struct SynthRules {
     pub face_noise: f32,
     pub gesture: GestureAxes,
     pub off_hand: f64,
+    /// Cap on speaker amplitude × emotion gesture scale.
+    pub max_gesture: f64,
     pub stroke_tp_s: f64,
     pub stroke_sat: f64,
     pub nod_deg: f64,
@@ -155,6 +158,7 @@ impl Default for SynthRules {
                 wrist: (2, 12.0, -12.0),
             },
             off_hand: 0.3,
+            max_gesture: 1.6,
             stroke_tp_s: 0.25,
             stroke_sat: 1.5,
             nod_deg: 6.0,

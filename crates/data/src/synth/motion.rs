@@ -8,14 +8,15 @@ use unigesture_face::{FaceAnim, ARKIT_51};
 use unigesture_motion::rotation::{axis_rotation, euler_to_mat, mat_mul, mat_to_euler_near};
 use unigesture_motion::{beat_bvh, Bvh, EulerOrder};
 
-/// Causal pulse `h(τ) = (τ/tp)·e^(1−τ/tp)` for `τ ≥ 0` (peak 1 at `τ = tp`), else 0.
+/// Causal pulse `h(τ) = (τ/tp)²·e^(2(1−τ/tp))` for `τ ≥ 0` (peak 1 at `τ = tp`, zero
+/// value and slope at `τ = 0`, so strokes start smoothly), else 0.
 #[inline]
 pub fn pulse(tau: f64, tp: f64) -> f64 {
     if tau < 0.0 || tau > 8.0 * tp {
         0.0
     } else {
         let u = tau / tp;
-        u * (1.0 - u).exp()
+        u * u * (2.0 * (1.0 - u)).exp()
     }
 }
 
@@ -188,7 +189,7 @@ pub fn render_body(plan: &Plan, rules: &SynthRules, rng: &mut Rng) -> Bvh {
         Handedness::Left => (rules.off_hand, 1.0),
         Handedness::Both => (0.8, 0.8),
     };
-    let amp = (voice.arm_amp * plan.style.gesture) as f64;
+    let amp = ((voice.arm_amp * plan.style.gesture) as f64).min(rules.max_gesture);
     // (joint, axis, degrees at drive 1, which drive)
     enum Src {
         StrokeR,
@@ -243,6 +244,8 @@ pub fn render_body(plan: &Plan, rules: &SynthRules, rng: &mut Rng) -> Bvh {
     let mut shift_state = 0.0f64;
     let mut next_phrase = 0usize;
     let mut motion = Vec::with_capacity(n * nch);
+    // Euler angles are chosen nearest to the previous frame's, so curves never jump.
+    let mut prev: Vec<[f64; 3]> = base_rot.iter().map(|b| b.1).collect();
     for f in 0..n {
         let t = f as f64 * dt;
         let stroke = {
@@ -271,13 +274,14 @@ pub fn render_body(plan: &Plan, rules: &SynthRules, rng: &mut Rng) -> Bvh {
         let mut row = base.clone();
         row[0] += rules.shift_cm * shift_state;
         for (ti, &jt) in touched.iter().enumerate() {
-            let (o, deg0, m0) = base_rot[ti];
+            let (o, _, m0) = base_rot[ti];
             let mut m = m0;
             for (p, src) in pushes.iter().filter(|p| p.0.joint == jt) {
                 let r = axis_rotation(p.axis, (p.deg * drive(src)).to_radians());
                 m = mat_mul(&r, &m);
             }
-            let e = mat_to_euler_near(EulerOrder::XYZ, &m, deg0);
+            let e = mat_to_euler_near(EulerOrder::XYZ, &m, prev[ti]);
+            prev[ti] = e;
             row[o..o + 3].copy_from_slice(&e);
         }
         motion.extend_from_slice(&row);

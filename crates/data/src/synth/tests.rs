@@ -1,5 +1,5 @@
 use super::*;
-use crate::beat::{assign_splits, Split, SplitScheme};
+use crate::beat::{assign_splits, Emotion, Split, SplitScheme};
 use crate::index::index_dir;
 use unigesture_face::ARKIT_51;
 
@@ -168,4 +168,38 @@ fn motion_is_predictable_from_audio_and_not_without_it() {
     println!("jaw {matched:.3} / shuffled {shuffled:.3}; hand height {arm_matched:.3} / shuffled {arm_shuffled:.3}");
     assert!(arm_matched > 0.3, "loudness vs hand height {arm_matched}");
     assert!(arm_shuffled.abs() < arm_matched / 2.0, "shuffled {arm_shuffled} vs {arm_matched}");
+}
+
+#[test]
+fn body_curves_are_smooth_and_gestures_scale_with_emotion() {
+    let rules = SynthRules::default();
+    let mut ranges = Vec::new();
+    for (id, emo) in [(9, Emotion::Neutral), (73, Emotion::Anger), (86, Emotion::Sadness)] {
+        let t = synth_take(&rules, &TakeId::new(2, "scott", 0, id, id), 12.0, 11);
+        assert_eq!(t.emotion, emo);
+        let mut max_geo = 0.0f64;
+        let mut max_jump = 0.0f64;
+        for f in 1..t.body.frames {
+            let (r0, r1) = (t.body.local_rotations(f - 1), t.body.local_rotations(f));
+            for (a, b) in r0.iter().zip(&r1) {
+                max_geo = max_geo.max(unigesture_motion::rotation::angle_between(a, b));
+            }
+            for (x, y) in t.body.frame(f).iter().zip(t.body.frame(f - 1)) {
+                max_jump = max_jump.max((x - y).abs());
+            }
+        }
+        // 0.15 rad per 1/120 s = 1030 deg/s: above any arm speed the rules produce.
+        assert!(max_geo < 0.15, "{emo}: geodesic step {max_geo} rad/frame");
+        assert!(max_jump < 45.0, "{emo}: an Euler channel jumps {max_jump} deg in one frame");
+        let sk = unigesture_motion::beat_skeleton();
+        let j = sk.joint_index("RightHand").unwrap();
+        let ys: Vec<f64> = (0..t.body.frames)
+            .step_by(4)
+            .map(|f| sk.fk(t.body.position_channels(f, 0), &t.body.local_rotations(f))[j][1])
+            .collect();
+        let (lo, hi) = ys.iter().fold((f64::MAX, f64::MIN), |(l, h), y| (l.min(*y), h.max(*y)));
+        ranges.push(hi - lo);
+    }
+    // Same speaker: anger gestures wider than neutral, sadness narrower.
+    assert!(ranges[1] > ranges[0] && ranges[0] > ranges[2], "hand height ranges {ranges:?}");
 }
