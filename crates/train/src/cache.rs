@@ -10,7 +10,6 @@
 //! (align-corners interpolation). Arrays are stored raw; [`crate::dataset::CacheDataset`]
 //! normalises them with the stats when it loads them.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -152,18 +151,6 @@ pub struct TakeArrays {
 /// Header metadata keys of a take file.
 pub const META_SPEC: &str = "audio_features";
 pub const META_TAKE: &str = "take";
-
-/// Write one take file (atomic).
-pub fn write_take(path: &Path, take_id: &str, spec: &str, a: &TakeArrays) -> Result<()> {
-    let mut m = BTreeMap::new();
-    m.insert("body".to_string(), a.body.clone());
-    m.insert("face".to_string(), a.face.clone());
-    m.insert("audio".to_string(), a.audio.clone());
-    let mut meta = BTreeMap::new();
-    meta.insert(META_SPEC.to_string(), spec.to_string());
-    meta.insert(META_TAKE.to_string(), take_id.to_string());
-    arrays::write(path, &m, &meta)
-}
 
 /// Read one take file and check it: the feature spec, the take id, the widths and that all
 /// three arrays have the same frame count.

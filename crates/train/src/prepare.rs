@@ -6,7 +6,8 @@
 //! arrays are written to `takes/{take}.safetensors`; then `meta.json` and the train split's
 //! statistics (`stats/`). Guarantees:
 //! - resumable: a take whose file exists and verifies (same feature spec, fps, take id, widths,
-//!   equal frame counts) is not recomputed; a file that does not verify is recomputed;
+//!   equal frame counts, and source files of the same size and modification time) is not
+//!   recomputed; a file that does not verify is recomputed;
 //! - parallel over takes (`jobs` threads); results (meta order, stats) do not depend on `jobs`:
 //!   statistics are merged in take order;
 //! - a take that fails to load or featurise is reported in `meta.skipped` and the report, never
@@ -68,6 +69,28 @@ struct Done {
 
 /// The header key holding the frame rate of a take file.
 const META_FPS: &str = "fps";
+/// The header key holding the fingerprint of the source files.
+const META_SOURCE: &str = "source";
+
+/// Size and modification time of the take's .bvh, .json and .wav: a changed source file makes
+/// the cached take stale.
+fn source_fingerprint(files: &TakeFiles) -> String {
+    use unigesture_data::Part;
+    [Part::Bvh, Part::Json, Part::Wav]
+        .iter()
+        .map(|&p| {
+            let m = files.get(p).and_then(|f| std::fs::metadata(f).ok());
+            let (len, mtime) = m
+                .map(|m| {
+                    let t = m.modified().ok().and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map(|d| d.as_nanos());
+                    (m.len(), t.unwrap_or(0))
+                })
+                .unwrap_or((0, 0));
+            format!("{}:{len}:{mtime}", p.ext())
+        })
+        .collect::<Vec<_>>()
+        .join(";")
+}
 
 fn process(
     files: &TakeFiles,
@@ -100,12 +123,13 @@ fn process(
         }
         Ok(acc)
     };
+    let source = source_fingerprint(files);
     if path.is_file() {
-        let fps_ok = crate::arrays::read(&path)
-            .ok()
-            .and_then(|f| f.metadata.get(META_FPS).and_then(|v| v.parse::<f64>().ok()))
-            .is_some_and(|v| v == fps);
-        if fps_ok {
+        let header_ok = crate::arrays::read(&path).ok().is_some_and(|f| {
+            f.metadata.get(META_FPS).and_then(|v| v.parse::<f64>().ok()) == Some(fps)
+                && f.metadata.get(META_SOURCE) == Some(&source)
+        });
+        if header_ok {
             if let Ok(a) = cache::read_take(&path, &id, spec, dims) {
                 let acc = accumulate(&a)?;
                 return Ok(Done { entry: entry(a.body.rows, 0), reused: true, warnings: vec![], acc });
@@ -134,11 +158,11 @@ fn process(
         audio: Matrix::new(t, dims.audio, feats.data),
     };
     let acc = accumulate(&arrays)?;
-    write_take_file(&path, &id, spec, fps, &arrays).map_err(|e| e.to_string())?;
+    write_take_file(&path, &id, spec, fps, &source, &arrays).map_err(|e| e.to_string())?;
     Ok(Done { entry: entry(t, 0), reused: false, warnings: take.warnings, acc })
 }
 
-fn write_take_file(path: &Path, id: &str, spec: &str, fps: f64, a: &TakeArrays) -> Result<()> {
+fn write_take_file(path: &Path, id: &str, spec: &str, fps: f64, source: &str, a: &TakeArrays) -> Result<()> {
     use std::collections::BTreeMap;
     let mut m = BTreeMap::new();
     m.insert("body".to_string(), a.body.clone());
@@ -148,6 +172,7 @@ fn write_take_file(path: &Path, id: &str, spec: &str, fps: f64, a: &TakeArrays) 
     meta.insert(cache::META_SPEC.to_string(), spec.to_string());
     meta.insert(cache::META_TAKE.to_string(), id.to_string());
     meta.insert(META_FPS.to_string(), format!("{fps}"));
+    meta.insert(META_SOURCE.to_string(), source.to_string());
     crate::arrays::write(path, &m, &meta)
 }
 

@@ -1,0 +1,195 @@
+//! End to end on a small synthetic BEAT corpus: prepare, each trainer, resume, the bundle.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use burn::prelude::*;
+use unigesture_data::synth::{write_corpus, SynthConfig, SynthRules};
+use unigesture_data::Split;
+use unigesture_features::MelFeatures;
+use unigesture_train::bundle::{assemble, Bundle, BundleParts};
+use unigesture_train::cache::CacheMeta;
+use unigesture_train::config::ConfigSource;
+use unigesture_train::prepare::{prepare, PrepareOptions};
+use unigesture_train::tasks::{body, face, fgd, vqvae};
+use unigesture_train::trainer::RunOptions;
+
+struct Corpus {
+    _tmp: tempfile::TempDir,
+    data: PathBuf,
+    cache: PathBuf,
+}
+
+/// 2 speakers × 4 takes × 8 s, prepared once for all tests of this file.
+fn corpus() -> &'static Corpus {
+    static C: OnceLock<Corpus> = OnceLock::new();
+    C.get_or_init(|| {
+        let tmp = tempfile::tempdir().unwrap();
+        let data = tmp.path().join("beat");
+        let cfg = SynthConfig { speakers: 2, takes: 4, seconds: 8.0, seed: 3 };
+        write_corpus(&data, &cfg, &SynthRules::default()).unwrap();
+        let cache = tmp.path().join("cache");
+        let mut o = PrepareOptions::new(&data, &cache);
+        o.jobs = 2;
+        prepare(&o, &MelFeatures::default()).unwrap();
+        Corpus { _tmp: tmp, data, cache }
+    })
+}
+
+fn run_opts(dir: &Path) -> RunOptions {
+    RunOptions::new(dir)
+}
+
+#[test]
+fn e2e_prepare_writes_a_complete_resumable_cache() {
+    let c = corpus();
+    let meta = CacheMeta::read(&c.cache).unwrap();
+    assert_eq!(meta.takes.len(), 8);
+    assert_eq!(meta.styles, vec!["1_wayne".to_string(), "2_scott".to_string()]);
+    assert_eq!((meta.dims.body, meta.dims.face, meta.dims.audio), (453, 51, 84));
+    assert_eq!(meta.audio_features, "mel");
+    for s in Split::ALL {
+        assert!(meta.takes_of(s).count() >= 2, "split {s} has takes");
+    }
+    for t in &meta.takes {
+        assert!((239..=240).contains(&t.frames), "{} has {} frames", t.id, t.frames);
+        assert_eq!(meta.styles[t.style].split('_').next().unwrap(), t.speaker.to_string());
+    }
+    let stats = unigesture_train::cache::CacheStats::read(&c.cache).unwrap();
+    let train_frames: usize = meta.takes_of(Split::Train).map(|t| t.frames).sum();
+    assert_eq!(stats.body.count as usize, train_frames);
+
+    // A second run reuses every take and gives the same meta and stats, whatever the thread count.
+    let stats_bytes = std::fs::read(c.cache.join("stats/audio.json")).unwrap();
+    let mut o = PrepareOptions::new(&c.data, &c.cache);
+    o.jobs = 1;
+    let r = prepare(&o, &MelFeatures::default()).unwrap();
+    assert_eq!((r.written, r.reused), (0, 8));
+    assert_eq!(r.meta, meta);
+    assert_eq!(std::fs::read(c.cache.join("stats/audio.json")).unwrap(), stats_bytes);
+
+    // A damaged take file is recomputed; a broken take in the corpus is skipped, not fatal.
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("beat");
+    copy_dir(&c.data, &data);
+    let cache = tmp.path().join("cache");
+    let r = prepare(&PrepareOptions::new(&data, &cache), &MelFeatures::default()).unwrap();
+    assert_eq!((r.written, r.reused), (8, 0), "copied sources have new modification times");
+    std::fs::write(cache.join(&meta.takes[0].file), b"truncated").unwrap();
+    let bad = data.join("2/2_scott_0_9_9.bvh");
+    std::fs::write(&bad, "HIERARCHY\nROOT Hips\n{\n").unwrap();
+    let r = prepare(&PrepareOptions::new(&data, &cache), &MelFeatures::default()).unwrap();
+    assert_eq!((r.written, r.reused), (1, 6), "the damaged file is recomputed");
+    assert_eq!(r.meta.takes.len(), 7);
+    assert_eq!(r.meta.skipped.len(), 1);
+    assert!(r.meta.skipped[0].reason.contains("2_scott_0_9_9.bvh"), "{:?}", r.meta.skipped);
+
+    // Another feature spec on the same cache is refused.
+    let other = MelFeatures::new(unigesture_features::MelConfig { n_mels: 40, ..Default::default() }).unwrap();
+    let e = prepare(&PrepareOptions::new(&data, &cache), &other).unwrap_err().to_string();
+    assert!(e.contains("was prepared with audio features \"mel\""), "{e}");
+}
+
+fn copy_dir(src: &Path, dst: &Path) {
+    std::fs::create_dir_all(dst).unwrap();
+    for e in std::fs::read_dir(src).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            copy_dir(&p, &dst.join(e.file_name()));
+        } else {
+            std::fs::copy(&p, dst.join(e.file_name())).unwrap();
+        }
+    }
+}
+
+#[test]
+fn e2e_face_training_loss_falls() {
+    let c = corpus();
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("face");
+    let r = face::train_face(&c.cache, &ConfigSource::Tiny, |cfg| cfg.train.max_steps = Some(600), &run_opts(&run)).unwrap();
+    let (a, b) = (r.first_loss.unwrap(), r.last_loss.unwrap());
+    eprintln!("face: loss {a:.4} -> {b:.4}, valid {:?}, {:.1} steps/s", r.last_valid_loss, r.steps_per_second());
+    assert!(b < 0.7 * a, "face loss {a} -> {b}");
+    // Better than the best audio-blind constant, the train mean (0 in normalised space).
+    let ds = unigesture_train::dataset::CacheDataset::open(&c.cache).unwrap();
+    let val: Vec<f32> = ds.takes.iter().filter(|t| t.split == Split::Val).flat_map(|t| t.face.data.clone()).collect();
+    let baseline = val.iter().map(|v| v * v).sum::<f32>() / val.len() as f32;
+    let v = r.last_valid_loss.unwrap();
+    eprintln!("face: valid {v:.4} vs mean-prediction {baseline:.4}");
+    assert!(v < 0.9 * baseline, "valid loss {v} vs baseline {baseline}");
+    for f in ["train.json", "data.json", "config.json", "model.safetensors", "losses.csv", "loss.png", "stats/face.json", "checkpoint/latest.json"] {
+        assert!(run.join(f).is_file(), "{f} in the run folder");
+    }
+    let (_, cfg) = unigesture_models::face::FaceGenerator::load(&run, &Device::flex()).unwrap();
+    assert_eq!((cfg.audio_dim, cfg.n_styles, cfg.out_dim), (84, 2, 51));
+}
+
+#[test]
+fn e2e_body_resume_repeats_the_uninterrupted_run() {
+    let c = corpus();
+    let tmp = tempfile::tempdir().unwrap();
+    let steps = |cfg: &mut body::BodyTrainConfig| {
+        cfg.train.max_steps = Some(8);
+        cfg.train.batch = 4;
+        cfg.train.checkpoint_every = 100;
+    };
+    let _full = body::train_body(&c.cache, &ConfigSource::Tiny, steps, &run_opts(&tmp.path().join("a"))).unwrap();
+    let mut o = run_opts(&tmp.path().join("b"));
+    o.pause_at_step = Some(4);
+    let half = body::train_body(&c.cache, &ConfigSource::Tiny, steps, &o).unwrap();
+    assert!(half.interrupted && half.steps == 4);
+    let mut o = run_opts(&tmp.path().join("b"));
+    o.resume = true;
+    let rest = body::train_body(&c.cache, &ConfigSource::Tiny, steps, &o).unwrap();
+    assert_eq!((rest.steps, rest.steps_this_run), (8, 4));
+    let a = std::fs::read_to_string(tmp.path().join("a/losses.csv")).unwrap();
+    let b = std::fs::read_to_string(tmp.path().join("b/losses.csv")).unwrap();
+    assert_eq!(a, b, "losses after resume equal the uninterrupted run's");
+    // Resuming with another network is refused.
+    let mut o = run_opts(&tmp.path().join("b"));
+    o.resume = true;
+    let e = body::train_body(&c.cache, &ConfigSource::Tiny, |cfg| cfg.model.n_layers = 1, &o).unwrap_err().to_string();
+    assert!(e.contains("`model`"), "{e}");
+}
+
+#[test]
+fn e2e_bundle_from_all_runs() {
+    let c = corpus();
+    let tmp = tempfile::tempdir().unwrap();
+    let d = |n: &str| tmp.path().join(n);
+    face::train_face(&c.cache, &ConfigSource::Tiny, |cfg| cfg.train.max_steps = Some(3), &run_opts(&d("face"))).unwrap();
+    body::train_body(&c.cache, &ConfigSource::Tiny, |cfg| cfg.train.max_steps = Some(3), &run_opts(&d("body"))).unwrap();
+    let (vr, usage) = vqvae::train_vqvae(&c.cache, &ConfigSource::Tiny, |cfg| cfg.train.max_steps = Some(12), &run_opts(&d("vq"))).unwrap();
+    assert_eq!(vr.steps, 12);
+    assert_eq!(usage.len(), 1, "one shared codebook");
+    assert!(usage[0].used >= 1);
+    assert!(d("vq/codebook.json").is_file());
+    let fr = fgd::train_fgd(&c.cache, &ConfigSource::Tiny, |cfg| cfg.train.max_steps = Some(40), &run_opts(&d("fgd"))).unwrap();
+    assert!(fr.last_loss.unwrap() < fr.first_loss.unwrap(), "FGD AE loss falls: {:?} -> {:?}", fr.first_loss, fr.last_loss);
+
+    let dev = Device::flex();
+    let parts = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: Some(d("fgd")) };
+    let b = assemble(&parts, &d("bundle"), &dev).unwrap();
+    assert_eq!(b.meta.styles.len(), 2);
+    assert_eq!(b.style_index("scott"), Some(1));
+    assert_eq!(b.style_index("1_wayne"), Some(0));
+    assert_eq!(b.face_audio.spec, "mel");
+    assert!(b.fgd.is_some());
+    let again = Bundle::load(&d("bundle"), &dev).unwrap();
+    assert_eq!(again.meta, b.meta);
+
+    // Mismatches are named.
+    let wrong = BundleParts { face: d("body"), ..parts.clone() };
+    let e = assemble(&wrong, &d("bad"), &dev).unwrap_err().to_string();
+    assert!(e.contains("is a `body` run, expected a `face` run"), "{e}");
+    let cfg_path = d("bundle/face/config.json");
+    let mut cfg: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&cfg_path).unwrap()).unwrap();
+    cfg["n_styles"] = 5.into();
+    std::fs::write(&cfg_path, serde_json::to_string(&cfg).unwrap()).unwrap();
+    let e = Bundle::load(&d("bundle"), &dev).unwrap_err().to_string();
+    assert!(e.contains("face"), "{e}");
+    std::fs::remove_file(d("bundle/vqvae/model.safetensors")).unwrap();
+    let e = Bundle::load(&d("bundle"), &dev).unwrap_err().to_string();
+    assert!(e.contains("vqvae") || e.contains("face"), "{e}");
+}
