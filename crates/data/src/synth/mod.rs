@@ -16,12 +16,14 @@
 //!
 //! # The rules (all constants in [`SynthRules`], all randomness in [`plan::Plan`] and
 //! the per-speaker [`plan::Voice`], ChaCha8 seeded by `(seed, take)`)
+//!
 //! Speech ([`voice`]): phrases of 3-9 syllables separated by 0.25-0.7 s pauses;
 //! syllable = optional consonant (p t k s sh f m n; 40-90 ms) + vowel (a e i o u; 90-180
 //! ms, formants F1-F3 scaled per speaker); 30 % of syllables stressed (×1.8 louder, ×1.4
 //! longer, f0 bump `1 + f0_range`); f0 declines by 20 % across a phrase; per speaker
 //! f0 (95-135 or 175-235 Hz), formant scale, tempo 0.85-1.2; emotion scales loudness,
 //! f0, f0 range, tempo ([`plan::EmotionStyle`]).
+//!
 //! Face (60 fps, one-pole filtered towards targets, 30 ms jaw / 40 ms lips):
 //! - `jawOpen = 0.35 · Σ envelope·openness(vowel)`; `mouthLowerDown* = 0.4·jaw`,
 //!   `mouthUpperUp* = 0.12·jaw`; envelope = the vowel amplitude envelope of the audio;
@@ -32,6 +34,7 @@
 //! - `browInnerUp`, `browOuterUp*` = emotion offset + 0.45 · Σ stressed pulses (tp 120 ms);
 //! - blinks: Poisson 0.3 Hz (0.4 s refractory), 150 ms triangle; Gaussian noise
 //!   low-passed at 0.25 s, σ 0.01, all weights clamped to [0, 1].
+//!
 //! Body (120 fps, standing pose of the embedded skeleton's frame 1, rotations added in
 //! the parent frame):
 //! - arm strokes: `stroke = 1.5·tanh(Σ stressed pulses / 1.5)`, pulse peak
@@ -45,6 +48,7 @@
 //! - weight shifts: at each phrase end the side flips with p = 0.6; Hips x moves
 //!   3 cm towards it and tilts 1.5° (one-pole, 0.8 s), Spine counter-tilts;
 //! - noise: low-passed (0.4 s) Gaussian rotations, σ 0.6°, on spine, neck, head, arms.
+//!
 //! Every drive is causal: a pulse starts at its syllable, filters run forward in time.
 //! A model that hears the audio can time jaw, lips, brows, strokes and nods; one that
 //! does not can learn only the pose, the emotion offsets and the rhythm statistics.

@@ -237,7 +237,7 @@ pub fn render_body(plan: &Plan, rules: &SynthRules, rng: &mut Rng) -> Bvh {
     let tempo = voice.tempo as f64;
     let sway_phase = rng.range(0.0, std::f64::consts::TAU);
     let breath_phase = rng.range(0.0, std::f64::consts::TAU);
-    let mut noise = vec![0.0f64; 21];
+    let mut noise = [0.0f64; 21];
     let a_noise = alpha(dt, 0.4) as f64;
     let a_shift = alpha(dt, rules.shift_tau_s) as f64;
     let mut side = if rng.uniform() < 0.5 { 1.0 } else { -1.0 };

@@ -274,7 +274,7 @@ impl Plan {
                             words.push(Word { text: word_text.clone(), start: word_start, end: t });
                         }
                         phrases.push(Phrase { start: phrase_start, end: t });
-                        syllables.extend(phrase_syl.drain(..));
+                        syllables.append(&mut phrase_syl);
                     }
                     break 'phrases;
                 }
@@ -317,7 +317,7 @@ impl Plan {
                 }
             }
             phrases.push(Phrase { start: phrase_start, end: t });
-            syllables.extend(phrase_syl.drain(..));
+            syllables.append(&mut phrase_syl);
             t += rng.range(rules.pause_s.0, rules.pause_s.1) / rate;
             if t >= end_limit {
                 break;
