@@ -155,7 +155,9 @@ def make_whisper_random(wave):
     save_file(tensors, os.path.join(d, "model.safetensors"))
     mel = whisper_mel(wave)
     with torch.no_grad():
-        out = enc(torch.from_numpy(mel), output_hidden_states=True)
+        # tie_last_hidden_states=False: hidden_states[-1] is the last layer's own output (no final
+        # LN), as Wav2Vec2Model returns it; the final LN output is last_hidden_state.
+        out = enc(torch.from_numpy(mel), output_hidden_states=True, tie_last_hidden_states=False)
     n = SECONDS * 50  # frames of the input (the rest is padding)
     ref = {"mel": torch.from_numpy(mel[0, :, :100]).contiguous(),
            "last_hidden_state": out.last_hidden_state[0, :n].contiguous().clone()}

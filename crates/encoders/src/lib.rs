@@ -1,14 +1,107 @@
+//! unigesture-encoders: pretrained speech encoders in burn behind [`AudioFeatures`].
+//!
+//! - [`wav2vec2`]: wav2vec 2.0, HuBERT and WavLM (base and large layouts, any layer's hidden
+//!   states), from a Hugging Face folder (`config.json` + `model.safetensors` or
+//!   `pytorch_model.bin`).
+//! - [`whisper`]: the Whisper encoder (tiny/base/...), from a Hugging Face folder or a
+//!   CTranslate2 `model.bin`, with Whisper's own log-mel front end.
+//! - [`chunk`]: long audio in overlapping windows with bounded memory.
+//! - [`from_spec`]: the front end named by a spec string, the one entry point configs and the
+//!   command line use.
+//!
+//! Numerical parity with `transformers` / `ctranslate2` is checked by the tests in `tests/`
+//! against fixtures written by `scripts/make_encoder_fixtures.py`.
+
+pub mod chunk;
+pub mod ct2;
+pub mod front;
 pub mod wav2vec2;
 pub mod weights;
+pub mod whisper;
+
 use std::path::PathBuf;
+
+pub use chunk::ChunkConfig;
+pub use front::{SpeechFeatures, WhisperFeatures};
+pub use unigesture_features::{AudioFeatures, FeatureError, FeatureMatrix};
 pub use wav2vec2::{Family, SpeechEncoder};
+pub use whisper::WhisperEncoder;
+
+/// Everything that can go wrong loading or running an encoder.
 #[derive(Debug, thiserror::Error)]
 pub enum EncoderError {
+    /// A config file is missing, unreadable or describes something unsupported.
     #[error("{path}: {reason}")]
     Config { path: PathBuf, reason: String },
+    /// A weight file is missing, unreadable, or does not fit the network.
     #[error("{path}: {reason}")]
     Checkpoint { path: PathBuf, reason: String },
+    /// The spec string is malformed.
+    #[error("invalid encoder spec {spec:?}: {reason}")]
+    BadSpec { spec: String, reason: String },
+    /// Feature extraction failed (the built-in front end, bad audio).
+    #[error(transparent)]
+    Features(#[from] FeatureError),
 }
+
+impl From<EncoderError> for FeatureError {
+    fn from(e: EncoderError) -> Self {
+        match e {
+            EncoderError::Features(f) => f,
+            EncoderError::BadSpec { spec, reason } => FeatureError::BadSpec { spec, reason },
+            other => FeatureError::Backend(other.to_string()),
+        }
+    }
+}
+
+/// The burn device the encoders run on (flex CPU backend).
 pub fn device() -> burn::prelude::Device {
     burn::prelude::Device::flex()
+}
+
+/// The front end named by `spec`:
+/// - `mel`: the built-in log-mel front end of `unigesture-features` (no download);
+/// - `wav2vec2:DIR[@LAYER]`, `hubert:DIR[@LAYER]`, `wavlm:DIR[@LAYER]`: a Hugging Face folder,
+///   hidden state `LAYER` (0 = encoder input, default = the last layer);
+/// - `whisper:DIR[@LAYER]` (Hugging Face folder, or a folder with a CTranslate2 `model.bin`) or
+///   `whisper:FILE.bin[@LAYER]` (CTranslate2 file).
+///
+/// The `@LAYER` suffix is read only when what follows the last `@` is a number, so folders
+/// with `@` in their names still work.
+pub fn from_spec(spec: &str) -> Result<Box<dyn AudioFeatures>, EncoderError> {
+    let bad = |reason: &str| EncoderError::BadSpec { spec: spec.to_string(), reason: reason.to_string() };
+    let spec_trim = spec.trim();
+    if spec_trim == "mel" {
+        return Err(bad("the built-in mel front end is not in unigesture-features yet"));
+    }
+    let (kind, rest) = spec_trim
+        .split_once(':')
+        .ok_or_else(|| bad("expected mel, wav2vec2:DIR, hubert:DIR, wavlm:DIR or whisper:DIR|FILE.bin"))?;
+    let (path, layer) = match rest.rsplit_once('@') {
+        Some((p, l)) if !l.is_empty() && l.chars().all(|c| c.is_ascii_digit()) => {
+            (p, Some(l.parse::<usize>().map_err(|_| bad("layer index too large"))?))
+        }
+        _ => (rest, None),
+    };
+    if path.is_empty() {
+        return Err(bad("missing the model path after ':'"));
+    }
+    let path = PathBuf::from(path);
+    let dev = device();
+    match kind {
+        "wav2vec2" | "hubert" | "wavlm" => {
+            let family = match kind {
+                "wav2vec2" => Family::Wav2Vec2,
+                "hubert" => Family::Hubert,
+                _ => Family::WavLm,
+            };
+            let enc = SpeechEncoder::load(&path, family, &dev)?;
+            Ok(Box::new(SpeechFeatures::new(enc, layer, ChunkConfig::default(), spec_trim)?))
+        }
+        "whisper" => {
+            let enc = WhisperEncoder::load(&path, &dev)?;
+            Ok(Box::new(WhisperFeatures::new(enc, layer, ChunkConfig::whisper_default(), spec_trim)?))
+        }
+        other => Err(bad(&format!("unknown encoder {other:?} (expected wav2vec2, hubert, wavlm or whisper)"))),
+    }
 }

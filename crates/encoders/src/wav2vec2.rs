@@ -189,12 +189,38 @@ pub struct ConvLayer {
     pub layer_norm: Option<FeatNorm>,
 }
 
+/// Per-channel mean and (biased) variance over time of the first conv's output, for the
+/// "group" feature-extractor norm (one group per channel: its statistics span the whole input).
+#[derive(Debug, Clone)]
+pub struct GroupStats {
+    pub mean: Vec<f32>,
+    pub var: Vec<f32>,
+}
+
 impl ConvLayer {
-    fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+    fn forward(&self, x: Tensor<3>, stats: Option<&GroupStats>) -> Tensor<3> {
         let x = self.conv.forward(x);
         let x = match &self.layer_norm {
             None => x,
-            Some(FeatNorm::Group(g)) => g.forward(x),
+            Some(FeatNorm::Group(g)) => match stats {
+                None => g.forward(x),
+                Some(st) => {
+                    // the same affine normalisation with statistics given from outside
+                    let dev = x.device();
+                    let c = st.mean.len();
+                    let mean = Tensor::<1>::from_data(TensorData::new(st.mean.clone(), [c]), &dev).reshape([1, c, 1]);
+                    let inv: Vec<f32> = st.var.iter().map(|v| 1.0 / (*v as f64 + g.epsilon).sqrt() as f32).collect();
+                    let inv = Tensor::<1>::from_data(TensorData::new(inv, [c]), &dev).reshape([1, c, 1]);
+                    let mut y = (x - mean) * inv;
+                    if let Some(gamma) = &g.gamma {
+                        y = y * gamma.val().reshape([1, c, 1]);
+                    }
+                    if let Some(beta) = &g.beta {
+                        y = y + beta.val().reshape([1, c, 1]);
+                    }
+                    y
+                }
+            },
             Some(FeatNorm::Layer(l)) => l.forward(x.swap_dims(1, 2)).swap_dims(1, 2),
         };
         gelu(x)
@@ -423,20 +449,61 @@ impl SpeechModel {
         }
     }
 
-    /// Conv features `[B, T, C_last]` of a waveform batch `[B, N]`.
-    pub fn extract_features(&self, wav: Tensor<2>) -> Tensor<3> {
+    /// Conv features `[B, T, C_last]` of a waveform batch `[B, N]`; `stats` replaces the
+    /// group norm's own statistics (see [`Self::group_stats`]).
+    pub fn extract_features(&self, wav: Tensor<2>, stats: Option<&GroupStats>) -> Tensor<3> {
         let mut x = wav.unsqueeze_dim(1); // [B, 1, N]
         for l in &self.feature_extractor.conv_layers {
-            x = l.forward(x);
+            x = l.forward(x, stats);
         }
         x.swap_dims(1, 2)
+    }
+
+    /// For a "group"-norm feature extractor: the norm's statistics over the whole of `x`
+    /// (one mono waveform), accumulated in blocks of `block` conv frames so that memory stays
+    /// bounded; `None` for the "layer" norm (which is local in time).
+    pub fn group_stats(&self, x: &[f32], block: usize, device: &Device) -> Option<GroupStats> {
+        let first = self.feature_extractor.conv_layers.first()?;
+        if !matches!(first.layer_norm, Some(FeatNorm::Group(_))) {
+            return None;
+        }
+        let [c, _, k] = first.conv.weight.dims();
+        let s = first.conv.stride;
+        if x.len() < k {
+            return None;
+        }
+        let n = (x.len() - k) / s + 1;
+        let (mut sum, mut sq) = (vec![0f64; c], vec![0f64; c]);
+        let mut a = 0;
+        while a < n {
+            let b = (a + block.max(1)).min(n);
+            let seg = x[s * a..s * (b - 1) + k].to_vec();
+            let len = seg.len();
+            let t = Tensor::<3>::from_data(TensorData::new(seg, [1, 1, len]), device);
+            let y = first.conv.forward(t); // [1, C, b - a]
+            let s1 = y.clone().sum_dim(2).into_data().try_into_vec::<f32>().unwrap_or_default();
+            let s2 = (y.clone() * y).sum_dim(2).into_data().try_into_vec::<f32>().unwrap_or_default();
+            for ch in 0..c.min(s1.len()).min(s2.len()) {
+                sum[ch] += s1[ch] as f64;
+                sq[ch] += s2[ch] as f64;
+            }
+            a = b;
+        }
+        let mean: Vec<f64> = sum.iter().map(|v| v / n as f64).collect();
+        let var = sq.iter().zip(&mean).map(|(q, m)| ((q / n as f64) - m * m).max(0.0) as f32).collect();
+        Some(GroupStats { mean: mean.into_iter().map(|m| m as f32).collect(), var })
     }
 
     /// Hidden states `0..=max_layer` (see the module docs) of a waveform batch `[B, N]`;
     /// layers past `max_layer` are not computed. When `max_layer` is the last layer, the
     /// encoder's `last_hidden_state` comes too (for pre-LN models: the final LN applied).
-    pub fn forward_hidden(&self, wav: Tensor<2>, max_layer: usize) -> (Vec<Tensor<3>>, Option<Tensor<3>>) {
-        let feats = self.extract_features(wav);
+    pub fn forward_hidden(
+        &self,
+        wav: Tensor<2>,
+        max_layer: usize,
+        stats: Option<&GroupStats>,
+    ) -> (Vec<Tensor<3>>, Option<Tensor<3>>) {
+        let feats = self.extract_features(wav, stats);
         let feats = match &self.feature_projection.layer_norm {
             Some(ln) => ln.forward(feats),
             None => feats,
@@ -556,17 +623,35 @@ impl SpeechEncoder {
     /// `last_hidden_state` when `max_layer` is the last layer (see the module docs).
     pub fn hidden_states(&self, samples: &[f32], max_layer: usize) -> (Vec<Tensor<2>>, Option<Tensor<2>>) {
         let x = if self.normalize { normalize(samples) } else { samples.to_vec() };
+        self.hidden_states_prepared(&x, max_layer, None)
+    }
+
+    /// [`Self::hidden_states`] of samples already normalised (when the model asks for it),
+    /// with the group norm's statistics optionally given (see [`SpeechModel::group_stats`]).
+    pub fn hidden_states_prepared(
+        &self,
+        x: &[f32],
+        max_layer: usize,
+        stats: Option<&GroupStats>,
+    ) -> (Vec<Tensor<2>>, Option<Tensor<2>>) {
         let n = x.len();
+        let x = x.to_vec();
         let wav = Tensor::<2>::from_data(TensorData::new(x, [1, n]), &self.device);
-        let (hs, last) = self.model.forward_hidden(wav, max_layer);
+        let (hs, last) = self.model.forward_hidden(wav, max_layer, stats);
         (hs.into_iter().map(|h| h.squeeze_dim(0)).collect(), last.map(|h| h.squeeze_dim(0)))
     }
 
     /// One selected output `[T, hidden]`: hidden state `layer`, or `last_hidden_state` for `None`.
     pub fn layer_output(&self, samples: &[f32], layer: Option<usize>) -> Tensor<2> {
+        let x = if self.normalize { normalize(samples) } else { samples.to_vec() };
+        self.layer_output_prepared(&x, layer, None)
+    }
+
+    /// [`Self::layer_output`] of samples already normalised (when the model asks for it).
+    pub fn layer_output_prepared(&self, x: &[f32], layer: Option<usize>, stats: Option<&GroupStats>) -> Tensor<2> {
         match layer {
-            Some(l) => self.hidden_states(samples, l).0.pop().expect("at least one hidden state"),
-            None => self.hidden_states(samples, self.num_layers()).1.expect("last layer requested"),
+            Some(l) => self.hidden_states_prepared(x, l, stats).0.pop().expect("at least one hidden state"),
+            None => self.hidden_states_prepared(x, self.num_layers(), stats).1.expect("last layer requested"),
         }
     }
 }
