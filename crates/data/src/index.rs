@@ -186,6 +186,11 @@ impl Index {
         self.splits(scheme).into_iter().zip(&self.takes).filter(|(s, _)| *s == which).map(|(_, t)| t).collect()
     }
 
+    /// The takes of one split that have body, face and audio (what training loads).
+    pub fn usable(&self, scheme: SplitScheme, which: Split) -> Vec<&TakeFiles> {
+        self.split(scheme, which).into_iter().filter(|t| t.has_motion_face_audio()).collect()
+    }
+
     pub fn find(&self, id: &TakeId) -> Option<&TakeFiles> {
         self.takes.iter().find(|t| &t.id == id)
     }
@@ -276,6 +281,7 @@ mod tests {
         std::fs::write(d.join("5/readme.txt"), b"x").unwrap();
         std::fs::write(d.join("5/.DS_Store"), b"x").unwrap();
         std::fs::write(d.join("7_bob_0_1_1.json"), b"x").unwrap();
+        std::fs::write(d.join("5/5_stewart_0_9_9.bvh"), b"x").unwrap();
         let idx = index_dir(d).unwrap();
         assert_eq!(idx.takes.len(), 3);
         assert_eq!(idx.takes[0].id.to_string(), "2_scott_0_1_1");
@@ -290,6 +296,10 @@ mod tests {
         assert!(has(&|p| matches!(p, Problem::Stray { path, .. } if path.ends_with("readme.txt"))));
         assert!(has(&|p| matches!(p, Problem::SpeakerName { take, expected } if take == "7_bob_0_1_1" && expected == "sophie")));
         assert!(!has(&|p| matches!(p, Problem::Stray { path, .. } if path.ends_with(".DS_Store"))));
+        assert!(has(&|p| matches!(p, Problem::Duplicate { take, part: Part::Bvh, used, ignored }
+            if take == "5_stewart_0_9_9" && used.ends_with("5/5_stewart_0_9_9.bvh") && ignored.ends_with("sub/5_stewart_0_9_9.bvh"))));
+        assert_eq!(idx.usable(SplitScheme::Beat, Split::Test).len(), 1, "only 2_scott_0_1_1 is complete in test");
+        assert_eq!(idx.usable(SplitScheme::Beat, Split::Train).len(), 0, "5_stewart lacks its face");
         let missing = idx.problems.iter().filter(|p| matches!(p, Problem::Missing { .. })).count();
         assert_eq!(missing, 4 + 5);
         let shown: Vec<String> = idx.problems.iter().map(|p| p.to_string()).collect();
