@@ -40,7 +40,7 @@ struct Bin {
 
 impl Bin {
     fn view(&mut self, bytes: &[u8], target: Option<u32>) -> usize {
-        while self.data.len() % 4 != 0 {
+        while !self.data.len().is_multiple_of(4) {
             self.data.push(0);
         }
         let mut v = json!({"buffer": 0, "byteOffset": self.data.len(), "byteLength": bytes.len()});
@@ -348,7 +348,7 @@ pub fn glb_bytes(clip: &Clip) -> Result<Vec<u8>, ExportError> {
         face_extras = json!({"fps": face.fps, "names": face.names, "head_joint": clip.joint_names[head]});
     }
 
-    while bin.data.len() % 4 != 0 {
+    while !bin.data.len().is_multiple_of(4) {
         bin.data.push(0);
     }
     let doc = json!({
@@ -365,7 +365,7 @@ pub fn glb_bytes(clip: &Clip) -> Result<Vec<u8>, ExportError> {
         "extras": {"fps": clip.fps, "frames": nf, "source_units_per_meter": clip.units_per_meter, "face": face_extras},
     });
     let mut js = serde_json::to_vec(&doc).expect("json of plain values");
-    while js.len() % 4 != 0 {
+    while !js.len().is_multiple_of(4) {
         js.push(b' ');
     }
     let total = 12 + 8 + js.len() + 8 + bin.data.len();

@@ -262,7 +262,7 @@ mod tests {
             let (ox, oy) = ((i % 4) * 100, (i / 4) * 150);
             (0..150).flat_map(|y| buf[(oy + y) * 400 + ox..(oy + y) * 400 + ox + 100].to_vec()).collect()
         };
-        assert!(tile(0).iter().any(|&p| p == 3), "right side drawn in blue");
+        assert!(tile(0).contains(&3), "right side drawn in blue");
         assert_ne!(tile(0), tile(3), "the arm moved between tiles");
         let still = contact_sheet_png(&waving(90, true), &o).unwrap();
         let mut r = png::Decoder::new(Cursor::new(&still)).read_info().unwrap();

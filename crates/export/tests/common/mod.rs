@@ -59,8 +59,8 @@ fn gltf_positions_at(doc: &gltf::Document, blob: &[u8], f: usize) -> Vec<(String
         let reader = ch.reader(|_| Some(blob));
         let node = ch.target().node().index();
         match reader.read_outputs().unwrap() {
-            gltf::animation::util::ReadOutputs::Translations(it) => t[node] = it.skip(f).next().unwrap(),
-            gltf::animation::util::ReadOutputs::Rotations(it) => r[node] = it.into_f32().skip(f).next().unwrap(),
+            gltf::animation::util::ReadOutputs::Translations(mut it) => t[node] = it.nth(f).unwrap(),
+            gltf::animation::util::ReadOutputs::Rotations(it) => r[node] = it.into_f32().nth(f).unwrap(),
             _ => {}
         }
     }
