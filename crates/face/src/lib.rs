@@ -326,12 +326,13 @@ fn snap(fps: f64) -> f64 {
 }
 
 /// Read a BEAT face JSON (warnings dropped; see [`read_beat_json_checked`]).
-pub fn read_beat_json(path: &Path) -> Result<FaceAnim, FaceError> {
+pub fn read_beat_json(path: impl AsRef<Path>) -> Result<FaceAnim, FaceError> {
     read_beat_json_checked(path).map(|(a, _)| a)
 }
 
 /// Read a BEAT face JSON and return the tolerated problems too.
-pub fn read_beat_json_checked(path: &Path) -> Result<(FaceAnim, Vec<FaceWarning>), FaceError> {
+pub fn read_beat_json_checked(path: impl AsRef<Path>) -> Result<(FaceAnim, Vec<FaceWarning>), FaceError> {
+    let path = path.as_ref();
     let bytes = unigesture_io::read(path)?;
     parse_beat_json(&bytes, path)
 }
@@ -449,7 +450,8 @@ pub fn beat_json_string(anim: &FaceAnim) -> Result<String, FaceError> {
 }
 
 /// Write a BEAT face JSON atomically.
-pub fn write_beat_json(path: &Path, anim: &FaceAnim) -> Result<(), FaceError> {
+pub fn write_beat_json(path: impl AsRef<Path>, anim: &FaceAnim) -> Result<(), FaceError> {
+    let path = path.as_ref();
     let s = beat_json_string(anim).map_err(|e| fmt_err(path, e.to_string()))?;
     unigesture_io::write_atomic(path, s.as_bytes())?;
     Ok(())
@@ -512,7 +514,12 @@ pub fn arkit_csv_string(anim: &FaceAnim, head: Option<&[HeadRotation]>) -> Resul
 }
 
 /// Write the Live Link Face CSV atomically; `head` gives yaw, pitch, roll per frame.
-pub fn write_arkit_csv(path: &Path, anim: &FaceAnim, head: Option<&[HeadRotation]>) -> Result<(), FaceError> {
+pub fn write_arkit_csv(
+    path: impl AsRef<Path>,
+    anim: &FaceAnim,
+    head: Option<&[HeadRotation]>,
+) -> Result<(), FaceError> {
+    let path = path.as_ref();
     let s = arkit_csv_string(anim, head).map_err(|e| fmt_err(path, e.to_string()))?;
     unigesture_io::write_atomic(path, s.as_bytes())?;
     Ok(())
@@ -521,7 +528,8 @@ pub fn write_arkit_csv(path: &Path, anim: &FaceAnim, head: Option<&[HeadRotation
 /// Read a Live Link Face CSV (ours or the app's): the 52 shapes under their ARKit
 /// (camelCase) names in [`LIVE_LINK_52`] order, head rotations, and the rate from the
 /// timecodes (`fps_hint` when they cannot tell, e.g. a single row).
-pub fn read_arkit_csv(path: &Path, fps_hint: f64) -> Result<(FaceAnim, Vec<HeadRotation>), FaceError> {
+pub fn read_arkit_csv(path: impl AsRef<Path>, fps_hint: f64) -> Result<(FaceAnim, Vec<HeadRotation>), FaceError> {
+    let path = path.as_ref();
     let text = unigesture_io::read_to_string(path)?;
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
     let (_, header) = lines.next().ok_or_else(|| fmt_err(path, "empty CSV"))?;

@@ -152,6 +152,9 @@ pub enum BvhError {
     Io(#[from] unigesture_io::IoError),
     #[error("{source_name}:{line}: {message}")]
     Parse { source_name: String, line: usize, message: String },
+    /// An in-memory [`Bvh`] that cannot be written (inconsistent sizes, bad values).
+    #[error("{path}: cannot write BVH: {message}")]
+    Invalid { path: String, message: String },
 }
 
 impl BvhError {
@@ -162,7 +165,7 @@ impl BvhError {
     pub fn line(&self) -> Option<usize> {
         match self {
             BvhError::Parse { line, .. } => Some(*line),
-            BvhError::Io(_) => None,
+            BvhError::Io(_) | BvhError::Invalid { .. } => None,
         }
     }
 }
@@ -333,7 +336,8 @@ impl Bvh {
     }
 
     /// Read and parse a file (errors name the path).
-    pub fn read(path: &Path) -> Result<(Bvh, Vec<BvhWarning>), BvhError> {
+    pub fn read(path: impl AsRef<Path>) -> Result<(Bvh, Vec<BvhWarning>), BvhError> {
+        let path = path.as_ref();
         let bytes = unigesture_io::read(path)?;
         let name = path.display().to_string();
         let text = std::str::from_utf8(&bytes).map_err(|e| {
@@ -406,8 +410,51 @@ impl Bvh {
         s
     }
 
-    /// Write atomically (temp file + rename).
-    pub fn write(&self, path: &Path) -> Result<(), BvhError> {
+    /// Check that the struct describes a writable file: at least one joint, parents before
+    /// children, `motion.len() == frames × num_channels()`, finite values, positive frame
+    /// time, names without line breaks.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.joints.is_empty() {
+            return Err("no joints".into());
+        }
+        for (i, j) in self.joints.iter().enumerate() {
+            if let Some(p) = j.parent {
+                if p >= i {
+                    return Err(format!("joint {i} '{}' has parent {p}, which does not precede it", j.name));
+                }
+            }
+            if j.name.trim().is_empty() || j.name.contains(['\n', '\r', '{', '}']) {
+                return Err(format!("joint {i} has an unusable name {:?}", j.name));
+            }
+            if j.offset.iter().chain(j.end_site.iter().flatten()).any(|v| !v.is_finite()) {
+                return Err(format!("joint '{}' has a non-finite offset", j.name));
+            }
+        }
+        if self.joints[0].parent.is_some() {
+            return Err("the first joint is not a root".into());
+        }
+        let nch = self.num_channels();
+        if self.motion.len() != self.frames * nch {
+            return Err(format!(
+                "{} motion values for {} frames × {nch} channels",
+                self.motion.len(),
+                self.frames
+            ));
+        }
+        if !(self.frame_time > 0.0 && self.frame_time.is_finite()) {
+            return Err(format!("frame time {} is not positive", self.frame_time));
+        }
+        if let Some(i) = self.motion.iter().position(|v| !v.is_finite()) {
+            return Err(format!("non-finite value in frame {}, channel {}", i / nch.max(1), i % nch.max(1)));
+        }
+        Ok(())
+    }
+
+    /// Write atomically (temp file + rename) after [`Bvh::validate`].
+    pub fn write(&self, path: impl AsRef<Path>) -> Result<(), BvhError> {
+        let path = path.as_ref();
+        self.validate()
+            .map_err(|message| BvhError::Invalid { path: path.display().to_string(), message })?;
         unigesture_io::write_atomic(path, self.to_bvh_string().as_bytes())?;
         Ok(())
     }
@@ -855,6 +902,19 @@ mod tests {
             deep.push_str(&format!("JOINT j{i}\n{{\n"));
         }
         assert!(Bvh::parse(&deep, "deep").is_err());
+    }
+
+    #[test]
+    fn write_refuses_inconsistent_structs() {
+        let (mut b, _) = Bvh::parse(SMALL, "a").unwrap();
+        assert!(b.validate().is_ok());
+        let dir = std::env::temp_dir().join(format!("ug-motion-{}", std::process::id()));
+        b.motion.pop();
+        let e = b.write(dir.join("x.bvh")).unwrap_err().to_string();
+        assert!(e.contains("x.bvh") && e.contains("23 motion values"), "{e}");
+        b.motion.push(f64::NAN);
+        assert!(b.validate().unwrap_err().contains("frame 1, channel 11"));
+        assert!(!dir.join("x.bvh").exists());
     }
 
     #[test]
