@@ -371,6 +371,11 @@ mod tests {
             let e = FgdAutoencoder::load_with_config(dir.path(), &wrong, &device).unwrap_err();
             assert!(e.to_string().contains("model.safetensors"), "{e}");
         }
+        let w = dir.path().join("model.safetensors");
+        let bytes = std::fs::read(&w).unwrap();
+        std::fs::write(&w, &bytes[..bytes.len() / 2]).unwrap();
+        let e = FgdAutoencoder::load(dir.path(), &device).unwrap_err();
+        assert!(matches!(e, CheckpointError::Weights { .. }), "{e}");
         std::fs::write(dir.path().join("config.json"), "{\"n_joints\": 5}").unwrap();
         assert!(matches!(FgdAutoencoder::load(dir.path(), &device), Err(CheckpointError::Config { .. })));
     }
