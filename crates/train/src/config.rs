@@ -62,3 +62,64 @@ pub(crate) fn fit_dim(field: &mut usize, cache: usize, what: &str, src: &ConfigS
         Ok(())
     }
 }
+
+/// Command-line overrides of a training config (`--epochs`, `--max-steps`, `--batch`, `--lr`,
+/// `--seed`, `--checkpoint-every`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Overrides {
+    pub epochs: Option<u64>,
+    pub max_steps: Option<u64>,
+    pub batch: Option<usize>,
+    pub lr: Option<f64>,
+    pub seed: Option<u64>,
+    pub checkpoint_every: Option<u64>,
+}
+
+/// The parts of every network's training config the overrides touch.
+pub trait TrainConfigParts {
+    fn loop_mut(&mut self) -> &mut crate::trainer::LoopConfig;
+    fn optim_mut(&mut self) -> &mut crate::optim::OptimConfig;
+}
+
+impl Overrides {
+    /// Apply to `c`. `--epochs` without `--max-steps` clears a preset's step limit.
+    pub fn apply<C: TrainConfigParts>(&self, c: &mut C) {
+        let l = c.loop_mut();
+        if let Some(e) = self.epochs {
+            l.epochs = e;
+            if self.max_steps.is_none() {
+                l.max_steps = None;
+            }
+        }
+        if let Some(m) = self.max_steps {
+            l.max_steps = Some(m);
+        }
+        if let Some(b) = self.batch {
+            l.batch = b;
+        }
+        if let Some(s) = self.seed {
+            l.seed = s;
+        }
+        if let Some(k) = self.checkpoint_every {
+            l.checkpoint_every = k;
+        }
+        if let Some(lr) = self.lr {
+            c.optim_mut().lr = lr;
+        }
+    }
+}
+
+macro_rules! parts {
+    ($($t:ty),*) => {$(
+        impl TrainConfigParts for $t {
+            fn loop_mut(&mut self) -> &mut crate::trainer::LoopConfig { &mut self.train }
+            fn optim_mut(&mut self) -> &mut crate::optim::OptimConfig { &mut self.optim }
+        }
+    )*};
+}
+parts!(
+    crate::tasks::face::FaceTrainConfig,
+    crate::tasks::body::BodyTrainConfig,
+    crate::tasks::vqvae::VqTrainConfig,
+    crate::tasks::fgd::FgdTrainConfig
+);

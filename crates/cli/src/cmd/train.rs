@@ -1,8 +1,227 @@
-//! `unigesture train` (not built yet: owned by the issue that provides it).
+//! `unigesture train face|body|vqvae|fgd|all|bundle`: train one network from a prepared cache
+//! into a run folder, train everything and bundle it, or assemble a bundle from finished runs.
+//! Ctrl-C stops after the current step with a checkpoint; `--resume` continues exactly.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use anyhow::Context;
+use burn::prelude::Device;
+use unigesture_features::{AudioFeatures, MelFeatures};
+use unigesture_train::bundle::{assemble, BundleParts};
+use unigesture_train::config::{ConfigSource, Overrides};
+use unigesture_train::tasks::{body, face, fgd, vqvae, TrainReport};
+use unigesture_train::trainer::RunOptions;
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    #[command(subcommand)]
+    what: What,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`unigesture train` is not built yet")
+#[derive(clap::Subcommand)]
+enum What {
+    /// The face generator (audio features + style -> 51 ARKit blendshapes).
+    Face(TrainArgs),
+    /// The body diffusion denoiser (Transformer-XL memory over consecutive windows).
+    Body(TrainArgs),
+    /// The VQ-VAE that fuses face and body.
+    Vqvae(TrainArgs),
+    /// The motion autoencoder of the FGD metric.
+    Fgd(TrainArgs),
+    /// All four in turn into OUT/{face,body,vqvae,fgd}, then the bundle OUT/bundle.
+    All(TrainArgs),
+    /// Assemble a model bundle from finished runs.
+    Bundle(BundleArgs),
+}
+
+#[derive(clap::Args)]
+struct TrainArgs {
+    /// Prepared cache (`unigesture prepare`).
+    #[arg(long)]
+    cache: PathBuf,
+    /// paper | tiny | a .json / .toml training config.
+    #[arg(long, default_value = "paper")]
+    config: String,
+    /// Run folder (for `all`: the parent of the runs and the bundle).
+    #[arg(long)]
+    out: PathBuf,
+    /// Epochs (clears the config's step limit unless --max-steps is given too).
+    #[arg(long)]
+    epochs: Option<u64>,
+    /// Stop after this many optimisation steps.
+    #[arg(long)]
+    max_steps: Option<u64>,
+    #[arg(long)]
+    batch: Option<usize>,
+    /// Base learning rate.
+    #[arg(long)]
+    lr: Option<f64>,
+    #[arg(long)]
+    seed: Option<u64>,
+    #[arg(long)]
+    checkpoint_every: Option<u64>,
+    /// Continue from the run folder's checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(clap::Args)]
+struct BundleArgs {
+    #[arg(long)]
+    face: PathBuf,
+    #[arg(long)]
+    body: PathBuf,
+    #[arg(long)]
+    vqvae: PathBuf,
+    #[arg(long)]
+    fgd: Option<PathBuf>,
+    /// Bundle folder to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// The audio front end named by `spec` (`mel` is built in; the rest load an encoder).
+pub fn audio_front_end(spec: &str) -> anyhow::Result<Box<dyn AudioFeatures>> {
+    if spec.trim() == "mel" {
+        return Ok(Box::new(MelFeatures::default()));
+    }
+    unigesture_encoders::from_spec(spec).with_context(|| format!("loading the audio front end {spec:?}"))
+}
+
+fn stop_flag() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    // A second Ctrl-C exits at once.
+    let _ = ctrlc::set_handler(move || {
+        if s.swap(true, Ordering::SeqCst) {
+            eprintln!("\ninterrupted again: exiting without waiting for the checkpoint");
+            std::process::exit(130);
+        }
+        eprintln!("\nCtrl-C: stopping after this step and writing a checkpoint (Ctrl-C again to quit now)");
+    });
+    stop
+}
+
+impl TrainArgs {
+    fn overrides(&self) -> Overrides {
+        Overrides {
+            epochs: self.epochs,
+            max_steps: self.max_steps,
+            batch: self.batch,
+            lr: self.lr,
+            seed: self.seed,
+            checkpoint_every: self.checkpoint_every,
+        }
+    }
+
+    fn options(&self, run: &Path, label: &str, stop: &Arc<AtomicBool>) -> RunOptions {
+        let mut o = RunOptions::new(run);
+        o.resume = self.resume;
+        o.show_progress = !self.quiet;
+        o.stop = stop.clone();
+        o.label = label.into();
+        o
+    }
+}
+
+fn write_args(run: &Path) -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let json = serde_json::json!({ "argv": args, "cwd": std::env::current_dir().ok() });
+    unigesture_io::write_atomic(&run.join("args.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
+    Ok(())
+}
+
+fn print_report(what: &str, r: &TrainReport) {
+    let f = |v: Option<f32>| v.map_or("-".to_string(), |v| format!("{v:.5}"));
+    println!(
+        "{what}: {} steps ({} now, {:.2} steps/s, {:.1} s){}; loss {} -> {}, valid {}; {} params; {} train / {} valid windows; run {}",
+        r.steps,
+        r.steps_this_run,
+        r.steps_per_second(),
+        r.seconds,
+        if r.interrupted { ", stopped early (resume with --resume)" } else { "" },
+        f(r.first_loss),
+        f(r.last_loss),
+        f(r.last_valid_loss),
+        r.params,
+        r.train_windows,
+        r.valid_windows,
+        r.run_dir.display()
+    );
+}
+
+fn train_one(which: &str, a: &TrainArgs, run: &Path, stop: &Arc<AtomicBool>) -> anyhow::Result<TrainReport> {
+    let src = ConfigSource::parse(&a.config);
+    let ov = a.overrides();
+    let o = a.options(run, which, stop);
+    std::fs::create_dir_all(run).with_context(|| format!("creating {}", run.display()))?;
+    write_args(run)?;
+    let ctx = || format!("training {which} from {} into {}", a.cache.display(), run.display());
+    let r = match which {
+        "face" => face::train_face(&a.cache, &src, |c| ov.apply(c), &o).with_context(ctx)?,
+        "body" => body::train_body(&a.cache, &src, |c| ov.apply(c), &o).with_context(ctx)?,
+        "vqvae" => {
+            let (r, usage) = vqvae::train_vqvae(&a.cache, &src, |c| ov.apply(c), &o).with_context(ctx)?;
+            for u in usage {
+                println!(
+                    "codebook {}: {}/{} codes used, perplexity {:.1}, {} dead, {} restarted",
+                    u.name, u.used, u.size, u.perplexity, u.dead, u.restarts
+                );
+            }
+            r
+        }
+        "fgd" => fgd::train_fgd(&a.cache, &src, |c| ov.apply(c), &o).with_context(ctx)?,
+        _ => unreachable!("subcommand names"),
+    };
+    print_report(which, &r);
+    Ok(r)
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.what {
+        What::Face(a) => train_one("face", &a, &a.out.clone(), &stop_flag()).map(|_| ()),
+        What::Body(a) => train_one("body", &a, &a.out.clone(), &stop_flag()).map(|_| ()),
+        What::Vqvae(a) => train_one("vqvae", &a, &a.out.clone(), &stop_flag()).map(|_| ()),
+        What::Fgd(a) => train_one("fgd", &a, &a.out.clone(), &stop_flag()).map(|_| ()),
+        What::All(a) => {
+            let stop = stop_flag();
+            for which in ["face", "body", "vqvae", "fgd"] {
+                let r = train_one(which, &a, &a.out.join(which), &stop)?;
+                if r.interrupted {
+                    println!("stopped; run the same command with --resume to continue");
+                    return Ok(());
+                }
+            }
+            let parts = BundleParts {
+                face: a.out.join("face"),
+                body: a.out.join("body"),
+                vqvae: a.out.join("vqvae"),
+                fgd: Some(a.out.join("fgd")),
+            };
+            bundle(&parts, &a.out.join("bundle"))
+        }
+        What::Bundle(b) => {
+            let parts = BundleParts { face: b.face, body: b.body, vqvae: b.vqvae, fgd: b.fgd };
+            bundle(&parts, &b.out)
+        }
+    }
+}
+
+fn bundle(parts: &BundleParts, out: &Path) -> anyhow::Result<()> {
+    let b = assemble(parts, out, &Device::flex()).with_context(|| format!("assembling the bundle {}", out.display()))?;
+    println!(
+        "bundle {}: face ({}), body ({}), vqvae{}; {} styles: {}",
+        out.display(),
+        b.meta.face.audio_features,
+        b.meta.body.audio_features,
+        if b.fgd.is_some() { ", fgd" } else { "" },
+        b.meta.styles.len(),
+        b.meta.styles.join(", ")
+    );
+    Ok(())
 }
