@@ -272,3 +272,43 @@ pub fn write_outputs(out_dir: &Path, stem: &str, anim: &Animation<'_>, opts: &Ou
     }
     Ok(written)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn preview_kind_parses() {
+        assert_eq!("png".parse::<PreviewKind>(), Ok(PreviewKind::Png));
+        assert_eq!("GIF".parse::<PreviewKind>(), Ok(PreviewKind::Gif));
+        assert!("jpeg".parse::<PreviewKind>().unwrap_err().contains("png or gif"));
+    }
+
+    #[test]
+    fn clip_positions_follow_the_motion_crate() {
+        let template = unigesture_motion::beat_bvh();
+        let skel = Skeleton::from_bvh(&template);
+        let nj = skel.num_joints();
+        let rotations = (0..2 * nj).map(|i| unigesture_motion::rotation::axis_rotation(i % 3, 0.1 * i as f64)).collect();
+        let body = BodyMotion { fps: 30.0, root: vec![[1.0, 90.0, 2.0], [1.5, 91.0, 2.5]], rotations, joints: nj, origin: [0.0; 2] };
+        let anim = Animation { template: &template, body: &body, face: None, audio: None, meta: Value::Null };
+        let clip = anim.to_clip(100.0).unwrap();
+        let want = body.global_positions(&skel);
+        assert_eq!(clip.positions.len(), want.len());
+        for (a, b) in clip.positions.iter().zip(&want) {
+            assert!((0..3).all(|c| (a[c] as f64 - b[c]).abs() < 1e-4), "{a:?} vs {b:?}");
+        }
+        assert_eq!(clip.root_translation[1], [1.5, 91.0, 2.5].map(|v: f64| v as f32), "BEAT root offset is zero");
+        assert_eq!(clip.end_site_positions.len(), 2 * clip.end_site_parents.len());
+        assert!(!clip.end_site_parents.is_empty());
+        // quaternions are the same rotations as the matrices
+        let m = &body.rotations[nj + 5];
+        let [x, y, z, w] = clip.rotations[nj + 5];
+        let back = unigesture_motion::rotation::quat_to_mat(&[w as f64, x as f64, y as f64, z as f64]);
+        for r in 0..3 {
+            for c in 0..3 {
+                assert!((back[r][c] - m[r][c]).abs() < 1e-6);
+            }
+        }
+    }
+}

@@ -63,5 +63,5 @@ fn html_viewer_runs_in_headless_chromium() {
     let d = tmp();
     let p = d.path().join("view.html");
     std::fs::write(&p, html_bytes(&clip, Some(&unigesture_audio::Waveform::new(samples, 16000)), "fixture").unwrap()).unwrap();
-    check_html_in_chromium(&p, 0.4, 1.6);
+    check_html_in_chromium(&p, 0.4, 1.6, 30.0);
 }

@@ -182,7 +182,7 @@ fn writes_every_output_and_each_reads_back() {
     assert_eq!(meta["export"]["audio"]["sample_rate"], 16000);
 
     // HTML viewer in Chromium
-    check_html_in_chromium(&p("take.html"), 0.3, 1.5);
+    check_html_in_chromium(&p("take.html"), 0.3, 1.5, 30.0);
 }
 
 #[test]

@@ -99,6 +99,23 @@ pub fn check_glb_reads_back(clip: &Clip, bytes: &[u8]) {
     assert_eq!(skin.joints().count(), clip.joints());
     let names: Vec<String> = skin.joints().map(|j| j.name().unwrap().to_string()).collect();
     assert_eq!(names, clip.joint_names);
+    // the bind pose (node transforms without animation) is what the inverse bind matrices invert
+    let ibm: Vec<[[f32; 4]; 4]> = skin.reader(|_| Some(&blob[..])).read_inverse_bind_matrices().unwrap().collect();
+    let mut rest = vec![[0.0f32; 3]; doc.nodes().count()];
+    let mut stack: Vec<(usize, [f32; 3])> = doc.scenes().next().unwrap().nodes().map(|n| (n.index(), [0.0; 3])).collect();
+    while let Some((i, base)) = stack.pop() {
+        let nd = doc.nodes().nth(i).unwrap();
+        let (t, r, _) = nd.transform().decomposed();
+        assert_eq!(r, [0.0, 0.0, 0.0, 1.0], "rest rotations are identity");
+        rest[i] = [base[0] + t[0], base[1] + t[1], base[2] + t[2]];
+        stack.extend(nd.children().map(|c| (c.index(), rest[i])));
+    }
+    for (k, j) in skin.joints().enumerate() {
+        let m = ibm[k];
+        for c in 0..3 {
+            assert!((m[3][c] + rest[j.index()][c]).abs() < 1e-5, "inverse bind matrix of {:?} does not undo its rest position", j.name());
+        }
+    }
     let anim = doc.animations().next().unwrap();
     let face_channels = usize::from(clip.face.is_some());
     assert_eq!(anim.channels().count(), 1 + clip.joints() + face_channels);
@@ -256,7 +273,7 @@ fn changed_pixels(a: &(u32, u32, Vec<u8>), b: &(u32, u32, Vec<u8>), rect: (u32, 
 
 /// Load the page at two times, screenshot both, and check the figure moved, the page drew
 /// without errors, and nothing was fetched from the network.
-pub fn check_html_in_chromium(page: &Path, t0: f32, t1: f32) {
+pub fn check_html_in_chromium(page: &Path, t0: f32, t1: f32, fps: f32) {
     let Some(bin) = chromium() else { return };
     let d = tmp();
     let url = |t: f32| format!("file://{}?t={t}", page.display());
@@ -283,5 +300,5 @@ pub fn check_html_in_chromium(page: &Path, t0: f32, t1: f32) {
     let status = &status[..status.find("</pre>").unwrap()];
     assert!(status.contains("data-ok=\"1\"") && status.contains("ok frame="), "page status: {status}");
     let frame: usize = status.split("ok frame=").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
-    assert!(frame > 0, "seek to t={t1} shows frame {frame}");
+    assert_eq!(frame, (t1 * fps + 1e-4).floor() as usize, "seek to t={t1} shows frame {frame}");
 }
