@@ -31,6 +31,8 @@ use burn::module::Param;
 use burn::nn::{Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::{gelu, softmax};
+use burn::tensor::module::attention;
+use burn::tensor::ops::AttentionModuleOptions;
 use burn::tensor::TensorData;
 
 /// `(cos, sin)` tables `[1, 1, len, dim]` of the rotary embedding for positions
@@ -95,6 +97,24 @@ pub fn local_window_bias(t: usize, window: usize, device: &Device) -> Tensor<4> 
     Tensor::<4>::from_data(TensorData::new(v, [1, 1, t, t]), device)
 }
 
+/// `softmax(q·kᵀ·scale + bias)·v` over `[B, H, ·, e]`. On an autodiff device (training) it is
+/// written out so that dropout can act on the weights; elsewhere (inference, where dropout is
+/// the identity) it calls burn's fused attention kernel, which computes the same expression.
+pub fn attend(q: Tensor<4>, k: Tensor<4>, v: Tensor<4>, bias: Option<Tensor<4>>, scale: f64, dropout: &Dropout) -> Tensor<4> {
+    let [b, h, tq, _] = q.dims();
+    let tk = k.dims()[2];
+    if !q.device().is_autodiff() {
+        let options = AttentionModuleOptions { scale: Some(scale), softcap: None, is_causal: false };
+        let bias = bias.map(|x| x.expand([b, h, tq, tk]));
+        return attention(q, k, v, None, bias, options);
+    }
+    let mut scores = q.matmul(k.swap_dims(2, 3)).mul_scalar(scale);
+    if let Some(bias) = bias {
+        scores = scores + bias;
+    }
+    dropout.forward(softmax(scores, 3)).matmul(v)
+}
+
 /// Cross-local attention (reference: q = k = v = rotary(x), no projections).
 #[derive(Module, Debug)]
 pub struct CrossLocalAttention {
@@ -116,9 +136,7 @@ impl CrossLocalAttention {
         let (cos, sin) = rotary_tables(t, 0, e, &device);
         let xr = rotary(split_heads(x, self.heads), &cos, &sin);
         let bias = local_window_bias(t, self.window, &device);
-        let scores = xr.clone().matmul(xr.clone().swap_dims(2, 3)).mul_scalar(1.0 / (e as f64).sqrt()) + bias;
-        let weights = self.dropout.forward(softmax(scores, 3));
-        merge_heads(weights.matmul(xr))
+        merge_heads(attend(xr.clone(), xr.clone(), xr, Some(bias), 1.0 / (e as f64).sqrt(), &self.dropout))
     }
 }
 
@@ -236,9 +254,7 @@ impl GlobalLayer {
     fn vanilla_attention(&self, x: Tensor<3>) -> Tensor<3> {
         let q = split_heads(self.q.forward(x.clone()), self.heads);
         let (k, v) = self.project_kv(x);
-        let scores = q.matmul(k.swap_dims(2, 3)).mul_scalar(self.scale());
-        let w = self.dropout.forward(softmax(scores, 3));
-        self.o.forward(merge_heads(w.matmul(v)))
+        self.o.forward(merge_heads(attend(q, k, v, None, self.scale(), &self.dropout)))
     }
 
     fn xl_attention(&self, x: Tensor<3>, memory: Option<Tensor<3>>, r: &Linear, rel: &Tensor<2>) -> Tensor<3> {
@@ -251,16 +267,17 @@ impl GlobalLayer {
         let q = split_heads(self.q.forward(x), self.heads);
         let (k, v) = self.project_kv(keys_in);
         let [l, _] = rel.dims();
-        // W_R R: [L, H·e] -> [1, H, L, e]
-        let rk = r.forward(rel.clone()).reshape([1, l, self.heads, self.head_dim]).swap_dims(1, 2);
-        let u = self.u.as_ref().expect("xl layer has u").val().reshape([1, self.heads, 1, self.head_dim]);
-        let vb = self.v.as_ref().expect("xl layer has v").val().reshape([1, self.heads, 1, self.head_dim]);
-        let ac = (q.clone() + u).matmul(k.swap_dims(2, 3));
-        let bd = rel_shift((q + vb).matmul(rk.swap_dims(2, 3)), k_len);
-        debug_assert_eq!(bd.dims()[2], q_len);
-        let scores = (ac + bd).mul_scalar(self.scale());
-        let w = self.dropout.forward(softmax(scores, 3));
-        self.o.forward(merge_heads(w.matmul(v)))
+        let [b, h, _, e] = q.dims();
+        // W_R R: [L, H·e] -> [H, e, L]
+        let rk = r.forward(rel.clone()).reshape([l, h, e]).permute([1, 2, 0]);
+        let u = self.u.as_ref().expect("xl layer has u").val().reshape([1, h, 1, e]);
+        let vb = self.v.as_ref().expect("xl layer has v").val().reshape([1, h, 1, e]);
+        // (q + v)·W_R R for every distance, as one [H] batch of [B·Q, e] x [e, L] products
+        // (no broadcast over B), then the relative shift.
+        let qv = (q.clone() + vb).swap_dims(0, 1).reshape([h, b * q_len, e]);
+        let full = qv.matmul(rk).reshape([h, b, q_len, l]).swap_dims(0, 1);
+        let bd = rel_shift(full, k_len).mul_scalar(self.scale());
+        self.o.forward(merge_heads(attend(q + u, k, v, Some(bd), self.scale(), &self.dropout)))
     }
 }
 

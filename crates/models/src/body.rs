@@ -641,6 +641,35 @@ pub(crate) mod tests {
         }
     }
 
+    /// Inference uses burn's fused attention, training the written-out product (for dropout):
+    /// with dropout 0 both give the same x̂0, for both variants and with memory.
+    #[test]
+    fn inference_and_training_paths_agree() {
+        let plain = Device::flex();
+        let ad = Device::flex().autodiff();
+        for kind in [GlobalAttention::TransformerXl, GlobalAttention::Rotary] {
+            let cfg = test_config(kind).with_dropout(0.0);
+            let model = cfg.init(&plain);
+            let t = cfg.chunk_len;
+            let cond = random_cond(&cfg, 2, t, &plain);
+            let x = Tensor::<3>::random([2, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &plain);
+            let mem = model.memory(x.clone().flip([1]), &cond);
+            let cond = cond.with_memory(mem);
+            let a = model.forward(x.clone(), &[3, 700], &cond).x0;
+            let adm = model.clone().fork(&ad);
+            let mv = |t: &Tensor<3>| t.clone().to_device(&ad);
+            let cond_ad = BodyCond {
+                seed: mv(&cond.seed),
+                style: cond.style.clone().to_device(&ad),
+                audio: mv(&cond.audio),
+                mask: cond.mask.clone(),
+                memory: cond.memory.as_ref().map(|m| Memory { layers: m.layers.iter().map(mv).collect() }),
+            };
+            let b = adm.forward(mv(&x), &[3, 700], &cond_ad).x0.to_device(&plain);
+            assert!(max_abs_diff(&a, &b) < 1e-4, "{kind:?}: {}", max_abs_diff(&a, &b));
+        }
+    }
+
     #[test]
     fn masks_remove_the_dropped_condition() {
         let device = Device::flex();
