@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Train the demo model bundle: tiny presets on a synthetic BEAT-format corpus.
+# About 3-4 minutes on 2 cores (dev profile: dependencies are built at opt-level 3).
+#
+#   scripts/train_demo.sh [OUT]        # default OUT = target/demo
+#   SMOKE=1 scripts/train_demo.sh      # a few steps each, to check the pipeline (seconds)
+#
+# Writes OUT/beat (corpus), OUT/cache, OUT/runs/{face,body,vqvae,fgd} and the bundle OUT/bundle.
+# Deterministic: the same commit and seeds give the same bundle.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT="${1:-target/demo}"
+SEED="${SEED:-0}"
+cargo build -p unigesture-cli
+BIN=target/debug/unigesture
+
+if [[ "${SMOKE:-0}" == 1 ]]; then
+  SPK=2 TAKES=4 SECS=8
+  FACE=20 BODY=20 VQ=20 FGD=20
+else
+  SPK=4 TAKES=12 SECS=30
+  FACE=1500 BODY=2500 VQ=1500 FGD=1000
+fi
+
+$BIN synth --out "$OUT/beat" --speakers "$SPK" --takes "$TAKES" --seconds "$SECS" --seed "$SEED"
+$BIN prepare --data "$OUT/beat" --out "$OUT/cache" --audio-features mel --split beat --fps 30
+common=(--cache "$OUT/cache" --config tiny --seed "$SEED")
+$BIN train face  "${common[@]}" --out "$OUT/runs/face"  --max-steps "$FACE"
+$BIN train body  "${common[@]}" --out "$OUT/runs/body"  --max-steps "$BODY"
+$BIN train vqvae "${common[@]}" --out "$OUT/runs/vqvae" --max-steps "$VQ"
+$BIN train fgd   "${common[@]}" --out "$OUT/runs/fgd"   --max-steps "$FGD"
+$BIN train bundle --face "$OUT/runs/face" --body "$OUT/runs/body" --vqvae "$OUT/runs/vqvae" \
+  --fgd "$OUT/runs/fgd" --out "$OUT/bundle"
+echo "demo bundle: $OUT/bundle"
