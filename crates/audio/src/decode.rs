@@ -5,6 +5,9 @@
 //! Decoded samples are converted to `f32` by symphonia's sample conversion (integer PCM `x`
 //! of `b` bits becomes `x / 2^(b-1)`), then mixed to mono as the arithmetic mean of the
 //! channels. The native sample rate is kept; see [`crate::load_speech`] for 16 kHz.
+//! Decoding is gapless: encoder delay and padding, where the stream declares them (MP3 LAME/Xing
+//! headers, Ogg granule positions), are trimmed, so sample 0 is the source's sample 0
+//! and audio stays in sync with motion captured alongside it.
 //!
 //! Strictness: a file whose header declares more sample frames than it holds is a
 //! [`AudioError::Truncated`] error unless [`DecodeOptions::allow_truncated`] is set, in which
@@ -92,7 +95,7 @@ pub fn decode_bytes_with(
 
     let mss = MediaSourceStream::new(Box::new(Cursor::new(bytes)), Default::default());
     let probed = symphonia::default::get_probe()
-        .format(&Hint::new(), mss, &FormatOptions::default(), &MetadataOptions::default())
+        .format(&Hint::new(), mss, &FormatOptions { enable_gapless: true, ..Default::default() }, &MetadataOptions::default())
         .map_err(|e| match e {
             SymError::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
                 AudioError::Corrupt { name: name.clone(), reason: "file ends inside its header".into() }

@@ -121,9 +121,10 @@ fn mp3_decodes_and_resembles_the_source() {
     assert_eq!((d.container.as_str(), d.codec.as_str(), d.bits_per_sample), ("mp3", "mp3", None));
     assert_eq!(d.waveform.sample_rate, 16_000);
     assert!(d.warnings.is_empty(), "{:?}", d.warnings);
-    assert!((d.waveform.duration_s() - 1.0).abs() < 0.15, "duration {}", d.waveform.duration_s());
+    // Gapless decoding removes the encoder delay and padding (LAME header): 1 s in, 1 s out.
+    assert!((d.waveform.duration_s() - 1.0).abs() < 0.005, "duration {}", d.waveform.duration_s());
     let (c, lag) = best_correlation(&r.samples, 2000, 14000, &d.waveform.samples, 2400);
-    assert!(c > 0.9, "correlation {c} at lag {lag}");
+    assert!(c > 0.9 && lag.abs() <= 2, "correlation {c} at lag {lag} (encoder delay not removed?)");
 }
 
 #[test]
@@ -147,9 +148,9 @@ fn ogg_vorbis_stereo_44k_loads_as_16k_speech() {
     let (w, d2) = load_speech(&fixture("speech_44k_stereo.ogg")).unwrap();
     assert_eq!(d2.channels, 2);
     assert_eq!(w.sample_rate, SPEECH_RATE);
-    assert!((w.duration_s() - 1.0).abs() < 0.05, "duration {}", w.duration_s());
+    assert!((w.duration_s() - 1.0).abs() < 0.005, "duration {}", w.duration_s());
     let (c, lag) = best_correlation(&r.samples, 2000, 14000, &w.samples, 800);
-    assert!(c > 0.9, "correlation {c} at lag {lag}");
+    assert!(c > 0.9 && lag.abs() <= 2, "correlation {c} at lag {lag} (encoder delay not removed?)");
 }
 
 #[test]
