@@ -72,7 +72,7 @@ pub fn from_spec(spec: &str) -> Result<Box<dyn AudioFeatures>, EncoderError> {
     let bad = |reason: &str| EncoderError::BadSpec { spec: spec.to_string(), reason: reason.to_string() };
     let spec_trim = spec.trim();
     if spec_trim == "mel" {
-        return Err(bad("the built-in mel front end is not in unigesture-features yet"));
+        return Ok(Box::new(unigesture_features::MelFeatures::default()));
     }
     let (kind, rest) = spec_trim
         .split_once(':')

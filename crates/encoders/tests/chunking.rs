@@ -124,6 +124,9 @@ fn spec_strings_and_errors() {
     assert_eq!((m.frames, m.dim), (90, 32));
     assert!((m.fps - 30.0).abs() < 1e-9);
 
+    let mel = from_spec("mel").unwrap();
+    assert_eq!(mel.name(), "mel");
+
     let err = |s: &str| from_spec(s).err().unwrap_or_else(|| panic!("{s} should fail"));
     assert!(matches!(err(&format!("wavlm:{}@3", dir.display())), EncoderError::BadSpec { .. }));
     assert!(matches!(err("conformer:/x"), EncoderError::BadSpec { .. }));

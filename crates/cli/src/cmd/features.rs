@@ -2,16 +2,16 @@
 //!
 //! Decodes the audio (any supported format, mono, 16 kHz), runs the front end named by
 //! `--encoder` (`mel`, `wav2vec2:DIR[@LAYER]`, `hubert:DIR[@LAYER]`, `wavlm:DIR[@LAYER]`,
-//! `whisper:DIR|FILE.bin[@LAYER]`) and writes one safetensors file: tensor `features`
-//! `[frames, dim]` f32, with metadata `encoder`, `fps`, `native_fps`, `audio`, `duration_s`.
+//! `whisper:DIR|FILE.bin[@LAYER]`) and writes one safetensors file in the format of
+//! `unigesture_features::write_features` (tensor `features` `[frames, dim]` f32, metadata
+//! `fps`, `extractor`), readable back with `read_features`.
 //! With `--fps`, the features are aligned to `floor(duration · fps)` frames (linear
 //! interpolation, align-corners); without it they stay at the encoder's native rate.
 
-use std::collections::HashMap;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
-use unigesture_features::{frames_for, AudioFeatures};
+use unigesture_features::{frames_for, write_features, AudioFeatures};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -52,17 +52,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     .with_context(|| format!("computing {} features of {}", front.name(), args.audio.display()))?;
     let secs = t0.elapsed().as_secs_f64();
 
-    let bytes: Vec<u8> = m.data.iter().flat_map(|v| v.to_le_bytes()).collect();
-    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![m.frames, m.dim], &bytes)
-        .context("building the features tensor")?;
-    let mut meta = HashMap::new();
-    meta.insert("encoder".to_string(), front.name());
-    meta.insert("fps".to_string(), format!("{}", m.fps));
-    meta.insert("native_fps".to_string(), format!("{}", front.native_fps()));
-    meta.insert("audio".to_string(), args.audio.display().to_string());
-    meta.insert("duration_s".to_string(), format!("{}", wav.duration_s()));
-    let out = safetensors::serialize([("features", view)], &Some(meta)).context("serializing safetensors")?;
-    unigesture_io::write_atomic(&args.out, &out)?;
+    write_features(&args.out, &m, &front.name())?;
     println!(
         "{}: {} frames x {} dims at {:.3} fps ({}) in {:.2} s (real-time factor {:.3}) -> {}",
         args.audio.display(),
