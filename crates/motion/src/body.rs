@@ -167,6 +167,12 @@ impl BodyMotion {
         out
     }
 
+    /// BEAT's Euler form of a joint subset (e.g. the 141-d upper body), `frames × 3·n`
+    /// degrees, computed through [`BodyMotion::to_bvh`] on `template`.
+    pub fn euler_subset(&self, template: &Bvh, subset: crate::skeleton::JointSubset) -> Result<Vec<f64>, MotionError> {
+        subset.euler_features(&self.to_bvh(template)?)
+    }
+
     /// Resample to another frame rate (root linear, rotations slerp).
     pub fn resample(&self, target_fps: f64) -> BodyMotion {
         let (root, rotations) = resample_pose(&self.root, &self.rotations, self.joints, self.fps, target_fps);
@@ -261,6 +267,18 @@ mod tests {
                 assert!((p[1] - w[1]).abs() < 1e-9);
                 assert!((p[2] + m.origin[1] - w[2]).abs() < 1e-9);
             }
+        }
+    }
+
+    #[test]
+    fn upper_body_141_from_body_motion() {
+        let take = synthetic_take(16);
+        let m = BodyMotion::from_bvh(&take, 120.0).unwrap();
+        let e = m.euler_subset(&take, crate::skeleton::JointSubset::UpperBody).unwrap();
+        assert_eq!(e.len(), 16 * 141);
+        let want = crate::skeleton::JointSubset::UpperBody.euler_features(&take).unwrap();
+        for (a, b) in e.iter().zip(&want) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
         }
     }
 
