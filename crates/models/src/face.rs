@@ -285,11 +285,9 @@ impl FaceGenerator {
                 }
             }
         }
-        for bi in 0..b {
-            for f in 0..t {
-                let dst = (bi * t + f) * o_dim;
-                sum[dst..dst + o_dim].iter_mut().for_each(|v| *v /= wsum[f]);
-            }
+        for (f, frame) in sum.chunks_exact_mut(o_dim).enumerate() {
+            let w = wsum[f % t];
+            frame.iter_mut().for_each(|v| *v /= w);
         }
         Tensor::<1>::from_floats(sum.as_slice(), &device).reshape([b, t, o_dim])
     }
