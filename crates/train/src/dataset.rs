@@ -1,7 +1,7 @@
 //! Training windows over a prepared cache.
 //!
-//! [`CacheDataset::open`] loads every take of the cache into memory, normalised with the
-//! train-split stats (`x̃ = (x − μ)/σ`). Windows are `(take, start)` references:
+//! [`CacheDataset::open`] memory-maps every take of the cache; windows are read on demand and
+//! normalised with the train-split stats (`x̃ = (x − μ)/σ`). Windows are `(take, start)` references:
 //! - [`CacheDataset::windows`]`(split, len, stride)`: starts `0, stride, 2·stride, …` with
 //!   `start + len ≤ frames` (face and VQ-VAE windows);
 //! - [`CacheDataset::pair_windows`]`(split, n, n_seed, stride)`: consecutive pairs as the
@@ -11,28 +11,78 @@
 //!   memory comes from the previous window).
 //! The order within an epoch is the trainer's business (it permutes window indices).
 
+use std::fs::File;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
+use memmap2::Mmap;
+use safetensors::{Dtype, SafeTensors};
 use unigesture_data::Split;
+use unigesture_models::stats::NormStats;
 
-use crate::arrays::Matrix;
-use crate::cache::{read_take, CacheMeta, CacheStats};
+use crate::cache::{CacheMeta, CacheStats, META_SPEC, META_TAKE};
 use crate::error::{Result, TrainError};
 
-/// One take in memory, normalised.
+/// One of the three per-frame streams of a take.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stream {
+    Body,
+    Face,
+    Audio,
+}
+
+impl Stream {
+    pub const ALL: [Stream; 3] = [Stream::Body, Stream::Face, Stream::Audio];
+    pub fn name(self) -> &'static str {
+        match self {
+            Stream::Body => "body",
+            Stream::Face => "face",
+            Stream::Audio => "audio",
+        }
+    }
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// One take of the cache: its file memory-mapped, streams located (not copied).
+///
+/// Memory mapping keeps a full BEAT cache (hours of 453 + 51 + up to 1024 values per frame)
+/// out of the process's heap: the OS pages in what the windows touch. `prepare` replaces files
+/// by rename, so a mapped file is never modified in place while a trainer reads it.
 #[derive(Debug, Clone)]
 pub struct CachedTake {
     pub id: String,
     pub split: Split,
     pub style: usize,
-    pub body: Matrix,
-    pub face: Matrix,
-    pub audio: Matrix,
+    pub frames: usize,
+    map: Arc<Mmap>,
+    /// Byte offset and width of each stream.
+    streams: [(usize, usize); 3],
 }
 
 impl CachedTake {
     pub fn frames(&self) -> usize {
-        self.body.rows
+        self.frames
+    }
+
+    pub fn dim(&self, s: Stream) -> usize {
+        self.streams[s.index()].1
+    }
+
+    /// Raw (not normalised) rows `[start, start+len)` of stream `s`, appended to `out`.
+    pub fn raw_rows_into(&self, s: Stream, start: usize, len: usize, out: &mut Vec<f32>) {
+        let (off, dim) = self.streams[s.index()];
+        assert!(start + len <= self.frames, "rows {start}+{len} of a {}-frame take", self.frames);
+        let bytes = &self.map[off + start * dim * 4..off + (start + len) * dim * 4];
+        out.extend(bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])));
+    }
+
+    /// All raw rows of stream `s`.
+    pub fn raw(&self, s: Stream) -> Vec<f32> {
+        let mut v = Vec::with_capacity(self.frames * self.dim(s));
+        self.raw_rows_into(s, 0, self.frames, &mut v);
+        v
     }
 }
 
@@ -43,7 +93,7 @@ pub struct Window {
     pub start: usize,
 }
 
-/// The prepared cache in memory.
+/// The prepared cache, ready to serve windows.
 #[derive(Debug, Clone)]
 pub struct CacheDataset {
     pub dir: PathBuf,
@@ -52,38 +102,73 @@ pub struct CacheDataset {
     pub takes: Vec<CachedTake>,
 }
 
-fn normalise(m: &mut Matrix, s: &unigesture_models::stats::NormStats, path: &Path) -> Result<()> {
-    s.normalise(&mut m.data).map_err(|e| TrainError::cache(path, e))
+fn map_take(path: &Path, id: &str, spec: &str, frames: usize, dims: [usize; 3]) -> Result<(Arc<Mmap>, [(usize, usize); 3])> {
+    let bad = |reason: String| TrainError::Arrays { path: path.into(), reason };
+    let file = File::open(path).map_err(|e| unigesture_io::IoError::new(path, e))?;
+    // SAFETY: cache files are only ever replaced by rename (unigesture_io::write_atomic), never
+    // written in place, so the mapped bytes do not change under us.
+    let map = unsafe { Mmap::map(&file) }.map_err(|e| unigesture_io::IoError::new(path, e))?;
+    let (_, header) = SafeTensors::read_metadata(&map).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let md = header.metadata().clone().unwrap_or_default();
+    if md.get(META_SPEC).map(String::as_str) != Some(spec) {
+        return Err(bad(format!("prepared with audio features {:?}, the cache says {spec:?}", md.get(META_SPEC))));
+    }
+    if md.get(META_TAKE).map(String::as_str) != Some(id) {
+        return Err(bad(format!("holds take {:?}, expected {id:?}", md.get(META_TAKE))));
+    }
+    let st = SafeTensors::deserialize(&map).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let mut streams = [(0, 0); 3];
+    for s in Stream::ALL {
+        let v = st.tensor(s.name()).map_err(|_| bad(format!("no tensor named {:?}", s.name())))?;
+        let want = [frames, dims[s.index()]];
+        if v.dtype() != Dtype::F32 || v.shape() != want {
+            return Err(bad(format!("tensor {:?} is {:?} {:?}, expected F32 {want:?}", s.name(), v.dtype(), v.shape())));
+        }
+        streams[s.index()] = (v.data().as_ptr() as usize - map.as_ptr() as usize, want[1]);
+    }
+    drop(st);
+    Ok((Arc::new(map), streams))
 }
 
 impl CacheDataset {
-    /// Load the cache at `dir` (meta, stats, every take; all checked).
+    /// Open the cache at `dir` (meta, stats, every take's header checked).
     pub fn open(dir: &Path) -> Result<CacheDataset> {
         Self::open_splits(dir, &Split::ALL)
     }
 
-    /// Load only the takes of `splits` (e.g. train + val for training).
+    /// Open only the takes of `splits` (e.g. train + val for training).
     pub fn open_splits(dir: &Path, splits: &[Split]) -> Result<CacheDataset> {
         let meta = CacheMeta::read(dir)?;
         let stats = CacheStats::read(dir)?;
         stats.check(&meta.dims, &dir.join("stats"))?;
+        let dims = [meta.dims.body, meta.dims.face, meta.dims.audio];
         let mut takes = Vec::new();
         for t in meta.takes.iter().filter(|t| splits.contains(&t.split)) {
             let path = dir.join(&t.file);
-            let mut a = read_take(&path, &t.id, &meta.audio_features, &meta.dims)?;
-            if a.body.rows != t.frames {
-                return Err(TrainError::cache(&path, format!("has {} frames, meta.json says {}", a.body.rows, t.frames)));
-            }
-            normalise(&mut a.body, &stats.body, &path)?;
-            normalise(&mut a.face, &stats.face, &path)?;
-            normalise(&mut a.audio, &stats.audio, &path)?;
-            takes.push(CachedTake { id: t.id.clone(), split: t.split, style: t.style, body: a.body, face: a.face, audio: a.audio });
+            let (map, streams) = map_take(&path, &t.id, &meta.audio_features, t.frames, dims)?;
+            takes.push(CachedTake { id: t.id.clone(), split: t.split, style: t.style, frames: t.frames, map, streams });
         }
         Ok(CacheDataset { dir: dir.to_path_buf(), meta, stats, takes })
     }
 
     pub fn n_styles(&self) -> usize {
         self.meta.n_styles()
+    }
+
+    pub fn stats_of(&self, s: Stream) -> &NormStats {
+        match s {
+            Stream::Body => &self.stats.body,
+            Stream::Face => &self.stats.face,
+            Stream::Audio => &self.stats.audio,
+        }
+    }
+
+    /// Normalised rows `[start, start+len)` of stream `s` of take `take`.
+    pub fn rows(&self, take: usize, s: Stream, start: usize, len: usize) -> Vec<f32> {
+        let mut v = Vec::with_capacity(len * self.takes[take].dim(s));
+        self.takes[take].raw_rows_into(s, start, len, &mut v);
+        self.stats_of(s).normalise(&mut v).expect("stats width checked at open");
+        v
     }
 
     /// Windows of `len` frames every `stride` frames over the takes of `split`.
@@ -106,12 +191,14 @@ impl CacheDataset {
         self.windows(split, n + h, stride)
     }
 
-    /// Rows `[start, start+len)` of a stream of every window, stacked `[B, len, dim]`.
-    pub fn stack(&self, windows: &[Window], len: usize, offset: usize, pick: impl Fn(&CachedTake) -> &Matrix) -> Vec<f32> {
+    /// Normalised rows `[start+offset, start+offset+len)` of stream `s` of every window,
+    /// stacked `[B, len, dim]`.
+    pub fn stack(&self, windows: &[Window], len: usize, offset: usize, s: Stream) -> Vec<f32> {
         let mut out = Vec::new();
         for w in windows {
-            out.extend_from_slice(pick(&self.takes[w.take]).rows_slice(w.start + offset, len));
+            self.takes[w.take].raw_rows_into(s, w.start + offset, len, &mut out);
         }
+        self.stats_of(s).normalise(&mut out).expect("stats width checked at open");
         out
     }
 

@@ -113,7 +113,10 @@ fn e2e_face_training_loss_falls() {
     assert!(b < 0.7 * a, "face loss {a} -> {b}");
     // Better than the best audio-blind constant, the train mean (0 in normalised space).
     let ds = unigesture_train::dataset::CacheDataset::open(&c.cache).unwrap();
-    let val: Vec<f32> = ds.takes.iter().filter(|t| t.split == Split::Val).flat_map(|t| t.face.data.clone()).collect();
+    let val: Vec<f32> = (0..ds.takes.len())
+        .filter(|&i| ds.takes[i].split == Split::Val)
+        .flat_map(|i| ds.rows(i, unigesture_train::dataset::Stream::Face, 0, ds.takes[i].frames()))
+        .collect();
     let baseline = val.iter().map(|v| v * v).sum::<f32>() / val.len() as f32;
     let v = r.last_valid_loss.unwrap();
     eprintln!("face: valid {v:.4} vs mean-prediction {baseline:.4}");

@@ -15,7 +15,7 @@ use unigesture_models::face::style_one_hot;
 
 use super::{tensor3, TrainReport};
 use crate::config::{fit_dim, read_file, ConfigSource};
-use crate::dataset::{CacheDataset, Window};
+use crate::dataset::{CacheDataset, Stream, Window};
 use crate::error::{Result, TrainError};
 use crate::optim::{OptimConfig, ScheduleConfig};
 use crate::run::{setup_run_dir, DataInfo};
@@ -134,10 +134,10 @@ impl Task for BodyTask<'_> {
         let mem = self.cfg.uses_memory();
         BodyPairBatch {
             b: ws.len(),
-            prev_motion: if mem { self.ds.stack(&ws, n, 0, |k| &k.body) } else { Vec::new() },
-            prev_audio: if mem { self.ds.stack(&ws, n, 0, |k| &k.audio) } else { Vec::new() },
-            motion: self.ds.stack(&ws, n, h, |k| &k.body),
-            audio: self.ds.stack(&ws, n, h, |k| &k.audio),
+            prev_motion: if mem { self.ds.stack(&ws, n, 0, Stream::Body) } else { Vec::new() },
+            prev_audio: if mem { self.ds.stack(&ws, n, 0, Stream::Audio) } else { Vec::new() },
+            motion: self.ds.stack(&ws, n, h, Stream::Body),
+            audio: self.ds.stack(&ws, n, h, Stream::Audio),
             style: self.ds.styles(&ws),
         }
     }

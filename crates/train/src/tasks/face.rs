@@ -12,7 +12,7 @@ use unigesture_models::face::{mse_loss, style_one_hot, FaceGenerator, FaceGenera
 
 use super::{tensor3, TrainReport};
 use crate::config::{fit_dim, read_file, ConfigSource};
-use crate::dataset::{CacheDataset, Window};
+use crate::dataset::{CacheDataset, Stream, Window};
 use crate::error::{Result, TrainError};
 use crate::optim::{OptimConfig, ScheduleConfig};
 use crate::run::{setup_run_dir, DataInfo};
@@ -119,8 +119,8 @@ impl Task for FaceTask<'_> {
         let t = self.cfg.data.window;
         FaceBatch {
             shape: [ws.len(), t, self.ds.meta.dims.audio],
-            audio: self.ds.stack(&ws, t, 0, |k| &k.audio),
-            face: self.ds.stack(&ws, t, 0, |k| &k.face),
+            audio: self.ds.stack(&ws, t, 0, Stream::Audio),
+            face: self.ds.stack(&ws, t, 0, Stream::Face),
             style: self.ds.styles(&ws),
         }
     }

@@ -21,7 +21,7 @@ use unigesture_motion::{beat_skeleton, BodyMotion, Skeleton};
 use super::{tensor3, TrainReport};
 use crate::arrays::Matrix;
 use crate::config::{fit_dim, read_file, ConfigSource};
-use crate::dataset::{CacheDataset, Window};
+use crate::dataset::{CacheDataset, Stream, Window};
 use crate::error::{Result, TrainError};
 use crate::optim::{OptimConfig, ScheduleConfig};
 use crate::run::{setup_run_dir, DataInfo};
@@ -120,8 +120,7 @@ impl<'a> FgdTask<'a> {
         let mut acc = StatsAccumulator::new(dim);
         let mut positions = Vec::with_capacity(ds.takes.len());
         for t in &ds.takes {
-            let mut raw = t.body.data.clone();
-            ds.stats.body.denormalise(&mut raw).map_err(|e| TrainError::cache(&ds.dir, e))?;
+            let raw = t.raw(Stream::Body);
             let p = fgd_positions(&raw, t.frames(), ds.meta.fps, &skel)?;
             if t.split == Split::Train {
                 acc.push_frames(&p).map_err(|e| TrainError::Data(format!("{}: {e}", t.id)))?;

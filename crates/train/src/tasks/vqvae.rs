@@ -19,7 +19,7 @@ use unigesture_models::vqvae::{CodebookMonitor, CodebookReport, VqVae, VqVaeConf
 
 use super::{tensor3, TrainReport};
 use crate::config::{fit_dim, read_file, ConfigSource};
-use crate::dataset::{CacheDataset, Window};
+use crate::dataset::{CacheDataset, Stream, Window};
 use crate::error::{Result, TrainError};
 use crate::optim::{OptimConfig, ScheduleConfig};
 use crate::run::{setup_run_dir, DataInfo};
@@ -134,7 +134,7 @@ impl Task for VqTask<'_> {
         let src = if part == Part::Train { &self.train } else { &self.valid };
         let ws: Vec<Window> = indices.iter().map(|&i| src[i]).collect();
         let t = self.cfg.data.window;
-        VqBatch { b: ws.len(), body: self.ds.stack(&ws, t, 0, |k| &k.body), face: self.ds.stack(&ws, t, 0, |k| &k.face) }
+        VqBatch { b: ws.len(), body: self.ds.stack(&ws, t, 0, Stream::Body), face: self.ds.stack(&ws, t, 0, Stream::Face) }
     }
 
     fn loss(&self, model: &VqVae, b: &VqBatch, device: &Device, rng: &mut ChaCha8Rng) -> Tensor<1> {
