@@ -1,6 +1,7 @@
 //! Helpers shared by the tests: each output read back by an independent program: the Khronos glTF validator (npm
 //! `gltf-validator` in tests/js, `npm ci` there), the `gltf` crate, assimp (`assimp-utils`),
-//! NumPy, and headless Chromium. A test whose tool is absent prints why and passes.
+//! NumPy, and headless Chromium. A test whose tool is absent prints SKIP and passes, unless
+//! UNIGESTURE_REQUIRE_TOOLS is set (then it fails).
 
 #![allow(dead_code)]
 
@@ -8,6 +9,15 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use unigesture_export::{fixture, Clip};
+
+/// A tool is missing: print SKIP, or fail when UNIGESTURE_REQUIRE_TOOLS is set (for CI, so that
+/// a missing install cannot pass silently).
+pub fn skip(msg: &str) {
+    if std::env::var_os("UNIGESTURE_REQUIRE_TOOLS").is_some() {
+        panic!("UNIGESTURE_REQUIRE_TOOLS is set but {msg}");
+    }
+    eprintln!("SKIP: {msg}");
+}
 
 pub fn tmp() -> tempfile::TempDir {
     tempfile::tempdir().unwrap()
@@ -24,7 +34,7 @@ fn have(cmd: &str) -> bool {
 /// Run the Khronos validator on `file`; `None` (with a message) when it is not installed.
 pub fn khronos_report(file: &Path) -> Option<serde_json::Value> {
     if !js_dir().join("node_modules/gltf-validator").is_dir() || !have("node") {
-        eprintln!("SKIP: glTF validator not installed (run `npm ci` in crates/export/tests/js; needs node)");
+        skip("glTF validator not installed (run `npm ci` in crates/export/tests/js; needs node)");
         return None;
     }
     let out = Command::new("node").arg(js_dir().join("validate.js")).arg(file).output().unwrap();
@@ -150,7 +160,7 @@ pub fn check_glb_reads_back(clip: &Clip, bytes: &[u8]) {
 /// `assimp info FILE` succeeds; its summary printed (None when assimp is absent).
 pub fn assimp_info(file: &Path) -> Option<String> {
     if Command::new("assimp").arg("version").output().is_err() {
-        eprintln!("SKIP: assimp not installed (apt-get install -y assimp-utils)");
+        skip("assimp not installed (apt-get install -y assimp-utils)");
         return None;
     }
     let out = Command::new("assimp").arg("info").arg(file).output().unwrap();
@@ -165,15 +175,15 @@ pub fn assimp_count(info: &str, key: &str) -> usize {
     line.split(':').nth(1).unwrap().trim().parse().unwrap()
 }
 
-/// A Python with NumPy: $UNIGESTURE_PYTHON, else python3.
+/// A Python with NumPy: $UNIGESTURE_PYTHON, else python3 on the PATH, else Debian's /usr/bin/python3.
 pub fn numpy_python() -> Option<String> {
-    let cands = std::env::var("UNIGESTURE_PYTHON").into_iter().chain(["python3".to_string()]);
+    let cands = std::env::var("UNIGESTURE_PYTHON").into_iter().chain(["python3".to_string(), "/usr/bin/python3".to_string()]);
     for py in cands {
         if Command::new(&py).args(["-c", "import numpy"]).output().is_ok_and(|o| o.status.success()) {
             return Some(py);
         }
     }
-    eprintln!("SKIP: no python3 with numpy (apt-get install -y python3-numpy, or set UNIGESTURE_PYTHON)");
+    skip("no python3 with numpy (apt-get install -y python3-numpy, or set UNIGESTURE_PYTHON)");
     None
 }
 
@@ -204,7 +214,7 @@ pub fn chromium() -> Option<PathBuf> {
             return Some(c.into());
         }
     }
-    eprintln!("SKIP: chromium not installed (apt-get install -y chromium)");
+    skip("chromium not installed (apt-get install -y chromium)");
     None
 }
 
