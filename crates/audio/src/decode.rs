@@ -11,8 +11,9 @@
 //!
 //! Strictness: a file whose header declares more sample frames than it holds is a
 //! [`AudioError::Truncated`] error unless [`DecodeOptions::allow_truncated`] is set, in which
-//! case what is there is returned with a warning. A packet the codec rejects mid-stream is
-//! skipped with a warning (one per kind of failure, with a count).
+//! case what is there is returned with a warning. Packets the codec rejects mid-stream are
+//! skipped and reported in one warning (count and first reason). A panic inside the
+//! third-party decoder on malformed input is caught and returned as [`AudioError::Corrupt`].
 
 use std::io::Cursor;
 use std::path::Path;
@@ -76,6 +77,13 @@ pub fn decode_bytes_with(
     source_name: &str,
     opts: DecodeOptions,
 ) -> Result<Decoded, AudioError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| decode_inner(bytes, source_name, opts)))
+        .unwrap_or_else(|_| {
+            Err(AudioError::Corrupt { name: source_name.to_string(), reason: "the decoder failed on malformed data".into() })
+        })
+}
+
+fn decode_inner(bytes: Vec<u8>, source_name: &str, opts: DecodeOptions) -> Result<Decoded, AudioError> {
     let name = source_name.to_string();
     if bytes.is_empty() {
         return Err(AudioError::Empty { name });

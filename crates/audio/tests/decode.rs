@@ -184,6 +184,28 @@ fn bad_input_gives_errors_naming_the_file() {
     let mut garbage = vec![0xFFu8, 0xFB];
     garbage.extend((0..5000u32).map(|i| (i.wrapping_mul(2654435761) >> 13) as u8));
     let _ = decode_bytes(garbage, "garbage.mp3");
+    // Truncated FLAC (STREAMINFO declares the frame count).
+    let flac = std::fs::read(fixture("speech.flac")).unwrap();
+    let e = decode_bytes(flac[..flac.len() / 2].to_vec(), "cut.flac").unwrap_err();
+    assert!(matches!(e, AudioError::Truncated { declared: 16000, .. }) && e.to_string().contains("cut.flac"), "{e}");
+    // Corrupted bytes in every fixture: an Ok or a typed error, never a panic.
+    let mut rng = 0x2545F4914F6CDD1Du64;
+    for name in ["speech_16k.wav", "speech.flac", "speech.mp3", "speech_44k_stereo.ogg"] {
+        let orig = std::fs::read(fixture(name)).unwrap();
+        for _ in 0..40 {
+            let mut b = orig.clone();
+            for _ in 0..8 {
+                rng ^= rng << 13;
+                rng ^= rng >> 7;
+                rng ^= rng << 17;
+                let i = (rng % b.len() as u64) as usize;
+                b[i] = (rng >> 32) as u8;
+            }
+            if let Err(e) = decode_bytes(b, name) {
+                assert!(e.to_string().contains(name), "{e}");
+            }
+        }
+    }
     // A missing file.
     let e = decode_file(Path::new("/nonexistent/dir/take.wav")).unwrap_err();
     assert!(e.to_string().contains("/nonexistent/dir/take.wav"), "{e}");
