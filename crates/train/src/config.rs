@@ -123,3 +123,97 @@ parts!(
     crate::tasks::vqvae::VqTrainConfig,
     crate::tasks::fgd::FgdTrainConfig
 );
+
+/// The preset `src` (paper or tiny) of network `task` (face, body, vqvae, fgd) as pretty JSON, a
+/// starting point for a config file. Data widths are placeholders filled from the cache.
+pub fn preset_json(task: &str, src: &ConfigSource) -> Result<String> {
+    use crate::tasks::{body::BodyTrainConfig, face::FaceTrainConfig, fgd::FgdTrainConfig, vqvae::VqTrainConfig};
+    let paper = match src {
+        ConfigSource::Paper => true,
+        ConfigSource::Tiny => false,
+        ConfigSource::File(p) => return Err(TrainError::config(p.display(), "presets are `paper` and `tiny`")),
+    };
+    let v = match (task, paper) {
+        ("face", true) => serde_json::to_value(FaceTrainConfig::paper()),
+        ("face", false) => serde_json::to_value(FaceTrainConfig::tiny()),
+        ("body", true) => serde_json::to_value(BodyTrainConfig::paper()),
+        ("body", false) => serde_json::to_value(BodyTrainConfig::tiny()),
+        ("vqvae", true) => serde_json::to_value(VqTrainConfig::paper()),
+        ("vqvae", false) => serde_json::to_value(VqTrainConfig::tiny()),
+        ("fgd", true) => serde_json::to_value(FgdTrainConfig::paper()),
+        ("fgd", false) => serde_json::to_value(FgdTrainConfig::tiny()),
+        (other, _) => return Err(TrainError::config(other, "networks are face, body, vqvae, fgd")),
+    }
+    .expect("configs serialise");
+    Ok(serde_json::to_string_pretty(&v).expect("json"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cache::Dims;
+    use crate::run::DataInfo;
+    use crate::tasks::face::FaceTrainConfig;
+    use crate::tasks::vqvae::VqTrainConfig;
+
+    fn info() -> DataInfo {
+        DataInfo {
+            audio_features: "mel".into(),
+            fps: 30.0,
+            dims: Dims { body: 453, face: 51, audio: 84 },
+            styles: vec!["1_wayne".into(), "2_scott".into()],
+            face_names: vec![],
+        }
+    }
+
+    #[test]
+    fn presets_fit_the_cache_and_files_are_checked() {
+        let c = FaceTrainConfig::resolve(&ConfigSource::Tiny, &info()).unwrap();
+        assert_eq!((c.model.audio_dim, c.model.n_styles, c.model.out_dim), (84, 2, 51));
+        let dir = tempfile::tempdir().unwrap();
+        // A JSON file written from the preset (with the cache's widths) loads as is.
+        let json = dir.path().join("face.json");
+        std::fs::write(&json, serde_json::to_string(&c).unwrap()).unwrap();
+        let f = FaceTrainConfig::resolve(&ConfigSource::File(json.clone()), &info()).unwrap();
+        assert_eq!(f, c);
+        // The same as TOML.
+        let toml_path = dir.path().join("face.toml");
+        std::fs::write(&toml_path, toml::to_string(&c).unwrap()).unwrap();
+        assert_eq!(FaceTrainConfig::resolve(&ConfigSource::File(toml_path), &info()).unwrap(), c);
+        // The untouched preset has the paper's 768-d wav2vec features: refused for a mel cache.
+        std::fs::write(&json, preset_json("face", &ConfigSource::Paper).unwrap()).unwrap();
+        let e = FaceTrainConfig::resolve(&ConfigSource::File(json.clone()), &info()).unwrap_err().to_string();
+        assert!(e.contains("model.audio_dim is 768 in the config but 84 in the cache"), "{e}");
+        std::fs::write(&json, "{\"model\": 3}").unwrap();
+        let e = FaceTrainConfig::resolve(&ConfigSource::File(json.clone()), &info()).unwrap_err().to_string();
+        assert!(e.contains("face.json"), "{e}");
+        let e = FaceTrainConfig::resolve(&ConfigSource::File(dir.path().join("x.yaml")), &info()).unwrap_err().to_string();
+        assert!(e.contains("x.yaml"), "{e}");
+    }
+
+    #[test]
+    fn vq_window_must_fit_the_downsampling() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut c = VqTrainConfig::resolve(&ConfigSource::Tiny, &info()).unwrap();
+        c.data.window = 33;
+        let p = dir.path().join("vq.json");
+        std::fs::write(&p, serde_json::to_string(&c).unwrap()).unwrap();
+        let e = VqTrainConfig::resolve(&ConfigSource::File(p), &info()).unwrap_err().to_string();
+        assert!(e.contains("multiple of model.downsample"), "{e}");
+    }
+
+    #[test]
+    fn overrides_replace_loop_and_rate() {
+        let mut c = FaceTrainConfig::tiny();
+        c.train.max_steps = Some(10);
+        Overrides { epochs: Some(3), lr: Some(0.5), batch: Some(7), ..Default::default() }.apply(&mut c);
+        assert_eq!((c.train.epochs, c.train.max_steps, c.train.batch, c.optim.lr), (3, None, 7, 0.5));
+        Overrides { max_steps: Some(4), seed: Some(9), ..Default::default() }.apply(&mut c);
+        assert_eq!((c.train.max_steps, c.train.seed), (Some(4), 9));
+        for t in ["face", "body", "vqvae", "fgd"] {
+            for p in [ConfigSource::Paper, ConfigSource::Tiny] {
+                assert!(preset_json(t, &p).unwrap().contains("\"optim\""));
+            }
+        }
+    }
+}

@@ -212,3 +212,81 @@ impl CacheDataset {
         self.takes.iter().filter(|t| t.split == split).map(|t| t.frames()).sum()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::arrays::Matrix;
+    use crate::cache::{CacheMeta, Dims, TakeEntry, CACHE_VERSION};
+    use std::collections::BTreeMap;
+
+    /// A cache of one train take (frames 0..n, value = frame index in every column) and identity-ish stats.
+    fn cache(dir: &Path, n: usize) {
+        let dims = Dims { body: 3, face: 2, audio: 1 };
+        let col = |d: usize| Matrix::new(n, d, (0..n * d).map(|i| (i / d) as f32).collect());
+        let mut m = BTreeMap::new();
+        m.insert("body".to_string(), col(3));
+        m.insert("face".to_string(), col(2));
+        m.insert("audio".to_string(), col(1));
+        let mut h = BTreeMap::new();
+        h.insert(META_SPEC.to_string(), "x".to_string());
+        h.insert(META_TAKE.to_string(), "1_wayne_0_9_9".to_string());
+        crate::arrays::write(&dir.join("takes/t.safetensors"), &m, &h).unwrap();
+        let meta = CacheMeta {
+            version: CACHE_VERSION,
+            audio_features: "x".into(),
+            fps: 30.0,
+            dims,
+            split_scheme: Default::default(),
+            styles: vec!["1_wayne".into()],
+            face_names: vec![],
+            takes: vec![TakeEntry {
+                id: "1_wayne_0_9_9".into(),
+                speaker: 1,
+                style: 0,
+                split: Split::Train,
+                frames: n,
+                file: "takes/t.safetensors".into(),
+                trimmed_frames: 0,
+            }],
+            skipped: vec![],
+        };
+        meta.write(dir).unwrap();
+        let s = |d: usize| NormStats { mean: vec![1.0; d], std: vec![2.0; d], count: n as u64 };
+        CacheStats { body: s(3), face: s(2), audio: s(1) }.write(dir).unwrap();
+    }
+
+    #[test]
+    fn windows_pairs_and_normalisation() {
+        let dir = tempfile::tempdir().unwrap();
+        cache(dir.path(), 50);
+        let ds = CacheDataset::open(dir.path()).unwrap();
+        let w = ds.windows(Split::Train, 20, 10);
+        assert_eq!(w.iter().map(|w| w.start).collect::<Vec<_>>(), vec![0, 10, 20, 30]);
+        assert!(ds.windows(Split::Val, 20, 10).is_empty());
+        // Pairs: previous [s, s+24), current [s+20, s+44): need s+44 <= 50.
+        let p = ds.pair_windows(Split::Train, 24, 4, 3);
+        assert_eq!(p.iter().map(|w| w.start).collect::<Vec<_>>(), vec![0, 3, 6]);
+        // Offset rows, normalised (x - 1) / 2.
+        let b = ds.stack(&p[1..2], 2, 20, Stream::Face);
+        assert_eq!(b, vec![11.0, 11.0, 11.5, 11.5]);
+        assert_eq!(ds.takes[0].raw(Stream::Audio)[49], 49.0);
+        assert_eq!(ds.styles(&p), vec![0, 0, 0]);
+    }
+
+    #[test]
+    fn damaged_cache_files_are_named() {
+        let dir = tempfile::tempdir().unwrap();
+        cache(dir.path(), 10);
+        let mut meta = CacheMeta::read(dir.path()).unwrap();
+        meta.takes[0].frames = 11;
+        meta.write(dir.path()).unwrap();
+        let e = CacheDataset::open(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("t.safetensors") && e.contains("[11, 3]"), "{e}");
+        std::fs::remove_file(dir.path().join("stats/face.json")).unwrap();
+        let e = CacheDataset::open(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("face.json"), "{e}");
+        let e = CacheDataset::open(&dir.path().join("nope")).unwrap_err().to_string();
+        assert!(e.contains("not a prepared cache"), "{e}");
+    }
+}

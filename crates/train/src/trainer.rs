@@ -191,6 +191,9 @@ pub fn train<T: Task>(
     if cfg.batch == 0 {
         return Err(TrainError::config("training config", "batch must be at least 1"));
     }
+    if cfg.epochs == 0 && cfg.max_steps.is_none_or(|m| m == 0) {
+        return Err(TrainError::config("training config", "nothing to do: epochs and max_steps are 0"));
+    }
     let n = task.len(Part::Train);
     if n == 0 {
         return Err(TrainError::config("training config", "the train split yields no windows (takes shorter than the window?)"));

@@ -1,5 +1,6 @@
-//! `unigesture train face|body|vqvae|fgd|all|bundle`: train one network from a prepared cache
-//! into a run folder, train everything and bundle it, or assemble a bundle from finished runs.
+//! `unigesture train face|body|vqvae|fgd|all|bundle|config`: train one network from a prepared cache
+//! into a run folder, train everything and bundle it, assemble a bundle from finished runs, or
+//! print a preset config.
 //! Ctrl-C stops after the current step with a checkpoint; `--resume` continues exactly.
 
 use std::path::{Path, PathBuf};
@@ -10,7 +11,7 @@ use anyhow::Context;
 use burn::prelude::Device;
 use unigesture_features::{AudioFeatures, MelFeatures};
 use unigesture_train::bundle::{assemble, BundleParts};
-use unigesture_train::config::{ConfigSource, Overrides};
+use unigesture_train::config::{preset_json, ConfigSource, Overrides};
 use unigesture_train::tasks::{body, face, fgd, vqvae, TrainReport};
 use unigesture_train::trainer::RunOptions;
 
@@ -34,6 +35,17 @@ enum What {
     All(TrainArgs),
     /// Assemble a model bundle from finished runs.
     Bundle(BundleArgs),
+    /// Print a preset training config as JSON (a starting point for --config FILE).
+    Config(ConfigArgs),
+}
+
+#[derive(clap::Args)]
+struct ConfigArgs {
+    /// face | body | vqvae | fgd
+    network: String,
+    /// paper | tiny
+    #[arg(long, default_value = "paper")]
+    preset: String,
 }
 
 #[derive(clap::Args)]
@@ -204,6 +216,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 fgd: Some(a.out.join("fgd")),
             };
             bundle(&parts, &a.out.join("bundle"))
+        }
+        What::Config(c) => {
+            println!("{}", preset_json(&c.network, &ConfigSource::parse(&c.preset))?);
+            Ok(())
         }
         What::Bundle(b) => {
             let parts = BundleParts { face: b.face, body: b.body, vqvae: b.vqvae, fgd: b.fgd };
