@@ -6,9 +6,9 @@
 //! weights, and one bar per blendshape. The animation clock is `audio.currentTime` whenever the
 //! page has audio (so picture and sound cannot drift), the wall clock otherwise; frame
 //! `floor(t · fps)` is shown. Play/pause (button or space), a scrub slider, and the motion and
-//! render frame rates are shown. `?t=SECONDS` opens the page paused at that time (used by the
-//! headless-browser test). The page writes its state into `#status` (`data-ok="1"` and
-//! `ok frame=N` once drawn, `error: ...` on any script error or `console.error`).
+//! render frame rates are shown. `?t=SECONDS` opens the page paused at that time, `&play=1` starts playing from there
+//! (used by the headless-browser test). The page writes its state into `#status` (`data-ok="1"` and
+//! `ok frame=N t=T clock=audio|wall|paused` once drawn, `error: ...` on any script error or `console.error`).
 //!
 //! Data travels as JSON in a `<script type="application/json">` tag with the positions and face
 //! weights as base64 of little-endian f32 (a third of the size of decimal text); the audio as a

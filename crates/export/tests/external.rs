@@ -65,3 +65,23 @@ fn html_viewer_runs_in_headless_chromium() {
     std::fs::write(&p, html_bytes(&clip, Some(&unigesture_audio::Waveform::new(samples, 16000)), "fixture").unwrap()).unwrap();
     check_html_in_chromium(&p, 0.4, 1.6, 30.0);
 }
+
+/// Playing: without audio the page follows the (virtual) wall clock; with audio it follows
+/// `audio.currentTime`, whatever that advanced to.
+#[test]
+fn html_viewer_plays_on_the_audio_clock() {
+    let Some(bin) = chromium() else { return };
+    let d = tmp();
+    let clip = fixture::waving(150, false);
+    let silent = d.path().join("silent.html");
+    std::fs::write(&silent, html_bytes(&clip, None, "no audio").unwrap()).unwrap();
+    let (frame, clock) = page_status(&bin, &format!("file://{}?t=0.2&play=1", silent.display()));
+    assert_eq!(clock, "wall");
+    assert!(frame > 6 + 30, "3 s of virtual time from t=0.2 reached only frame {frame}");
+    let voiced = d.path().join("voiced.html");
+    let audio = unigesture_audio::Waveform::new((0..80000).map(|i| 0.2 * (i as f32 * 0.05).sin()).collect(), 16000);
+    std::fs::write(&voiced, html_bytes(&clip, Some(&audio), "audio").unwrap()).unwrap();
+    let (frame, clock) = page_status(&bin, &format!("file://{}?t=0.2&play=1", voiced.display()));
+    assert_eq!(clock, "audio", "the clock follows the audio element");
+    assert!(frame >= 6, "frame {frame} before the seek point");
+}

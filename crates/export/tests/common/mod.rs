@@ -218,7 +218,7 @@ pub fn chromium() -> Option<PathBuf> {
     None
 }
 
-fn chromium_run(bin: &Path, extra: &[String], url: &str) -> std::process::Output {
+pub fn chromium_run(bin: &Path, extra: &[String], url: &str) -> std::process::Output {
     let profile = tmp();
     let mut cmd = Command::new(bin);
     cmd.args([
@@ -304,11 +304,21 @@ pub fn check_html_in_chromium(page: &Path, t0: f32, t1: f32, fps: f32) {
     assert!(fig > 200, "only {fig} pixels of the figure changed between t={t0} and t={t1}");
     let same = changed_pixels(&shots[0], &shots[0], (0, 0, 900, 700));
     assert_eq!(same, 0);
-    let out = chromium_run(&bin, &["--dump-dom".to_string()], &url(t1));
+    let (frame, clock) = page_status(&bin, &url(t1));
+    assert_eq!(frame, (t1 * fps + 1e-4).floor() as usize, "seek to t={t1} shows frame {frame}");
+    assert_eq!(clock, "paused");
+}
+
+/// Load `url`, let it run ~3 s of virtual time, and return the frame and clock the page's
+/// `#status` reports (panics on a page error).
+pub fn page_status(bin: &Path, url: &str) -> (usize, String) {
+    let out = chromium_run(bin, &["--dump-dom".to_string()], url);
+    let errs = console_errors(&String::from_utf8_lossy(&out.stderr));
+    assert!(errs.is_empty(), "console errors at {url}: {errs:#?}");
     let dom = String::from_utf8_lossy(&out.stdout);
     let status = dom.split("id=\"status\"").nth(1).expect("status element in the DOM");
     let status = &status[..status.find("</pre>").unwrap()];
     assert!(status.contains("data-ok=\"1\"") && status.contains("ok frame="), "page status: {status}");
-    let frame: usize = status.split("ok frame=").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
-    assert_eq!(frame, (t1 * fps + 1e-4).floor() as usize, "seek to t={t1} shows frame {frame}");
+    let field = |k: &str| status.split(k).nth(1).unwrap().split([' ', '<']).next().unwrap().to_string();
+    (field("ok frame=").parse().unwrap(), field("clock="))
 }
