@@ -162,13 +162,13 @@ impl Checkpoint {
     /// Apply every tensor to `module` (names = field paths). Every parameter of the module must
     /// be present with the right shape; checkpoint tensors the module has no use for (task
     /// heads, quantizers, `masked_spec_embed`) are ignored.
-    pub fn apply_to<M: ModuleSnapshot>(&self, module: &mut M) -> Result<(), EncoderError> {
+    /// Consumes the checkpoint so that the weights are moved, not copied (a large model's
+    /// weights exist twice at most while loading).
+    pub fn apply_to<M: ModuleSnapshot>(self, module: &mut M) -> Result<(), EncoderError> {
         let tensors: Vec<PackTensor> = self
             .tensors
-            .iter()
-            .map(|(name, t)| {
-                PackTensor::new(name.clone(), DType::F32, t.shape.clone(), None, Bytes::from_elems(t.data.clone()))
-            })
+            .into_iter()
+            .map(|(name, t)| PackTensor::new(name, DType::F32, t.shape, None, Bytes::from_elems(t.data)))
             .collect();
         let result = module.apply(tensors, None, Some(Box::new(PyTorchToBurnAdapter)), true);
         if !result.errors.is_empty() || !result.missing.is_empty() {

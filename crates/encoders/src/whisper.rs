@@ -339,9 +339,10 @@ impl WhisperEncoder {
             });
         }
         let mut net = WhisperNet::init(&config, device);
+        let source = ck.path.clone();
         ck.apply_to(&mut net)?;
         let mel = LogMel::new(config.num_mel_bins);
-        Ok(Self { config, net, mel, device: device.clone(), source: ck.path.clone() })
+        Ok(Self { config, net, mel, device: device.clone(), source })
     }
 
     pub fn num_layers(&self) -> usize {
