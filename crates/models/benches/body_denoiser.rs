@@ -6,18 +6,20 @@
 //! Baselines: burn's own `TransformerEncoder` of the same size (8 layers, 256, 8 heads, FF 1024,
 //! post-norm) on the same 145-token sequence, in this process; and the PyTorch twin
 //! `scripts/torch_body_twin.py` when `/work/venv-torch/bin/python` (or `$TORCH_PYTHON`) exists,
-//! run right after the burn measurements. Figures are medians; ratios are burn / baseline.
+//! run right after the burn measurements. Figures are medians and minima (the minimum is the steadier figure on a shared machine); ratios
+//! are burn / baseline.
 //! Env: ITERS (forward repetitions, default 10), TITERS (training steps, default 2).
 
 use std::process::Command;
 use std::time::Instant;
 
 use burn::nn::transformer::{TransformerEncoderConfig, TransformerEncoderInput};
-use burn::optim::{AdamWConfig, GradientsParams, Optimizer};
+use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::{Distribution, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use unigesture_models::attention::{relative_encodings, CrossLocalAttention, GlobalLayer, LayerKind};
 use unigesture_models::body::{BodyCond, BodyDenoiserConfig, GlobalAttention};
 use unigesture_models::diffusion::{body_loss, BodyBatch, GaussianDiffusion, PrevWindow};
 
@@ -50,7 +52,8 @@ fn main() {
     let titers = env("TITERS", 2);
     let device = Device::flex();
     let n = Distribution::Normal(0.0, 1.0);
-    let mut results: Vec<(String, f64)> = Vec::new();
+    // (name, median ms, min ms)
+    let mut results: Vec<(String, f64, f64)> = Vec::new();
 
     // In-process baseline: burn's TransformerEncoder, same size, 145 tokens.
     let enc = TransformerEncoderConfig::new(256, 1024, 8, 8).init(&device);
@@ -60,7 +63,7 @@ fn main() {
             let _: f32 = enc.forward(TransformerEncoderInput::new(x.clone())).sum().into_scalar();
         });
         println!("RESULT burn baseline-encoder bs={b} median_ms={med:.2} min_ms={min:.2}");
-        results.push((format!("encoder bs={b}"), med));
+        results.push((format!("encoder bs={b}"), med, min));
     }
 
     for kind in [GlobalAttention::TransformerXl, GlobalAttention::Rotary] {
@@ -84,8 +87,29 @@ fn main() {
                 GlobalAttention::Rotary => "rotary",
             };
             println!("RESULT burn forward {name} bs={b} median_ms={med:.2} min_ms={min:.2}");
-            results.push((format!("forward {name} bs={b}"), med));
+            results.push((format!("forward {name} bs={b}"), med, min));
         }
+    }
+
+    // Where the forward time goes: the parts, timed alone (8 global layers per forward).
+    for b in [1usize, 2] {
+        let local = CrossLocalAttention::new(8, 6, 0.1);
+        let h = Tensor::<3>::random([b, 144, 256], n, &device);
+        let (ml, _) = time(2, iters, || {
+            let _: f32 = local.forward(h.clone()).sum().into_scalar();
+        });
+        let seq = Tensor::<3>::random([b, 145, 256], n, &device);
+        let mem = Tensor::<3>::random([b, 144, 256], n, &device);
+        let rel = relative_encodings(145, 289, 256, &device);
+        let xl = GlobalLayer::new(LayerKind::TransformerXl, 256, 8, 32, 1024, 0.1, &device);
+        let (mx, _) = time(2, iters, || {
+            let _: f32 = xl.forward(seq.clone(), Some(mem.clone()), Some(&rel)).sum().into_scalar();
+        });
+        let rot = GlobalLayer::new(LayerKind::Rotary, 256, 8, 32, 1024, 0.1, &device);
+        let (mr, _) = time(2, iters, || {
+            let _: f32 = rot.forward(seq.clone(), None, None).sum().into_scalar();
+        });
+        println!("PROFILE bs={b}: cross-local {ml:.2} ms, one XL layer (mem 144) {mx:.2} ms, one rotary layer {mr:.2} ms");
     }
 
     // Training step, batch 32, Transformer-XL with memory from the previous window.
@@ -117,15 +141,15 @@ fn main() {
             model = Some(opt.step(3e-5, m, grads));
         });
         println!("RESULT burn train_step xl bs=32 median_ms={med:.1} min_ms={min:.1}");
-        results.push(("train_step xl bs=32".into(), med));
+        results.push(("train_step xl bs=32".into(), med, min));
     }
 
     // Ratios to the in-process baseline.
     for b in [1, 2] {
-        let base = results.iter().find(|r| r.0 == format!("encoder bs={b}")).unwrap().1;
+        let base = results.iter().find(|r| r.0 == format!("encoder bs={b}")).unwrap().clone();
         for name in ["xl", "rotary"] {
-            let v = results.iter().find(|r| r.0 == format!("forward {name} bs={b}")).unwrap().1;
-            println!("RATIO burn forward {name} bs={b} / burn TransformerEncoder = {:.2}", v / base);
+            let v = results.iter().find(|r| r.0 == format!("forward {name} bs={b}")).unwrap();
+            println!("RATIO burn forward {name} bs={b} / burn TransformerEncoder = {:.2} (median), {:.2} (min)", v.1 / base.1, v.2 / base.2);
         }
     }
 
@@ -145,8 +169,12 @@ fn main() {
                 let words: Vec<&str> = line.split_whitespace().collect();
                 let key = words[2..words.len() - 2].join(" ");
                 let med: f64 = words[words.len() - 2].trim_start_matches("median_ms=").parse().unwrap_or(f64::NAN);
+                let min: f64 = words[words.len() - 1].trim_start_matches("min_ms=").parse().unwrap_or(f64::NAN);
                 if let Some(r) = results.iter().find(|r| r.0 == key) {
-                    println!("RATIO burn/torch {key} = {:.2} (burn {:.1} ms, torch {:.1} ms)", r.1 / med, r.1, med);
+                    println!(
+                        "RATIO burn/torch {key} = {:.2} median (burn {:.1} ms, torch {:.1} ms), {:.2} min (burn {:.1}, torch {:.1})",
+                        r.1 / med, r.1, med, r.2 / min, r.2, min
+                    );
                 }
             }
         }

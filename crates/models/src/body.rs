@@ -26,12 +26,14 @@
 //! of the previous segment (the Z token excluded), detached. It is computed by
 //! [`BodyDenoiser::memory`] on the previous segment's *clean* motion at `t = 0` with that
 //! segment's conditions and the same [`CondMask`] as the current call, and fed to the next
-//! call through [`BodyCond::memory`]. In the keys/values the memory precedes the current
+//! call through [`BodyCond::memory`]. Training computes it without dropout (the plain-device
+//! view of the model), exactly as sampling does. In the keys/values the memory precedes the current
 //! segment `[Z, frame 0, …]`; query `i` of the current segment sits at position `M + i`.
 //! The rotary variant ignores memory and [`BodyDenoiser::memory`] returns `None` for it.
 //!
 //! # Public API
-//! * [`BodyDenoiserConfig`] (`paper()`, `tiny()`, burn `Config` + serde), `init(&device)`.
+//! * [`BodyDenoiserConfig`] (`paper()`, `tiny()`, burn `Config` + serde, `validate()`),
+//!   `init(&device)`, `diffusion()` (its [`crate::diffusion::GaussianDiffusion`]).
 //! * [`BodyDenoiser::forward`]`(x_t [B,T,D], t: &[usize], &BodyCond) -> BodyOutput { x0, memory }`.
 //! * [`BodyDenoiser::memory`]`(x0_clean, &BodyCond) -> Option<Memory>`.
 //! * [`BodyDenoiser::save`]`(path)` / [`BodyDenoiser::load`]`(path, &device)`: safetensors at
@@ -126,6 +128,9 @@ pub struct BodyDenoiserConfig {
     /// Classifier-free training: probability of dropping seed, and (independently) style.
     #[config(default = 0.1)]
     pub cond_mask_prob: f64,
+    /// Diffusion steps `T` of the cosine schedule the network is trained on.
+    #[config(default = 1000)]
+    pub diffusion_steps: usize,
 }
 
 impl BodyDenoiserConfig {
@@ -150,6 +155,11 @@ impl BodyDenoiserConfig {
             .with_mem_len(24)
     }
 
+    /// The diffusion process this network belongs to (cosine schedule, `diffusion_steps`).
+    pub fn diffusion(&self) -> crate::diffusion::GaussianDiffusion {
+        crate::diffusion::GaussianDiffusion::cosine(self.diffusion_steps)
+    }
+
     /// Checks the widths fit together.
     pub fn validate(&self) -> Result<(), BodyModelError> {
         let bad = |m: String| Err(BodyModelError::Invalid(m));
@@ -167,6 +177,9 @@ impl BodyDenoiserConfig {
         }
         if self.n_seed == 0 || self.n_seed >= self.chunk_len {
             return bad(format!("n_seed {} must be in 1..chunk_len ({})", self.n_seed, self.chunk_len));
+        }
+        if self.diffusion_steps < 2 {
+            return bad("diffusion_steps must be at least 2".into());
         }
         if self.local_window == 0 {
             return bad("local_window must be positive".into());

@@ -339,9 +339,21 @@ pub fn body_loss(model: &BodyDenoiser, diffusion: &GaussianDiffusion, batch: &Bo
     let t: Vec<usize> = (0..b).map(|_| rng.random_range(0..diffusion.num_steps())).collect();
     let noise = gaussian(dims, rng, &device);
     let mask = CondMask::sample(b, model.config().cond_mask_prob, rng);
+    // The memory pass needs no gradient: on an autodiff device it runs on the plain-device
+    // view of the model (no graph bookkeeping, fused attention) and its result comes back as
+    // constants of the autodiff device.
     let memory = batch.prev.as_ref().and_then(|p| {
-        let c = BodyCond::new(p.seed.clone(), batch.style.clone(), p.audio.clone()).with_mask(mask.clone());
-        model.memory(p.motion.clone(), &c)
+        if device.is_autodiff() && model.config().global_attention == crate::body::GlobalAttention::TransformerXl {
+            let plain = model.valid();
+            let c = BodyCond::new(p.seed.clone().inner(), batch.style.clone().inner(), p.audio.clone().inner())
+                .with_mask(mask.clone());
+            plain
+                .memory(p.motion.clone().inner(), &c)
+                .map(|m| Memory { layers: m.layers.into_iter().map(Tensor::from_inner).collect() })
+        } else {
+            let c = BodyCond::new(p.seed.clone(), batch.style.clone(), p.audio.clone()).with_mask(mask.clone());
+            model.memory(p.motion.clone(), &c)
+        }
     });
     let cond = BodyCond::new(batch.seed.clone(), batch.style.clone(), batch.audio.clone())
         .with_mask(mask.clone())
