@@ -1,1 +1,481 @@
-//! unigesture-generate
+//! unigesture-generate: speech audio → full-body + face animation with a trained
+//! UnifiedGesture-F bundle (SPEC §1, §6 sampling, §7 fusion, §9 outputs).
+//!
+//! # Pipeline ([`Generator::generate`])
+//! ```text
+//! Waveform (any rate; resampled to 16 kHz mono)
+//!  ─► T = frames_for(duration, fps)                      fps = the bundle's (30)
+//!  ─► per part: AudioFeatures::extract(wav, T), (x − μ)/σ with that part's audio stats
+//!  ─► face generator (forward_chunked, windows of 300 frames, 30 overlap)  → F̂ [1,T,51]
+//!  ─► body diffusion, sample_long: chunks of N frames, chunk 0 seeded by the mean pose
+//!     (zeros in normalised space), chunk i by chunk i−1's last N_seed frames, Transformer-XL
+//!     memory carried, γ guidance (eq. 5), DDPM over all T steps or DDIM on K respaced steps
+//!     (η = 0), noise from ChaCha8(seed)                                     → B̂ [1,T,D]
+//!  ─► VQ-VAE fusion M̂ = D_vq(q(E_f F̂), q(E_b B̂)), split → (B, F)       (skipped by
+//!     `fusion = false`: the paper's "− VQVAE" ablation uses B̂, F̂ directly)
+//!  ─► denormalise with the bundle's motion stats; face weights clamped to [0, 1]
+//!  ─► BodyMotion (6D → rotations, Gram-Schmidt) + FaceAnim, at the bundle's fps
+//! ```
+//! Everything runs on the flex CPU backend without autodiff, so dropout is inactive and the only
+//! randomness is the diffusion noise: the same bundle, audio, options and seed give bit-identical
+//! output.
+//!
+//! # Streaming ([`Generator::generate_streaming`])
+//! The callback receives each run of body frames as soon as the diffusion sampler has made it
+//! final (chunk order, contiguous, concatenating to `0..T`), denormalised, together with the face
+//! generator's frames of the same range and the time since the call started. Streamed frames are
+//! the diffusion / face-generator outputs B̂, F̂: the VQ-VAE fusion is a non-causal convolution
+//! network over the whole sequence, so the fused result exists only at the end (it is what
+//! [`Generated`] holds and the files contain). With `fusion = false` streamed frames equal the
+//! final ones exactly.
+//!
+//! # Other modules
+//! - [`embedded`]: the demo bundle compiled into the binary ([`embedded::demo_bundle_dir`]).
+//! - [`shard`]: `--shard i/n` list splitting.
+//! - [`output`]: writing a [`Generated`] through `unigesture-export` with timings in the metadata,
+//!   and the NDJSON frame stream of `--stream`.
+
+pub mod embedded;
+pub mod output;
+pub mod shard;
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use burn::prelude::*;
+use burn::tensor::TensorData;
+use serde::Serialize;
+use unigesture_audio::Waveform;
+use unigesture_features::AudioFeatures;
+pub use unigesture_models::diffusion::Sampler;
+use unigesture_models::diffusion::{sample_long, GaussianDiffusion, LongSampleOptions};
+use unigesture_models::face::style_one_hot;
+use unigesture_models::vqvae::split_motion;
+use unigesture_motion::BodyMotion;
+use unigesture_face::FaceAnim;
+pub use unigesture_train::bundle::Bundle;
+
+/// Sample rate every front end reads.
+pub const SPEECH_RATE: u32 = 16_000;
+
+/// Everything that can go wrong generating.
+#[derive(Debug, thiserror::Error)]
+pub enum GenerateError {
+    /// The bundle cannot be used (missing part, unknown feature spec, inconsistent widths).
+    #[error("model bundle {}: {problem}", dir.display())]
+    Bundle { dir: PathBuf, problem: String },
+    /// A user option is invalid (style, emotion, steps, guidance, fps, trim range, shard).
+    #[error("{0}")]
+    Option(String),
+    /// The audio cannot be animated (empty, too short, trimmed away).
+    #[error("{what}: {problem}")]
+    Audio { what: String, problem: String },
+    /// A stage failed on valid input (feature extraction, a network, the motion conversion).
+    #[error("{stage}: {problem}")]
+    Stage { stage: &'static str, problem: String },
+    #[error(transparent)]
+    Train(#[from] unigesture_train::TrainError),
+    #[error(transparent)]
+    Export(#[from] unigesture_export::ExportError),
+    #[error(transparent)]
+    Io(#[from] unigesture_io::IoError),
+}
+
+type Result<T> = std::result::Result<T, GenerateError>;
+
+fn stage(stage: &'static str, e: impl std::fmt::Display) -> GenerateError {
+    GenerateError::Stage { stage, problem: e.to_string() }
+}
+
+/// Options of one generation.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GenerateOptions {
+    /// Style (speaker) index into the bundle's style table.
+    pub style: usize,
+    /// Seed of the diffusion noise stream.
+    pub seed: u64,
+    /// DDPM (all T steps, the paper) or DDIM on K respaced steps.
+    #[serde(serialize_with = "ser_sampler")]
+    pub sampler: Sampler,
+    /// Guidance scale γ of eq. 5 (1 = reference, one network call per step).
+    pub guidance: f64,
+    /// `false`: the "− VQVAE" ablation (F̂, B̂ are the output; no fusion network).
+    pub fusion: bool,
+    /// Face generator window and overlap, frames.
+    pub face_chunk: usize,
+    pub face_overlap: usize,
+}
+
+fn ser_sampler<S: serde::Serializer>(s: &Sampler, ser: S) -> std::result::Result<S::Ok, S::Error> {
+    ser.serialize_str(&sampler_name(s))
+}
+
+/// `"ddpm"` or `"ddim-K"` (with `-eta-E` when η ≠ 0).
+pub fn sampler_name(s: &Sampler) -> String {
+    match s {
+        Sampler::Ddpm => "ddpm".into(),
+        Sampler::Ddim { steps, eta } if *eta == 0.0 => format!("ddim-{steps}"),
+        Sampler::Ddim { steps, eta } => format!("ddim-{steps}-eta-{eta}"),
+    }
+}
+
+impl Default for GenerateOptions {
+    fn default() -> Self {
+        Self { style: 0, seed: 0, sampler: Sampler::Ddim { steps: 50, eta: 0.0 }, guidance: 1.0, fusion: true, face_chunk: 300, face_overlap: 30 }
+    }
+}
+
+/// Seconds per stage (wall clock), written into the metadata JSON.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Timings {
+    pub features_s: f64,
+    pub face_s: f64,
+    pub body_s: f64,
+    pub fusion_s: f64,
+    /// Filled in by [`output::write_result`].
+    pub export_s: f64,
+    /// From the start of generation to the first streamed chunk (features + face + chunk 0).
+    pub first_chunk_s: f64,
+    /// Generation total (without export).
+    pub total_s: f64,
+}
+
+/// One run of final frames from [`Generator::generate_streaming`].
+#[derive(Debug, Clone)]
+pub struct StreamChunk {
+    pub chunk: usize,
+    pub n_chunks: usize,
+    /// Frame range `start..end` in the output sequence (at the bundle's fps).
+    pub start: usize,
+    pub end: usize,
+    /// Denormalised body features `(end − start) × D` (root xyz + 6D per joint), B̂.
+    pub body: Vec<f32>,
+    /// Denormalised, clamped face weights `(end − start) × 51`, F̂.
+    pub face: Vec<f32>,
+    /// Seconds since the generation call started.
+    pub elapsed_s: f64,
+}
+
+/// A generated animation.
+#[derive(Debug, Clone)]
+pub struct Generated {
+    pub body: BodyMotion,
+    pub face: FaceAnim,
+    /// Final denormalised body features, `frames × D`.
+    pub body_features: Vec<f32>,
+    pub frames: usize,
+    pub fps: f64,
+    pub n_chunks: usize,
+    pub options: GenerateOptions,
+    pub timings: Timings,
+}
+
+/// The inference pipeline around a loaded bundle (module docs).
+pub struct Generator {
+    bundle: Bundle,
+    face_front: Box<dyn AudioFeatures>,
+    /// `None`: the body uses the face's front end (same spec), features computed once.
+    body_front: Option<Box<dyn AudioFeatures>>,
+    diffusion: GaussianDiffusion,
+    device: Device,
+    /// Where the bundle came from (for the metadata), e.g. its folder or "embedded demo".
+    pub label: String,
+}
+
+fn front(bundle: &Bundle, spec: &str) -> Result<Box<dyn AudioFeatures>> {
+    unigesture_encoders::from_spec(spec)
+        .map_err(|e| GenerateError::Bundle { dir: bundle.dir.clone(), problem: format!("audio features {spec:?}: {e}") })
+}
+
+impl Generator {
+    /// A generator for `bundle` (loaded on the flex CPU device).
+    pub fn new(bundle: Bundle) -> Result<Self> {
+        let face_front = front(&bundle, &bundle.face_audio.spec)?;
+        let body_front = if bundle.body_audio.spec == bundle.face_audio.spec { None } else { Some(front(&bundle, &bundle.body_audio.spec)?) };
+        for (part, f, want) in [
+            ("face", &face_front, bundle.face_config.audio_dim),
+            ("body", body_front.as_ref().unwrap_or(&face_front), bundle.body_config.audio_dim),
+        ] {
+            if f.dim() != want {
+                return Err(GenerateError::Bundle {
+                    dir: bundle.dir.clone(),
+                    problem: format!("{part} audio features {:?} give {} values per frame, the network expects {want}", f.name(), f.dim()),
+                });
+            }
+        }
+        let diffusion = GaussianDiffusion::cosine(bundle.meta.diffusion_steps);
+        let label = bundle.dir.display().to_string();
+        Ok(Self { bundle, face_front, body_front, diffusion, device: Device::flex(), label })
+    }
+
+    /// Load the bundle folder `dir` and build a generator.
+    pub fn load(dir: &std::path::Path) -> Result<Self> {
+        Self::new(Bundle::load(dir, &Device::flex())?)
+    }
+
+    pub fn bundle(&self) -> &Bundle {
+        &self.bundle
+    }
+
+    pub fn fps(&self) -> f64 {
+        self.bundle.meta.fps
+    }
+
+    /// The style table, index → `"{id}_{name}"`.
+    pub fn styles(&self) -> &[String] {
+        &self.bundle.meta.styles
+    }
+
+    /// A style given as an index (`"0"` … when no speaker has that id), a speaker id, a name, or
+    /// `"{id}_{name}"`. Unknown styles are an error listing the table. Lookup order: the
+    /// table's id/name/key ([`unigesture_train::bundle::style_index`]); then a plain index.
+    pub fn resolve_style(&self, s: &str) -> Result<usize> {
+        let styles = self.styles();
+        if let Some(i) = unigesture_train::bundle::style_index(styles, s) {
+            return Ok(i);
+        }
+        if let Ok(i) = s.trim().parse::<usize>() {
+            if i < styles.len() {
+                return Ok(i);
+            }
+        }
+        Err(GenerateError::Option(format!(
+            "unknown style {s:?}: this bundle's styles are {} (give an index 0..{}, a speaker id or a name)",
+            styles.iter().enumerate().map(|(i, k)| format!("{i}={k}")).collect::<Vec<_>>().join(", "),
+            styles.len().saturating_sub(1)
+        )))
+    }
+
+    /// `--emotion`: the bundles this project trains condition on speaker style only (the
+    /// paper's one-hot s), so an emotion can only be honoured by a bundle whose style table
+    /// is emotion-conditioned. Always an error for such bundles, never silently ignored.
+    pub fn resolve_emotion(&self, emotion: &str) -> Result<usize> {
+        Err(GenerateError::Option(format!(
+            "--emotion {emotion:?}: this bundle has no emotion-conditioned style table (its styles are speakers only: {}); \
+             drop --emotion, or use a bundle trained with emotion styles",
+            self.styles().join(", ")
+        )))
+    }
+
+    fn check(&self, opts: &GenerateOptions) -> Result<()> {
+        let ns = self.styles().len();
+        if opts.style >= ns {
+            return Err(GenerateError::Option(format!("style {} out of range: this bundle has {ns} styles", opts.style)));
+        }
+        if let Sampler::Ddim { steps, eta } = opts.sampler {
+            let t = self.diffusion.num_steps();
+            if steps == 0 || steps > t {
+                return Err(GenerateError::Option(format!("--steps {steps}: must be 1..={t} (the bundle's diffusion steps)")));
+            }
+            if !(eta >= 0.0 && eta.is_finite()) {
+                return Err(GenerateError::Option(format!("DDIM eta {eta} must be ≥ 0")));
+            }
+        }
+        if !opts.guidance.is_finite() {
+            return Err(GenerateError::Option(format!("--guidance {} is not a finite number", opts.guidance)));
+        }
+        if opts.face_overlap >= opts.face_chunk {
+            return Err(GenerateError::Option("face window overlap must be smaller than the window".into()));
+        }
+        Ok(())
+    }
+
+    /// [`Self::generate_streaming`] without a callback.
+    pub fn generate(&self, wav: &Waveform, opts: &GenerateOptions) -> Result<Generated> {
+        self.generate_streaming(wav, opts, |_| {})
+    }
+
+    /// Generate for `wav` (mono, any rate), calling `on_chunk` for every run of final frames
+    /// (module docs, "Streaming").
+    pub fn generate_streaming(&self, wav: &Waveform, opts: &GenerateOptions, mut on_chunk: impl FnMut(&StreamChunk)) -> Result<Generated> {
+        self.check(opts)?;
+        let t0 = Instant::now();
+        let mut timings = Timings::default();
+        let wav16;
+        let wav = if wav.sample_rate == SPEECH_RATE {
+            wav
+        } else {
+            wav16 = unigesture_audio::resample::resample(wav, SPEECH_RATE).map_err(|e| stage("resampling", e))?;
+            &wav16
+        };
+        let fps = self.fps();
+        let frames = unigesture_features::frames_for(wav.duration_s(), fps);
+        if frames == 0 {
+            return Err(GenerateError::Audio {
+                what: "audio".into(),
+                problem: format!("{:.3} s is shorter than one frame at {fps} fps", wav.duration_s()),
+            });
+        }
+        let b = &self.bundle;
+        let dev = &self.device;
+        let (bd, fd) = (b.body_config.pose_dim, b.face_config.out_dim);
+
+        // 1. features (normalised per part)
+        let norm = |m: unigesture_features::FeatureMatrix, part: &unigesture_train::bundle::AudioPart, what| -> Result<Tensor<3>> {
+            let mut data = m.data;
+            if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+                return Err(stage("audio features", format!("non-finite value at frame {}", i / m.dim.max(1))));
+            }
+            part.stats.normalise(&mut data).map_err(|e| stage(what, e))?;
+            Ok(Tensor::<3>::from_data(TensorData::new(data, [1, m.frames, m.dim]), dev))
+        };
+        let face_m = self.face_front.extract(wav, frames).map_err(|e| stage("audio features", e))?;
+        let body_m = match &self.body_front {
+            None => face_m.clone(),
+            Some(f) => f.extract(wav, frames).map_err(|e| stage("audio features", e))?,
+        };
+        let face_audio = norm(face_m, &b.face_audio, "face audio features")?;
+        let body_audio = norm(body_m, &b.body_audio, "body audio features")?;
+        timings.features_s = t0.elapsed().as_secs_f64();
+
+        // 2. face generator
+        let t1 = Instant::now();
+        let style_f = style_one_hot(&[opts.style], b.face_config.n_styles, dev).map_err(|e| stage("face generator", e))?;
+        b.face.check_inputs([1, frames, b.face_config.audio_dim], [1, b.face_config.n_styles]).map_err(|e| stage("face generator", e))?;
+        let face_hat = b.face.forward_chunked(face_audio, style_f, opts.face_chunk, opts.face_overlap);
+        let face_hat_host = to_vec(face_hat.clone())?;
+        let mut face_stream = face_hat_host.clone();
+        b.face_stats.denormalise(&mut face_stream).map_err(|e| stage("face", e))?;
+        clamp01(&mut face_stream);
+        timings.face_s = t1.elapsed().as_secs_f64();
+
+        // 3. body diffusion, chunked
+        let t2 = Instant::now();
+        let style_b = style_one_hot(&[opts.style], b.body_config.n_styles, dev).map_err(|e| stage("body diffusion", e))?;
+        let seed = Tensor::<3>::zeros([1, b.body_config.n_seed, bd], dev); // normalised mean pose
+        let lopts = LongSampleOptions { sampler: opts.sampler, gamma: opts.guidance, seed: opts.seed };
+        let mut n_chunks = 1;
+        let mut first_chunk: Option<f64> = None;
+        let mut stream_err: Option<GenerateError> = None;
+        let body_hat = sample_long(&b.body, &self.diffusion, body_audio, style_b, seed, &lopts, |info, run| {
+            n_chunks = info.n_chunks;
+            if stream_err.is_some() {
+                return;
+            }
+            let n = run.dims()[1];
+            let mut body = match to_vec(run) {
+                Ok(v) => v,
+                Err(e) => {
+                    stream_err = Some(e);
+                    return;
+                }
+            };
+            if let Err(e) = b.body_stats.denormalise(&mut body) {
+                stream_err = Some(stage("body", e));
+                return;
+            }
+            let (start, end) = (info.start, info.start + n);
+            let elapsed_s = t0.elapsed().as_secs_f64();
+            first_chunk.get_or_insert(elapsed_s);
+            let face = face_stream[start * fd..end * fd].to_vec();
+            on_chunk(&StreamChunk { chunk: info.chunk, n_chunks: info.n_chunks, start, end, body, face, elapsed_s });
+        })
+        .map_err(|e| stage("body diffusion", e))?;
+        if let Some(e) = stream_err {
+            return Err(e);
+        }
+        timings.body_s = t2.elapsed().as_secs_f64();
+        timings.first_chunk_s = first_chunk.unwrap_or(timings.body_s);
+
+        // 4. fusion (or the "− VQVAE" ablation)
+        let t3 = Instant::now();
+        let (mut body_v, mut face_v) = if opts.fusion {
+            let m = b.vqvae.fuse(face_hat, body_hat);
+            let (body, face) = split_motion(m, bd);
+            (to_vec(body)?, to_vec(face)?)
+        } else {
+            (to_vec(body_hat)?, face_hat_host)
+        };
+        b.body_stats.denormalise(&mut body_v).map_err(|e| stage("body", e))?;
+        b.face_stats.denormalise(&mut face_v).map_err(|e| stage("face", e))?;
+        clamp01(&mut face_v);
+        timings.fusion_s = t3.elapsed().as_secs_f64();
+
+        if body_v.len() != frames * bd || face_v.len() != frames * fd {
+            return Err(stage("fusion", format!("output has {} / {} values, expected {frames} frames", body_v.len(), face_v.len())));
+        }
+        let joints = (bd - 3) / 6;
+        let body = BodyMotion::from_features(&body_v, frames, joints, fps).map_err(|e| stage("body motion", e))?;
+        let face = FaceAnim { fps, names: b.meta.face_names.clone(), weights: face_v, frames };
+        timings.total_s = t0.elapsed().as_secs_f64();
+        Ok(Generated { body, face, body_features: body_v, frames, fps, n_chunks, options: opts.clone(), timings })
+    }
+}
+
+fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
+    t.into_data().try_to_vec::<f32>().map_err(|e| stage("tensor to host", format!("{e:?}")))
+}
+
+fn clamp01(v: &mut [f32]) {
+    v.iter_mut().for_each(|x| *x = x.clamp(0.0, 1.0));
+}
+
+/// Keep `start..end` seconds of `wav` (`end = None`: to the end). Errors name the range.
+pub fn trim(wav: &Waveform, start: Option<f64>, end: Option<f64>) -> Result<Waveform> {
+    let dur = wav.duration_s();
+    let s = start.unwrap_or(0.0);
+    let e = end.unwrap_or(dur);
+    if !(s >= 0.0 && s.is_finite()) || !e.is_finite() {
+        return Err(GenerateError::Option(format!("--start {s} / --end {e}: must be finite, start ≥ 0")));
+    }
+    if e <= s {
+        return Err(GenerateError::Option(format!("--end {e} s must be after --start {s} s")));
+    }
+    if s >= dur {
+        return Err(GenerateError::Option(format!("--start {s} s is past the end of the audio ({dur:.3} s)")));
+    }
+    let rate = wav.sample_rate as f64;
+    let a = ((s * rate).round() as usize).min(wav.samples.len());
+    let b = ((e.min(dur) * rate).round() as usize).min(wav.samples.len());
+    Ok(Waveform::new(wav.samples[a..b].to_vec(), wav.sample_rate))
+}
+
+/// A bundle with freshly initialised (random) networks of the given configurations, identity
+/// statistics, `n_styles` styles named `"{i}_style{i}"` and the ARKit face names: for speed
+/// benchmarks and shape tests, never for results. Audio widths come from `spec`'s front end.
+pub fn random_bundle(
+    spec: &str,
+    mut face: unigesture_models::face::FaceGeneratorConfig,
+    body: unigesture_models::body::BodyDenoiserConfig,
+    vqvae: unigesture_models::vqvae::VqVaeConfig,
+    n_styles: usize,
+    diffusion_steps: usize,
+) -> Result<Bundle> {
+    use unigesture_models::stats::NormStats;
+    use unigesture_train::bundle::{AudioPart, BundleMeta, PartInfo, BUNDLE_VERSION};
+    let dir = PathBuf::from(format!("random:{spec}"));
+    let fe = unigesture_encoders::from_spec(spec).map_err(|e| GenerateError::Bundle { dir: dir.clone(), problem: e.to_string() })?;
+    let a = fe.dim();
+    face.audio_dim = a;
+    face.n_styles = n_styles;
+    let body = body.with_audio_dim(a).with_n_styles(n_styles);
+    let dev = Device::flex();
+    let dims = unigesture_train::cache::Dims { body: body.pose_dim, face: face.out_dim, audio: a };
+    let part = || PartInfo { audio_features: spec.to_string(), dims };
+    let meta = BundleMeta {
+        version: BUNDLE_VERSION,
+        fps: 30.0,
+        styles: (0..n_styles).map(|i| format!("{i}_style{i}")).collect(),
+        face_names: unigesture_face::ARKIT_51.iter().map(|s| s.to_string()).collect(),
+        face: part(),
+        body: part(),
+        vqvae: part(),
+        fgd: None,
+        diffusion_steps,
+    };
+    Ok(Bundle {
+        dir,
+        meta,
+        body_stats: NormStats::identity(body.pose_dim),
+        face_stats: NormStats::identity(face.out_dim),
+        face: face.init(&dev),
+        face_config: face.clone(),
+        face_audio: AudioPart { spec: spec.to_string(), stats: NormStats::identity(a) },
+        body: body.init(&dev),
+        body_config: body.clone(),
+        body_audio: AudioPart { spec: spec.to_string(), stats: NormStats::identity(a) },
+        vqvae: vqvae.init(&dev),
+        vqvae_config: vqvae,
+        fgd: None,
+    })
+}

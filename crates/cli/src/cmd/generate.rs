@@ -1,8 +1,273 @@
-//! `unigesture generate` (not built yet: owned by the issue that provides it).
+//! `unigesture generate --audio FILE... --out DIR [options]`: speech → BVH, face JSON, ARKit CSV,
+//! .glb, .npz, HTML viewer (+ preview, metadata) per input, with the embedded demo bundle or a
+//! trained bundle (`--model DIR`). The pipeline is `unigesture_generate::Generator`.
+//!
+//! - Inputs: any length, sample rate, channel count and decoder format (WAV/FLAC/MP3/OGG/…);
+//!   outputs are named after each file's stem (`talk.wav` → `DIR/talk.bvh`, …); two inputs with
+//!   the same stem are an error. The style never comes from the file name: `--style` or style 0.
+//! - Several files run in parallel (`--jobs`, default: one per core, at most one per file) under
+//!   one progress bar counting animation frames.
+//! - `--shard i/n` keeps inputs i, i+n, i+2n, … of the list (0-based; for job arrays).
+//! - `--stream` prints every chunk (frame range, time) as soon as the sampler has made it
+//!   final, appends its frames to `DIR/STEM_stream.ndjson` (see
+//!   `unigesture_generate::output::StreamWriter` for the layout) and reports the time to the
+//!   first chunk; the other files are written at the end, as without `--stream`.
 
-#[derive(clap::Args)]
-pub struct Args {}
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`unigesture generate` is not built yet")
+use anyhow::{bail, Context};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+use unigesture_export::{OutputOptions, PreviewKind};
+use unigesture_generate::output::{write_result, StreamWriter};
+use unigesture_generate::shard::Shard;
+use unigesture_generate::{GenerateOptions, Generator, Sampler};
+
+#[derive(clap::Args, Clone)]
+pub struct Args {
+    /// Speech audio file(s): WAV, FLAC, MP3, OGG, … any rate and channel count.
+    #[arg(long, num_args = 1.., required = true)]
+    pub audio: Vec<PathBuf>,
+    /// Model bundle folder (from `unigesture train bundle`); default: the embedded demo bundle
+    /// (trained on the synthetic corpus only, see assets/demo/README.md).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub gen: GenArgs,
+    /// Output frame rate (body and face are resampled from the model's 30 fps).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Animate only from this time (seconds).
+    #[arg(long)]
+    pub start: Option<f64>,
+    /// Animate only up to this time (seconds).
+    #[arg(long)]
+    pub end: Option<f64>,
+    /// Also write a stick-figure preview: png (contact sheet) or gif.
+    #[arg(long)]
+    pub preview: Option<PreviewKind>,
+    /// Print and write frames chunk by chunk as they are made (DIR/STEM_stream.ndjson).
+    #[arg(long)]
+    pub stream: bool,
+    /// Process only shard i of n of the input list (0-based: items i, i+n, …), e.g. 0/4.
+    #[arg(long)]
+    pub shard: Option<Shard>,
+    /// Files generated at once (default: one per CPU core, at most the number of files).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+/// Generation options shared by `generate` and `demo`.
+#[derive(clap::Args, Clone)]
+pub struct GenArgs {
+    /// Style (speaker): an index into the bundle's style table, a speaker id or name
+    /// (e.g. 2, scott, 2_scott). Default: style 0 (printed). Never taken from the file name.
+    #[arg(long)]
+    pub style: Option<String>,
+    /// Emotion: only for a bundle with an emotion-conditioned style table. The bundles this
+    /// project trains (and the demo) condition on the speaker only, so with them this is an
+    /// error, never silently ignored.
+    #[arg(long)]
+    pub emotion: Option<String>,
+    /// Seed of the diffusion noise (same seed, same input, same model: identical output).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// DDIM steps (respaced, deterministic η = 0). Default 50.
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Sampler: ddim (fast, --steps) or ddpm (the paper's ancestral sampler over all T steps).
+    #[arg(long, default_value = "ddim", value_parser = ["ddim", "ddpm"])]
+    pub sampler: String,
+    /// Guidance scale γ of the paper's eq. 5 (1 = no extra unconditional pass).
+    #[arg(long, default_value_t = 1.0)]
+    pub guidance: f64,
+    /// The paper's "- VQVAE" ablation: output the face and body generators' results directly.
+    #[arg(long)]
+    pub no_fusion: bool,
+}
+
+impl GenArgs {
+    /// Options for `g`, printing the style choice.
+    pub fn options(&self, g: &Generator, quiet: bool) -> anyhow::Result<GenerateOptions> {
+        if let Some(e) = &self.emotion {
+            g.resolve_emotion(e)?;
+        }
+        let style = match &self.style {
+            Some(s) => g.resolve_style(s)?,
+            None => 0,
+        };
+        if !quiet {
+            let how = if self.style.is_some() { "--style" } else { "default; choose with --style" };
+            println!("style: {style} = {} ({how}; styles: {})", g.styles()[style], g.styles().join(", "));
+        }
+        let sampler = match (self.sampler.as_str(), self.steps) {
+            ("ddpm", Some(_)) => bail!("--steps is for the DDIM sampler; --sampler ddpm always runs all {} steps", g.bundle().meta.diffusion_steps),
+            ("ddpm", None) => Sampler::Ddpm,
+            (_, steps) => Sampler::Ddim { steps: steps.unwrap_or(50), eta: 0.0 },
+        };
+        Ok(GenerateOptions { style, seed: self.seed, sampler, guidance: self.guidance, fusion: !self.no_fusion, ..GenerateOptions::default() })
+    }
+}
+
+/// Load the bundle of `--model`, or the embedded demo bundle.
+pub fn load_generator(model: Option<&PathBuf>) -> anyhow::Result<Generator> {
+    match model {
+        Some(dir) => Generator::load(dir).with_context(|| format!("loading model bundle {}", dir.display())),
+        None => unigesture_generate::embedded::demo_generator().context("loading the embedded demo bundle"),
+    }
+}
+
+pub fn bundle_meta(g: &Generator) -> serde_json::Value {
+    let m = &g.bundle().meta;
+    json!({
+        "model": g.label,
+        "bundle": {"fps": m.fps, "styles": m.styles, "diffusion_steps": m.diffusion_steps,
+                   "face_audio_features": m.face.audio_features, "body_audio_features": m.body.audio_features,
+                   "body_config": g.bundle().body_config, "face_config": g.bundle().face_config, "vqvae_config": g.bundle().vqvae_config},
+    })
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let files = match args.shard {
+        Some(s) => {
+            let f = s.select(&args.audio);
+            println!("shard {}/{}: {} of {} inputs", s.index, s.count, f.len(), args.audio.len());
+            f
+        }
+        None => args.audio.clone(),
+    };
+    if files.is_empty() {
+        println!("nothing to do: this shard has no inputs");
+        return Ok(());
+    }
+    let mut stems = std::collections::BTreeMap::new();
+    for f in &files {
+        let stem = f.file_stem().map(|s| s.to_string_lossy().into_owned()).filter(|s| !s.is_empty());
+        let stem = stem.with_context(|| format!("{}: no file name to name the outputs after", f.display()))?;
+        if let Some(prev) = stems.insert(stem.clone(), f.clone()) {
+            bail!("{} and {} would both write {}/{stem}.*: rename one or run them separately", prev.display(), f.display(), args.out.display());
+        }
+    }
+    if let Some(fps) = args.fps {
+        if !(fps > 0.0 && fps.is_finite()) {
+            bail!("--fps {fps} must be a positive number");
+        }
+    }
+    let g = load_generator(args.model.as_ref())?;
+    println!("model: {}", g.label);
+    let opts = args.gen.options(&g, false)?;
+    let out_opts = OutputOptions { preview: args.preview, ..OutputOptions::default() };
+    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).clamp(1, files.len());
+
+    let pb = ProgressBar::new(0);
+    pb.set_style(
+        ProgressStyle::with_template("generate [{elapsed_precise}] {wide_bar} {pos}/{len} frames ({msg}) eta {eta}")
+            .expect("template")
+            .progress_chars("=> "),
+    );
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let failures: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    let n_files = files.len();
+    pb.set_message(format!("0/{n_files} files"));
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                if i >= n_files {
+                    break;
+                }
+                let file = &files[i];
+                if let Err(e) = one(&g, file, &args, &opts, &out_opts, &pb) {
+                    pb.println(format!("error: {}: {e:#}", file.display()));
+                    failures.lock().unwrap().push(format!("{}: {e:#}", file.display()));
+                }
+                let d = done.fetch_add(1, Ordering::SeqCst) + 1;
+                pb.set_message(format!("{d}/{n_files} files"));
+            });
+        }
+    });
+    pb.finish_and_clear();
+    let failures = failures.into_inner().unwrap();
+    if !failures.is_empty() {
+        bail!("{} of {n_files} inputs failed:\n  {}", failures.len(), failures.join("\n  "));
+    }
+    Ok(())
+}
+
+fn one(g: &Generator, file: &PathBuf, args: &Args, opts: &GenerateOptions, out_opts: &OutputOptions, pb: &ProgressBar) -> anyhow::Result<()> {
+    let stem = file.file_stem().unwrap().to_string_lossy().into_owned();
+    let (wav, dec) = unigesture_audio::load_speech(file).with_context(|| format!("reading audio {}", file.display()))?;
+    for w in &dec.warnings {
+        pb.println(format!("warning: {}: {w}", file.display()));
+    }
+    let wav = if args.start.is_some() || args.end.is_some() { unigesture_generate::trim(&wav, args.start, args.end)? } else { wav };
+    let frames = unigesture_features::frames_for(wav.duration_s(), g.fps());
+    pb.inc_length(frames as u64);
+    let mut writer = if args.stream {
+        Some(StreamWriter::create(&args.out.join(format!("{stem}_stream.ndjson")), g.fps(), g.bundle().body_config.pose_dim, &g.bundle().meta.face_names)?)
+    } else {
+        None
+    };
+    let mut werr = None;
+    let gen = g.generate_streaming(&wav, opts, |c| {
+        pb.inc((c.end - c.start) as u64);
+        if let Some(w) = writer.as_mut() {
+            pb.println(format!(
+                "{stem}: chunk {}/{} frames {}..{} ({:.2}..{:.2} s) at {:.3} s",
+                c.chunk + 1,
+                c.n_chunks,
+                c.start,
+                c.end,
+                c.start as f64 / g.fps(),
+                c.end as f64 / g.fps(),
+                c.elapsed_s
+            ));
+            if let Err(e) = w.chunk(c) {
+                werr.get_or_insert(e);
+            }
+        }
+    })?;
+    if let Some(e) = werr {
+        return Err(e.into());
+    }
+    let stream_path = match writer {
+        Some(w) => {
+            pb.println(format!("{stem}: time to first chunk {:.3} s (total {:.3} s)", gen.timings.first_chunk_s, gen.timings.total_s));
+            Some(w.finish(&gen)?)
+        }
+        None => None,
+    };
+    let mut meta = bundle_meta(g);
+    meta["input"] = json!({
+        "path": file.display().to_string(), "container": dec.container, "codec": dec.codec,
+        "sample_rate": dec.waveform.sample_rate, "channels": dec.channels, "duration_s": dec.waveform.duration_s(),
+        "start_s": args.start, "end_s": args.end, "animated_s": wav.duration_s(),
+    });
+    meta["style"] = json!({"index": opts.style, "key": g.styles()[opts.style]});
+    meta["seed"] = json!(opts.seed);
+    let mut written = write_result(&args.out, &stem, &gen, Some(&wav), meta, out_opts, args.fps)?;
+    written.extend(stream_path);
+    let viewer = written.iter().find(|p| p.extension().is_some_and(|e| e == "html")).cloned();
+    let rt = wav.duration_s() / gen.timings.total_s.max(1e-9);
+    pb.println(format!(
+        "{}: {:.2} s of audio, {} frames, {} chunks in {:.2} s ({rt:.1}x real time; features {:.2}, face {:.2}, body {:.2}, fusion {:.2} s)\n  {}{}",
+        file.display(),
+        wav.duration_s(),
+        gen.frames,
+        gen.n_chunks,
+        gen.timings.total_s,
+        gen.timings.features_s,
+        gen.timings.face_s,
+        gen.timings.body_s,
+        gen.timings.fusion_s,
+        written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join("\n  "),
+        viewer.map(|v| format!("\n  viewer: {}", v.display())).unwrap_or_default(),
+    ));
+    Ok(())
 }

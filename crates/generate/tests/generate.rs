@@ -1,0 +1,239 @@
+//! Generation from the committed demo bundle (assets/demo/bundle, embedded in the crate):
+//! every output written and readable, determinism, streaming order/continuity, style and
+//! emotion resolution, shard splitting, other sample rates / channel counts, trimming.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use unigesture_audio::Waveform;
+use unigesture_data::synth::{synth_take, SynthRules};
+use unigesture_data::TakeId;
+use unigesture_export::{OutputOptions, PreviewKind};
+use unigesture_generate::output::{write_result, StreamWriter};
+use unigesture_generate::shard::Shard;
+use unigesture_generate::{embedded, trim, Bundle, GenerateOptions, Generator, Sampler};
+
+fn generator() -> &'static Generator {
+    static G: OnceLock<Generator> = OnceLock::new();
+    G.get_or_init(|| {
+        assert!(embedded::available(), "the demo bundle assets/demo/bundle must be committed");
+        let dir = tempfile::tempdir().unwrap().keep();
+        embedded::write_bundle_to(&dir).unwrap();
+        Generator::new(Bundle::load(&dir, &burn::prelude::Device::flex()).unwrap()).unwrap()
+    })
+}
+
+fn speech(seconds: f64, seed: u64) -> Waveform {
+    synth_take(&SynthRules::default(), &TakeId::new(2, "scott", 0, 1, 1), seconds, seed).audio
+}
+
+fn fast(seed: u64) -> GenerateOptions {
+    GenerateOptions { seed, sampler: Sampler::Ddim { steps: 5, eta: 0.0 }, ..GenerateOptions::default() }
+}
+
+#[test]
+fn writes_every_output_and_they_read_back() {
+    let g = generator();
+    let wav = speech(3.0, 1);
+    let gen = g.generate(&wav, &fast(0)).unwrap();
+    assert_eq!(gen.frames, 90);
+    assert_eq!(gen.body.frames(), 90);
+    assert_eq!(gen.face.frames, 90);
+    assert!(gen.face.weights.iter().all(|w| (0.0..=1.0).contains(w)));
+    let dir = tempfile::tempdir().unwrap();
+    let opts = OutputOptions { preview: Some(PreviewKind::Png), ..OutputOptions::default() };
+    let written = write_result(dir.path(), "talk", &gen, Some(&wav), serde_json::json!({"model": "demo"}), &opts, Some(60.0)).unwrap();
+    for suffix in [".bvh", "_face.json", "_arkit.csv", ".glb", ".npz", ".html", "_preview.png", "_meta.json"] {
+        let p = dir.path().join(format!("talk{suffix}"));
+        assert!(written.contains(&p), "{suffix} not reported");
+        assert!(std::fs::metadata(&p).unwrap().len() > 0, "{suffix} empty");
+    }
+    // --fps 60: the files are resampled (3 s → 180 frames)
+    let (bvh, _) = unigesture_motion::Bvh::read(dir.path().join("talk.bvh")).unwrap();
+    assert_eq!(bvh.joints.len(), 75);
+    assert!((bvh.frames as i64 - 180).abs() <= 1, "{} frames", bvh.frames);
+    let face = unigesture_face::read_beat_json(dir.path().join("talk_face.json")).unwrap();
+    assert_eq!(face.width(), 51);
+    let glb = std::fs::read(dir.path().join("talk.glb")).unwrap();
+    assert_eq!(&glb[0..4], b"glTF");
+    let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("talk_meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["model"], "demo");
+    let t = &meta["generation"]["timings"];
+    for k in ["features_s", "face_s", "body_s", "fusion_s", "export_s", "total_s"] {
+        assert!(t[k].as_f64().unwrap() > 0.0, "{k} = {}", t[k]);
+    }
+    assert_eq!(meta["generation"]["sampler"], "ddim-5");
+    assert_eq!(meta["generation"]["frames"], 90);
+}
+
+#[test]
+fn same_seed_same_output_other_seed_differs() {
+    let g = generator();
+    let wav = speech(2.0, 2);
+    let a = g.generate(&wav, &fast(7)).unwrap();
+    let b = g.generate(&wav, &fast(7)).unwrap();
+    let c = g.generate(&wav, &fast(8)).unwrap();
+    assert_eq!(a.body_features, b.body_features);
+    assert_eq!(a.face.weights, b.face.weights);
+    assert_ne!(a.body_features, c.body_features);
+    // the face generator is not stochastic: only the body depends on the seed before fusion
+    let mut o = fast(7);
+    o.fusion = false;
+    let d = g.generate(&wav, &o).unwrap();
+    let mut o2 = fast(8);
+    o2.fusion = false;
+    let e = g.generate(&wav, &o2).unwrap();
+    assert_eq!(d.face.weights, e.face.weights);
+    assert_ne!(d.body_features, e.body_features);
+    // fusion changes the result (the "- VQVAE" ablation is a different output)
+    assert_ne!(a.body_features, d.body_features);
+}
+
+#[test]
+fn streaming_chunks_are_ordered_contiguous_and_equal_the_result_without_fusion() {
+    let g = generator();
+    let wav = speech(4.0, 3);
+    let mut o = fast(1);
+    o.fusion = false;
+    let mut chunks = Vec::new();
+    let gen = g.generate_streaming(&wav, &o, |c| chunks.push(c.clone())).unwrap();
+    let d = g.bundle().body_config.pose_dim;
+    assert!(chunks.len() > 1, "4 s must take several chunks of the tiny model");
+    assert_eq!(chunks.len(), gen.n_chunks);
+    let mut next = 0;
+    let mut body = Vec::new();
+    let mut face = Vec::new();
+    let mut last_t = 0.0;
+    for (i, c) in chunks.iter().enumerate() {
+        assert_eq!(c.chunk, i);
+        assert_eq!(c.start, next, "chunk {i} starts at {} not {next}", c.start);
+        assert!(c.end > c.start);
+        assert_eq!(c.body.len(), (c.end - c.start) * d);
+        assert_eq!(c.face.len(), (c.end - c.start) * 51);
+        assert!(c.elapsed_s >= last_t);
+        last_t = c.elapsed_s;
+        next = c.end;
+        body.extend_from_slice(&c.body);
+        face.extend_from_slice(&c.face);
+    }
+    assert_eq!(next, gen.frames);
+    assert_eq!(body, gen.body_features);
+    assert_eq!(face, gen.face.weights);
+    assert!(gen.timings.first_chunk_s <= gen.timings.total_s);
+
+    // the NDJSON writer: header, one line per chunk, end
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("s_stream.ndjson");
+    let mut w = StreamWriter::create(&p, 30.0, d, &g.bundle().meta.face_names).unwrap();
+    for c in &chunks {
+        w.chunk(c).unwrap();
+    }
+    w.finish(&gen).unwrap();
+    let text = std::fs::read_to_string(&p).unwrap();
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), chunks.len() + 2);
+    assert_eq!(lines[0]["type"], "header");
+    assert_eq!(lines[1]["body"].as_array().unwrap().len(), chunks[0].end - chunks[0].start);
+    assert_eq!(lines.last().unwrap()["frames"], gen.frames);
+}
+
+#[test]
+fn styles_by_index_id_name_and_errors() {
+    let g = generator();
+    let styles = g.styles().to_vec();
+    assert!(styles.len() >= 2);
+    for (i, key) in styles.iter().enumerate() {
+        let (id, name) = key.split_once('_').unwrap();
+        assert_eq!(g.resolve_style(key).unwrap(), i);
+        assert_eq!(g.resolve_style(name).unwrap(), i);
+        assert_eq!(g.resolve_style(&name.to_uppercase()).unwrap(), i);
+        assert_eq!(g.resolve_style(id).unwrap(), i);
+    }
+    let e = g.resolve_style("nobody").unwrap_err().to_string();
+    assert!(e.contains("unknown style") && e.contains(&styles[0]), "{e}");
+    assert!(g.resolve_style("99").is_err());
+    let e = g.resolve_emotion("happiness").unwrap_err().to_string();
+    assert!(e.contains("no emotion-conditioned style table"), "{e}");
+    // styles change the output; an out-of-range index is an error
+    let wav = speech(1.5, 4);
+    let a = g.generate(&wav, &GenerateOptions { style: 0, ..fast(0) }).unwrap();
+    let b = g.generate(&wav, &GenerateOptions { style: 1, ..fast(0) }).unwrap();
+    assert_ne!(a.face.weights, b.face.weights);
+    assert!(g.generate(&wav, &GenerateOptions { style: styles.len(), ..fast(0) }).is_err());
+    assert!(g.generate(&wav, &GenerateOptions { sampler: Sampler::Ddim { steps: 0, eta: 0.0 }, ..fast(0) }).is_err());
+    assert!(g.generate(&wav, &GenerateOptions { guidance: f64::NAN, ..fast(0) }).is_err());
+}
+
+#[test]
+fn shard_split_is_disjoint_and_covers() {
+    let items: Vec<usize> = (0..10).collect();
+    let mut all = Vec::new();
+    for i in 0..3 {
+        let s: Shard = format!("{i}/3").parse().unwrap();
+        let part = s.select(&items);
+        assert!(part.len() == 3 || part.len() == 4);
+        assert_eq!(part[0], i);
+        assert!(part.windows(2).all(|w| w[1] - w[0] == 3));
+        all.extend(part);
+    }
+    all.sort();
+    assert_eq!(all, items);
+    assert_eq!("0/1".parse::<Shard>().unwrap().select(&items), items);
+    assert!("4/5".parse::<Shard>().unwrap().select(&[1, 2]).is_empty());
+    for bad in ["3/3", "1/0", "a/2", "1", "-1/2", "1/2/3"] {
+        let e = bad.parse::<Shard>().unwrap_err().to_string();
+        assert!(e.contains("--shard"), "{bad}: {e}");
+    }
+}
+
+fn write_wav(path: &Path, rate: u32, channels: u16, seconds: f64, src: &Waveform) {
+    let spec = hound::WavSpec { channels, sample_rate: rate, bits_per_sample: 16, sample_format: hound::SampleFormat::Int };
+    let mut w = hound::WavWriter::create(path, spec).unwrap();
+    let n = (seconds * rate as f64) as usize;
+    for i in 0..n {
+        // nearest source sample (16 kHz) at this time; right channel attenuated
+        let s = src.samples[((i as f64 * src.sample_rate as f64 / rate as f64) as usize).min(src.samples.len() - 1)];
+        for ch in 0..channels {
+            let v = if ch == 0 { s } else { 0.5 * s };
+            w.write_sample((v.clamp(-1.0, 1.0) * 32767.0) as i16).unwrap();
+        }
+    }
+    w.finalize().unwrap();
+}
+
+#[test]
+fn stereo_24k_input_works() {
+    let g = generator();
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("stereo24k.wav");
+    write_wav(&p, 24_000, 2, 2.0, &speech(2.0, 5));
+    let (wav, dec) = unigesture_audio::load_speech(&p).unwrap();
+    assert_eq!(dec.channels, 2);
+    assert_eq!(dec.waveform.sample_rate, 24_000);
+    let gen = g.generate(&wav, &fast(0)).unwrap();
+    assert_eq!(gen.frames, 60);
+    // a 24 kHz waveform handed in directly is resampled by the generator
+    let gen2 = g.generate(&dec.waveform, &fast(0)).unwrap();
+    assert_eq!(gen2.frames, 60);
+    assert!(gen2.body_features.iter().all(|v| v.is_finite()));
+}
+
+#[test]
+fn trimming_start_end() {
+    let g = generator();
+    let wav = speech(4.0, 6);
+    let t = trim(&wav, Some(1.0), Some(2.5)).unwrap();
+    assert!((t.duration_s() - 1.5).abs() < 1e-6);
+    assert_eq!(t.samples[..], wav.samples[16_000..40_000]);
+    assert_eq!(g.generate(&t, &fast(0)).unwrap().frames, 45);
+    let t = trim(&wav, Some(3.0), None).unwrap();
+    assert!((t.duration_s() - 1.0).abs() < 1e-6);
+    let t = trim(&wav, None, Some(10.0)).unwrap(); // end past the audio: to the end
+    assert_eq!(t.samples.len(), wav.samples.len());
+    assert!(trim(&wav, Some(2.0), Some(1.0)).unwrap_err().to_string().contains("after --start"));
+    assert!(trim(&wav, Some(5.0), None).unwrap_err().to_string().contains("past the end"));
+    assert!(trim(&wav, Some(-1.0), None).is_err());
+    // too short for one frame
+    let tiny = Waveform::new(vec![0.0; 100], 16_000);
+    assert!(g.generate(&tiny, &fast(0)).unwrap_err().to_string().contains("shorter than one frame"));
+}
