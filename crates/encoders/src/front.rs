@@ -79,7 +79,8 @@ impl AudioFeatures for SpeechFeatures {
             return Err(FeatureError::TooShort { extractor: self.name(), samples: wav.samples.len(), needed: rf });
         }
         // normalise over the whole file once (what a single pass would see)
-        let x = if self.encoder.normalize { normalize(&wav.samples) } else { wav.samples.clone() };
+        let x: std::borrow::Cow<[f32]> =
+            if self.encoder.normalize { normalize(&wav.samples).into() } else { wav.samples.as_slice().into() };
         let (w, c) = self.chunk.frames(self.native_fps()).expect("checked in new");
         let spans = plan(n, w, c);
         // "group" norm: statistics of the whole file, as one pass would use (20-s blocks)

@@ -247,4 +247,24 @@ mod tests {
         let bad = RawTensor::new(vec![1, 1, 3], vec![1.0; 3]);
         assert!(weight_norm(&bad, &v).is_err());
     }
+
+    #[test]
+    fn task_head_prefix_is_stripped_and_old_weight_norm_names_fold() {
+        let t = |n: usize| RawTensor::new(vec![n], vec![1.0; n]);
+        let mut ck = Checkpoint { path: "x.safetensors".into(), tensors: BTreeMap::new() };
+        ck.tensors.insert("wav2vec2.feature_extractor.conv_layers.0.conv.weight".into(), t(2));
+        ck.tensors.insert("wav2vec2.encoder.pos_conv_embed.conv.weight_g".into(), RawTensor::new(vec![1, 1, 2], vec![2.0, 2.0]));
+        ck.tensors.insert(
+            "wav2vec2.encoder.pos_conv_embed.conv.weight_v".into(),
+            RawTensor::new(vec![1, 1, 2], vec![3.0, -4.0]),
+        );
+        ck.tensors.insert("lm_head.weight".into(), t(3));
+        ck.strip_prefix_before("feature_extractor.conv_layers.0.conv.weight", "wav2vec2").unwrap();
+        ck.fold_weight_norm().unwrap();
+        let keys: Vec<&str> = ck.tensors.keys().map(|k| k.as_str()).collect();
+        assert_eq!(keys, ["encoder.pos_conv_embed.conv.weight", "feature_extractor.conv_layers.0.conv.weight"]);
+        assert_eq!(ck.get("encoder.pos_conv_embed.conv.weight").unwrap().data, vec![2.0, -2.0]);
+        let err = ck.strip_prefix_before("encoder.conv1.weight", "Whisper").unwrap_err();
+        assert!(err.to_string().contains("not a Whisper checkpoint"), "{err}");
+    }
 }
