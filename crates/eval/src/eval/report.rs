@@ -1,0 +1,268 @@
+//! `report.md`, `report.json` and the plots of an evaluation.
+//!
+//! `report.md` lays the numbers out like the paper's tables: table 1 (body: global CCA,
+//! per-sequence CCA, FGD), table 2 (face: LVD, L2), table 3 (ablations: LVD, L2, FGD, global CCA;
+//! only when several models are evaluated), each with the baseline rows under the models, then
+//! the metrics the paper does not report (CCA on PCA-8, velocity LVD, BC, L1div, jerk) and the
+//! plots. `report.json` holds the same rows with every per-take score.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::plot;
+use super::{EvalError, Kind, SystemResult};
+
+/// Velocity samples of one system for the histogram plot.
+#[derive(Debug, Clone, Serialize)]
+pub struct SpeedSamples {
+    pub label: String,
+    #[serde(skip)]
+    pub speeds: Vec<f64>,
+    /// Mean and 95th percentile of `speeds` (cm/s).
+    pub mean: f64,
+    pub p95: f64,
+}
+
+impl SpeedSamples {
+    pub fn new(label: &str, speeds: Vec<f64>) -> SpeedSamples {
+        let mut v: Vec<f64> = speeds.iter().copied().filter(|x| x.is_finite()).collect();
+        v.sort_by(|a, b| a.total_cmp(b));
+        let mean = if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+        let p95 = if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * 0.95) as usize] };
+        SpeedSamples { label: label.into(), speeds, mean, p95 }
+    }
+}
+
+/// Everything an evaluation reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub data: String,
+    pub split: String,
+    pub scheme: String,
+    pub fps: f64,
+    /// Generation settings (`--steps`, `--seeds`, `--guidance`, …) as given.
+    pub settings: serde_json::Value,
+    pub takes: Vec<String>,
+    /// Takes of the split that could not be loaded, with the reason.
+    pub skipped: Vec<String>,
+    /// Train-split takes the PCA was fitted on.
+    pub pca_fit_takes: usize,
+    pub systems: Vec<SystemResult>,
+    /// Ground truth first, then the models.
+    pub speeds: Vec<SpeedSamples>,
+    /// Wall-clock seconds of generation per model label.
+    pub generation_seconds: Vec<(String, f64)>,
+}
+
+fn f(v: Option<f64>, digits: usize) -> String {
+    match v {
+        Some(x) if x.is_finite() => format!("{x:.digits$}"),
+        _ => "–".into(),
+    }
+}
+
+fn ms(m: Option<f64>, sd: Option<f64>, digits: usize) -> String {
+    match (m, sd) {
+        (Some(m), Some(sd)) => format!("{m:.digits$} ± {sd:.digits$}"),
+        _ => "–".into(),
+    }
+}
+
+fn table(out: &mut String, header: &[&str], rows: &[Vec<String>]) {
+    let _ = writeln!(out, "| {} |", header.join(" | "));
+    let _ = writeln!(out, "|{}", header.iter().map(|_| "---|").collect::<String>());
+    for r in rows {
+        let _ = writeln!(out, "| {} |", r.join(" | "));
+    }
+    out.push('\n');
+}
+
+/// The per-take metrics that get a bar chart: `(key, title)`.
+const PER_TAKE: [(&str, &str); 5] =
+    [("face_l2", "face L2 ↓"), ("lvd", "LVD ↓"), ("cca", "CCA"), ("cca_pca", "CCA (PCA-8)"), ("bc", "BC")];
+
+fn per_take_values(s: &SystemResult, key: &str) -> Vec<f64> {
+    s.takes
+        .iter()
+        .map(|t| {
+            let r = &t.row;
+            match key {
+                "face_l2" => r.face_l2,
+                "lvd" => r.lvd,
+                "cca" => r.cca_global,
+                "cca_pca" => r.cca_pca_global,
+                "bc" => r.bc,
+                _ => None,
+            }
+            .unwrap_or(f64::NAN)
+        })
+        .collect()
+}
+
+/// The markdown report.
+pub fn markdown(r: &Report) -> String {
+    let mut s = String::new();
+    let models: Vec<&SystemResult> = r.systems.iter().filter(|x| x.kind == Kind::Model).collect();
+    let _ = writeln!(s, "# Evaluation on the {} split ({} scheme)\n", r.split, r.scheme);
+    let _ = writeln!(
+        s,
+        "Data `{}`: {} takes at {} fps, {} frames scored per system ({} sequences). Settings: `{}`.\n",
+        r.data,
+        r.takes.len(),
+        r.fps,
+        r.systems.first().map(|x| x.summary.frames).unwrap_or(0),
+        r.systems.first().map(|x| x.summary.takes).unwrap_or(0),
+        r.settings
+    );
+    if !r.skipped.is_empty() {
+        let _ = writeln!(s, "Skipped takes ({}): {}\n", r.skipped.len(), r.skipped.join("; "));
+    }
+    let _ = writeln!(
+        s,
+        "Rows: the models, then the baselines (ground truth against itself = the ceiling; the mean \
+         pose, another take of the same speaker (realistic but out of sync), the time-reversed \
+         ground truth and random noise). ↓ lower is better; CCA and BC higher is better.\n"
+    );
+
+    let _ = writeln!(s, "## Table 1: body (test set)\n");
+    let rows: Vec<Vec<String>> = r
+        .systems
+        .iter()
+        .map(|x| {
+            vec![
+                x.label.clone(),
+                f(x.summary.cca_global, 3),
+                ms(x.summary.cca_seq_mean, x.summary.cca_seq_std, 2),
+                f(x.summary.fgd, 3),
+            ]
+        })
+        .collect();
+    table(&mut s, &["Model", "Global CCA", "Per-sequence CCA", "FGD ↓"], &rows);
+
+    let _ = writeln!(s, "## Table 2: face (test set)\n");
+    let rows: Vec<Vec<String>> =
+        r.systems.iter().map(|x| vec![x.label.clone(), f(x.summary.lvd, 5), f(x.summary.face_l2, 5)]).collect();
+    table(&mut s, &["Model", "LVD ↓", "L2 ↓"], &rows);
+
+    if models.len() > 1 {
+        let _ = writeln!(s, "## Table 3: ablations\n");
+        let rows: Vec<Vec<String>> = models
+            .iter()
+            .map(|x| {
+                vec![
+                    x.label.clone(),
+                    f(x.summary.lvd, 5),
+                    f(x.summary.face_l2, 5),
+                    f(x.summary.fgd, 3),
+                    f(x.summary.cca_global, 3),
+                ]
+            })
+            .collect();
+        table(&mut s, &["Setting", "LVD ↓", "L2 ↓", "FGD ↓", "Global CCA ↑"], &rows);
+    }
+
+    let _ = writeln!(s, "## Further metrics\n");
+    let _ = writeln!(
+        s,
+        "CCA on all 225 joint coordinates saturates near 1 for any realistic motion of the same \
+         speaker; the PCA-8 columns project both sides on 8 principal components fitted on {} \
+         train takes first, so they separate synchronised from unsynchronised motion.\n",
+        r.pca_fit_takes
+    );
+    let rows: Vec<Vec<String>> = r
+        .systems
+        .iter()
+        .map(|x| {
+            vec![
+                x.label.clone(),
+                f(x.summary.cca_pca_global, 3),
+                ms(x.summary.cca_pca_seq_mean, x.summary.cca_pca_seq_std, 3),
+                f(x.summary.lvd_velocity, 5),
+                f(x.summary.bc, 3),
+                f(x.summary.l1div_from_mean, 3),
+                f(x.summary.l1div_pairwise, 3),
+                f(x.summary.jerk, 0),
+            ]
+        })
+        .collect();
+    table(
+        &mut s,
+        &["Model", "Global CCA (PCA-8)", "Per-seq. CCA (PCA-8)", "Velocity LVD ↓", "BC", "L1div (from mean)", "L1div (pairwise)", "Jerk (cm/s³)"],
+        &rows,
+    );
+
+    let _ = writeln!(s, "## Systems\n");
+    for (i, x) in r.systems.iter().enumerate() {
+        let _ = writeln!(s, "- **{}** ({}; {} in the plots): {}", x.label, kind_name(x.kind), plot::colour_name(i), x.description);
+    }
+    for (label, secs) in &r.generation_seconds {
+        let _ = writeln!(s, "- generation time of {label}: {secs:.1} s");
+    }
+    s.push('\n');
+
+    let _ = writeln!(s, "## Plots\n");
+    for (key, what) in PER_TAKE {
+        let series: Vec<Vec<f64>> = r.systems.iter().map(|x| per_take_values(x, key)).collect();
+        let (lo, hi) = plot::bar_range(&series);
+        let _ = writeln!(
+            s,
+            "![{what}](per_take_{key}.png)\n\n{what} per take (takes in the order of `report.json`, one bar per system in the colours above; y from {lo:.4} to {hi:.4}).\n"
+        );
+    }
+    let edges = plot::hist_edges(&r.speeds.iter().map(|x| x.speeds.clone()).collect::<Vec<_>>(), HIST_BINS);
+    let names: Vec<String> =
+        r.speeds.iter().enumerate().map(|(i, x)| format!("{} = {}", x.label, plot::colour_name(i))).collect();
+    let _ = writeln!(
+        s,
+        "![velocity histograms](velocity_hist.png)\n\nMean joint speed per frame (cm/s), fraction of frames in {HIST_BINS} bins from {:.1} to {:.1} (the last bin holds everything above): {}.\n",
+        edges[0],
+        edges[HIST_BINS],
+        names.join(", ")
+    );
+    let notes: usize = r.systems.iter().map(|x| x.summary.notes.len()).sum();
+    if notes > 0 {
+        let _ = writeln!(s, "## Notes\n");
+        for x in &r.systems {
+            for n in x.summary.notes.iter().take(20) {
+                let _ = writeln!(s, "- {}: {n}", x.label);
+            }
+            if x.summary.notes.len() > 20 {
+                let _ = writeln!(s, "- {}: … {} more in report.json", x.label, x.summary.notes.len() - 20);
+            }
+        }
+    }
+    s
+}
+
+const HIST_BINS: usize = 40;
+
+fn kind_name(k: Kind) -> &'static str {
+    match k {
+        Kind::Model => "model",
+        Kind::Baseline => "baseline",
+    }
+}
+
+/// Write `report.md`, `report.json` and the PNGs into `dir`; returns the files written.
+pub fn write_report(dir: &Path, r: &Report) -> Result<Vec<PathBuf>, EvalError> {
+    let mut written = Vec::new();
+    let mut put = |name: &str, bytes: &[u8]| -> Result<(), EvalError> {
+        let p = dir.join(name);
+        unigesture_io::write_atomic(&p, bytes)?;
+        written.push(p);
+        Ok(())
+    };
+    for (key, _) in PER_TAKE {
+        let series: Vec<Vec<f64>> = r.systems.iter().map(|x| per_take_values(x, key)).collect();
+        put(&format!("per_take_{key}.png"), &plot::bar_chart(&series))?;
+    }
+    let speeds: Vec<Vec<f64>> = r.speeds.iter().map(|x| x.speeds.clone()).collect();
+    let edges = plot::hist_edges(&speeds, HIST_BINS);
+    put("velocity_hist.png", &plot::hist_chart(&speeds, &edges))?;
+    let json = serde_json::to_vec_pretty(r).map_err(|e| EvalError::Invalid(format!("report.json: {e}")))?;
+    put("report.json", &json)?;
+    put("report.md", markdown(r).as_bytes())?;
+    Ok(written)
+}
