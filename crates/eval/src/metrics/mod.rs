@@ -6,7 +6,7 @@ pub mod cca;
 pub mod face;
 pub mod frechet;
 pub mod motion;
-pub(crate) mod stats;
+pub mod stats;
 
 pub use beat::{argrelmin, beat_consistency, motion_beats, onset_times, peak_pick, BeatParams, PeakPick};
 pub use cca::{cca_first, cca_global, cca_per_sequence, CcaSummary, Pca};
