@@ -130,13 +130,13 @@ impl SpeechConfig {
         if self.conv_kernel.iter().chain(&self.conv_stride).any(|&k| k == 0) {
             return Err(bad("conv kernels and strides must be positive".into()));
         }
-        if self.num_attention_heads == 0 || self.hidden_size % self.num_attention_heads != 0 {
+        if self.num_attention_heads == 0 || !self.hidden_size.is_multiple_of(self.num_attention_heads) {
             return Err(bad(format!(
                 "hidden_size {} not divisible by num_attention_heads {}",
                 self.hidden_size, self.num_attention_heads
             )));
         }
-        if self.num_conv_pos_embedding_groups == 0 || self.hidden_size % self.num_conv_pos_embedding_groups != 0 {
+        if self.num_conv_pos_embedding_groups == 0 || !self.hidden_size.is_multiple_of(self.num_conv_pos_embedding_groups) {
             return Err(bad("hidden_size not divisible by num_conv_pos_embedding_groups".into()));
         }
         if self.feat_extract_norm != "group" && self.feat_extract_norm != "layer" {
@@ -250,7 +250,7 @@ impl PosConv {
         // x: [B, T, C]
         let [_, t, _] = x.dims();
         let y = self.conv.forward(x.swap_dims(1, 2));
-        let y = if self.kernel % 2 == 0 { y.narrow(2, 0, t) } else { y };
+        let y = if self.kernel.is_multiple_of(2) { y.narrow(2, 0, t) } else { y };
         gelu(y).swap_dims(1, 2)
     }
 }

@@ -73,13 +73,13 @@ impl Checkpoint {
         let is_pickle = path.extension().is_some_and(|e| e == "bin" || e == "pt" || e == "pth");
         let tensors: BTreeMap<String, PackTensor> = if is_pickle {
             let mut store = PytorchStore::from_file(path);
-            store.get_all_tensors().map(|m| m.clone()).map_err(|e| EncoderError::Checkpoint {
+            store.get_all_tensors().cloned().map_err(|e| EncoderError::Checkpoint {
                 path: path.to_path_buf(),
                 reason: format!("not a readable PyTorch checkpoint: {e}"),
             })?
         } else {
             let mut store = SafetensorsStore::from_file(path);
-            store.get_all_tensors().map(|m| m.clone()).map_err(|e| EncoderError::Checkpoint {
+            store.get_all_tensors().cloned().map_err(|e| EncoderError::Checkpoint {
                 path: path.to_path_buf(),
                 reason: format!("not a readable safetensors file: {e}"),
             })?
@@ -197,7 +197,6 @@ fn weight_norm(g: &RawTensor, v: &RawTensor) -> Result<RawTensor, String> {
             return Err(format!("weight_g shape {:?} does not broadcast to {:?} (axis {i})", g.shape, v.shape));
         }
     }
-    let n = v.data.len();
     let rank = v.shape.len();
     let mut strides = vec![1usize; rank];
     for i in (0..rank.saturating_sub(1)).rev() {
@@ -220,11 +219,15 @@ fn weight_norm(g: &RawTensor, v: &RawTensor) -> Result<RawTensor, String> {
     for (i, x) in v.data.iter().enumerate() {
         sq[g_index(i)] += (*x as f64) * (*x as f64);
     }
-    let mut w = vec![0f32; n];
-    for i in 0..n {
-        let gi = g_index(i);
-        w[i] = (g.data[gi] as f64 * v.data[i] as f64 / sq[gi].sqrt()) as f32;
-    }
+    let w: Vec<f32> = v
+        .data
+        .iter()
+        .enumerate()
+        .map(|(i, x)| {
+            let gi = g_index(i);
+            (g.data[gi] as f64 * *x as f64 / sq[gi].sqrt()) as f32
+        })
+        .collect();
     Ok(RawTensor::new(v.shape.clone(), w))
 }
 

@@ -142,8 +142,8 @@ impl LogMel {
         let mut out = vec![0f32; self.n_mels * MEL_FRAMES];
         for t in 0..MEL_FRAMES {
             let start = (t * HOP) as isize - pad as isize;
-            for k in 0..N_FFT {
-                input[k] = at(start + k as isize) * self.window[k];
+            for (k, (dst, w)) in input.iter_mut().zip(&self.window).enumerate() {
+                *dst = at(start + k as isize) * w;
             }
             self.fft
                 .process_with_scratch(&mut input, &mut spec, &mut scratch)

@@ -154,7 +154,7 @@ fn whisper_tiny_en_ct2_parity() {
     println!("tiny.en encoder (every 4th valid frame): max |diff| = {d:.2e} (max |ref| {scale:.2})");
     assert!(d <= 1e-3, "encoder max |diff| {d}");
     let (_, shape, want) = get(&r, "encoder_pad_every64");
-    let n_valid = (wave.len() + 319) / 320;
+    let n_valid = wave.len().div_ceil(320);
     let got: Vec<f32> = (0..shape[0]).flat_map(|j| out[(n_valid + 64 * j) * 384..(n_valid + 64 * j + 1) * 384].to_vec()).collect();
     let d = max_diff(&got, want);
     println!("tiny.en encoder (padding frames, every 64th): max |diff| = {d:.2e}");
