@@ -1,8 +1,91 @@
-//! `unigesture eval` (not built yet: owned by the issue that provides it).
+//! `unigesture eval`: generate for every take of a split with one or more model bundles and
+//! score them with the paper's metrics next to the baselines; writes `report.md`,
+//! `report.json` and PNG plots (see `unigesture_eval::eval`).
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use unigesture_data::{Split, SplitScheme};
+use unigesture_eval::eval::run::{run as run_eval, EvalConfig, Progress};
+use unigesture_generate::Sampler;
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Model bundle folder (from `unigesture train bundle`); repeat for ablation rows (table 3).
+    #[arg(long, required = true)]
+    pub model: Vec<PathBuf>,
+    /// BEAT-layout data folder.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Split to evaluate: train, val or test.
+    #[arg(long, default_value = "test")]
+    pub split: Split,
+    /// Split rule: beat (BEAT's own, by speech id) or paper (8:1:1).
+    #[arg(long, default_value = "beat")]
+    pub scheme: SplitScheme,
+    /// Output folder for report.md, report.json and the plots.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// DDIM steps (respaced, η = 0). Default 50.
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Sampler: ddim (fast, --steps) or ddpm (all T steps, the paper).
+    #[arg(long, default_value = "ddim", value_parser = ["ddim", "ddpm"])]
+    pub sampler: String,
+    /// Seeds per take (seed, seed+1, …); FGD and diversity pool over all of them.
+    #[arg(long, default_value_t = 1)]
+    pub seeds: usize,
+    /// First seed (also seeds the noise baseline).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Guidance scale γ of eq. 5 (1 = reference).
+    #[arg(long, default_value_t = 1.0)]
+    pub guidance: f64,
+    /// Also evaluate each model without the VQ-VAE fusion (the "- VQVAE" ablation rows).
+    #[arg(long)]
+    pub ablate_vqvae: bool,
+    /// Evaluate at most this many takes of the split (evenly spaced).
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Train-split takes the PCA of the PCA-8 CCA variant is fitted on.
+    #[arg(long, default_value_t = 40)]
+    pub pca_takes: usize,
+    /// FGD window stride in frames (0: a quarter of the encoder's window).
+    #[arg(long, default_value_t = 0)]
+    pub fgd_stride: usize,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`unigesture eval` is not built yet")
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let sampler = match (a.sampler.as_str(), a.steps) {
+        ("ddpm", Some(_)) => bail!("--steps is for the DDIM sampler; --sampler ddpm runs all of the bundle's diffusion steps"),
+        ("ddpm", None) => Sampler::Ddpm,
+        (_, Some(0)) => bail!("--steps must be at least 1"),
+        (_, steps) => Sampler::Ddim { steps: steps.unwrap_or(50), eta: 0.0 },
+    };
+    if !a.guidance.is_finite() {
+        bail!("--guidance {} is not a number", a.guidance);
+    }
+    let mut cfg = EvalConfig::new(a.model, a.data, a.out);
+    cfg.split = a.split;
+    cfg.scheme = a.scheme;
+    cfg.sampler = sampler;
+    cfg.guidance = a.guidance;
+    cfg.seeds = a.seeds;
+    cfg.seed = a.seed;
+    cfg.ablate_vqvae = a.ablate_vqvae;
+    cfg.limit = a.limit;
+    cfg.pca_takes = a.pca_takes;
+    cfg.fgd_stride = a.fgd_stride;
+    let (report, files) = run_eval(&cfg, &mut |p| match p {
+        Progress::Loaded { takes, skipped, pca_takes } => {
+            eprintln!("{takes} takes of the {} split ({skipped} skipped); PCA fitted on {pca_takes} takes", cfg.split)
+        }
+        Progress::Generated { system, done, total } => eprintln!("{system}: {done}/{total} takes generated"),
+    })
+    .with_context(|| format!("evaluating on {}", cfg.data.display()))?;
+    print!("{}", unigesture_eval::system::format_table(&report.systems.iter().map(|s| s.summary.clone()).collect::<Vec<_>>()));
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
 }

@@ -23,6 +23,7 @@
 pub mod bundle;
 pub mod plot;
 pub mod report;
+pub mod run;
 pub mod take;
 
 use std::path::PathBuf;
