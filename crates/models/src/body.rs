@@ -201,7 +201,7 @@ impl BodyDenoiserConfig {
             GlobalAttention::TransformerXl => LayerKind::TransformerXl,
             GlobalAttention::Rotary => LayerKind::Rotary,
         };
-        BodyDenoiser {
+        let model = BodyDenoiser {
             time_mlp1: LinearConfig::new(c, c).init(device),
             time_mlp2: LinearConfig::new(c, c).init(device),
             style: LinearConfig::new(self.n_styles, self.style_dim).init(device),
@@ -215,7 +215,20 @@ impl BodyDenoiserConfig {
                 .collect(),
             out: LinearConfig::new(c, self.pose_dim).init(device),
             config: self.clone(),
-        }
+        };
+        // burn initialises parameters lazily, at first use; a copy made before that (e.g.
+        // `valid()` for the memory pass) would draw its own weights. Materialise them now so the
+        // weights are fixed by the device seed at `init` time.
+        model.visit(&mut Materialize);
+        model
+    }
+}
+
+struct Materialize;
+
+impl burn::module::ModuleVisitor for Materialize {
+    fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+        let _ = param.val();
     }
 }
 

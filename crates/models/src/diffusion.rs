@@ -603,6 +603,40 @@ mod tests {
         assert!(max_abs_diff(&m.layers[1].clone().slice_dim(0, 2..4), &m2.layers[1]) < 1e-5);
     }
 
+    /// The training objective is a function of the seeds: the rng (t, ε, masks) and the device
+    /// seed (dropout) fix the loss and the gradients.
+    #[test]
+    fn body_loss_is_deterministic_for_a_seed() {
+        let device = Device::flex().autodiff();
+        let cfg = test_config(GlobalAttention::TransformerXl);
+        device.seed(5);
+        let model = cfg.init(&device);
+        let d = cfg.diffusion();
+        let c = random_cond(&cfg, 3, cfg.chunk_len, &device);
+        let p = random_cond(&cfg, 3, cfg.chunk_len, &device);
+        let batch = BodyBatch {
+            motion: Tensor::<3>::random([3, cfg.chunk_len, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device),
+            seed: c.seed,
+            style: c.style,
+            audio: c.audio,
+            prev: Some(PrevWindow { motion: Tensor::<3>::random([3, cfg.chunk_len, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device), seed: p.seed, audio: p.audio }),
+        };
+        let run = |seed: u64| {
+            device.seed(17);
+            let out = body_loss(&model, &d, &batch, &mut ChaCha8Rng::seed_from_u64(seed));
+            let v: f32 = out.loss.clone().into_scalar();
+            let g = model.out.weight.grad(&out.loss.backward()).unwrap();
+            (v, g, out.t, out.mask)
+        };
+        let (a, ga, ta, ma) = run(3);
+        let (b, gb, tb, mb) = run(3);
+        assert_eq!((a, &ta, &ma), (b, &tb, &mb));
+        let gd: f32 = (ga - gb).abs().max().into_scalar();
+        assert_eq!(gd, 0.0);
+        let (c2, _, tc, _) = run(4);
+        assert!(c2 != a && tc != ta);
+    }
+
     /// Smooth training windows: `x[f, k] = sin(0.25 (f + offset) + 0.7 k + phase_b)`.
     fn smooth(b: usize, frames: usize, dim: usize, offset: usize, device: &Device) -> Tensor<3> {
         let mut v = Vec::with_capacity(b * frames * dim);
