@@ -418,11 +418,11 @@ pub fn trim(wav: &Waveform, start: Option<f64>, end: Option<f64>) -> Result<Wave
     if !(s >= 0.0 && s.is_finite()) || !e.is_finite() {
         return Err(GenerateError::Option(format!("--start {s} / --end {e}: must be finite, start ≥ 0")));
     }
-    if e <= s {
-        return Err(GenerateError::Option(format!("--end {e} s must be after --start {s} s")));
-    }
     if s >= dur {
         return Err(GenerateError::Option(format!("--start {s} s is past the end of the audio ({dur:.3} s)")));
+    }
+    if e <= s {
+        return Err(GenerateError::Option(format!("--end {e} s must be after --start {s} s")));
     }
     let rate = wav.sample_rate as f64;
     let a = ((s * rate).round() as usize).min(wav.samples.len());

@@ -65,8 +65,8 @@ pub struct Args {
 /// Generation options shared by `generate` and `demo`.
 #[derive(clap::Args, Clone)]
 pub struct GenArgs {
-    /// Style (speaker): an index into the bundle's style table, a speaker id or name
-    /// (e.g. 2, scott, 2_scott). Default: style 0 (printed). Never taken from the file name.
+    /// Style (speaker): a speaker id, name or key of the bundle's style table (e.g. 2, scott,
+    /// 2_scott), or else a table index. Default: style 0 (printed). Never taken from the file name.
     #[arg(long)]
     pub style: Option<String>,
     /// Emotion: only for a bundle with an emotion-conditioned style table. The bundles this
@@ -184,7 +184,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
                 let file = &files[i];
                 if let Err(e) = one(&g, file, &args, &opts, &out_opts, &pb) {
-                    pb.println(format!("error: {}: {e:#}", file.display()));
+                    if n_files > 1 {
+                        pb.suspend(|| eprintln!("error: {}: {e:#}", file.display()));
+                    }
                     failures.lock().unwrap().push(format!("{}: {e:#}", file.display()));
                 }
                 let d = done.fetch_add(1, Ordering::SeqCst) + 1;
@@ -200,11 +202,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Print a line above the progress bar (also when the bar is hidden, e.g. output piped).
+fn say(pb: &ProgressBar, line: String) {
+    pb.suspend(|| println!("{line}"));
+}
+
 fn one(g: &Generator, file: &PathBuf, args: &Args, opts: &GenerateOptions, out_opts: &OutputOptions, pb: &ProgressBar) -> anyhow::Result<()> {
     let stem = file.file_stem().unwrap().to_string_lossy().into_owned();
-    let (wav, dec) = unigesture_audio::load_speech(file).with_context(|| format!("reading audio {}", file.display()))?;
+    let (wav, dec) = unigesture_audio::load_speech(file)?; // its errors name the file
     for w in &dec.warnings {
-        pb.println(format!("warning: {}: {w}", file.display()));
+        pb.suspend(|| eprintln!("warning: {}: {w}", file.display()));
     }
     let wav = if args.start.is_some() || args.end.is_some() { unigesture_generate::trim(&wav, args.start, args.end)? } else { wav };
     let frames = unigesture_features::frames_for(wav.duration_s(), g.fps());
@@ -218,7 +225,7 @@ fn one(g: &Generator, file: &PathBuf, args: &Args, opts: &GenerateOptions, out_o
     let gen = g.generate_streaming(&wav, opts, |c| {
         pb.inc((c.end - c.start) as u64);
         if let Some(w) = writer.as_mut() {
-            pb.println(format!(
+            say(pb, format!(
                 "{stem}: chunk {}/{} frames {}..{} ({:.2}..{:.2} s) at {:.3} s",
                 c.chunk + 1,
                 c.n_chunks,
@@ -238,7 +245,7 @@ fn one(g: &Generator, file: &PathBuf, args: &Args, opts: &GenerateOptions, out_o
     }
     let stream_path = match writer {
         Some(w) => {
-            pb.println(format!("{stem}: time to first chunk {:.3} s (total {:.3} s)", gen.timings.first_chunk_s, gen.timings.total_s));
+            say(pb, format!("{stem}: time to first chunk {:.3} s (total {:.3} s)", gen.timings.first_chunk_s, gen.timings.total_s));
             Some(w.finish(&gen)?)
         }
         None => None,
@@ -255,7 +262,7 @@ fn one(g: &Generator, file: &PathBuf, args: &Args, opts: &GenerateOptions, out_o
     written.extend(stream_path);
     let viewer = written.iter().find(|p| p.extension().is_some_and(|e| e == "html")).cloned();
     let rt = wav.duration_s() / gen.timings.total_s.max(1e-9);
-    pb.println(format!(
+    say(pb, format!(
         "{}: {:.2} s of audio, {} frames, {} chunks in {:.2} s ({rt:.1}x real time; features {:.2}, face {:.2}, body {:.2}, fusion {:.2} s)\n  {}{}",
         file.display(),
         wav.duration_s(),
