@@ -5,7 +5,7 @@
 //!   predicted take of the same name. Audio files (`--audio`, any format crates/audio decodes)
 //!   pair by stem too and give the take's onsets for BC.
 //! - Body: read, resampled to 30 fps (`BodyMotion::from_bvh`: root linear, rotations slerp),
-//!   forward kinematics on the file's own skeleton; per frame every joint's global position with
+//!   forward kinematics on the BEAT skeleton when the file has BEAT's joints (else its own); per frame every joint's global position with
 //!   that frame's root x/z subtracted, y kept (`[x₀,y₀,z₀,x₁,…]`, the FGD encoder's input form).
 //!   GT and prediction must have the same joint count.
 //! - Face: read, resampled to 30 fps (`FaceAnim::resample`), reordered to ARKit-51 (missing
@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 
 use unigesture_face::{read_beat_json, ARKIT_51};
 use unigesture_features::{mel::columns::ONSET, AudioFeatures, MelFeatures};
-use unigesture_motion::{Bvh, BodyMotion, Skeleton};
+use unigesture_motion::{beat_skeleton, Bvh, BodyMotion, Skeleton};
 
 use crate::baselines::{speaker_of, TakeData};
 use crate::metrics::{onset_times, Seq};
@@ -159,7 +159,10 @@ pub fn positions_of(body: &BodyMotion, skel: &Skeleton) -> Seq {
 pub fn load_body(path: &Path) -> Result<(Seq, BodyMotion, Skeleton), AlignError> {
     let (bvh, _warnings) = Bvh::read(path).map_err(|e| file_err(path, e))?;
     let body = BodyMotion::from_bvh(&bvh, EVAL_FPS).map_err(|e| file_err(path, e))?;
-    let skel = Skeleton::from_bvh(&bvh);
+    let own = Skeleton::from_bvh(&bvh);
+    let beat = beat_skeleton();
+    // BEAT files are measured on the one BEAT skeleton (the FGD encoder's training form).
+    let skel = if own.names == beat.names { beat } else { own };
     Ok((positions_of(&body, &skel), body, skel))
 }
 

@@ -16,6 +16,7 @@
 pub mod align;
 pub mod baselines;
 pub mod eval;
+pub mod fgd_encoder;
 pub mod metrics;
 pub mod system;
 
