@@ -96,7 +96,7 @@ fn loads_resamples_and_scores_real_files() {
     assert_eq!(l.gt.face.as_ref().unwrap().frames(), 90);
     assert_eq!(l.gt.speaker, "1_wayne");
     // the same motion sampled at two rates: near-identical after alignment
-    let row = evaluate_system("same", &[l.gt.clone()], &[l.pred.clone()], &EvalContext::default()).unwrap();
+    let row = evaluate_system("same", std::slice::from_ref(&l.gt), std::slice::from_ref(&l.pred), &EvalContext::default()).unwrap();
     // (the face crate's 60 → 30 fps conversion shifts by up to half a 60 fps frame: LVD ≈ 0.0125 here)
     assert!(row.lvd.unwrap() < 0.03 && row.cca_global.unwrap() > 0.999, "{row:?}");
 

@@ -58,7 +58,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut gt = Vec::new();
     let mut pred = Vec::new();
     for p in &pairs {
-        let l = load_pair(p, a.tolerance, &mut notes).with_context(|| format!("take '{}'", p.name))?;
+        let l = load_pair(p, a.tolerance, &mut notes)?;
         gt.push(l.gt);
         pred.push(l.pred);
     }

@@ -137,7 +137,7 @@ impl Default for BeatParams {
 
 /// Motion beat times (seconds) of joint positions `frames × 3J` (module docs).
 pub fn motion_beats(pos: &Seq, order: usize) -> Result<Vec<f64>, MetricError> {
-    if pos.dim % 3 != 0 {
+    if !pos.dim.is_multiple_of(3) {
         return Err(MetricError::Shape(format!("joint positions need a width divisible by 3, got {}", pos.dim)));
     }
     let n = pos.frames();
@@ -160,7 +160,7 @@ pub fn beat_consistency(onsets: &[f64], beats: &[f64], sigma_s: f64) -> Result<f
     if onsets.is_empty() {
         return Err(MetricError::TooShort("beat consistency: the audio has no onsets".into()));
     }
-    if !(sigma_s > 0.0) {
+    if sigma_s.is_nan() || sigma_s <= 0.0 {
         return Err(MetricError::Invalid(format!("beat consistency: sigma {sigma_s} is not positive")));
     }
     if beats.is_empty() {

@@ -83,7 +83,7 @@ fn normalize(v: &mut DVector<f64>) {
 /// First canonical correlation of `x` (generated, `n × px`) and `y` (real, `n × py`), both
 /// row-major with the same number of rows (module docs). NaN when a side has no variance.
 pub fn cca_first(x: &[f64], px: usize, y: &[f64], py: usize) -> Result<f64, MetricError> {
-    if px == 0 || py == 0 || x.len() % px != 0 || y.len() % py != 0 {
+    if px == 0 || py == 0 || !x.len().is_multiple_of(px) || !y.len().is_multiple_of(py) {
         return Err(MetricError::Shape("CCA: data does not divide into rows".into()));
     }
     let n = x.len() / px;

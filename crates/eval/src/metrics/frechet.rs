@@ -30,7 +30,7 @@ pub struct Gaussian {
 impl Gaussian {
     /// Fit to `n × dim` row-major vectors (n ≥ 2).
     pub fn fit(x: &[f64], dim: usize) -> Result<Gaussian, MetricError> {
-        if dim == 0 || x.len() % dim != 0 {
+        if dim == 0 || !x.len().is_multiple_of(dim) {
             return Err(MetricError::Shape(format!("{} values do not make vectors of width {dim}", x.len())));
         }
         let n = x.len() / dim;

@@ -25,7 +25,7 @@ pub struct Seq {
 impl Seq {
     /// A sequence from row-major data; errors if `data.len()` is not a multiple of `dim`.
     pub fn new(fps: f64, dim: usize, data: Vec<f64>) -> Result<Seq, MetricError> {
-        if dim == 0 || data.len() % dim != 0 {
+        if dim == 0 || !data.len().is_multiple_of(dim) {
             return Err(MetricError::Shape(format!("{} values do not make rows of width {dim}", data.len())));
         }
         if !(fps > 0.0 && fps.is_finite()) {
@@ -34,7 +34,7 @@ impl Seq {
         Ok(Seq { fps, dim, data })
     }
     pub fn frames(&self) -> usize {
-        if self.dim == 0 { 0 } else { self.data.len() / self.dim }
+        self.data.len().checked_div(self.dim).unwrap_or(0)
     }
     pub fn row(&self, t: usize) -> &[f64] {
         &self.data[t * self.dim..(t + 1) * self.dim]

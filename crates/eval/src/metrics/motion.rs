@@ -12,7 +12,7 @@ use super::{MetricError, Seq};
 
 /// Mean jerk magnitude × fps³ (module docs); needs 4 frames.
 pub fn jerk(pos: &Seq) -> Result<f64, MetricError> {
-    if pos.dim % 3 != 0 {
+    if !pos.dim.is_multiple_of(3) {
         return Err(MetricError::Shape(format!("joint positions need a width divisible by 3, got {}", pos.dim)));
     }
     let n = pos.frames();
