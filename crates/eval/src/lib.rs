@@ -9,6 +9,8 @@
 //!   metric for a named system and returns a serde [`system::MetricRow`].
 //! - [`align`]: loading two sets of motion files, pairing them by take name and aligning their
 //!   lengths (used by `unigesture metrics`).
+//! - [`fgd_encoder`]: the trained FGD autoencoder (burn, crates/models) behind the
+//!   [`system::LatentEncoder`] trait, loaded from a bundle or an FGD training run.
 //!
 //! Parity with the Python references (scipy / sklearn / numpy / librosa) is tested against the
 //! fixtures written by `scripts/make_metric_fixtures.py` (tests/fixtures/).
