@@ -40,6 +40,7 @@
 //!   `path` (burn-store) plus the config as JSON at `path.with_extension("json")`, both written
 //!   atomically.
 //! * [`BodyCond`], [`CondMask`] (`keep_all`, `drop_all`, `sample`), [`Memory`].
+//!
 //! The diffusion process, samplers, guidance and losses are in [`crate::diffusion`].
 
 use std::path::{Path, PathBuf};
@@ -166,7 +167,7 @@ impl BodyDenoiserConfig {
         if self.n_heads * self.head_dim != self.latent_dim {
             return bad(format!("n_heads {} × head_dim {} != latent_dim {}", self.n_heads, self.head_dim, self.latent_dim));
         }
-        if self.head_dim % 2 != 0 || self.latent_dim % 2 != 0 {
+        if !self.head_dim.is_multiple_of(2) || !self.latent_dim.is_multiple_of(2) {
             return bad("head_dim and latent_dim must be even (rotary and sinusoidal encodings)".into());
         }
         if self.style_dim >= self.latent_dim {
@@ -464,7 +465,7 @@ impl BodyDenoiser {
                 let [_, q, _] = h.dims();
                 let frames = h.slice_dim(1, 1..q); // drop the Z token
                 let all = match old {
-                    Some(o) if o.len() > 0 => Tensor::cat(vec![o.layers[l].clone(), frames], 1),
+                    Some(o) if !o.is_empty() => Tensor::cat(vec![o.layers[l].clone(), frames], 1),
                     _ => frames,
                 };
                 let n = all.dims()[1];

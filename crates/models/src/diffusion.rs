@@ -330,8 +330,9 @@ pub struct BodyLoss {
 /// One training objective evaluation (eq. 6): draws `t ~ U{0…T−1}`, `ε ~ N(0, I)` and the
 /// classifier-free mask from `rng`; computes the memory on the previous window's clean motion
 /// (`t = 0`, same mask, detached) when `batch.prev` is given; `x_t = q_sample(x0, t, ε)`;
-/// returns `Huber(D(x_t, t, c), x0)`. Dropout inside the network follows the device RNG (seed it
-/// with `device.seed`).
+/// returns `Huber(D(x_t, t, c), x0)`. Dropout inside the network follows burn's process-global
+/// RNG (seed it with `device.seed`; it is reproducible when nothing else draws from it
+/// concurrently). The memory pass runs without dropout on the plain-device view of the model.
 pub fn body_loss(model: &BodyDenoiser, diffusion: &GaussianDiffusion, batch: &BodyBatch, rng: &mut ChaCha8Rng) -> BodyLoss {
     let device = batch.motion.device();
     let dims = batch.motion.dims();
@@ -425,7 +426,7 @@ where
         return bad(format!("seed has shape {:?}, expected {:?}", seed.dims(), [b, ns, d]));
     }
     if let Sampler::Ddim { steps, eta } = options.sampler {
-        if steps == 0 || !(eta >= 0.0) {
+        if steps == 0 || eta.is_nan() || eta < 0.0 {
             return bad(format!("DDIM needs steps ≥ 1 and eta ≥ 0 (got {steps}, {eta})"));
         }
     }
@@ -603,13 +604,13 @@ mod tests {
         assert!(max_abs_diff(&m.layers[1].clone().slice_dim(0, 2..4), &m2.layers[1]) < 1e-5);
     }
 
-    /// The training objective is a function of the seeds: the rng (t, ε, masks) and the device
-    /// seed (dropout) fix the loss and the gradients.
+    /// The training objective is a function of the rng seed (t, ε, masks): same seed, same loss
+    /// and gradients. Dropout is off here: its masks come from burn's process-global RNG
+    /// (`device.seed`), which tests running in parallel threads share.
     #[test]
     fn body_loss_is_deterministic_for_a_seed() {
         let device = Device::flex().autodiff();
-        let cfg = test_config(GlobalAttention::TransformerXl);
-        device.seed(5);
+        let cfg = test_config(GlobalAttention::TransformerXl).with_dropout(0.0);
         let model = cfg.init(&device);
         let d = cfg.diffusion();
         let c = random_cond(&cfg, 3, cfg.chunk_len, &device);
@@ -622,7 +623,6 @@ mod tests {
             prev: Some(PrevWindow { motion: Tensor::<3>::random([3, cfg.chunk_len, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device), seed: p.seed, audio: p.audio }),
         };
         let run = |seed: u64| {
-            device.seed(17);
             let out = body_loss(&model, &d, &batch, &mut ChaCha8Rng::seed_from_u64(seed));
             let v: f32 = out.loss.clone().into_scalar();
             let g = model.out.weight.grad(&out.loss.backward()).unwrap();
