@@ -58,6 +58,8 @@ pub struct Report {
 
 fn f(v: Option<f64>, digits: usize) -> String {
     match v {
+        // Round-off below the last digit (e.g. FGD −8e−12 of GT vs GT) prints as 0.
+        Some(x) if x.is_finite() && x.abs() < 0.5 * 10f64.powi(-(digits as i32)) => format!("{:.digits$}", 0.0),
         Some(x) if x.is_finite() => format!("{x:.digits$}"),
         _ => "–".into(),
     }
@@ -123,7 +125,9 @@ pub fn markdown(r: &Report) -> String {
         s,
         "Rows: the models, then the baselines (ground truth against itself = the ceiling; the mean \
          pose, another take of the same speaker (realistic but out of sync), the time-reversed \
-         ground truth and random noise). ↓ lower is better; CCA and BC higher is better.\n"
+         ground truth and random noise). ↓ lower is better; CCA and BC higher is better. The \
+         other-take set is a permutation of the ground-truth takes, so its FGD is 0 by \
+         construction: that row tests synchrony (CCA, LVD, L2, BC), not realism.\n"
     );
 
     let _ = writeln!(s, "## Table 1: body (test set)\n");

@@ -93,7 +93,10 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
 
     let (takes, skipped) = load_split(&cfg.data, cfg.scheme, cfg.split, fps, cfg.limit)?;
     let (pca_fit, pca_note) = match load_split(&cfg.data, cfg.scheme, Split::Train, fps, Some(cfg.pca_takes.max(1))) {
-        Ok((t, _)) => (t.into_iter().map(|t| t.positions).collect::<Vec<_>>(), format!("{} train-split takes", cfg.pca_takes)),
+        Ok((t, _)) => {
+            let note = format!("{} train-split takes", t.len());
+            (t.into_iter().map(|t| t.positions).collect::<Vec<_>>(), note)
+        }
         Err(e) => (takes.iter().map(|t| t.positions.clone()).collect(), format!("the evaluated takes (no train split: {e})")),
     };
     progress(Progress::Loaded { takes: takes.len(), skipped: skipped.len(), pca_takes: pca_fit.len() });
