@@ -85,7 +85,7 @@ fn bench_config(name: &str, g: &Generator, wav: &Waveform) {
     let fixed = w10 - 10.0 * step;
     let steps_t = g.bundle().meta.diffusion_steps as f64;
     let ddpm = fixed + steps_t * step;
-    println!("  ddpm-{:<4} {ddpm:8.2} s  {:8.3} s anim / s compute   (EXTRAPOLATED: fixed {fixed:.2} s + {steps_t} × {:.4} s/step)", steps_t as usize, secs / ddpm, step);
+    println!("  ddpm-{:<4} {ddpm:8.2} s  {:8.3} s anim / s compute   (EXTRAPOLATED: fixed {fixed:.2} s + {steps_t} × {:.4} s per step over all chunks)", steps_t as usize, secs / ddpm, step);
     println!("  ratios of compute time to ddim-10 (same process):");
     for (steps, wall, _) in &rows {
         println!("    ddim-{steps:<4} {:6.2}x", wall / w10);
