@@ -177,7 +177,7 @@ mod tests {
     #[test]
     fn histogram_fractions_sum_to_one() {
         let s = vec![0.0, 0.1, 0.2, 0.9, 5.0];
-        let e = hist_edges(&[s.clone()], 4);
+        let e = hist_edges(std::slice::from_ref(&s), 4);
         let h = histogram(&s, &e);
         assert!((h.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         assert_eq!(e[0], 0.0);
