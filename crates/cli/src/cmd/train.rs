@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use burn::prelude::Device;
-use unigesture_features::{AudioFeatures, MelFeatures};
+use unigesture_features::AudioFeatures;
 use unigesture_train::bundle::{assemble, BundleParts};
 use unigesture_train::config::{preset_json, ConfigSource, Overrides};
 use unigesture_train::tasks::{body, face, fgd, vqvae, TrainReport};
@@ -97,11 +97,8 @@ struct BundleArgs {
     out: PathBuf,
 }
 
-/// The audio front end named by `spec` (`mel` is built in; the rest load an encoder).
+/// The audio front end named by `spec` (see `unigesture_encoders::from_spec`).
 pub fn audio_front_end(spec: &str) -> anyhow::Result<Box<dyn AudioFeatures>> {
-    if spec.trim() == "mel" {
-        return Ok(Box::new(MelFeatures::default()));
-    }
     unigesture_encoders::from_spec(spec).with_context(|| format!("loading the audio front end {spec:?}"))
 }
 
