@@ -29,6 +29,9 @@ pub struct TrainState {
     pub step: u64,
     pub seed: u64,
     pub history: Vec<LossRow>,
+    /// The task's own state (e.g. the VQ-VAE's codebook monitor), see `Task::state`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task: Option<serde_json::Value>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]

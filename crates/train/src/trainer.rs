@@ -51,6 +51,15 @@ pub trait Task {
     fn after_step(&self, model: Self::Model, _step: u64, _rng: &mut ChaCha8Rng) -> Self::Model {
         model
     }
+    /// State the task keeps between steps (beyond model and optimiser), saved in every
+    /// checkpoint so that `--resume` continues exactly.
+    fn state(&self) -> Option<serde_json::Value> {
+        None
+    }
+    /// Restore what [`Task::state`] saved; `Err` carries the problem, the loop names the checkpoint.
+    fn restore(&self, _state: &serde_json::Value) -> std::result::Result<(), String> {
+        Ok(())
+    }
 }
 
 /// Loop length, batch, checkpoint cadence and seed.
@@ -215,12 +224,16 @@ pub fn train<T: Task>(
                 format!("was trained with seed {}, asked to resume with seed {}", loaded.state.seed, cfg.seed),
             ));
         }
-        loaded.apply(model, optim)?
+        let (model, optim, state) = loaded.apply(model, optim)?;
+        if let Some(task_state) = &state.task {
+            task.restore(task_state).map_err(|e| TrainError::checkpoint(&ckpt_dir, format!("task state: {e}")))?;
+        }
+        (model, optim, state)
     } else {
         if checkpoint::exists(&ckpt_dir) {
             return Err(TrainError::checkpoint(&ckpt_dir, "already holds a checkpoint: pass --resume or choose a new run folder"));
         }
-        (model, optim, TrainState { step: 0, seed: cfg.seed, history: Vec::new() })
+        (model, optim, TrainState { step: 0, seed: cfg.seed, history: Vec::new(), task: None })
     };
 
     let pb = if opts.show_progress { ProgressBar::new(total) } else { ProgressBar::hidden() };
@@ -281,6 +294,7 @@ pub fn train<T: Task>(
         });
         let stop = opts.stop.load(Ordering::SeqCst) || opts.pause_at_step.is_some_and(|p| state.step >= p);
         if stop || state.step % cfg.checkpoint_every.max(1) == 0 || state.step == total {
+            state.task = task.state();
             checkpoint::save(&ckpt_dir, &model, &optim, &state)?;
             write_curves(&opts.run_dir, &state.history)?;
         }
@@ -462,7 +476,7 @@ mod tests {
         let out = run(d.path(), 7, false); // checkpoint at step 7
         let ck = d.path().join("checkpoint");
         let optim = OptimConfig::adam(1e-2, 0.9, 0.999).build();
-        let st = TrainState { step: 9, seed: 11, history: out.history.clone() };
+        let st = TrainState { step: 9, seed: 11, history: out.history.clone(), task: None };
         for stop in [checkpoint::StopAfter::Model, checkpoint::StopAfter::Optimizer, checkpoint::StopAfter::State] {
             checkpoint::save_with(&ck, &out.model, &optim, &st, stop).unwrap();
             let l = checkpoint::load(&ck).unwrap();

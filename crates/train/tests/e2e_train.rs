@@ -196,3 +196,34 @@ fn e2e_bundle_from_all_runs() {
     let e = Bundle::load(&d("bundle"), &dev).unwrap_err().to_string();
     assert!(e.contains("vqvae") || e.contains("face"), "{e}");
 }
+
+#[test]
+fn e2e_vqvae_resume_across_dead_code_restarts_repeats_the_uninterrupted_run() {
+    let c = corpus();
+    let tmp = tempfile::tempdir().unwrap();
+    // The tiny preset restarts codes unused for 5 steps: pausing at 8 of 14 puts restarts on
+    // both sides of the pause.
+    let steps = |cfg: &mut vqvae::VqTrainConfig| {
+        cfg.train.max_steps = Some(14);
+        cfg.train.batch = 4;
+        cfg.train.checkpoint_every = 100;
+    };
+    let (_, full_usage) = vqvae::train_vqvae(&c.cache, &ConfigSource::Tiny, steps, &run_opts(&tmp.path().join("a"))).unwrap();
+    let mut o = run_opts(&tmp.path().join("b"));
+    o.pause_at_step = Some(8);
+    let (half, _) = vqvae::train_vqvae(&c.cache, &ConfigSource::Tiny, steps, &o).unwrap();
+    assert!(half.interrupted && half.steps == 8);
+    let mut o = run_opts(&tmp.path().join("b"));
+    o.resume = true;
+    let (rest, rest_usage) = vqvae::train_vqvae(&c.cache, &ConfigSource::Tiny, steps, &o).unwrap();
+    assert_eq!(rest.steps, 14);
+    let a = std::fs::read_to_string(tmp.path().join("a/losses.csv")).unwrap();
+    let b = std::fs::read_to_string(tmp.path().join("b/losses.csv")).unwrap();
+    assert_eq!(a, b, "losses after resume equal the uninterrupted run's");
+    assert_eq!(full_usage, rest_usage, "codebook monitor restored");
+    let usage = |d: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join(d).join("codebook.json")).unwrap()).unwrap()
+    };
+    assert!(usage("a")["restarted_codes"].as_u64().unwrap() > 0, "the run restarts codes, so the test covers them");
+    assert_eq!(usage("a"), usage("b"));
+}

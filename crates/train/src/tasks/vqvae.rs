@@ -4,9 +4,9 @@
 //! step's codes and dead codes are restarted ([`VqVae::restart_dead_codes`]); codebook usage is
 //! written to `RUN/codebook.json`. Paper optimiser: Adam lr 1e-4, β (0.5, 0.98), batch 256.
 //!
-//! Resume caveat: the models crate's `CodebookMonitor` has no serialisable state, so after a
-//! resume its dead-code timers start from zero; the run is exactly the uninterrupted one when
-//! `restart_after = 0` or no restart would have happened in the replayed span.
+//! Resume: the codebook monitor (dead-code timers, usage counts) and the restart count are the
+//! task's state, saved in every checkpoint (`Task::state`), so a resumed run restarts the same
+//! codes at the same steps as an uninterrupted one.
 
 use std::cell::RefCell;
 use std::path::Path;
@@ -113,7 +113,7 @@ impl<'a> VqTask<'a> {
         }
     }
 
-    /// Codebook usage since the start of this invocation.
+    /// Codebook usage since the start of the run (restored on resume).
     pub fn codebook_report(&self) -> Vec<CodebookReport> {
         self.monitor.borrow().report()
     }
@@ -157,6 +157,19 @@ impl Task for VqTask<'_> {
         let (model, n) = model.restart_dead_codes(&mut mon, &out, rng);
         *self.restarted.borrow_mut() += n as u64;
         model
+    }
+
+    fn state(&self) -> Option<serde_json::Value> {
+        Some(serde_json::json!({ "monitor": &*self.monitor.borrow(), "restarted": *self.restarted.borrow() }))
+    }
+
+    fn restore(&self, state: &serde_json::Value) -> std::result::Result<(), String> {
+        let monitor: CodebookMonitor =
+            serde_json::from_value(state["monitor"].clone()).map_err(|e| format!("codebook monitor: {e}"))?;
+        let restarted = state["restarted"].as_u64().ok_or("no `restarted` count")?;
+        *self.monitor.borrow_mut() = monitor;
+        *self.restarted.borrow_mut() = restarted;
+        Ok(())
     }
 }
 
