@@ -105,6 +105,8 @@ fn check_dim(dir: &Path, what: &str, model: usize, data: usize) -> Result<()> {
 impl Bundle {
     /// Load the bundle at `dir`; every part is checked against `bundle.json`.
     pub fn load(dir: &Path, device: &Device) -> Result<Bundle> {
+        // Networks are initialised (drawing random weights) before their weights are loaded.
+        let _guard = crate::trainer::backend_rng_lock();
         let mp = dir.join(BUNDLE_FILE);
         if !mp.is_file() {
             return Err(TrainError::bundle(dir, "no bundle.json: not a model bundle (see `unigesture train bundle`)"));

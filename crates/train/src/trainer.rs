@@ -127,7 +127,14 @@ pub struct Outcome<M> {
     pub steps_this_run: u64,
 }
 
-static TRAIN_LOCK: Mutex<()> = Mutex::new(());
+static BACKEND_RNG_LOCK: Mutex<()> = Mutex::new(());
+
+/// Hold this while drawing from the backend's process-global generator (a training run, or
+/// initialising networks before loading weights), so that a training run in another thread of
+/// the same process sees only its own draws and stays deterministic.
+pub fn backend_rng_lock() -> std::sync::MutexGuard<'static, ()> {
+    BACKEND_RNG_LOCK.lock().unwrap_or_else(|p| p.into_inner())
+}
 
 /// SplitMix64 finaliser: decorrelates consecutive integers into seeds.
 pub fn mix(a: u64, b: u64) -> u64 {
@@ -195,7 +202,7 @@ pub fn train<T: Task>(
     cfg: &LoopConfig,
     opts: &RunOptions,
 ) -> Result<Outcome<T::Model>> {
-    let _guard = TRAIN_LOCK.lock().unwrap_or_else(|p| p.into_inner());
+    let _guard = backend_rng_lock();
     optim_cfg.validate("optim").map_err(|r| TrainError::config("training config", r))?;
     if cfg.batch == 0 {
         return Err(TrainError::config("training config", "batch must be at least 1"));
