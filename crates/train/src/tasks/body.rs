@@ -120,15 +120,11 @@ impl Task for BodyTask<'_> {
     type Batch = BodyPairBatch;
 
     fn len(&self, part: Part) -> usize {
-        match part {
-            Part::Train => self.train.len(),
-            Part::Valid => self.valid.len(),
-        }
+        super::part_windows(part, &self.train, &self.valid).len()
     }
 
     fn batch(&self, part: Part, indices: &[usize]) -> BodyPairBatch {
-        let src = if part == Part::Train { &self.train } else { &self.valid };
-        let ws: Vec<Window> = indices.iter().map(|&i| src[i]).collect();
+        let ws = super::pick_windows(part, &self.train, &self.valid, indices);
         let (n, ns) = (self.cfg.model.chunk_len, self.cfg.model.n_seed);
         let h = n - ns;
         let mem = self.cfg.uses_memory();

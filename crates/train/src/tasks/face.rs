@@ -107,15 +107,11 @@ impl Task for FaceTask<'_> {
     type Batch = FaceBatch;
 
     fn len(&self, part: Part) -> usize {
-        match part {
-            Part::Train => self.train.len(),
-            Part::Valid => self.valid.len(),
-        }
+        super::part_windows(part, &self.train, &self.valid).len()
     }
 
     fn batch(&self, part: Part, indices: &[usize]) -> FaceBatch {
-        let src = if part == Part::Train { &self.train } else { &self.valid };
-        let ws: Vec<Window> = indices.iter().map(|&i| src[i]).collect();
+        let ws = super::pick_windows(part, &self.train, &self.valid, indices);
         let t = self.cfg.data.window;
         FaceBatch {
             shape: [ws.len(), t, self.ds.meta.dims.audio],

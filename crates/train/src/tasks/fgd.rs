@@ -152,17 +152,12 @@ impl Task for FgdTask<'_> {
     type Batch = (usize, Vec<f32>);
 
     fn len(&self, part: Part) -> usize {
-        match part {
-            Part::Train => self.train.len(),
-            Part::Valid => self.valid.len(),
-        }
+        super::part_windows(part, &self.train, &self.valid).len()
     }
 
     fn batch(&self, part: Part, indices: &[usize]) -> (usize, Vec<f32>) {
-        let src = if part == Part::Train { &self.train } else { &self.valid };
         let mut v = Vec::new();
-        for &i in indices {
-            let w = src[i];
+        for w in super::pick_windows(part, &self.train, &self.valid, indices) {
             v.extend_from_slice(self.positions[w.take].rows_slice(w.start, self.cfg.model.window));
         }
         (indices.len(), v)

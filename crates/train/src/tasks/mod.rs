@@ -12,7 +12,22 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 
 use crate::curves::LossRow;
-use crate::trainer::Outcome;
+use crate::dataset::Window;
+use crate::trainer::{Outcome, Part};
+
+/// The windows of `part`: every task keeps its training and validation windows side by side.
+pub(crate) fn part_windows<'a>(part: Part, train: &'a [Window], valid: &'a [Window]) -> &'a [Window] {
+    match part {
+        Part::Train => train,
+        Part::Valid => valid,
+    }
+}
+
+/// The windows of `part` at `indices` (the loop's batch selection).
+pub(crate) fn pick_windows(part: Part, train: &[Window], valid: &[Window], indices: &[usize]) -> Vec<Window> {
+    let src = part_windows(part, train, valid);
+    indices.iter().map(|&i| src[i]).collect()
+}
 
 /// Summary of a finished (or stopped) run.
 #[derive(Debug, Clone)]

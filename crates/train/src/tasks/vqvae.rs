@@ -124,15 +124,11 @@ impl Task for VqTask<'_> {
     type Batch = VqBatch;
 
     fn len(&self, part: Part) -> usize {
-        match part {
-            Part::Train => self.train.len(),
-            Part::Valid => self.valid.len(),
-        }
+        super::part_windows(part, &self.train, &self.valid).len()
     }
 
     fn batch(&self, part: Part, indices: &[usize]) -> VqBatch {
-        let src = if part == Part::Train { &self.train } else { &self.valid };
-        let ws: Vec<Window> = indices.iter().map(|&i| src[i]).collect();
+        let ws = super::pick_windows(part, &self.train, &self.valid, indices);
         let t = self.cfg.data.window;
         VqBatch { b: ws.len(), body: self.ds.stack(&ws, t, 0, Stream::Body), face: self.ds.stack(&ws, t, 0, Stream::Face) }
     }
