@@ -69,12 +69,31 @@ pub fn device() -> burn::prelude::Device {
 /// The `@LAYER` suffix is read only when what follows the last `@` is a number, so folders
 /// with `@` in their names still work.
 pub fn from_spec(spec: &str) -> Result<Box<dyn AudioFeatures>, EncoderError> {
-    let bad = |reason: &str| EncoderError::BadSpec { spec: spec.to_string(), reason: reason.to_string() };
     let spec_trim = spec.trim();
     if spec_trim == "mel" {
         return Ok(Box::new(unigesture_features::MelFeatures::default()));
     }
-    let (kind, rest) = spec_trim
+    let (kind, path, layer) = split_spec(spec)?;
+    let dev = device();
+    match kind {
+        "whisper" => {
+            let enc = WhisperEncoder::load(&path, &dev)?;
+            Ok(Box::new(WhisperFeatures::new(enc, layer, ChunkConfig::whisper_default(), spec_trim)?))
+        }
+        other => {
+            let family = Family::from_name(other).expect("split_spec accepts only known kinds");
+            let enc = SpeechEncoder::load(&path, family, &dev)?;
+            Ok(Box::new(SpeechFeatures::new(enc, layer, ChunkConfig::default(), spec_trim)?))
+        }
+    }
+}
+
+/// `KIND:PATH[@LAYER]` split into its parts (see [`from_spec`]; `mel` has none and is an
+/// error here). `KIND` is one of `wav2vec2`, `hubert`, `wavlm`, `whisper`.
+pub fn split_spec(spec: &str) -> Result<(&str, PathBuf, Option<usize>), EncoderError> {
+    let bad = |reason: &str| EncoderError::BadSpec { spec: spec.to_string(), reason: reason.to_string() };
+    let (kind, rest) = spec
+        .trim()
         .split_once(':')
         .ok_or_else(|| bad("expected mel, wav2vec2:DIR, hubert:DIR, wavlm:DIR or whisper:DIR|FILE.bin"))?;
     let (path, layer) = match rest.rsplit_once('@') {
@@ -86,22 +105,8 @@ pub fn from_spec(spec: &str) -> Result<Box<dyn AudioFeatures>, EncoderError> {
     if path.is_empty() {
         return Err(bad("missing the model path after ':'"));
     }
-    let path = PathBuf::from(path);
-    let dev = device();
-    match kind {
-        "wav2vec2" | "hubert" | "wavlm" => {
-            let family = match kind {
-                "wav2vec2" => Family::Wav2Vec2,
-                "hubert" => Family::Hubert,
-                _ => Family::WavLm,
-            };
-            let enc = SpeechEncoder::load(&path, family, &dev)?;
-            Ok(Box::new(SpeechFeatures::new(enc, layer, ChunkConfig::default(), spec_trim)?))
-        }
-        "whisper" => {
-            let enc = WhisperEncoder::load(&path, &dev)?;
-            Ok(Box::new(WhisperFeatures::new(enc, layer, ChunkConfig::whisper_default(), spec_trim)?))
-        }
-        other => Err(bad(&format!("unknown encoder {other:?} (expected wav2vec2, hubert, wavlm or whisper)"))),
+    if kind != "whisper" && Family::from_name(kind).is_none() {
+        return Err(bad(&format!("unknown encoder {kind:?} (expected wav2vec2, hubert, wavlm or whisper)")));
     }
+    Ok((kind, PathBuf::from(path), layer))
 }

@@ -41,7 +41,7 @@ use burn::nn::{
 use burn::module::Param;
 use burn::prelude::*;
 use burn::tensor::activation::{gelu, sigmoid, softmax};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::weights::Checkpoint;
 use crate::EncoderError;
@@ -62,6 +62,16 @@ impl Family {
             Family::WavLm => "wavlm",
         }
     }
+
+    /// The family named `wav2vec2`, `hubert` or `wavlm` (the spec prefixes).
+    pub fn from_name(name: &str) -> Option<Family> {
+        match name {
+            "wav2vec2" => Some(Family::Wav2Vec2),
+            "hubert" => Some(Family::Hubert),
+            "wavlm" => Some(Family::WavLm),
+            _ => None,
+        }
+    }
 }
 
 fn default_true() -> bool {
@@ -80,8 +90,9 @@ fn default_max_distance() -> usize {
     800
 }
 
-/// The `config.json` keys this network reads (others are ignored).
-#[derive(Debug, Clone, Deserialize)]
+/// The `config.json` keys this network reads (others are ignored); [`SpeechEncoder::save`]
+/// writes exactly these.
+#[derive(Debug, Clone, Deserialize, Serialize)]
 pub struct SpeechConfig {
     pub hidden_size: usize,
     pub num_hidden_layers: usize,
@@ -111,7 +122,7 @@ pub struct SpeechConfig {
     pub num_buckets: usize,
     #[serde(default = "default_max_distance")]
     pub max_bucket_distance: usize,
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub model_type: Option<String>,
 }
 
@@ -494,6 +505,19 @@ impl SpeechModel {
         Some(GroupStats { mean: mean.into_iter().map(|m| m as f32).collect(), var })
     }
 
+    /// One selected output `[B, T, hidden]` of a waveform batch `[B, N]`: hidden state `layer`,
+    /// or `last_hidden_state` for `None` (layers past the one asked for are not computed).
+    /// Differentiable on an autodiff device (what fine-tuning calls).
+    pub fn output(&self, wav: Tensor<2>, layer: Option<usize>, stats: Option<&GroupStats>) -> Tensor<3> {
+        match layer {
+            Some(l) => self.forward_hidden(wav, l, stats).0.pop().expect("at least one hidden state"),
+            None => {
+                let n = self.encoder.layers.len();
+                self.forward_hidden(wav, n, stats).1.expect("last layer requested")
+            }
+        }
+    }
+
     /// Hidden states `0..=max_layer` (see the module docs) of a waveform batch `[B, N]`;
     /// layers past `max_layer` are not computed. When `max_layer` is the last layer, the
     /// encoder's `last_hidden_state` comes too (for pre-LN models: the final LN applied).
@@ -543,7 +567,7 @@ impl SpeechModel {
 }
 
 /// A loaded wav2vec2/HuBERT/WavLM checkpoint folder.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct SpeechEncoder {
     pub family: Family,
     pub config: SpeechConfig,
@@ -653,6 +677,40 @@ impl SpeechEncoder {
             Some(l) => self.hidden_states_prepared(x, l, stats).0.pop().expect("at least one hidden state"),
             None => self.hidden_states_prepared(x, self.num_layers(), stats).1.expect("last layer requested"),
         }
+    }
+
+    /// Write this encoder (e.g. after fine-tuning) as a folder that [`Self::load`] reads back
+    /// bit for bit: `config.json` (the keys of [`SpeechConfig`], `model_type` = the family),
+    /// `preprocessor_config.json` (`do_normalize`) and `model.safetensors` (f32, the
+    /// checkpoint's tensor names through burn-store's `BurnToPyTorchAdapter`; the positional
+    /// conv is stored as its folded plain `weight`, not as a weight-norm pair). Each file is
+    /// written atomically; the weights go last.
+    pub fn save(&self, dir: &Path) -> Result<(), EncoderError> {
+        use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot, SafetensorsStore};
+        let ck_path = dir.join("model.safetensors");
+        let ck_err = |reason: String| EncoderError::Checkpoint { path: ck_path.clone(), reason };
+        let mut store =
+            SafetensorsStore::from_bytes(None).with_to_adapter(BurnToPyTorchAdapter).skip_enum_variants(true);
+        self.model.valid().save_into(&mut store).map_err(|e| ck_err(format!("cannot serialise the weights: {e}")))?;
+        let weights = store.get_bytes().map_err(|e| ck_err(format!("cannot serialise the weights: {e}")))?;
+        let mut config = self.config.clone();
+        config.model_type = Some(self.family.name().to_string());
+        let pre = serde_json::json!({
+            "do_normalize": self.normalize,
+            "feature_extractor_type": "Wav2Vec2FeatureExtractor",
+            "feature_size": 1,
+            "padding_value": 0.0,
+            "return_attention_mask": false,
+            "sampling_rate": crate::whisper::SAMPLE_RATE,
+        });
+        let write = |name: &str, bytes: &[u8]| {
+            let p = dir.join(name);
+            unigesture_io::write_atomic(&p, bytes)
+                .map_err(|e| EncoderError::Checkpoint { path: p.clone(), reason: format!("cannot write: {e}") })
+        };
+        write("config.json", &serde_json::to_vec_pretty(&config).expect("config serialises"))?;
+        write("preprocessor_config.json", &serde_json::to_vec_pretty(&pre).expect("json"))?;
+        write("model.safetensors", &weights)
     }
 }
 
