@@ -2,25 +2,37 @@
 //!
 //! ```text
 //! CACHE/meta.json                 CacheMeta: feature spec, dims, fps, split per take, style table
-//! CACHE/takes/{take}.safetensors  "body" [T,453], "face" [T,51], "audio" [T,A]  (raw, 30 fps)
+//! CACHE/takes/{take}.safetensors  "body" [T,453], "face" [T,51], "audio" [T,A]  (raw f32, 30 fps)
+//!                                 "wave" [N] i16: the take's 16 kHz mono waveform
 //! CACHE/stats/{body,face,audio}.json   NormStats of the train split (models::stats)
 //! ```
-//! All three arrays of a take have the same number of frames `T` (the parts are trimmed to the
-//! shortest); the audio features are aligned to the motion frames by the front end
-//! (align-corners interpolation). Arrays are stored raw; [`crate::dataset::CacheDataset`]
+//! All three per-frame arrays of a take have the same number of frames `T` (the parts are
+//! trimmed to the shortest); the audio features are aligned to the motion frames by the front
+//! end (align-corners interpolation). Arrays are stored raw; [`crate::dataset::CacheDataset`]
 //! normalises them with the stats when it loads them.
+//!
+//! The waveform (what a trainable encoder in front of the face generator reads, see
+//! `tasks::face`) is the take's audio as loaded, trimmed to the common duration:
+//! `N = round(T / fps · 16000)` samples, stored as 16-bit integers `round(32768 · x)` (clamped to
+//! the i16 range) and read back as `v / 32768`, which is lossless for 16-bit PCM sources and
+//! within 2⁻¹⁶ otherwise; half the size of f32 (a cache of mel features grows about 4×, one of
+//! 1024-d features about 1.3×).
 
 use std::path::{Path, PathBuf};
 
+use std::collections::BTreeMap;
+
+use safetensors::{Dtype, SafeTensors};
 use serde::{Deserialize, Serialize};
 use unigesture_data::{Split, SplitScheme};
 use unigesture_models::stats::NormStats;
 
-use crate::arrays::{self, Matrix};
+use crate::arrays::Matrix;
 use crate::error::{Result, TrainError};
 
 /// Bumped when the layout changes.
-pub const CACHE_VERSION: u32 = 1;
+/// 2: takes hold their waveform (`wave`); a version-1 cache is prepared again.
+pub const CACHE_VERSION: u32 = 2;
 pub const META_FILE: &str = "meta.json";
 
 /// Feature widths of the cache.
@@ -45,6 +57,9 @@ pub struct TakeEntry {
     /// Frames dropped to make body, face and audio the same length (longest minus shortest).
     #[serde(default)]
     pub trimmed_frames: usize,
+    /// Waveform samples at [`WAVE_RATE`] (the `wave` array).
+    #[serde(default)]
+    pub samples: usize,
 }
 
 /// A take that could not be prepared, and why.
@@ -146,30 +161,85 @@ pub struct TakeArrays {
     pub body: Matrix,
     pub face: Matrix,
     pub audio: Matrix,
+    /// The waveform at [`WAVE_RATE`], as stored (i16 levels, see the module docs).
+    pub wave: Vec<i16>,
 }
 
 /// Header metadata keys of a take file.
 pub const META_SPEC: &str = "audio_features";
 pub const META_TAKE: &str = "take";
+/// Name of the waveform array and its sample rate.
+pub const WAVE_KEY: &str = "wave";
+pub const WAVE_RATE: u32 = 16_000;
 
-/// Read one take file and check it: the feature spec, the take id, the widths and that all
-/// three arrays have the same frame count.
-pub fn read_take(path: &Path, take_id: &str, spec: &str, dims: &Dims) -> Result<TakeArrays> {
-    let mut f = arrays::read(path)?;
+/// Samples `[-1, 1]` → stored levels `round(32768 · x)`, clamped to the i16 range.
+pub fn wave_to_i16(x: &[f32]) -> Vec<i16> {
+    x.iter().map(|&v| (v * 32768.0).round().clamp(-32768.0, 32767.0) as i16).collect()
+}
+
+/// Stored level → sample (`v / 32768`).
+pub fn i16_to_sample(v: i16) -> f32 {
+    v as f32 / 32768.0
+}
+
+/// Write one take file: the three matrices as 2-D F32, the waveform as 1-D I16, and the
+/// header `metadata` (feature spec, take id, and what `prepare` adds).
+pub fn write_take(path: &Path, a: &TakeArrays, metadata: &std::collections::BTreeMap<String, String>) -> Result<()> {
+    use safetensors::tensor::TensorView;
+    let f32_bytes = |m: &Matrix| m.data.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>();
+    let mats = [("body", &a.body), ("face", &a.face), ("audio", &a.audio)];
+    let bytes: Vec<(&str, Vec<u8>, Vec<usize>, safetensors::Dtype)> = mats
+        .iter()
+        .map(|(k, m)| (*k, f32_bytes(m), vec![m.rows, m.cols], safetensors::Dtype::F32))
+        .chain(std::iter::once((WAVE_KEY, a.wave.iter().flat_map(|v| v.to_le_bytes()).collect(), vec![a.wave.len()], safetensors::Dtype::I16)))
+        .collect();
+    let views: Vec<(String, TensorView<'_>)> = bytes
+        .iter()
+        .map(|(k, b, s, d)| (k.to_string(), TensorView::new(*d, s.clone(), b).expect("shape matches bytes")))
+        .collect();
+    let meta: std::collections::HashMap<String, String> = metadata.clone().into_iter().collect();
+    let out = safetensors::serialize(views, &Some(meta)).map_err(|e| TrainError::Arrays { path: path.into(), reason: e.to_string() })?;
+    unigesture_io::write_atomic(path, &out)?;
+    Ok(())
+}
+
+/// Read one take file and check it: the feature spec, the take id, the widths, that all
+/// three matrices have the same frame count and that the waveform is there. Returns the
+/// arrays and the header metadata.
+pub fn read_take(path: &Path, take_id: &str, spec: &str, dims: &Dims) -> Result<(TakeArrays, BTreeMap<String, String>)> {
+    let bytes = unigesture_io::read(path)?;
     let bad = |reason: String| TrainError::Arrays { path: path.into(), reason };
-    match f.metadata.get(META_SPEC) {
+    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let md: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
+    match md.get(META_SPEC) {
         Some(s) if s == spec => {}
         Some(s) => return Err(bad(format!("prepared with audio features {s:?}, expected {spec:?}"))),
         None => return Err(bad("no audio-feature spec in the header".into())),
     }
-    if f.metadata.get(META_TAKE).map(String::as_str) != Some(take_id) {
-        return Err(bad(format!("holds take {:?}, expected {take_id:?}", f.metadata.get(META_TAKE))));
+    if md.get(META_TAKE).map(String::as_str) != Some(take_id) {
+        return Err(bad(format!("holds take {:?}, expected {take_id:?}", md.get(META_TAKE))));
     }
-    let body = f.take(path, "body", dims.body)?;
-    let face = f.take(path, "face", dims.face)?;
-    let audio = f.take(path, "audio", dims.audio)?;
+    let st = SafeTensors::deserialize(&bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let matrix = |name: &str, cols: usize| -> Result<Matrix> {
+        let v = st.tensor(name).map_err(|_| bad(format!("no tensor named {name:?}")))?;
+        match (v.dtype(), v.shape()) {
+            (Dtype::F32, [r, c]) if *c == cols => {
+                let data = v.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+                Ok(Matrix::new(*r, *c, data))
+            }
+            (d, s) => Err(bad(format!("tensor {name:?} is {d:?} {s:?}, expected F32 [frames, {cols}]"))),
+        }
+    };
+    let body = matrix("body", dims.body)?;
+    let face = matrix("face", dims.face)?;
+    let audio = matrix("audio", dims.audio)?;
     if body.rows != face.rows || body.rows != audio.rows || body.rows == 0 {
         return Err(bad(format!("frame counts differ or are zero: body {}, face {}, audio {}", body.rows, face.rows, audio.rows)));
     }
-    Ok(TakeArrays { body, face, audio })
+    let w = st.tensor(WAVE_KEY).map_err(|_| bad(format!("no tensor named {WAVE_KEY:?} (prepared by an older version)")))?;
+    if w.dtype() != Dtype::I16 || w.shape().len() != 1 || w.shape()[0] == 0 {
+        return Err(bad(format!("tensor {WAVE_KEY:?} is {:?} {:?}, expected I16 [samples]", w.dtype(), w.shape())));
+    }
+    let wave = w.data().chunks_exact(2).map(|c| i16::from_le_bytes([c[0], c[1]])).collect();
+    Ok((TakeArrays { body, face, audio, wave }, md))
 }

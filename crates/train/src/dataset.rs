@@ -9,6 +9,11 @@
 //!   (requires `s + h + n ≤ frames`); the current window's seed is its own first `n_seed`
 //!   frames, which are the previous window's last `n_seed` (the body trainer's Transformer-XL
 //!   memory comes from the previous window).
+//! - [`CacheDataset::stack_wave`]`(windows, len)`: the 16 kHz waveform under each window, for a
+//!   trainable encoder. A window of `T` frames at `fps` from frame `s` covers the samples
+//!   `[a, a + L)` with `a = round(s · 16000 / fps)` and `L = round(T · 16000 / fps)` (one length
+//!   for every window, so they stack; `L` is within a sample of `round((s+T)·16000/fps) − a`);
+//!   samples past the take's end (at most one, at its last window) read as 0.
 //! The order within an epoch is the trainer's business (it permutes window indices).
 
 use std::fs::File;
@@ -20,7 +25,7 @@ use safetensors::{Dtype, SafeTensors};
 use unigesture_data::Split;
 use unigesture_models::stats::NormStats;
 
-use crate::cache::{CacheMeta, CacheStats, META_SPEC, META_TAKE};
+use crate::cache::{i16_to_sample, CacheMeta, CacheStats, META_SPEC, META_TAKE, WAVE_KEY, WAVE_RATE};
 use crate::error::{Result, TrainError};
 
 /// One of the three per-frame streams of a take.
@@ -59,6 +64,8 @@ pub struct CachedTake {
     map: Arc<Mmap>,
     /// Byte offset and width of each stream.
     streams: [(usize, usize); 3],
+    /// Byte offset and sample count of the waveform.
+    wave: (usize, usize),
 }
 
 impl CachedTake {
@@ -76,6 +83,22 @@ impl CachedTake {
         assert!(start + len <= self.frames, "rows {start}+{len} of a {}-frame take", self.frames);
         let bytes = &self.map[off + start * dim * 4..off + (start + len) * dim * 4];
         out.extend(bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])));
+    }
+
+    /// Waveform samples at 16 kHz.
+    pub fn samples(&self) -> usize {
+        self.wave.1
+    }
+
+    /// Waveform samples `[start, start+len)` (in [-1, 1]) appended to `out`; samples past the
+    /// end read as 0.
+    pub fn wave_into(&self, start: usize, len: usize, out: &mut Vec<f32>) {
+        let (off, n) = self.wave;
+        let a = start.min(n);
+        let b = (start + len).min(n);
+        let bytes = &self.map[off + a * 2..off + b * 2];
+        out.extend(bytes.chunks_exact(2).map(|c| i16_to_sample(i16::from_le_bytes([c[0], c[1]]))));
+        out.resize(out.len() + (len - (b - a)), 0.0);
     }
 
     /// All raw rows of stream `s`.
@@ -102,7 +125,9 @@ pub struct CacheDataset {
     pub takes: Vec<CachedTake>,
 }
 
-fn map_take(path: &Path, id: &str, spec: &str, frames: usize, dims: [usize; 3]) -> Result<(Arc<Mmap>, [(usize, usize); 3])> {
+type Located = (Arc<Mmap>, [(usize, usize); 3], (usize, usize));
+
+fn map_take(path: &Path, id: &str, spec: &str, frames: usize, samples: usize, dims: [usize; 3]) -> Result<Located> {
     let bad = |reason: String| TrainError::Arrays { path: path.into(), reason };
     let file = File::open(path).map_err(|e| unigesture_io::IoError::new(path, e))?;
     // SAFETY: cache files are only ever replaced by rename (unigesture_io::write_atomic), never
@@ -126,8 +151,13 @@ fn map_take(path: &Path, id: &str, spec: &str, frames: usize, dims: [usize; 3]) 
         }
         streams[s.index()] = (v.data().as_ptr() as usize - map.as_ptr() as usize, want[1]);
     }
+    let w = st.tensor(WAVE_KEY).map_err(|_| bad(format!("no tensor named {WAVE_KEY:?}")))?;
+    if w.dtype() != Dtype::I16 || w.shape() != [samples] {
+        return Err(bad(format!("tensor {WAVE_KEY:?} is {:?} {:?}, expected I16 [{samples}]", w.dtype(), w.shape())));
+    }
+    let wave = (w.data().as_ptr() as usize - map.as_ptr() as usize, samples);
     drop(st);
-    Ok((Arc::new(map), streams))
+    Ok((Arc::new(map), streams, wave))
 }
 
 impl CacheDataset {
@@ -145,8 +175,8 @@ impl CacheDataset {
         let mut takes = Vec::new();
         for t in meta.takes.iter().filter(|t| splits.contains(&t.split)) {
             let path = dir.join(&t.file);
-            let (map, streams) = map_take(&path, &t.id, &meta.audio_features, t.frames, dims)?;
-            takes.push(CachedTake { id: t.id.clone(), split: t.split, style: t.style, frames: t.frames, map, streams });
+            let (map, streams, wave) = map_take(&path, &t.id, &meta.audio_features, t.frames, t.samples, dims)?;
+            takes.push(CachedTake { id: t.id.clone(), split: t.split, style: t.style, frames: t.frames, map, streams, wave });
         }
         Ok(CacheDataset { dir: dir.to_path_buf(), meta, stats, takes })
     }
@@ -202,6 +232,25 @@ impl CacheDataset {
         out
     }
 
+    /// The waveform span of a window from frame `start` of `len` frames: `(first sample,
+    /// samples)` (module docs).
+    pub fn wave_span(&self, start: usize, len: usize) -> (usize, usize) {
+        let per_frame = WAVE_RATE as f64 / self.meta.fps;
+        ((start as f64 * per_frame).round() as usize, (len as f64 * per_frame).round() as usize)
+    }
+
+    /// The waveform under every window of `len` frames, stacked `[B, L]` row-major; returns the
+    /// samples and `L` (module docs).
+    pub fn stack_wave(&self, windows: &[Window], len: usize) -> (Vec<f32>, usize) {
+        let l = self.wave_span(0, len).1;
+        let mut out = Vec::with_capacity(windows.len() * l);
+        for w in windows {
+            let (a, _) = self.wave_span(w.start, len);
+            self.takes[w.take].wave_into(a, l, &mut out);
+        }
+        (out, l)
+    }
+
     /// Style index of every window.
     pub fn styles(&self, windows: &[Window]) -> Vec<usize> {
         windows.iter().map(|w| self.takes[w.take].style).collect()
@@ -217,21 +266,20 @@ impl CacheDataset {
 mod tests {
     use super::*;
     use crate::arrays::Matrix;
-    use crate::cache::{CacheMeta, Dims, TakeEntry, CACHE_VERSION};
+    use crate::cache::{CacheMeta, Dims, TakeArrays, TakeEntry, CACHE_VERSION};
     use std::collections::BTreeMap;
 
-    /// A cache of one train take (frames 0..n, value = frame index in every column) and identity-ish stats.
+    /// A cache of one train take (frames 0..n, value = frame index in every column; waveform
+    /// sample i = level i mod 1000) and identity-ish stats.
     fn cache(dir: &Path, n: usize) {
         let dims = Dims { body: 3, face: 2, audio: 1 };
         let col = |d: usize| Matrix::new(n, d, (0..n * d).map(|i| (i / d) as f32).collect());
-        let mut m = BTreeMap::new();
-        m.insert("body".to_string(), col(3));
-        m.insert("face".to_string(), col(2));
-        m.insert("audio".to_string(), col(1));
+        let samples = (n as f64 / 30.0 * 16000.0).round() as usize;
+        let arrays = TakeArrays { body: col(3), face: col(2), audio: col(1), wave: (0..samples).map(|i| (i % 1000) as i16).collect() };
         let mut h = BTreeMap::new();
         h.insert(META_SPEC.to_string(), "x".to_string());
         h.insert(META_TAKE.to_string(), "1_wayne_0_9_9".to_string());
-        crate::arrays::write(&dir.join("takes/t.safetensors"), &m, &h).unwrap();
+        crate::cache::write_take(&dir.join("takes/t.safetensors"), &arrays, &h).unwrap();
         let meta = CacheMeta {
             version: CACHE_VERSION,
             audio_features: "x".into(),
@@ -248,12 +296,34 @@ mod tests {
                 frames: n,
                 file: "takes/t.safetensors".into(),
                 trimmed_frames: 0,
+                samples,
             }],
             skipped: vec![],
         };
         meta.write(dir).unwrap();
         let s = |d: usize| NormStats { mean: vec![1.0; d], std: vec![2.0; d], count: n as u64 };
         CacheStats { body: s(3), face: s(2), audio: s(1) }.write(dir).unwrap();
+    }
+
+    #[test]
+    fn wave_windows_follow_the_frame_mapping() {
+        let dir = tempfile::tempdir().unwrap();
+        cache(dir.path(), 50); // 26667 samples
+        let ds = CacheDataset::open(dir.path()).unwrap();
+        assert_eq!(ds.takes[0].samples(), 26_667);
+        // 3 frames at 30 fps = 1600 samples; frame 7 starts at round(7 · 533.33) = 3733
+        assert_eq!(ds.wave_span(7, 3), (3733, 1600));
+        let w = [Window { take: 0, start: 7 }, Window { take: 0, start: 47 }];
+        let (x, l) = ds.stack_wave(&w, 3);
+        assert_eq!((x.len(), l), (3200, 1600));
+        assert_eq!(x[0], i16_to_sample(733));
+        assert_eq!(x[1599], i16_to_sample(((3733 + 1599) % 1000) as i16));
+        // the last window [25067, 26667) ends exactly at the take's end; one sample further is 0
+        assert_eq!(x[1600], i16_to_sample((25_067 % 1000) as i16));
+        assert_eq!(x[3199], i16_to_sample((26_666 % 1000) as i16));
+        let mut tail = Vec::new();
+        ds.takes[0].wave_into(26_666, 3, &mut tail);
+        assert_eq!(tail, vec![i16_to_sample(666), 0.0, 0.0]);
     }
 
     #[test]

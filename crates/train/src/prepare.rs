@@ -3,11 +3,12 @@
 //! Steps: index the folder; every take with body, face and audio is loaded at `fps`
 //! (`unigesture_data::load_take`: 453-d body, 51 ARKit weights, 16 kHz audio, trimmed to the
 //! common duration), its audio features are computed for exactly its frame count, and the three
-//! arrays are written to `takes/{take}.safetensors`; then `meta.json` and the train split's
-//! statistics (`stats/`). Guarantees:
+//! arrays plus the 16 kHz waveform are written to `takes/{take}.safetensors`; then `meta.json`
+//! and the train split's statistics (`stats/`). Guarantees:
 //! - resumable: a take whose file exists and verifies (same feature spec, fps, take id, widths,
-//!   equal frame counts, and source files of the same size and modification time) is not
-//!   recomputed; a file that does not verify is recomputed;
+//!   equal frame counts, a waveform of `round(T / fps · 16000)` samples, and source files of
+//!   the same size and modification time) is not recomputed; a file that does not verify (one
+//!   written by an older version without the waveform, say) is recomputed;
 //! - parallel over takes (`jobs` threads); results (meta order, stats) do not depend on `jobs`:
 //!   statistics are merged in take order;
 //! - a take that fails to load or featurise is reported in `meta.skipped` and the report, never
@@ -23,7 +24,7 @@ use unigesture_features::AudioFeatures;
 use unigesture_models::stats::StatsAccumulator;
 
 use crate::arrays::Matrix;
-use crate::cache::{self, CacheMeta, CacheStats, Dims, SkippedTake, TakeArrays, TakeEntry, CACHE_VERSION};
+use crate::cache::{self, CacheMeta, CacheStats, Dims, SkippedTake, TakeArrays, TakeEntry, CACHE_VERSION, WAVE_RATE};
 use crate::error::{Result, TrainError};
 
 /// What to prepare.
@@ -105,14 +106,15 @@ fn process(
     let id = files.id.to_string();
     let rel = format!("takes/{id}.safetensors");
     let path = out.join(&rel);
-    let entry = |frames: usize, trimmed: usize| TakeEntry {
+    let entry = |frames: usize, samples: usize| TakeEntry {
         id: id.clone(),
         speaker: files.id.speaker,
         style,
         split,
         frames,
         file: rel.clone(),
-        trimmed_frames: trimmed,
+        trimmed_frames: 0,
+        samples,
     };
     let accumulate = |a: &TakeArrays| -> std::result::Result<[StatsAccumulator; 3], String> {
         let mut acc = [StatsAccumulator::new(dims.body), StatsAccumulator::new(dims.face), StatsAccumulator::new(dims.audio)];
@@ -125,14 +127,13 @@ fn process(
     };
     let source = source_fingerprint(files);
     if path.is_file() {
-        let header_ok = crate::arrays::read(&path).ok().is_some_and(|f| {
-            f.metadata.get(META_FPS).and_then(|v| v.parse::<f64>().ok()) == Some(fps)
-                && f.metadata.get(META_SOURCE) == Some(&source)
-        });
-        if header_ok {
-            if let Ok(a) = cache::read_take(&path, &id, spec, dims) {
+        if let Ok((a, md)) = cache::read_take(&path, &id, spec, dims) {
+            let header_ok = md.get(META_FPS).and_then(|v| v.parse::<f64>().ok()) == Some(fps)
+                && md.get(META_SOURCE) == Some(&source)
+                && a.wave.len() == wave_samples(a.body.rows, fps);
+            if header_ok {
                 let acc = accumulate(&a)?;
-                return Ok(Done { entry: entry(a.body.rows, 0), reused: true, warnings: vec![], acc });
+                return Ok(Done { entry: entry(a.body.rows, a.wave.len()), reused: true, warnings: vec![], acc });
             }
         }
     }
@@ -152,28 +153,33 @@ fn process(
     if let Some(i) = feats.data.iter().position(|v| !v.is_finite()) {
         return Err(format!("{id}: audio features: non-finite value at frame {}", i / dims.audio));
     }
+    if take.audio.sample_rate != WAVE_RATE || take.audio.samples.len() != wave_samples(t, fps) {
+        return Err(format!(
+            "{id}: audio is {} samples at {} Hz, expected {} at {WAVE_RATE} Hz for {t} frames",
+            take.audio.samples.len(),
+            take.audio.sample_rate,
+            wave_samples(t, fps)
+        ));
+    }
     let arrays = TakeArrays {
         body: Matrix::new(t, dims.body, body),
         face: Matrix::new(t, dims.face, take.face.weights.clone()),
         audio: Matrix::new(t, dims.audio, feats.data),
+        wave: cache::wave_to_i16(&take.audio.samples),
     };
     let acc = accumulate(&arrays)?;
-    write_take_file(&path, &id, spec, fps, &source, &arrays).map_err(|e| e.to_string())?;
-    Ok(Done { entry: entry(t, 0), reused: false, warnings: take.warnings, acc })
-}
-
-fn write_take_file(path: &Path, id: &str, spec: &str, fps: f64, source: &str, a: &TakeArrays) -> Result<()> {
-    use std::collections::BTreeMap;
-    let mut m = BTreeMap::new();
-    m.insert("body".to_string(), a.body.clone());
-    m.insert("face".to_string(), a.face.clone());
-    m.insert("audio".to_string(), a.audio.clone());
-    let mut meta = BTreeMap::new();
+    let mut meta = std::collections::BTreeMap::new();
     meta.insert(cache::META_SPEC.to_string(), spec.to_string());
     meta.insert(cache::META_TAKE.to_string(), id.to_string());
     meta.insert(META_FPS.to_string(), format!("{fps}"));
     meta.insert(META_SOURCE.to_string(), source.to_string());
-    crate::arrays::write(path, &m, &meta)
+    cache::write_take(&path, &arrays, &meta).map_err(|e| e.to_string())?;
+    Ok(Done { entry: entry(t, arrays.wave.len()), reused: false, warnings: take.warnings, acc })
+}
+
+/// Samples of `frames` frames at `fps` (how `load_take` trims the audio): `round(frames / fps · 16000)`.
+pub fn wave_samples(frames: usize, fps: f64) -> usize {
+    (frames as f64 / fps * WAVE_RATE as f64).round() as usize
 }
 
 /// Build (or complete) the cache `opts.out` from the dataset `opts.data` (module docs).
