@@ -1,6 +1,18 @@
 //! Face generator training (SPEC §5): windows of `T` frames → features `[B,T,A]` + style
 //! one-hot → predicted normalised blendshapes; loss MSE against the normalised targets.
 //! Paper optimiser: Adam lr 1e-4, β (0.9, 0.999).
+//!
+//! Two settings:
+//! - without an `encoder` section: the features are the cache's `audio` stream (the front end
+//!   `prepare` ran), normalised with the cache's statistics; the run folder holds the
+//!   generator (`config.json`, `model.safetensors`);
+//! - with `encoder = { spec = "wav2vec2:DIR", layer, freeze_feature_encoder }` (CLI
+//!   `--encoder`): the pretrained encoder reads each window's waveform and is fine-tuned end to
+//!   end with the generator ([`encoder`] has the model, the time mapping and what is frozen);
+//!   `model.audio_dim` is the encoder's width. The run folder also holds the fine-tuned encoder
+//!   (`encoder/`: `config.json`, `preprocessor_config.json`, `model.safetensors`, loadable by
+//!   `SpeechEncoder::load` and as the spec `wav2vec2:RUN/encoder`) and `encoder.json`
+//!   ([`encoder::FaceEncoderInfo`]); `train bundle` carries both into the bundle.
 
 use std::path::Path;
 
@@ -9,6 +21,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use unigesture_data::Split;
 use unigesture_models::face::{mse_loss, style_one_hot, FaceGenerator, FaceGeneratorConfig};
+
+pub mod encoder;
 
 use super::{tensor3, TrainReport};
 use crate::config::{fit_dim, read_file, ConfigSource};
@@ -36,6 +50,9 @@ pub struct FaceTrainConfig {
     pub schedule: ScheduleConfig,
     #[serde(rename = "loop")]
     pub train: LoopConfig,
+    /// A trainable encoder in front of the generator (module docs); `None`: cache features.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub encoder: Option<encoder::FaceEncoderConfig>,
 }
 
 impl FaceTrainConfig {
@@ -47,6 +64,7 @@ impl FaceTrainConfig {
             optim: OptimConfig::adam(1e-4, 0.9, 0.999),
             schedule: ScheduleConfig::constant(),
             train: LoopConfig { batch: 64, epochs: 100, max_steps: None, checkpoint_every: 1000, max_valid_batches: 50, seed: 0 },
+            encoder: None,
         }
     }
 
@@ -58,17 +76,21 @@ impl FaceTrainConfig {
             optim: OptimConfig::adam(2e-3, 0.9, 0.999),
             schedule: ScheduleConfig::cosine(20, 0.1),
             train: LoopConfig { batch: 16, epochs: 20, max_steps: None, checkpoint_every: 200, max_valid_batches: 8, seed: 0 },
+            encoder: None,
         }
     }
 
-    /// The config named by `src`, fitted to the cache's widths.
+    /// The config named by `src`, fitted to the cache's widths (`model.audio_dim`: only
+    /// without an encoder; [`train_face`] fits it to the encoder's width).
     pub fn resolve(src: &ConfigSource, info: &DataInfo) -> Result<Self> {
         let mut c = match src {
             ConfigSource::Paper => Self::paper(),
             ConfigSource::Tiny => Self::tiny(),
             ConfigSource::File(p) => read_file(p)?,
         };
-        fit_dim(&mut c.model.audio_dim, info.dims.audio, "model.audio_dim", src)?;
+        if c.encoder.is_none() {
+            fit_dim(&mut c.model.audio_dim, info.dims.audio, "model.audio_dim", src)?;
+        }
         fit_dim(&mut c.model.n_styles, info.styles.len(), "model.n_styles", src)?;
         fit_dim(&mut c.model.out_dim, info.dims.face, "model.out_dim", src)?;
         c.model.validate().map_err(|e| TrainError::config(src.name(), e))?;
@@ -130,17 +152,64 @@ impl Task for FaceTask<'_> {
     }
 }
 
-/// Train the face generator on `cache` into `opts.run_dir`.
+/// The run folder's record of the fine-tuned encoder (`encoder.json`) and its folder.
+pub const ENCODER_INFO: &str = "encoder.json";
+pub const ENCODER_DIR: &str = "encoder";
+
+/// Train the face generator (with the encoder of `cfg.encoder`, if any) on `cache` into
+/// `opts.run_dir` (module docs).
 pub fn train_face(cache: &Path, cfg_src: &ConfigSource, adjust: impl FnOnce(&mut FaceTrainConfig), opts: &RunOptions) -> Result<TrainReport> {
     let ds = CacheDataset::open_splits(cache, &[Split::Train, Split::Val])?;
     let info = DataInfo::from_meta(&ds.meta);
     let mut cfg = FaceTrainConfig::resolve(cfg_src, &info)?;
     adjust(&mut cfg);
-    let task = FaceTask::new(&ds, &cfg);
+    let pretrained = match &cfg.encoder {
+        None => None,
+        Some(e) => {
+            let (enc, layer) = encoder::load_pretrained(e, &Device::flex().autodiff())?;
+            let width = enc.config.hidden_size;
+            if cfg_src.is_preset() {
+                cfg.model.audio_dim = width;
+            } else if cfg.model.audio_dim != width {
+                return Err(TrainError::config(
+                    cfg_src.name(),
+                    format!("model.audio_dim is {} in the config but the encoder {} gives {width}", cfg.model.audio_dim, e.spec),
+                ));
+            }
+            Some((enc, layer))
+        }
+    };
     let mut json = serde_json::to_value(&cfg).expect("config serialises");
     json["task"] = "face".into();
+    let tp = opts.run_dir.join("train.json");
+    if opts.resume && tp.is_file() {
+        let old: serde_json::Value = serde_json::from_slice(&unigesture_io::read(&tp)?).map_err(|e| TrainError::parse(&tp, e))?;
+        if old.get("encoder") != json.get("encoder") {
+            return Err(TrainError::checkpoint(&opts.run_dir, "cannot resume: `encoder` in train.json differs from the config given now"));
+        }
+    }
     setup_run_dir(&opts.run_dir, &json, &info, &ds.stats, opts.resume)?;
-    let out = trainer::train(&task, |d| cfg.model.init(d), &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
-    out.model.valid().save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
+    let Some((enc, layer)) = pretrained else {
+        let task = FaceTask::new(&ds, &cfg);
+        let out = trainer::train(&task, |d| cfg.model.init(d), &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
+        out.model.valid().save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
+        return Ok(TrainReport::new(opts.run_dir.clone(), &out, task.train.len(), task.valid.len()));
+    };
+    let task = encoder::EncodedFaceTask::new(&ds, &cfg, &enc, layer)?;
+    let start = enc.model.clone();
+    let out = trainer::train(&task, |d| encoder::EncodedFace { encoder: start, face: cfg.model.init(d) }, &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
+    let m = out.model.valid();
+    m.face.save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
+    let tuned = unigesture_encoders::SpeechEncoder { model: m.encoder, device: Device::flex(), ..enc };
+    let edir = opts.run_dir.join(ENCODER_DIR);
+    tuned.save(&edir).map_err(|e| TrainError::record(&edir, e))?;
+    let e = cfg.encoder.as_ref().expect("encoder config");
+    let rec = encoder::FaceEncoderInfo {
+        family: tuned.family.name().to_string(),
+        layer,
+        pretrained: e.spec.clone(),
+        freeze_feature_encoder: e.freeze_feature_encoder,
+    };
+    unigesture_io::write_atomic(&opts.run_dir.join(ENCODER_INFO), &serde_json::to_vec_pretty(&rec).expect("json"))?;
     Ok(TrainReport::new(opts.run_dir.clone(), &out, task.train.len(), task.valid.len()))
 }
