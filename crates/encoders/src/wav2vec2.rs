@@ -693,6 +693,14 @@ impl SpeechEncoder {
             SafetensorsStore::from_bytes(None).with_to_adapter(BurnToPyTorchAdapter).skip_enum_variants(true);
         self.model.valid().save_into(&mut store).map_err(|e| ck_err(format!("cannot serialise the weights: {e}")))?;
         let weights = store.get_bytes().map_err(|e| ck_err(format!("cannot serialise the weights: {e}")))?;
+        // Re-serialised in name order so that equal weights give equal files (the store's
+        // header order is not fixed).
+        let weights = {
+            let st = safetensors::SafeTensors::deserialize(&weights).map_err(|e| ck_err(e.to_string()))?;
+            let mut views = st.tensors();
+            views.sort_by(|a, b| a.0.cmp(&b.0));
+            safetensors::serialize(views, &None).map_err(|e| ck_err(e.to_string()))?
+        };
         let mut config = self.config.clone();
         config.model_type = Some(self.family.name().to_string());
         let pre = serde_json::json!({

@@ -6,6 +6,8 @@
 //! BUNDLE/stats/body.json      body NormStats  ┐ train split, shared by the parts
 //! BUNDLE/stats/face.json      face NormStats  ┘
 //! BUNDLE/face/   config.json model.safetensors audio_stats.json   face generator + its features' stats
+//! BUNDLE/face/encoder/  config.json preprocessor_config.json model.safetensors   (optional)
+//!                                                                  its fine-tuned speech encoder
 //! BUNDLE/body/   model.safetensors model.json audio_stats.json    body denoiser (+ diffusion.json: T)
 //! BUNDLE/vqvae/  config.json model.safetensors                    VQ-VAE fusion
 //! BUNDLE/fgd/    config.json model.safetensors positions.json     FGD autoencoder (optional)
@@ -15,6 +17,15 @@
 //! from the same data: same fps, style table and motion statistics — [`assemble`] refuses
 //! anything else, naming the runs that disagree. `bundle.json` is written last, so a folder with
 //! `bundle.json` is complete.
+//!
+//! A face run trained with an encoder (`tasks::face`, `encoder.json` in the run) brings its
+//! fine-tuned encoder: `bundle.json` then has `face_encoder` (family, layer, the pretrained
+//! spec it started from), the face part's `audio_features` is `"{family}:face/encoder[@L]"`
+//! (relative to the bundle), its statistics are the identity (the encoder's outputs feed the
+//! generator unscaled), and [`Bundle::load`] loads the encoder into [`Bundle::face_encoder`];
+//! generation computes the face features with it, whole takes through the chunked
+//! `SpeechFeatures` path. The body keeps its own feature spec. Without `face_encoder` a bundle
+//! loads exactly as before.
 
 use std::path::{Path, PathBuf};
 
@@ -29,6 +40,8 @@ use unigesture_models::vqvae::{VqVae, VqVaeConfig};
 use crate::cache::Dims;
 use crate::error::{Result, TrainError};
 use crate::run::DataInfo;
+use crate::tasks::face::encoder::FaceEncoderInfo;
+use crate::tasks::face::{ENCODER_DIR, ENCODER_INFO};
 use crate::tasks::fgd::POSITION_STATS;
 
 pub const BUNDLE_VERSION: u32 = 1;
@@ -56,6 +69,9 @@ pub struct BundleMeta {
     pub fgd: Option<PartInfo>,
     /// Diffusion steps T the body denoiser was trained with.
     pub diffusion_steps: usize,
+    /// The face part's fine-tuned encoder (in `face/encoder/`), if it was trained with one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub face_encoder: Option<FaceEncoderInfo>,
 }
 
 /// A part's audio front end: the spec to build it with and the statistics to normalise with.
@@ -63,6 +79,13 @@ pub struct BundleMeta {
 pub struct AudioPart {
     pub spec: String,
     pub stats: NormStats,
+}
+
+/// The face part's fine-tuned speech encoder and the hidden state the generator reads.
+#[derive(Debug, Clone)]
+pub struct FaceEncoderPart {
+    pub encoder: unigesture_encoders::SpeechEncoder,
+    pub layer: Option<usize>,
 }
 
 /// The FGD encoder and the statistics of its input.
@@ -82,7 +105,10 @@ pub struct Bundle {
     pub face_stats: NormStats,
     pub face: FaceGenerator,
     pub face_config: FaceGeneratorConfig,
+    /// `spec`: for a fine-tuned encoder, `"{family}:{BUNDLE}/face/encoder[@L]"` (absolute).
     pub face_audio: AudioPart,
+    /// The fine-tuned face encoder, if the bundle has one (module docs).
+    pub face_encoder: Option<FaceEncoderPart>,
     pub body: BodyDenoiser,
     pub body_config: BodyDenoiserConfig,
     pub body_audio: AudioPart,
@@ -126,8 +152,23 @@ impl Bundle {
         check_dim(&fdir, "face generator audio features", face_config.audio_dim, meta.face.dims.audio)?;
         check_dim(&fdir, "face generator outputs", face_config.out_dim, meta.face.dims.face)?;
         check_dim(&fdir, "face generator styles", face_config.n_styles, ns)?;
-        let face_audio = AudioPart { spec: meta.face.audio_features.clone(), stats: stats(&fdir.join("audio_stats.json"))? };
+        let mut face_audio = AudioPart { spec: meta.face.audio_features.clone(), stats: stats(&fdir.join("audio_stats.json"))? };
         check_dim(&fdir, "face audio statistics width", face_audio.stats.dim(), meta.face.dims.audio)?;
+        let face_encoder = match &meta.face_encoder {
+            None => None,
+            Some(info) => {
+                let edir = fdir.join(ENCODER_DIR);
+                let family = unigesture_encoders::Family::from_name(&info.family)
+                    .ok_or_else(|| TrainError::bundle(&mp, format!("face_encoder.family {:?} (expected wav2vec2, hubert or wavlm)", info.family)))?;
+                let encoder = unigesture_encoders::SpeechEncoder::load(&edir, family, device).map_err(|e| TrainError::bundle(&edir, e))?;
+                check_dim(&edir, "face encoder width (hidden_size)", encoder.config.hidden_size, face_config.audio_dim)?;
+                if let Some(l) = info.layer.filter(|&l| l > encoder.num_layers()) {
+                    return Err(TrainError::bundle(&mp, format!("face_encoder.layer {l}: the encoder has hidden states 0..={}", encoder.num_layers())));
+                }
+                face_audio.spec = encoder_spec(&info.family, &edir, info.layer);
+                Some(FaceEncoderPart { encoder, layer: info.layer })
+            }
+        };
 
         let bdir = dir.join("body");
         let body = BodyDenoiser::load(&bdir.join("model.safetensors"), device).map_err(|e| TrainError::bundle(&bdir, e))?;
@@ -161,6 +202,7 @@ impl Bundle {
             face,
             face_config,
             face_audio,
+            face_encoder,
             body,
             body_config,
             body_audio,
@@ -174,6 +216,11 @@ impl Bundle {
     pub fn style_index(&self, speaker: &str) -> Option<usize> {
         style_index(&self.meta.styles, speaker)
     }
+}
+
+/// The spec string naming an encoder folder (`{family}:{dir}[@{layer}]`).
+fn encoder_spec(family: &str, dir: &Path, layer: Option<usize>) -> String {
+    format!("{family}:{}{}", dir.display(), layer.map(|l| format!("@{l}")).unwrap_or_default())
 }
 
 /// The style index of `speaker` (`"2_scott"`, `"scott"` or `"2"`) in a style table.
@@ -259,7 +306,30 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
 
     copy(&parts.face.join("config.json"), &out.join("face/config.json"))?;
     copy(&parts.face.join("model.safetensors"), &out.join("face/model.safetensors"))?;
-    copy(&parts.face.join("stats/audio.json"), &out.join("face/audio_stats.json"))?;
+    let ei = parts.face.join(ENCODER_INFO);
+    let face_encoder: Option<FaceEncoderInfo> = if ei.is_file() {
+        let info: FaceEncoderInfo = serde_json::from_slice(&unigesture_io::read(&ei)?).map_err(|e| TrainError::parse(&ei, e))?;
+        for f in ["config.json", "preprocessor_config.json", "model.safetensors"] {
+            copy(&parts.face.join(ENCODER_DIR).join(f), &out.join("face").join(ENCODER_DIR).join(f))?;
+        }
+        Some(info)
+    } else {
+        let _ = std::fs::remove_dir_all(out.join("face").join(ENCODER_DIR));
+        copy(&parts.face.join("stats/audio.json"), &out.join("face/audio_stats.json"))?;
+        None
+    };
+    // The face generator's input width: the encoder's (its config.json) or the cache's.
+    let face_part = match &face_encoder {
+        None => PartInfo { audio_features: fi.audio_features.clone(), dims: fi.dims },
+        Some(info) => {
+            let cfg_path = parts.face.join("config.json");
+            let fc: FaceGeneratorConfig =
+                serde_json::from_slice(&unigesture_io::read(&cfg_path)?).map_err(|e| TrainError::parse(&cfg_path, e))?;
+            NormStats::identity(fc.audio_dim).save(&out.join("face/audio_stats.json")).map_err(|e| TrainError::bundle(out, e))?;
+            let spec = encoder_spec(&info.family, Path::new("face").join(ENCODER_DIR).as_path(), info.layer);
+            PartInfo { audio_features: spec, dims: Dims { audio: fc.audio_dim, ..fi.dims } }
+        }
+    };
     copy(&parts.body.join("model.safetensors"), &out.join("body/model.safetensors"))?;
     copy(&parts.body.join("model.json"), &out.join("body/model.json"))?;
     copy(&parts.body.join("config.json"), &out.join("body/config.json"))?;
@@ -283,11 +353,12 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
         fps: fi.fps,
         styles: fi.styles.clone(),
         face_names: fi.face_names.clone(),
-        face: part(fi),
+        face: face_part,
         body: part(bi),
         vqvae: part(vi),
         fgd,
         diffusion_steps: steps,
+        face_encoder,
     };
     // bundle.json goes last; if a part then fails to load, it is removed again.
     unigesture_io::write_atomic(&out.join(BUNDLE_FILE), &serde_json::to_vec_pretty(&meta).expect("json"))?;
