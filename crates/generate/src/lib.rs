@@ -6,6 +6,7 @@
 //! Waveform (any rate; resampled to 16 kHz mono)
 //!  ─► T = frames_for(duration, fps)                      fps = the bundle's (30)
 //!  ─► per part: AudioFeatures::extract(wav, T), (x − μ)/σ with that part's audio stats
+//!     (face: the bundle's fine-tuned encoder when it has one, see below)
 //!  ─► face generator (forward_chunked, windows of 300 frames, 30 overlap)  → F̂ [1,T,51]
 //!  ─► body diffusion, sample_long: chunks of N frames, chunk 0 seeded by the mean pose
 //!     (zeros in normalised space), chunk i by chunk i−1's last N_seed frames, Transformer-XL
@@ -28,6 +29,14 @@
 //! network over the whole sequence, so the fused result exists only at the end (it is what
 //! [`Generated`] holds and the files contain). With `fusion = false` streamed frames equal the
 //! final ones exactly.
+//!
+//! # Fine-tuned face encoder
+//! A bundle whose face generator was trained with an encoder (`Bundle::face_encoder`) computes
+//! the face features with that fine-tuned encoder, not a front end built from a spec: the
+//! whole take goes through `unigesture_encoders::SpeechFeatures` (30-s windows with 3 s of
+//! context, waveform normalised over the whole take when the checkpoint asks, a group norm's
+//! statistics taken over the whole take), hidden state `layer`, aligned to the T frames. The
+//! bundle's face statistics for it are the identity. The body keeps its own feature spec.
 //!
 //! # Other modules
 //! - [`embedded`]: the demo bundle compiled into the binary ([`embedded::demo_bundle_dir`]).
@@ -190,7 +199,18 @@ fn front(bundle: &Bundle, spec: &str) -> Result<Box<dyn AudioFeatures>> {
 impl Generator {
     /// A generator for `bundle` (loaded on the flex CPU device).
     pub fn new(bundle: Bundle) -> Result<Self> {
-        let face_front = front(&bundle, &bundle.face_audio.spec)?;
+        let face_front: Box<dyn AudioFeatures> = match &bundle.face_encoder {
+            None => front(&bundle, &bundle.face_audio.spec)?,
+            Some(fe) => Box::new(
+                unigesture_encoders::SpeechFeatures::new(
+                    fe.encoder.clone(),
+                    fe.layer,
+                    unigesture_encoders::ChunkConfig::default(),
+                    &bundle.face_audio.spec,
+                )
+                .map_err(|e| GenerateError::Bundle { dir: bundle.dir.clone(), problem: format!("face encoder: {e}") })?,
+            ),
+        };
         let body_front = if bundle.body_audio.spec == bundle.face_audio.spec { None } else { Some(front(&bundle, &bundle.body_audio.spec)?) };
         for (part, f, want) in [
             ("face", &face_front, bundle.face_config.audio_dim),
@@ -462,6 +482,7 @@ pub fn random_bundle(
         vqvae: part(),
         fgd: None,
         diffusion_steps,
+        face_encoder: None,
     };
     Ok(Bundle {
         dir,
@@ -471,6 +492,7 @@ pub fn random_bundle(
         face: face.init(&dev),
         face_config: face.clone(),
         face_audio: AudioPart { spec: spec.to_string(), stats: NormStats::identity(a) },
+        face_encoder: None,
         body: body.init(&dev),
         body_config: body.clone(),
         body_audio: AudioPart { spec: spec.to_string(), stats: NormStats::identity(a) },
