@@ -74,6 +74,14 @@ struct TrainArgs {
     seed: Option<u64>,
     #[arg(long)]
     checkpoint_every: Option<u64>,
+    /// Face only: fine-tune this pretrained encoder end to end in front of the face generator,
+    /// `wav2vec2:DIR[@LAYER]` (or hubert:/wavlm:) - the paper's setting; without it the face
+    /// generator reads the cache's features. The conv feature extractor stays frozen.
+    #[arg(long, value_name = "SPEC")]
+    encoder: Option<String>,
+    /// With --encoder: train the conv feature extractor too.
+    #[arg(long, requires = "encoder")]
+    train_feature_encoder: bool,
     /// Continue from the run folder's checkpoint.
     #[arg(long)]
     resume: bool,
@@ -172,7 +180,20 @@ fn train_one(which: &str, a: &TrainArgs, run: &Path, stop: &Arc<AtomicBool>) -> 
     write_args(run)?;
     let ctx = || format!("training {which} from {} into {}", a.cache.display(), run.display());
     let r = match which {
-        "face" => face::train_face(&a.cache, &src, |c| ov.apply(c), &o).with_context(ctx)?,
+        "face" => face::train_face(
+            &a.cache,
+            &src,
+            |c| {
+                ov.apply(c);
+                if let Some(spec) = &a.encoder {
+                    let mut e = face::encoder::FaceEncoderConfig::new(spec.clone());
+                    e.freeze_feature_encoder = !a.train_feature_encoder;
+                    c.encoder = Some(e);
+                }
+            },
+            &o,
+        )
+        .with_context(ctx)?,
         "body" => body::train_body(&a.cache, &src, |c| ov.apply(c), &o).with_context(ctx)?,
         "vqvae" => {
             let (r, usage) = vqvae::train_vqvae(&a.cache, &src, |c| ov.apply(c), &o).with_context(ctx)?;
@@ -192,6 +213,11 @@ fn train_one(which: &str, a: &TrainArgs, run: &Path, stop: &Arc<AtomicBool>) -> 
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let What::Body(a) | What::Vqvae(a) | What::Fgd(a) = &args.what {
+        if a.encoder.is_some() {
+            anyhow::bail!("--encoder fine-tunes the face generator's encoder: it applies to `train face` and `train all` only");
+        }
+    }
     match args.what {
         What::Face(a) => train_one("face", &a, &a.out.clone(), &stop_flag()).map(|_| ()),
         What::Body(a) => train_one("body", &a, &a.out.clone(), &stop_flag()).map(|_| ()),
