@@ -38,26 +38,58 @@ use burn::tensor::TensorData;
 /// `(cos, sin)` tables `[1, 1, len, dim]` of the rotary embedding for positions
 /// `offset .. offset + len` (half-split layout: both halves carry the same angles).
 pub fn rotary_tables(len: usize, offset: usize, dim: usize, device: &Device) -> (Tensor<4>, Tensor<4>) {
-    let half = dim / 2;
-    let mut c = Vec::with_capacity(len * dim);
-    let mut s = Vec::with_capacity(len * dim);
-    for p in 0..len {
-        let pos = (p + offset) as f64;
-        let mut row_c = Vec::with_capacity(dim);
-        let mut row_s = Vec::with_capacity(dim);
-        for k in 0..half {
-            let f = 10000f64.powf(-(2.0 * k as f64) / dim as f64);
-            row_c.push((pos * f).cos() as f32);
-            row_s.push((pos * f).sin() as f32);
+    let table = cached_table(TableKey::Rotary { len, offset, dim }, || {
+        let half = dim / 2;
+        let mut c = Vec::with_capacity(len * dim);
+        let mut s = Vec::with_capacity(len * dim);
+        for p in 0..len {
+            let pos = (p + offset) as f64;
+            let mut row_c = Vec::with_capacity(dim);
+            let mut row_s = Vec::with_capacity(dim);
+            for k in 0..half {
+                let f = 10000f64.powf(-(2.0 * k as f64) / dim as f64);
+                row_c.push((pos * f).cos() as f32);
+                row_s.push((pos * f).sin() as f32);
+            }
+            c.extend_from_slice(&row_c);
+            c.extend_from_slice(&row_c);
+            s.extend_from_slice(&row_s);
+            s.extend_from_slice(&row_s);
         }
-        c.extend_from_slice(&row_c);
-        c.extend_from_slice(&row_c);
-        s.extend_from_slice(&row_s);
-        s.extend_from_slice(&row_s);
-    }
-    let cos = Tensor::<4>::from_data(TensorData::new(c, [1, 1, len, dim]), device);
-    let sin = Tensor::<4>::from_data(TensorData::new(s, [1, 1, len, dim]), device);
+        c.extend_from_slice(&s);
+        c
+    });
+    let (c, s) = table.split_at(len * dim);
+    let cos = Tensor::<4>::from_data(TensorData::new(c.to_vec(), [1, 1, len, dim]), device);
+    let sin = Tensor::<4>::from_data(TensorData::new(s.to_vec(), [1, 1, len, dim]), device);
     (cos, sin)
+}
+
+/// What a cached constant table holds (see [`cached_table`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum TableKey {
+    Rotary { len: usize, offset: usize, dim: usize },
+    Relative { q_len: usize, k_len: usize, d: usize },
+    LocalBias { t: usize, window: usize },
+}
+
+/// The constant tables (sinusoids, masks) depend only on shapes, and a forward needs the same
+/// few every call; building them costs ~10⁵ `sin`/`cos`/`pow` each time (~3% of a paper-size
+/// forward). This keeps the last 16 built, process-wide.
+fn cached_table(key: TableKey, build: impl FnOnce() -> Vec<f32>) -> std::sync::Arc<Vec<f32>> {
+    use std::sync::{Arc, Mutex};
+    static CACHE: Mutex<Vec<(TableKey, Arc<Vec<f32>>)>> = Mutex::new(Vec::new());
+    if let Some(hit) = CACHE.lock().ok().and_then(|c| c.iter().find(|(k, _)| *k == key).map(|(_, v)| v.clone())) {
+        return hit;
+    }
+    let table = Arc::new(build());
+    if let Ok(mut c) = CACHE.lock() {
+        if c.len() >= 16 {
+            c.remove(0);
+        }
+        c.push((key, table.clone()));
+    }
+    table
 }
 
 /// Applies the rotary embedding to `x: [B, H, T, e]` with tables from [`rotary_tables`].
@@ -85,34 +117,76 @@ pub fn merge_heads(x: Tensor<4>) -> Tensor<3> {
 /// Additive mask `[1, 1, T, T]` of the causal look-back-one window rule (0 = visible,
 /// −1e9 = hidden).
 pub fn local_window_bias(t: usize, window: usize, device: &Device) -> Tensor<4> {
-    let mut v = vec![0f32; t * t];
-    for i in 0..t {
-        let lo = ((i / window) as isize - 1).max(0) as usize * window;
-        for j in 0..t {
-            if j > i || j < lo {
-                v[i * t + j] = -1.0e9;
+    let v = cached_table(TableKey::LocalBias { t, window }, || {
+        let mut v = vec![0f32; t * t];
+        for i in 0..t {
+            let lo = ((i / window) as isize - 1).max(0) as usize * window;
+            for j in 0..t {
+                if j > i || j < lo {
+                    v[i * t + j] = -1.0e9;
+                }
+            }
+        }
+        v
+    });
+    Tensor::<4>::from_data(TensorData::new(v.to_vec(), [1, 1, t, t]), device)
+}
+
+/// Dropout with burn's semantics (identity off the autodiff device, when the layer is not
+/// training, or for `p = 0`; else each element kept with probability `1 − p` and scaled by
+/// `1/(1 − p)`), with a faster mask: burn's own `Dropout::forward` draws one Bernoulli sample
+/// per element through its generic sampler and then multiplies twice, which took ~15% of a
+/// training step. Here one 64-bit seed is drawn from burn's process-global generator (so
+/// `device.seed` still fixes every mask), a ChaCha8 stream gives one `u32` per element, kept
+/// iff `u < round((1 − p)·2³²)`, and the mask holds `0` or `1/(1 − p)` so that one product
+/// applies it (`x·(1/(1 − p))` rounds exactly as burn's `(x·1)·(1/(1 − p))`).
+pub fn dropout<const D: usize>(layer: &Dropout, x: Tensor<D>) -> Tensor<D> {
+    if !layer.training.is_enabled() || !x.device().is_autodiff() || layer.prob == 0.0 {
+        return x;
+    }
+    use rand::{Rng, SeedableRng};
+    let device = x.device();
+    let keep = 1.0 - layer.prob;
+    // Three uniforms in [0, 1) from burn's generator: 3 × 24 bits of entropy for the seed.
+    let draws: Vec<f32> = Tensor::<1>::random([3], burn::tensor::Distribution::Default, &device.clone().inner())
+        .try_into_vec_as::<f32>()
+        .unwrap_or_default();
+    let seed = draws.iter().fold(0x9e37_79b9_7f4a_7c15u64, |h, v| (h ^ ((v * 16_777_216.0) as u64)).wrapping_mul(0x0100_0000_01b3).rotate_left(29));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let shape = x.shape();
+    let n = shape.num_elements();
+    let threshold = (keep * 4_294_967_296.0).round().min(u32::MAX as f64) as u64;
+    let scale = (1.0 / keep) as f32;
+    let mut mask = vec![0f32; n];
+    let mut buf = [0u32; 1024];
+    for chunk in mask.chunks_mut(1024) {
+        let r = &mut buf[..chunk.len()];
+        rng.fill(r);
+        for (m, &u) in chunk.iter_mut().zip(r.iter()) {
+            if (u as u64) < threshold {
+                *m = scale;
             }
         }
     }
-    Tensor::<4>::from_data(TensorData::new(v, [1, 1, t, t]), device)
+    x * Tensor::<D>::from_data(TensorData::new(mask, shape), &device)
 }
 
-/// `softmax(q·kᵀ·scale + bias)·v` over `[B, H, ·, e]`. On an autodiff device (training) it is
-/// written out so that dropout can act on the weights; elsewhere (inference, where dropout is
-/// the identity) it calls burn's fused attention kernel, which computes the same expression.
-pub fn attend(q: Tensor<4>, k: Tensor<4>, v: Tensor<4>, bias: Option<Tensor<4>>, scale: f64, dropout: &Dropout) -> Tensor<4> {
-    let [b, h, tq, _] = q.dims();
-    let tk = k.dims()[2];
+/// `softmax(q·kᵀ·scale + bias)·v` over `[B, H, ·, e]`; `bias` may broadcast over its leading
+/// two dims (`[1|B, 1|H, Tq, Tk]`, any strides). On an autodiff device (training) it is written
+/// out so that dropout can act on the weights, with the scale applied to `q` (`[Tq, e]`)
+/// rather than to the scores (`[Tq, Tk]`); elsewhere (inference, where dropout is the
+/// identity) it calls burn's fused attention kernel, which computes the same expression and
+/// reads a broadcast bias without expanding it.
+pub fn attend(q: Tensor<4>, k: Tensor<4>, v: Tensor<4>, bias: Option<Tensor<4>>, scale: f64, drop: &Dropout) -> Tensor<4> {
     if !q.device().is_autodiff() {
         let options = AttentionModuleOptions { scale: Some(scale), softcap: None, is_causal: false };
-        let bias = bias.map(|x| x.expand([b, h, tq, tk]));
         return attention(q, k, v, None, bias, options);
     }
-    let mut scores = q.matmul(k.swap_dims(2, 3)).mul_scalar(scale);
+    let mut scores = q.mul_scalar(scale).matmul(k.swap_dims(2, 3));
     if let Some(bias) = bias {
         scores = scores + bias;
     }
-    dropout.forward(softmax(scores, 3)).matmul(v)
+    dropout(drop, softmax(scores, 3)).matmul(v)
 }
 
 /// Cross-local attention (reference: q = k = v = rotary(x), no projections).
@@ -151,18 +225,21 @@ pub enum LayerKind {
 /// layout `[sin(d·f) ; cos(d·f)]`, `f_k = 10000^(−2k/d)`), `L = K + Q`.
 pub fn relative_encodings(q_len: usize, k_len: usize, d: usize, device: &Device) -> Tensor<2> {
     let l = k_len + q_len;
-    let half = d / 2;
-    let mut v = Vec::with_capacity(l * d);
-    for n in 0..l {
-        let dist = k_len as f64 - 1.0 - n as f64;
-        for k in 0..half {
-            v.push((dist * 10000f64.powf(-(2.0 * k as f64) / d as f64)).sin() as f32);
+    let v = cached_table(TableKey::Relative { q_len, k_len, d }, || {
+        let half = d / 2;
+        let mut v = Vec::with_capacity(l * d);
+        for n in 0..l {
+            let dist = k_len as f64 - 1.0 - n as f64;
+            for k in 0..half {
+                v.push((dist * 10000f64.powf(-(2.0 * k as f64) / d as f64)).sin() as f32);
+            }
+            for k in 0..half {
+                v.push((dist * 10000f64.powf(-(2.0 * k as f64) / d as f64)).cos() as f32);
+            }
         }
-        for k in 0..half {
-            v.push((dist * 10000f64.powf(-(2.0 * k as f64) / d as f64)).cos() as f32);
-        }
-    }
-    Tensor::<2>::from_data(TensorData::new(v, [l, d]), device)
+        v
+    });
+    Tensor::<2>::from_data(TensorData::new(v.to_vec(), [l, d]), device)
 }
 
 /// Relative shift: from `full: [B, H, Q, L]` with `full[i, n] = score(i, distance K−1−n)`,
@@ -178,6 +255,32 @@ pub fn rel_shift(full: Tensor<4>, k_len: usize) -> Tensor<4> {
         .slice_dim(2, (q - 1)..(q - 1 + q * (l - 1)))
         .reshape([b, h, q, l - 1])
         .slice_dim(3, 0..k_len)
+}
+
+/// [`rel_shift`] without a copy, for inference: the same elements, read as `Q` overlapping
+/// windows of `K` at stride `L − 1` from flat offset `Q − 1` (burn's `unfold` is a strided
+/// view). The consumer (the fused attention kernel) copies its bias once anyway, so the shift
+/// costs nothing more. Not for autodiff: burn's `unfold` backward assigns one slice per window.
+pub fn rel_shift_view(full: Tensor<4>, k_len: usize) -> Tensor<4> {
+    let [b, h, q, l] = full.dims();
+    debug_assert_eq!(l, k_len + q);
+    let start = q - 1;
+    let len = (q - 1) * (l - 1) + k_len;
+    full.reshape([b, h, q * l]).slice_dim(2, start..start + len).unfold::<4, _>(2, k_len, l - 1)
+}
+
+/// `x·w (+ b)` for `x: [B, T, C]` and a weight that may be a strided view (a column slice):
+/// one 2-D product of the `[B·T, C]` rows, which burn's matmul reads in place. (burn's
+/// `linear` broadcasts the weight to rank 3 first, and that reshape copies a strided view.)
+pub fn linear_view(x: Tensor<3>, w: Tensor<2>, b: Option<Tensor<1>>) -> Tensor<3> {
+    let [bs, t, c] = x.dims();
+    let n = w.dims()[1];
+    let y = x.reshape([bs * t, c]).matmul(w);
+    let y = match b {
+        Some(b) => y + b.unsqueeze_dim::<2>(0),
+        None => y,
+    };
+    y.reshape([bs, t, n])
 }
 
 /// One global-attention layer (post-norm, GELU feed-forward).
@@ -230,24 +333,62 @@ impl GlobalLayer {
     /// `x: [B, Q, C]`; `memory: [B, M, C]` (Transformer-XL only, ignored otherwise);
     /// `rel: [Q + M + Q, C]` = [`relative_encodings`]`(Q, M + Q)` (Transformer-XL only).
     pub fn forward(&self, x: Tensor<3>, memory: Option<Tensor<3>>, rel: Option<&Tensor<2>>) -> Tensor<3> {
-        let attn = match (&self.r, rel) {
-            (Some(r), Some(rel)) => self.xl_attention(x.clone(), memory, r, rel),
-            _ => self.vanilla_attention(x.clone()),
+        let attn = match rel.filter(|_| self.r.is_some()) {
+            Some(rel) => {
+                let k_len = x.dims()[1] + memory.as_ref().map(|m| m.dims()[1]).unwrap_or(0);
+                let rk = self.project_rel(rel);
+                self.xl_attention(x.clone(), XlKeys::Raw(memory), &rk, k_len)
+            }
+            None => self.vanilla_attention(x.clone()),
         };
-        let h = self.norm1.forward(x + self.dropout.forward(attn));
-        let ff = self.ff2.forward(self.dropout.forward(gelu(self.ff1.forward(h.clone()))));
-        self.norm2.forward(h + self.dropout.forward(ff))
+        self.finish(x, attn)
+    }
+
+    /// What a Transformer-XL layer computes from its memory and the relative encodings alone,
+    /// for reuse across the diffusion steps of one sampling run (see [`LayerCache`]). `None`
+    /// for the rotary kind.
+    pub fn prepare(&self, memory: Option<Tensor<3>>, rel: &Tensor<2>) -> Option<LayerCache> {
+        self.r.as_ref()?;
+        let mem_len = memory.as_ref().map(|m| m.dims()[1]).unwrap_or(0);
+        let memory_kv = memory.map(|m| self.project_kv(m));
+        Some(LayerCache { rk: self.project_rel(rel), memory_kv, mem_len })
+    }
+
+    /// [`Self::forward`] with the memory's keys/values and `W_R R` from [`Self::prepare`]
+    /// (same `memory` and `rel`): equal to `forward(x, memory, Some(rel))` up to rounding.
+    pub fn forward_prepared(&self, x: Tensor<3>, cache: &LayerCache) -> Tensor<3> {
+        let k_len = x.dims()[1] + cache.mem_len;
+        let attn = self.xl_attention(x.clone(), XlKeys::Cached(cache.memory_kv.as_ref()), &cache.rk, k_len);
+        self.finish(x, attn)
+    }
+
+    /// Residual, norm and feed-forward after the attention.
+    fn finish(&self, x: Tensor<3>, attn: Tensor<3>) -> Tensor<3> {
+        let h = self.norm1.forward(x + dropout(&self.dropout, attn));
+        let ff = self.ff2.forward(dropout(&self.dropout, gelu(self.ff1.forward(h.clone()))));
+        self.norm2.forward(h + dropout(&self.dropout, ff))
+    }
+
+    /// `W_R R: [L, C] -> [1, H, e, L]` (a view of the product; matmuls broadcast it over B).
+    fn project_rel(&self, rel: &Tensor<2>) -> Tensor<4> {
+        let r = self.r.as_ref().expect("xl layer has r");
+        let [l, _] = rel.dims();
+        r.forward(rel.clone()).reshape([1, l, self.heads, self.head_dim]).permute([0, 2, 3, 1])
     }
 
     fn scale(&self) -> f64 {
         1.0 / (self.head_dim as f64).sqrt()
     }
 
+    /// Keys and values as two products with the column halves of the `kv` weight (strided
+    /// views, which burn's matmul reads in place): the outputs are contiguous, so the head split
+    /// is a view, where slicing one `[B, K, 2·H·e]` product would make each head split a copy.
     fn project_kv(&self, x: Tensor<3>) -> (Tensor<4>, Tensor<4>) {
         let inner = self.heads * self.head_dim;
-        let kv = self.kv.forward(x);
-        let k = kv.clone().slice_dim(2, 0..inner);
-        let v = kv.slice_dim(2, inner..2 * inner);
+        let w = self.kv.weight.val();
+        let b = self.kv.bias.as_ref().map(|b| b.val());
+        let k = linear_view(x.clone(), w.clone().slice_dim(1, 0..inner), b.clone().map(|b| b.slice_dim(0, 0..inner)));
+        let v = linear_view(x, w.slice_dim(1, inner..2 * inner), b.map(|b| b.slice_dim(0, inner..2 * inner)));
         (split_heads(k, self.heads), split_heads(v, self.heads))
     }
 
@@ -257,33 +398,170 @@ impl GlobalLayer {
         self.o.forward(merge_heads(attend(q, k, v, None, self.scale(), &self.dropout)))
     }
 
-    fn xl_attention(&self, x: Tensor<3>, memory: Option<Tensor<3>>, r: &Linear, rel: &Tensor<2>) -> Tensor<3> {
+    fn xl_attention(&self, x: Tensor<3>, keys: XlKeys<'_>, rk: &Tensor<4>, k_len: usize) -> Tensor<3> {
+        let (k, v) = match keys {
+            XlKeys::Raw(Some(m)) => self.project_kv(Tensor::cat(vec![m, x.clone()], 1)),
+            XlKeys::Raw(None) | XlKeys::Cached(None) => self.project_kv(x.clone()),
+            XlKeys::Cached(Some((mk, mv))) => {
+                let (k, v) = self.project_kv(x.clone());
+                (Tensor::cat(vec![mk.clone(), k], 2), Tensor::cat(vec![mv.clone(), v], 2))
+            }
+        };
+        let q = split_heads(self.q.forward(x), self.heads);
+        let [_, h, _, e] = q.dims();
+        let scale = self.scale();
+        let u = self.u.as_ref().expect("xl layer has u").val().reshape([1, h, 1, e]);
+        let vb = self.v.as_ref().expect("xl layer has v").val().reshape([1, h, 1, e]);
+        // (q + v)·W_R R / √e for every distance: scaling the [Q, e] factor, not the [Q, L]
+        // product; one [B, H] batch of [Q, e] x [e, L] products with a contiguous result,
+        // which the relative shift reads.
+        let full = (q.clone() + vb).mul_scalar(scale).matmul(rk.clone());
+        let bd = if full.device().is_autodiff() { rel_shift(full, k_len) } else { rel_shift_view(full, k_len) };
+        self.o.forward(merge_heads(attend(q + u, k, v, Some(bd), scale, &self.dropout)))
+    }
+}
+
+/// Keys/values source of one Transformer-XL attention call.
+#[allow(clippy::large_enum_variant)] // one short-lived value per call
+enum XlKeys<'a> {
+    /// Memory hidden states `[B, M, C]` (or none), projected with the segment.
+    Raw(Option<Tensor<3>>),
+    /// The memory's keys and values `[B, H, M, e]`, already projected (or no memory).
+    Cached(Option<&'a (Tensor<4>, Tensor<4>)>),
+}
+
+/// Step-invariant part of one Transformer-XL layer for a fixed memory and segment length:
+/// `W_R R` (`[1, H, e, L]`) and the memory's keys and values (`[B, H, M, e]`). Built by
+/// [`GlobalLayer::prepare`]; valid only for the memory and `rel` it was built from.
+#[derive(Clone, Debug)]
+pub struct LayerCache {
+    pub rk: Tensor<4>,
+    pub memory_kv: Option<(Tensor<4>, Tensor<4>)>,
+    pub mem_len: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Distribution;
+
+    fn max_abs_diff<const D: usize>(a: &Tensor<D>, b: &Tensor<D>) -> f32 {
+        (a.clone() - b.clone()).abs().max().into_scalar()
+    }
+
+    /// The Transformer-XL attention as first written (session 2), kept as the reference of the
+    /// faster formulation: one `kv` product sliced, `(q + v)·W_R R` as an `[H, B·Q, e]` batch,
+    /// the copying relative shift, the scale applied to the score matrices, and the written-out
+    /// softmax product.
+    fn reference_xl_layer(layer: &GlobalLayer, x: Tensor<3>, memory: Option<Tensor<3>>, rel: &Tensor<2>) -> Tensor<3> {
         let [_, q_len, _] = x.dims();
         let keys_in = match memory {
             Some(m) => Tensor::cat(vec![m, x.clone()], 1),
             None => x.clone(),
         };
         let [_, k_len, _] = keys_in.dims();
-        let q = split_heads(self.q.forward(x), self.heads);
-        let (k, v) = self.project_kv(keys_in);
+        let inner = layer.heads * layer.head_dim;
+        let q = split_heads(layer.q.forward(x.clone()), layer.heads);
+        let kv = layer.kv.forward(keys_in);
+        let k = split_heads(kv.clone().slice_dim(2, 0..inner), layer.heads);
+        let v = split_heads(kv.slice_dim(2, inner..2 * inner), layer.heads);
         let [l, _] = rel.dims();
         let [b, h, _, e] = q.dims();
-        // W_R R: [L, H·e] -> [H, e, L]
-        let rk = r.forward(rel.clone()).reshape([l, h, e]).permute([1, 2, 0]);
-        let u = self.u.as_ref().expect("xl layer has u").val().reshape([1, h, 1, e]);
-        let vb = self.v.as_ref().expect("xl layer has v").val().reshape([1, h, 1, e]);
-        // (q + v)·W_R R for every distance, as one [H] batch of [B·Q, e] x [e, L] products
-        // (no broadcast over B), then the relative shift.
+        let scale = 1.0 / (e as f64).sqrt();
+        let rk = layer.r.as_ref().unwrap().forward(rel.clone()).reshape([l, h, e]).permute([1, 2, 0]);
+        let u = layer.u.as_ref().unwrap().val().reshape([1, h, 1, e]);
+        let vb = layer.v.as_ref().unwrap().val().reshape([1, h, 1, e]);
         let qv = (q.clone() + vb).swap_dims(0, 1).reshape([h, b * q_len, e]);
         let full = qv.matmul(rk).reshape([h, b, q_len, l]).swap_dims(0, 1);
-        let bd = rel_shift(full, k_len).mul_scalar(self.scale());
-        self.o.forward(merge_heads(attend(q + u, k, v, Some(bd), self.scale(), &self.dropout)))
+        let bd = rel_shift(full, k_len).mul_scalar(scale);
+        let scores = (q + u).matmul(k.swap_dims(2, 3)).mul_scalar(scale) + bd;
+        let attn = layer.o.forward(merge_heads(layer.dropout.forward(softmax(scores, 3)).matmul(v)));
+        let hh = layer.norm1.forward(x + layer.dropout.forward(attn));
+        let ff = layer.ff2.forward(layer.dropout.forward(gelu(layer.ff1.forward(hh.clone()))));
+        layer.norm2.forward(hh + layer.dropout.forward(ff))
     }
-}
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+    /// The XL layer (fused inference path, autodiff path, and the prepared path of sampling)
+    /// equals the reference formulation, with and without memory, at batch 1 and 2.
+    #[test]
+    fn xl_layer_matches_reference_formulation() {
+        let plain = Device::flex();
+        let ad = Device::flex().autodiff();
+        let n = Distribution::Normal(0.0, 1.0);
+        let (c, heads, e, q_len) = (32usize, 4usize, 8usize, 13usize);
+        let layer = GlobalLayer::new(LayerKind::TransformerXl, c, heads, e, 64, 0.0, &plain);
+        for b in [1usize, 2] {
+            for m_len in [0usize, 7] {
+                let x = Tensor::<3>::random([b, q_len, c], n, &plain);
+                let mem = (m_len > 0).then(|| Tensor::<3>::random([b, m_len, c], n, &plain));
+                let rel = relative_encodings(q_len, m_len + q_len, c, &plain);
+                let want = reference_xl_layer(&layer, x.clone(), mem.clone(), &rel);
+                let got = layer.forward(x.clone(), mem.clone(), Some(&rel));
+                assert!(max_abs_diff(&want, &got) < 1e-5, "inference b={b} m={m_len}: {}", max_abs_diff(&want, &got));
+                let cache = layer.prepare(mem.clone(), &rel).unwrap();
+                let prepared = layer.forward_prepared(x.clone(), &cache);
+                assert!(max_abs_diff(&want, &prepared) < 1e-5, "prepared b={b} m={m_len}");
+                let lad = layer.clone().fork(&ad);
+                let got_ad = lad
+                    .forward(x.clone().to_device(&ad), mem.clone().map(|m| m.to_device(&ad)), Some(&rel.clone().to_device(&ad)))
+                    .to_device(&plain);
+                assert!(max_abs_diff(&want, &got_ad) < 1e-5, "autodiff b={b} m={m_len}: {}", max_abs_diff(&want, &got_ad));
+            }
+        }
+    }
+
+    #[test]
+    fn rel_shift_view_equals_rel_shift() {
+        let device = Device::flex();
+        let (b, h, q, k) = (2usize, 3usize, 5usize, 9usize);
+        let full = Tensor::<4>::random([b, h, q, q + k], Distribution::Normal(0.0, 1.0), &device);
+        let a = rel_shift(full.clone(), k);
+        let v = rel_shift_view(full, k);
+        assert_eq!(a.dims(), v.dims());
+        assert_eq!(max_abs_diff(&a, &v), 0.0);
+    }
+
+    #[test]
+    fn linear_view_equals_linear_on_a_weight_slice() {
+        let device = Device::flex();
+        let lin = LinearConfig::new(6, 10).init(&device);
+        let x = Tensor::<3>::random([2, 4, 6], Distribution::Normal(0.0, 1.0), &device);
+        let full = lin.forward(x.clone());
+        let w = lin.weight.val().slice_dim(1, 3..7);
+        let got = linear_view(x, w, lin.bias.as_ref().map(|b| b.val().slice_dim(0, 3..7)));
+        assert!(max_abs_diff(&full.slice_dim(2, 3..7), &got) < 1e-6);
+    }
+
+    /// The fast dropout keeps each element with probability 1 − p, scales kept ones by
+    /// 1/(1 − p), is the identity off the autodiff device and when disabled, and is fixed by
+    /// the device seed.
+    #[test]
+    fn dropout_rate_scale_and_seed() {
+        let ad = Device::flex().autodiff();
+        let layer = DropoutConfig::new(0.1).init();
+        let x = Tensor::<1>::ones([200_000], &ad);
+        ad.seed(5);
+        let y: Vec<f32> = dropout(&layer, x.clone()).try_into_vec_as::<f32>().unwrap();
+        let kept = y.iter().filter(|&&v| v != 0.0).count() as f64 / y.len() as f64;
+        // Binomial std at n = 2e5 is 6.7e-4; 4 sigma.
+        assert!((kept - 0.9).abs() < 0.003, "keep rate {kept}");
+        assert!(y.iter().all(|&v| v == 0.0 || v == (1.0f64 / 0.9) as f32));
+        ad.seed(5);
+        let y2: Vec<f32> = dropout(&layer, x.clone()).try_into_vec_as::<f32>().unwrap();
+        assert_eq!(y, y2);
+        let y3: Vec<f32> = dropout(&layer, x.clone()).try_into_vec_as::<f32>().unwrap();
+        assert_ne!(y, y3);
+        let plain = Device::flex();
+        let xp = Tensor::<1>::ones([1000], &plain);
+        assert_eq!(max_abs_diff(&dropout(&layer, xp.clone()), &xp), 0.0);
+        // A gradient flows through the kept elements only, scaled.
+        let xg = Tensor::<1>::ones([1000], &ad).require_grad();
+        ad.seed(6);
+        let out = dropout(&layer, xg.clone());
+        let mask: Vec<f32> = out.clone().inner().try_into_vec_as::<f32>().unwrap();
+        let g: Vec<f32> = xg.grad(&out.sum().backward()).unwrap().try_into_vec_as::<f32>().unwrap();
+        assert_eq!(g, mask);
+    }
 
     #[test]
     fn rel_shift_places_each_distance() {

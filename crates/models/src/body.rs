@@ -44,6 +44,7 @@
 //! The diffusion process, samplers, guidance and losses are in [`crate::diffusion`].
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
@@ -53,7 +54,8 @@ use burn::tensor::TensorData;
 use rand::Rng;
 
 use crate::attention::{
-    merge_heads, relative_encodings, rotary, rotary_tables, split_heads, CrossLocalAttention, GlobalLayer, LayerKind,
+    merge_heads, relative_encodings, rotary, rotary_tables, split_heads, CrossLocalAttention, GlobalLayer, LayerCache,
+    LayerKind,
 };
 
 /// Errors of building, saving and loading a body denoiser.
@@ -317,23 +319,50 @@ pub struct BodyCond {
     pub mask: CondMask,
     /// Transformer-XL memory of the previous segment (ignored by the rotary variant).
     pub memory: Option<Memory>,
+    /// Step-invariant work of [`BodyDenoiser::prepare`] for exactly these conditions; cleared
+    /// by every builder method that changes them.
+    pub(crate) cache: Option<Arc<StepCache>>,
+}
+
+/// What [`BodyDenoiser::forward`] computes from the conditions alone, kept across the diffusion
+/// steps of one sampling run: the seed/style part of `Z` (before `+ T_emb`), the audio
+/// embedding, and per Transformer-XL layer `W_R R` and the memory's keys/values.
+#[derive(Clone, Debug)]
+pub(crate) struct StepCache {
+    z_static: Tensor<2>,
+    audio: Tensor<3>,
+    layers: Vec<LayerCache>,
 }
 
 impl BodyCond {
     /// Conditions with everything kept and no memory.
     pub fn new(seed: Tensor<3>, style: Tensor<2>, audio: Tensor<3>) -> Self {
         let b = seed.dims()[0];
-        Self { seed, style, audio, mask: CondMask::keep_all(b), memory: None }
+        Self { seed, style, audio, mask: CondMask::keep_all(b), memory: None, cache: None }
     }
 
     pub fn with_mask(mut self, mask: CondMask) -> Self {
         self.mask = mask;
+        self.cache = None;
         self
     }
 
     pub fn with_memory(mut self, memory: Option<Memory>) -> Self {
         self.memory = memory;
+        self.cache = None;
         self
+    }
+
+    /// These conditions without the step cache of [`BodyDenoiser::prepare`] (for callers that
+    /// edit the public fields).
+    pub fn without_cache(mut self) -> Self {
+        self.cache = None;
+        self
+    }
+
+    /// Whether [`BodyDenoiser::prepare`] filled the step cache.
+    pub fn is_prepared(&self) -> bool {
+        self.cache.is_some()
     }
 
     pub fn batch(&self) -> usize {
@@ -351,6 +380,7 @@ impl BodyCond {
                 (Some(a), Some(b)) => Some(a.concat(b)),
                 _ => None,
             },
+            cache: None,
         }
     }
 }
@@ -453,6 +483,44 @@ impl BodyDenoiser {
         self.memory_from(inputs, cond.memory.as_ref())
     }
 
+    /// `cond` with the work that does not depend on `x_t` or `t` done once (for the steps of
+    /// one sampling run): the seed/style part of `Z`, the audio embedding and, per
+    /// Transformer-XL layer, `W_R R` and the memory's keys/values. `forward` with the result
+    /// equals `forward` with `cond` up to float rounding. Inference only (the cache holds
+    /// tensors of `cond`'s device and is not meant for a backward pass).
+    pub fn prepare(&self, cond: &BodyCond) -> BodyCond {
+        let c = &self.config;
+        let device = cond.audio.device();
+        let [_, frames, _] = cond.audio.dims();
+        let layers = match c.global_attention {
+            GlobalAttention::Rotary => Vec::new(),
+            GlobalAttention::TransformerXl => {
+                let mem = cond.memory.as_ref().filter(|m| !m.is_empty());
+                let m_len = mem.map(|m| m.len()).unwrap_or(0);
+                let rel = relative_encodings(frames + 1, m_len + frames + 1, c.latent_dim, &device);
+                self.layers
+                    .iter()
+                    .enumerate()
+                    .map(|(l, layer)| layer.prepare(mem.map(|m| m.layers[l].clone()), &rel).expect("xl layer"))
+                    .collect()
+            }
+        };
+        let cache = StepCache { z_static: self.z_static(cond), audio: self.audio.forward(cond.audio.clone()), layers };
+        BodyCond { cache: Some(Arc::new(cache)), ..cond.clone() }
+    }
+
+    /// `concat(S, D)` of the denoiser (before `+ T_emb`), with the classifier-free masks.
+    fn z_static(&self, cond: &BodyCond) -> Tensor<2> {
+        let c = &self.config;
+        let device = cond.seed.device();
+        let b = cond.batch();
+        let keep_style = CondMask::keep_tensor(&cond.mask.drop_style, &device);
+        let keep_seed = CondMask::keep_tensor(&cond.mask.drop_seed, &device);
+        let s = self.style.forward(cond.style.clone()) * keep_style;
+        let d = self.seed.forward(cond.seed.clone().reshape([b, c.n_seed * c.pose_dim]) * keep_seed);
+        Tensor::cat(vec![s, d], 1)
+    }
+
     fn memory_from(&self, inputs: Vec<Tensor<3>>, old: Option<&Memory>) -> Option<Memory> {
         if self.config.global_attention != GlobalAttention::TransformerXl {
             return None;
@@ -482,17 +550,21 @@ impl BodyDenoiser {
         let device = x_t.device();
         let [b, frames, _] = x_t.dims();
 
+        // A step cache from `prepare` is used when it fits this call (same frames and batch).
+        let cache = cond.cache.as_deref().filter(|k| k.audio.dims()[0] == b && k.audio.dims()[1] == frames);
         // T_emb = MLP(sinusoidal(t))
         let temb = self.time_mlp2.forward(silu(self.time_mlp1.forward(timestep_encoding(t, c.latent_dim, &device))));
         // S (masked after the linear) and D (seed masked before the linear), reference mask_cond.
-        let keep_style = CondMask::keep_tensor(&cond.mask.drop_style, &device);
-        let keep_seed = CondMask::keep_tensor(&cond.mask.drop_seed, &device);
-        let s = self.style.forward(cond.style.clone()) * keep_style;
-        let d = self.seed.forward(cond.seed.clone().reshape([b, c.n_seed * c.pose_dim]) * keep_seed);
-        let z = Tensor::cat(vec![s, d], 1) + temb; // [B, C]
+        let z = match cache {
+            Some(k) => k.z_static.clone(),
+            None => self.z_static(cond),
+        } + temb; // [B, C]
 
         let g = self.pose.forward(x_t);
-        let a = self.audio.forward(cond.audio.clone());
+        let a = match cache {
+            Some(k) => k.audio.clone(),
+            None => self.audio.forward(cond.audio.clone()),
+        };
         let zt = z.clone().unsqueeze_dim::<3>(1).expand([b, frames, c.latent_dim]);
         let h = self.fuse.forward(Tensor::cat(vec![zt, g, a], 2));
         let h = self.local.forward(h);
@@ -513,10 +585,17 @@ impl BodyDenoiser {
             GlobalAttention::TransformerXl => {
                 let mem = cond.memory.as_ref().filter(|m| !m.is_empty());
                 let m_len = mem.map(|m| m.len()).unwrap_or(0);
-                let rel = relative_encodings(q_len, m_len + q_len, c.latent_dim, &device);
+                let prepared = cache.filter(|k| k.layers.len() == self.layers.len() && k.layers[0].mem_len == m_len);
+                let rel = match prepared {
+                    Some(_) => None,
+                    None => Some(relative_encodings(q_len, m_len + q_len, c.latent_dim, &device)),
+                };
                 for (l, layer) in self.layers[..n_run].iter().enumerate() {
                     inputs.push(seq.clone());
-                    seq = layer.forward(seq, mem.map(|m| m.layers[l].clone()), Some(&rel));
+                    seq = match prepared {
+                        Some(k) => layer.forward_prepared(seq, &k.layers[l]),
+                        None => layer.forward(seq, mem.map(|m| m.layers[l].clone()), rel.as_ref()),
+                    };
                 }
                 if memory_only {
                     inputs.push(seq.clone());
@@ -691,9 +770,37 @@ pub(crate) mod tests {
                 audio: mv(&cond.audio),
                 mask: cond.mask.clone(),
                 memory: cond.memory.as_ref().map(|m| Memory { layers: m.layers.iter().map(mv).collect() }),
+                cache: None,
             };
             let b = adm.forward(mv(&x), &[3, 700], &cond_ad).x0.to_device(&plain);
             assert!(max_abs_diff(&a, &b) < 1e-4, "{kind:?}: {}", max_abs_diff(&a, &b));
+        }
+    }
+
+    /// The step cache of `prepare` (sampling) gives the forward of the plain conditions, for
+    /// both variants, with and without memory, and is dropped when the conditions change.
+    #[test]
+    fn prepared_conditions_give_the_same_output() {
+        let device = Device::flex();
+        for kind in [GlobalAttention::TransformerXl, GlobalAttention::Rotary] {
+            let cfg = test_config(kind);
+            let model = cfg.init(&device);
+            let t = cfg.chunk_len;
+            let cond = random_cond(&cfg, 2, t, &device);
+            let x = Tensor::<3>::random([2, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+            let mem = model.memory(x.clone().flip([1]), &cond);
+            for c in [cond.clone(), cond.clone().with_memory(mem)] {
+                let p = model.prepare(&c);
+                assert!(p.is_prepared() && !c.is_prepared());
+                for step in [[0usize, 999], [17, 400]] {
+                    let a = model.forward(x.clone(), &step, &c).x0;
+                    let b = model.forward(x.clone(), &step, &p).x0;
+                    assert!(max_abs_diff(&a, &b) < 1e-5, "{kind:?}: {}", max_abs_diff(&a, &b));
+                }
+                assert!(!p.clone().with_mask(CondMask::drop_all(2)).is_prepared());
+                assert!(!p.clone().with_memory(None).is_prepared());
+                assert!(!p.concat(&c).is_prepared());
+            }
         }
     }
 

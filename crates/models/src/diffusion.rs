@@ -52,12 +52,18 @@ pub trait Denoise {
     type Cond;
     /// `x̂0 = D(x_t, t, cond)`; `t` holds one step per sample, `0 … T−1`.
     fn denoise(&self, x_t: Tensor<3>, t: &[usize], cond: &Self::Cond) -> Tensor<3>;
+    /// `cond` with its step-invariant work done once, for the steps of one sampling run;
+    /// `denoise` with the result equals `denoise` with `cond` (up to float rounding).
+    fn prepare(&self, cond: &Self::Cond) -> Self::Cond;
 }
 
 impl Denoise for BodyDenoiser {
     type Cond = BodyCond;
     fn denoise(&self, x_t: Tensor<3>, t: &[usize], cond: &BodyCond) -> Tensor<3> {
         self.forward(x_t, t, cond).x0
+    }
+    fn prepare(&self, cond: &BodyCond) -> BodyCond {
+        BodyDenoiser::prepare(self, cond)
     }
 }
 
@@ -212,6 +218,7 @@ impl GaussianDiffusion {
         let device = x.device();
         let dims = x.dims();
         let b = dims[0];
+        let cond = &model.prepare(cond);
         for k in (0..taus.len()).rev() {
             let t = taus[k];
             let x0 = model.denoise(x.clone(), &vec![t; b], cond);
@@ -249,16 +256,14 @@ impl Guided<'_> {
             return cond.clone();
         }
         let b = cond.batch();
-        let uncond = BodyCond { mask: CondMask::drop_all(b), memory: None, ..cond.clone() };
-        let mut both = BodyCond { memory: None, ..cond.clone() }.concat(&uncond);
-        both.memory = cond.memory.clone();
-        both
+        let uncond = cond.clone().with_memory(None).with_mask(CondMask::drop_all(b));
+        cond.clone().with_memory(None).concat(&uncond).with_memory(cond.memory.clone())
     }
 
     /// Memory for the next segment from clean motion `x0: [B, T, D]` (doubled batch when
     /// `γ ≠ 1`: the `c2` half is computed with seed and style dropped).
     pub fn memory(&self, x0: Tensor<3>, cond: &BodyCond) -> Option<Memory> {
-        let c = BodyCond { memory: None, ..self.expand_cond(cond) };
+        let c = self.expand_cond(cond).with_memory(None);
         let x = if self.doubled() { Tensor::cat(vec![x0.clone(), x0], 0) } else { x0 };
         self.model.memory(x, &c)
     }
@@ -271,12 +276,23 @@ impl Denoise for Guided<'_> {
             return self.model.denoise(x_t, t, cond);
         }
         let b = x_t.dims()[0];
-        let both = self.expand_cond(cond);
+        // A condition from `prepare` is already the doubled batch.
+        let expanded;
+        let both = if cond.batch() == 2 * b {
+            cond
+        } else {
+            expanded = self.expand_cond(cond);
+            &expanded
+        };
         let tt: Vec<usize> = t.iter().chain(t.iter()).copied().collect();
-        let out = self.model.denoise(Tensor::cat(vec![x_t.clone(), x_t], 0), &tt, &both);
+        let out = self.model.denoise(Tensor::cat(vec![x_t.clone(), x_t], 0), &tt, both);
         let c1 = out.clone().slice_dim(0, 0..b);
         let c2 = out.slice_dim(0, b..2 * b);
         c1.mul_scalar(self.gamma) + c2.mul_scalar(1.0 - self.gamma) // eq. 5
+    }
+    /// The doubled condition `[c1 ; c2]` (when `γ ≠ 1`), prepared once.
+    fn prepare(&self, cond: &BodyCond) -> BodyCond {
+        self.model.prepare(&self.expand_cond(cond))
     }
 }
 
@@ -459,7 +475,7 @@ where
 
         // Next chunk's seed and memory come from this chunk as generated.
         let tail = chunk.clone().slice_dim(1, n - ns..n);
-        memory = guided.memory(chunk.clone(), &BodyCond { memory: None, ..cond });
+        memory = guided.memory(chunk.clone(), &cond.with_memory(None));
         seed = tail.clone();
 
         // Blend the overlap with the previous chunk's tail.
