@@ -7,7 +7,11 @@
 //!   CTranslate2 `model.bin`, with Whisper's own log-mel front end.
 //! - [`chunk`]: long audio in overlapping windows with bounded memory.
 //! - [`from_spec`]: the front end named by a spec string, the one entry point configs and the
-//!   command line use.
+//!   command line use ([`split_spec`] parses `KIND:PATH[@LAYER]`).
+//! - Training: [`wav2vec2::SpeechModel`] is a burn `Module` whose [`wav2vec2::SpeechModel::output`]
+//!   is differentiable on an autodiff device (the face generator's fine-tuning in
+//!   `unigesture-train`), and [`SpeechEncoder::save`] writes a folder that
+//!   [`SpeechEncoder::load`] (and so the spec `wav2vec2:DIR`) reads back bit for bit.
 //!
 //! Numerical parity with `transformers` / `ctranslate2` is checked by the tests in `tests/`
 //! against fixtures written by `scripts/make_encoder_fixtures.py`.
