@@ -14,6 +14,7 @@
 //!   `[a, a + L)` with `a = round(s · 16000 / fps)` and `L = round(T · 16000 / fps)` (one length
 //!   for every window, so they stack; `L` is within a sample of `round((s+T)·16000/fps) − a`);
 //!   samples past the take's end (at most one, at its last window) read as 0.
+//!
 //! The order within an epoch is the trainer's business (it permutes window indices).
 
 use std::fs::File;
