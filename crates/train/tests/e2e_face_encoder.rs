@@ -154,3 +154,44 @@ fn e2e_bundle_carries_the_finetuned_encoder() {
     let json = std::fs::read_to_string(d("bundle/bundle.json")).unwrap();
     assert!(!json.contains("face_encoder"), "{json}");
 }
+
+#[test]
+fn e2e_prepare_stores_the_waveform_and_recomputes_takes_without_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("beat");
+    write_corpus(&data, &SynthConfig { speakers: 1, takes: 3, seconds: 3.0, seed: 2 }, &SynthRules::default()).unwrap();
+    let cache = tmp.path().join("cache");
+    let r = prepare(&PrepareOptions::new(&data, &cache), &MelFeatures::default()).unwrap();
+    let n = r.meta.takes.len();
+    assert!(n >= 2);
+    let ds = unigesture_train::dataset::CacheDataset::open(&cache).unwrap();
+    for (t, e) in ds.takes.iter().zip(&r.meta.takes) {
+        assert_eq!(t.samples(), e.samples);
+        assert_eq!(e.samples, (e.frames as f64 / 30.0 * 16000.0).round() as usize);
+    }
+    // The stored waveform is the take's audio as loaded (16-bit levels).
+    let files = unigesture_data::index_dir(&data).unwrap();
+    let tf = files.takes.iter().find(|t| t.id.to_string() == r.meta.takes[0].id).unwrap();
+    let take = unigesture_data::load_take(tf, 30.0).unwrap();
+    let mut got = Vec::new();
+    ds.takes[0].wave_into(0, ds.takes[0].samples(), &mut got);
+    let err = take.audio.samples.iter().zip(&got).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+    assert!(err <= 0.5 / 32768.0 + 1e-9, "waveform differs by {err}");
+    drop(ds);
+
+    // A take file written without the waveform (an older cache) does not verify: recomputed.
+    let p = cache.join(&r.meta.takes[0].file);
+    let bytes = std::fs::read(&p).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    let keep: Vec<(String, safetensors::tensor::TensorView<'_>)> =
+        st.tensors().into_iter().filter(|(k, _)| k != "wave").collect();
+    let old = safetensors::serialize(keep, header.metadata()).unwrap();
+    std::fs::write(&p, old).unwrap();
+    let e = unigesture_train::dataset::CacheDataset::open(&cache).unwrap_err().to_string();
+    assert!(e.contains(&r.meta.takes[0].file) && e.contains("wave"), "{e}");
+    let r2 = prepare(&PrepareOptions::new(&data, &cache), &MelFeatures::default()).unwrap();
+    assert_eq!((r2.written, r2.reused), (1, n - 1));
+    assert_eq!(r2.meta, r.meta);
+    assert!(unigesture_train::dataset::CacheDataset::open(&cache).is_ok());
+}
