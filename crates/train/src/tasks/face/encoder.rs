@@ -321,6 +321,37 @@ mod tests {
     }
 
     #[test]
+    fn encoder_section_reads_from_toml_with_defaults_and_widths_come_from_the_encoder() {
+        let mut c = FaceTrainConfig::tiny();
+        c.model.audio_dim = 999; // neither the cache's 84 nor the encoder's 32: fitted later
+        let text = format!("{}\n[encoder]\nspec = \"{}@1\"\n", toml::to_string(&c).unwrap(), fixture());
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("face.toml");
+        std::fs::write(&p, text).unwrap();
+        let info = crate::run::DataInfo {
+            audio_features: "mel".into(),
+            fps: 30.0,
+            dims: crate::cache::Dims { body: 453, face: 51, audio: 84 },
+            styles: vec!["1_a".into(), "2_b".into(), "3_c".into(), "4_d".into()],
+            face_names: vec![],
+        };
+        let r = FaceTrainConfig::resolve(&crate::config::ConfigSource::File(p), &info).unwrap();
+        let e = r.encoder.clone().unwrap();
+        assert!(e.freeze_feature_encoder && e.layer.is_none());
+        assert_eq!(r.model.audio_dim, 999, "not fitted to the cache's features when an encoder is set");
+        let (enc, layer) = load_pretrained(&e, &Device::flex()).unwrap();
+        assert_eq!((layer, enc.num_layers(), enc.model.encoder.layers.len()), (Some(1), 1, 1), "truncated to the layer used");
+        let mut bad = e.clone();
+        bad.layer = Some(2);
+        let msg = load_pretrained(&bad, &Device::flex()).unwrap_err().to_string();
+        assert!(msg.contains("layer 2 in the config but @1 in the spec"), "{msg}");
+        let mut bad = FaceEncoderConfig::new(fixture());
+        bad.layer = Some(3);
+        let msg = load_pretrained(&bad, &Device::flex()).unwrap_err().to_string();
+        assert!(msg.contains("layer 3 does not exist"), "{msg}");
+    }
+
+    #[test]
     fn align_matrix_is_align_to() {
         for &(n_in, n_out) in &[(199usize, 120usize), (7, 7), (5, 13), (13, 5), (1, 4), (6, 1)] {
             let dim = 3;
