@@ -161,27 +161,10 @@ def timeit(fn, warm, iters):
     return ts[len(ts) // 2], ts[0]
 
 
-def main():
-    torch.manual_seed(0)
-    iters = int(sys.argv[1]) if len(sys.argv) > 1 else 10
-    titers = int(sys.argv[2]) if len(sys.argv) > 2 else 3
-    print(f"torch {torch.__version__} threads={torch.get_num_threads()}")
-    n, ns, pose, aud, sty = 144, 24, 453, 1024, 30
-    for kind in ["xl", "rotary"]:
-        model = Denoiser(kind).eval()
-        for b in [1, 2]:
-            x = torch.randn(b, n, pose)
-            args = (x, torch.full((b,), 500), torch.randn(b, ns, pose), torch.eye(sty)[:b],
-                    torch.randn(b, n, aud), torch.ones(b, 1), torch.ones(b, 1))
-            with torch.no_grad():
-                mem = model.trunk(*args, memory_only=True)[1] if kind == "xl" else None
-                med, mn = timeit(lambda: model(*args, memory=mem), 3, iters)
-            print(f"RESULT torch forward {kind} bs={b} median_ms={med:.2f} min_ms={mn:.2f}")
-    # Training step, batch 32, Transformer-XL with the previous window as memory source.
-    model = Denoiser("xl").train()
+def train_step_fn(model, n, ns, b, pose=453, aud=1024, sty=30):
+    """One training step (memory pass, q_sample, forward, smooth L1, backward, AdamW)."""
     opt = torch.optim.AdamW(model.parameters(), lr=3e-5)
     abar = cosine_abar()
-    b = 32
     motion, prev = torch.randn(b, n, pose), torch.randn(b, n, pose)
     seed, pseed = motion[:, :ns], prev[:, :ns]
     style = torch.eye(sty)[torch.arange(b) % sty]
@@ -202,8 +185,35 @@ def main():
         loss.backward()
         opt.step()
 
-    med, mn = timeit(step, 1, titers)
-    print(f"RESULT torch train_step xl bs=32 median_ms={med:.1f} min_ms={mn:.1f}")
+    return step
+
+
+def main():
+    torch.manual_seed(0)
+    iters = int(sys.argv[1]) if len(sys.argv) > 1 else 10
+    titers = int(sys.argv[2]) if len(sys.argv) > 2 else 3
+    if len(sys.argv) > 3:
+        torch.set_num_threads(int(sys.argv[3]))
+    print(f"torch {torch.__version__} threads={torch.get_num_threads()}")
+    pose, aud, sty = 453, 1024, 30
+    # (config name, network kwargs, frames, seed frames)
+    configs = [("", {}, 144, 24),
+               ("tiny ", dict(n_seed=4, c=32, sd=8, ad=8, h=4, e=8, layers=2, ff=64, mem_len=24), 24, 4)]
+    for cname, kw, n, ns in configs:
+        for kind in ["xl", "rotary"] if not cname else ["xl"]:
+            model = Denoiser(kind, **kw).eval()
+            for b in [1, 2]:
+                x = torch.randn(b, n, pose)
+                args = (x, torch.full((b,), 500), torch.randn(b, ns, pose), torch.eye(sty)[:b],
+                        torch.randn(b, n, aud), torch.ones(b, 1), torch.ones(b, 1))
+                with torch.no_grad():
+                    mem = model.trunk(*args, memory_only=True)[1] if kind == "xl" else None
+                    med, mn = timeit(lambda: model(*args, memory=mem), 3, iters)
+                print(f"RESULT torch {cname}forward {kind} bs={b} median_ms={med:.2f} min_ms={mn:.2f}")
+    for cname, kw, n, ns in configs:
+        model = Denoiser("xl", **kw).train()
+        med, mn = timeit(train_step_fn(model, n, ns, 32), 1, titers if not cname else 3 * titers)
+        print(f"RESULT torch {cname}train_step xl bs=32 median_ms={med:.1f} min_ms={mn:.1f}")
 
 
 if __name__ == "__main__":

@@ -46,6 +46,58 @@ fn main() {
             let _: f32 = model.forward(x.clone(), &[500; 8][..b], &cond).x0.sum().into_scalar();
         }
         println!("{mode}: {:.2} ms/iter wall, {:.2} ms/iter cpu", t0.elapsed().as_secs_f64() * 1e3 / reps as f64, (cpu_ms() - c0) / reps as f64);
+    } else if let Some(b) = mode.strip_prefix("parts") {
+        // Autodiff forward + backward of pieces of one XL layer at batch b.
+        use unigesture_models::attention::{rel_shift, relative_encodings, GlobalLayer, LayerKind};
+        let _ = rel_shift;
+        let b: usize = b.parse().unwrap();
+        let ad = device.autodiff();
+        let (h, q, k, e) = (8usize, 145usize, 289usize, 32usize);
+        let l = q + k;
+        let time = |name: &str, f: &mut dyn FnMut()| {
+            f();
+            let t0 = std::time::Instant::now();
+            for _ in 0..reps {
+                f();
+            }
+            println!("{name}: {:.1} ms", t0.elapsed().as_secs_f64() * 1e3 / reps as f64);
+        };
+        let qv = Tensor::<4>::random([b, h, q, e], n, &ad).require_grad();
+        let rk = Tensor::<4>::random([1, h, e, l], n, &ad).require_grad();
+        time("bd path (matmul + rel_shift) fwd+bwd", &mut || {
+            let _ = rel_shift(qv.clone().matmul(rk.clone()), k).sum().backward();
+        });
+        time("bd gathered fwd+bwd", &mut || {
+            let _ = unigesture_models::attention::rel_scores_gathered(qv.clone(), rk.clone(), k).sum().backward();
+        });
+        let s0 = Tensor::<4>::random([b, h, q, k], n, &ad).require_grad();
+        time("softmax fwd+bwd", &mut || {
+            let _ = burn::tensor::activation::softmax(s0.clone(), 3).sum().backward();
+        });
+        time("softmax (exp * 1/sum) fwd+bwd", &mut || {
+            let m = s0.clone().detach().max_dim(3);
+            let ex = (s0.clone() - m).exp();
+            let r = ex.clone().sum_dim(3).recip();
+            let _ = (ex * r).sum().backward();
+        });
+        let kk = Tensor::<4>::random([b, h, k, e], n, &ad).require_grad();
+        time("scores matmul fwd+bwd", &mut || {
+            let _ = qv.clone().matmul(kk.clone().swap_dims(2, 3)).sum().backward();
+        });
+        let layer = GlobalLayer::new(LayerKind::TransformerXl, 256, 8, 32, 1024, 0.1, &ad);
+        let x = Tensor::<3>::random([b, q, 256], n, &ad).require_grad();
+        let mem = Tensor::<3>::random([b, k - q, 256], n, &ad);
+        let rel = relative_encodings(q, k, 256, &ad);
+        time("xl layer fwd+bwd", &mut || {
+            let _ = layer.forward(x.clone(), Some(mem.clone()), Some(&rel)).sum().backward();
+        });
+        let plain_layer = layer.valid();
+        let xp = x.clone().inner();
+        let memp = mem.clone().inner();
+        let relp = rel.clone().inner();
+        time("xl layer plain fwd", &mut || {
+            let _: f32 = plain_layer.forward(xp.clone(), Some(memp.clone()), Some(&relp)).sum().into_scalar();
+        });
     } else if let Some(b) = mode.strip_prefix("train") {
         let b: usize = b.parse().unwrap();
         let ad = device.autodiff();
@@ -68,12 +120,23 @@ fn main() {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let t0 = std::time::Instant::now();
         let c0 = cpu_ms();
+        let (mut tf, mut tb, mut to) = (0.0, 0.0, 0.0);
         for _ in 0..reps {
             let m = model.take().unwrap();
+            let t = std::time::Instant::now();
             let out = body_loss(&m, &diffusion, &batch, &mut rng);
-            let grads = GradientsParams::from_grads(out.loss.backward(), &m);
+            let _: f32 = out.loss.clone().inner().into_scalar();
+            tf += t.elapsed().as_secs_f64();
+            let t = std::time::Instant::now();
+            let g = out.loss.backward();
+            tb += t.elapsed().as_secs_f64();
+            let t = std::time::Instant::now();
+            let grads = GradientsParams::from_grads(g, &m);
             model = Some(opt.step(3e-5, m, grads));
+            to += t.elapsed().as_secs_f64();
         }
+        let k = 1e3 / reps as f64;
+        println!("{mode}: forward (incl. memory pass) {:.1} ms, backward {:.1} ms, optimizer {:.1} ms", tf * k, tb * k, to * k);
         println!("{mode}: {:.1} ms/iter wall, {:.1} ms/iter cpu", t0.elapsed().as_secs_f64() * 1e3 / reps as f64, (cpu_ms() - c0) / reps as f64);
     }
 }

@@ -30,7 +30,7 @@
 use burn::module::Param;
 use burn::nn::{Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::{gelu, softmax};
+use burn::tensor::activation::gelu;
 use burn::tensor::module::attention;
 use burn::tensor::ops::AttentionModuleOptions;
 use burn::tensor::TensorData;
@@ -186,7 +186,18 @@ pub fn attend(q: Tensor<4>, k: Tensor<4>, v: Tensor<4>, bias: Option<Tensor<4>>,
     if let Some(bias) = bias {
         scores = scores + bias;
     }
-    dropout(drop, softmax(scores, 3)).matmul(v)
+    dropout(drop, softmax_last(scores)).matmul(v)
+}
+
+/// Softmax over the last dim as `exp(s − max)·(1/Σ exp(s − max))` (max detached). burn's
+/// autodiff decomposes `softmax` into the same terms with a division by the `[…, 1]` sum;
+/// multiplying by its reciprocal instead leaves the value unchanged up to rounding and saves
+/// two full-size passes of the division's backward (~20% of the softmax's forward + backward).
+pub fn softmax_last(scores: Tensor<4>) -> Tensor<4> {
+    let max = scores.clone().detach().max_dim(3);
+    let e = (scores - max).exp();
+    let r = e.clone().sum_dim(3).recip();
+    e * r
 }
 
 /// Cross-local attention (reference: q = k = v = rotary(x), no projections).
@@ -281,6 +292,23 @@ pub fn linear_view(x: Tensor<3>, w: Tensor<2>, b: Option<Tensor<1>>) -> Tensor<3
         None => y,
     };
     y.reshape([bs, t, n])
+}
+
+/// The position scores `bd[b, h, i, j] = qv[b, h, i]·rk[h, :, Q−1−i+j]` (what
+/// [`rel_shift`] extracts from `qv·rk`), for training: no `[B, H, Q, L]` product and no shift.
+/// The `Q` windows of `K` columns of `rk: [1, H, e, L]` are gathered once (`[H, Q, e, K]`,
+/// independent of the batch), and one `[H, Q]` batch of `[B, e] × [e, K]` products gives the
+/// scores as a `[B, H, Q, K]` view. The gather's backward is one scatter-add into `rk`'s
+/// gradient, where the shift's backward was two zero-fills and slice-assigns of `[B, H, Q, L]`
+/// (forward + backward ~1.6× faster at batch 32).
+pub fn rel_scores_gathered(qv: Tensor<4>, rk: Tensor<4>, k_len: usize) -> Tensor<4> {
+    let [_, h, q, e] = qv.dims();
+    let [_, _, _, l] = rk.dims();
+    debug_assert_eq!(l, k_len + q);
+    let idx: Vec<i64> = (0..q).flat_map(|i| (0..k_len).map(move |j| (q - 1 - i + j) as i64)).collect();
+    let idx = Tensor::<1, Int>::from_data(TensorData::new(idx, [q * k_len]), &qv.device());
+    let win = rk.reshape([h * e, l]).select(1, idx).reshape([h, e, q, k_len]).permute([0, 2, 1, 3]);
+    qv.permute([1, 2, 0, 3]).matmul(win).permute([2, 0, 1, 3])
 }
 
 /// One global-attention layer (post-norm, GELU feed-forward).
@@ -415,8 +443,12 @@ impl GlobalLayer {
         // (q + v)·W_R R / √e for every distance: scaling the [Q, e] factor, not the [Q, L]
         // product; one [B, H] batch of [Q, e] x [e, L] products with a contiguous result,
         // which the relative shift reads.
-        let full = (q.clone() + vb).mul_scalar(scale).matmul(rk.clone());
-        let bd = if full.device().is_autodiff() { rel_shift(full, k_len) } else { rel_shift_view(full, k_len) };
+        let qv = (q.clone() + vb).mul_scalar(scale);
+        let bd = if qv.device().is_autodiff() {
+            rel_scores_gathered(qv, rk.clone(), k_len)
+        } else {
+            rel_shift_view(qv.matmul(rk.clone()), k_len)
+        };
         self.o.forward(merge_heads(attend(q + u, k, v, Some(bd), scale, &self.dropout)))
     }
 }
@@ -443,6 +475,7 @@ pub struct LayerCache {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use burn::tensor::activation::softmax;
     use burn::tensor::Distribution;
 
     fn max_abs_diff<const D: usize>(a: &Tensor<D>, b: &Tensor<D>) -> f32 {
@@ -508,6 +541,38 @@ mod tests {
                 assert!(max_abs_diff(&want, &got_ad) < 1e-5, "autodiff b={b} m={m_len}: {}", max_abs_diff(&want, &got_ad));
             }
         }
+    }
+
+    /// The gathered position scores (training) equal the shifted product, values and
+    /// gradients (of `qv` and `rk`).
+    #[test]
+    fn rel_scores_gathered_equals_shifted_product() {
+        let ad = Device::flex().autodiff();
+        let (b, h, q, k, e) = (2usize, 3usize, 5usize, 9usize, 4usize);
+        let n = Distribution::Normal(0.0, 1.0);
+        let qv = Tensor::<4>::random([b, h, q, e], n, &ad).require_grad();
+        let rk = Tensor::<4>::random([1, h, e, q + k], n, &ad).require_grad();
+        let w = Tensor::<4>::random([b, h, q, k], n, &ad);
+        let a = rel_shift(qv.clone().matmul(rk.clone()), k);
+        let g = rel_scores_gathered(qv.clone(), rk.clone(), k);
+        assert!(max_abs_diff(&a.clone().inner(), &g.clone().inner()) < 1e-5);
+        let ga = (a * w.clone()).sum().backward();
+        let gg = (g * w).sum().backward();
+        assert!(max_abs_diff(&qv.grad(&ga).unwrap(), &qv.grad(&gg).unwrap()) < 1e-5);
+        assert!(max_abs_diff(&rk.grad(&ga).unwrap(), &rk.grad(&gg).unwrap()) < 1e-5);
+    }
+
+    #[test]
+    fn softmax_last_equals_softmax() {
+        let ad = Device::flex().autodiff();
+        let s = Tensor::<4>::random([2, 3, 4, 7], Distribution::Normal(0.0, 3.0), &ad).require_grad();
+        let w = Tensor::<4>::random([2, 3, 4, 7], Distribution::Normal(0.0, 1.0), &ad);
+        let a = softmax(s.clone(), 3);
+        let b = softmax_last(s.clone());
+        assert!(max_abs_diff(&a.clone().inner(), &b.clone().inner()) < 1e-6);
+        let ga = (a * w.clone()).sum().backward();
+        let gb = (b * w).sum().backward();
+        assert!(max_abs_diff(&s.grad(&ga).unwrap(), &s.grad(&gb).unwrap()) < 1e-6);
     }
 
     #[test]
