@@ -46,6 +46,19 @@ fn main() {
             let _: f32 = model.forward(x.clone(), &[500; 8][..b], &cond).x0.sum().into_scalar();
         }
         println!("{mode}: {:.2} ms/iter wall, {:.2} ms/iter cpu", t0.elapsed().as_secs_f64() * 1e3 / reps as f64, (cpu_ms() - c0) / reps as f64);
+    } else if let Some(b) = mode.strip_prefix("layer") {
+        // The plain-device XL layer alone (paper sizes, memory 144), for perf.
+        use unigesture_models::attention::{relative_encodings, GlobalLayer, LayerKind};
+        let b: usize = b.parse().unwrap();
+        let layer = GlobalLayer::new(LayerKind::TransformerXl, 256, 8, 32, 1024, 0.1, &device);
+        let x = Tensor::<3>::random([b, 145, 256], n, &device);
+        let mem = Tensor::<3>::random([b, 144, 256], n, &device);
+        let rel = relative_encodings(145, 289, 256, &device);
+        let t0 = std::time::Instant::now();
+        for _ in 0..reps {
+            let _: f32 = layer.forward(x.clone(), Some(mem.clone()), Some(&rel)).sum().into_scalar();
+        }
+        println!("{mode}: {:.2} ms/iter", t0.elapsed().as_secs_f64() * 1e3 / reps as f64);
     } else if let Some(b) = mode.strip_prefix("parts") {
         // Autodiff forward + backward of pieces of one XL layer at batch b.
         use unigesture_models::attention::{rel_shift, relative_encodings, GlobalLayer, LayerKind};

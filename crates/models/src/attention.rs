@@ -26,6 +26,27 @@
 //!     previous segment). The attention is bidirectional inside the segment (a denoiser sees its
 //!     whole window), so distances run from `−(Q−1)` to `K−1`; the `(q+v)·R` term is computed
 //!     for all distances and rearranged with the "relative shift" reshape (see [`rel_shift`]).
+//!
+//! # Speed (CPU, burn-flex; figures from `cargo bench -p unigesture-models --bench body_denoiser`)
+//! The formulas above are computed in forms chosen for burn-flex's costs, each tested against
+//! the plain form (`tests` keeps the first formulation of the XL layer as reference):
+//! * The scale `1/√e` multiplies the `[Q, e]` factors, not the `[Q, K]` score matrices (a scalar
+//!   op on a strided view walks it element by element).
+//! * `(q + v)·W_R R` is one `[B, H]` batch of products against `W_R R` broadcast over `B`
+//!   (contiguous result, no swap copies). Inference reads the relative shift as a strided
+//!   window view ([`rel_shift_view`], no copy); training gathers the `K`-column windows of
+//!   `W_R R` once and multiplies per query row ([`rel_scores_gathered`]), whose backward is one
+//!   scatter-add instead of zero-filled `[B, H, Q, L]` slice-assigns.
+//! * Keys and values are two products with column halves of the `kv` weight ([`linear_view`]),
+//!   so head splits are views (parameter layout unchanged).
+//! * Inference uses burn's fused attention kernel with the bias broadcast, not expanded.
+//! * Training: [`dropout`] draws its mask from one ChaCha8 stream seeded from burn's generator
+//!   (burn's `Dropout` sampled element by element); [`softmax_last`] multiplies by the
+//!   reciprocal sum.
+//! * Sampling: [`GlobalLayer::prepare`] computes `W_R R` and the memory's keys/values once per
+//!   chunk; [`GlobalLayer::forward_prepared`] reuses them at every diffusion step.
+//! * Sinusoid tables and masks are cached by shape ([`rotary_tables`], [`relative_encodings`],
+//!   [`local_window_bias`]).
 
 use burn::module::Param;
 use burn::nn::{Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};

@@ -36,6 +36,10 @@
 //!   `init(&device)`, `diffusion()` (its [`crate::diffusion::GaussianDiffusion`]).
 //! * [`BodyDenoiser::forward`]`(x_t [B,T,D], t: &[usize], &BodyCond) -> BodyOutput { x0, memory }`.
 //! * [`BodyDenoiser::memory`]`(x0_clean, &BodyCond) -> Option<Memory>`.
+//! * [`BodyDenoiser::prepare`]`(&BodyCond) -> BodyCond`: the same conditions with their
+//!   step-invariant work done (for the steps of one sampling run; `forward` gives the same
+//!   output with either, up to rounding; `with_mask`, `with_memory`, `concat` and
+//!   `without_cache` drop it). [`BodyCond::is_prepared`].
 //! * [`BodyDenoiser::save`]`(path)` / [`BodyDenoiser::load`]`(path, &device)`: safetensors at
 //!   `path` (burn-store) plus the config as JSON at `path.with_extension("json")`, both written
 //!   atomically.

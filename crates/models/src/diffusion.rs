@@ -28,6 +28,13 @@
 //! repeating its last frame; the output is cut to the audio length. A callback receives each
 //! run of frames as soon as it is final (streaming); the runs concatenate to the result.
 //!
+//! # Step-invariant work
+//! Every sampler calls [`Denoise::prepare`] once per run and then `denoise` at each step with
+//! its result; for the body denoiser this computes the seed/style embedding, the audio
+//! embedding and the Transformer-XL layers' `W_R R` and memory keys/values once
+//! ([`crate::body::BodyDenoiser::prepare`]), and [`Guided`] builds its doubled `[c1 ; c2]`
+//! condition once instead of at every step.
+//!
 //! # Randomness
 //! All noise comes from a caller's `ChaCha8Rng` through [`gaussian`] (Box–Muller, written here
 //! so that the stream is a documented function of the seed, independent of backend RNGs).
