@@ -14,6 +14,15 @@
 //! Loss (eq. 18) `L = L_rec + L_vq_f + L_vq_b + L_con`, in [`VqVae::loss`]:
 //! - `L_rec = ‖M̂−M‖₁ + α₁‖ΔM̂−ΔM‖₁ + α₂‖Δ²M̂−Δ²M‖₁` (eq. 12); Δ is the first difference along
 //!   time; each ‖·‖₁ is the mean absolute error over all elements (PyTorch `l1_loss`).
+//!   `rec_loss = SmoothL1 { β }` replaces `|e|` by PyTorch's `smooth_l1_loss` (`e²/2β` below β,
+//!   `|e| − β/2` above), the default of T2M-GPT's motion VQ-VAE. Why the tiny preset uses it
+//!   (β = 1): a channel that sits exactly at one value most of the time (a blendshape at 0 between
+//!   lip rounds or blinks) has its L1-optimal constant at that value, and every frame near it
+//!   pushes back with a full ±1 gradient, so under L1 the network never starts to encode it. On
+//!   the synthetic corpus the tiny VQ-VAE, even without quantisation and with 4× the width,
+//!   kept mouthPucker, mouthFunnel, mouthClose, mouthStretch and the blinks at that constant
+//!   (error/variance 1.0-1.3 from 400 to 2000 steps); smooth L1 learned them (0.02-0.04 without
+//!   quantisation, 800 steps). The paper preset keeps L1.
 //! - `L_vq = ‖sg[z]−z_q‖² + β‖z−sg[z_q]‖²` per stream (eq. 13, 14), each term the mean squared
 //!   error over all elements (PyTorch `mse_loss`, as VQ-VAE implementations do); the first term
 //!   trains the codebook, the second (commitment, β_f = β_b = 0.1) the encoder.
@@ -44,7 +53,8 @@
 //! API:
 //! - `VqVaeConfig::{paper(), tiny()}`, `.validate()`, `.init(&device) -> VqVae`, `.motion_dim()`
 //! - `VqVae::forward(&self, face [B,T,F], body [B,T,D]) -> VqVaeOutput`
-//! - `VqVae::loss(&self, &VqVaeOutput, target [B,T,D+F], &mut impl Rng) -> VqVaeLoss`
+//! - `VqVae::loss(&self, &VqVaeOutput, target [B,T,D+F], &mut impl Rng) -> VqVaeLoss`;
+//!   `VqVae::loss_weighted(.., Some(&w [D+F]), ..)` weighs each channel inside L_rec
 //!   (`VqVaeLoss::breakdown() -> LossBreakdown` with f32 values for logging)
 //! - `VqVae::fuse(&self, face, body) -> [B,T,D+F]` (inference, any T), `split_motion(m, D)`
 //! - `CodebookMonitor::new(&config)`, `.observe(&out)`, `.report() -> Vec<CodebookReport>`,
@@ -103,6 +113,21 @@ pub struct VqVaeConfig {
     pub use_vq: bool,
     /// Dead-code restart: codes unused for this many observed steps are re-initialised (0: off).
     pub restart_after: usize,
+    /// Norm of the three L_rec terms: the paper's L1 (default) or smooth L1 (module docs).
+    #[serde(default)]
+    pub rec_loss: RecLoss,
+}
+
+/// The elementwise penalty inside L_rec's three terms (eq. 12).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecLoss {
+    /// `|e|` (the paper; PyTorch `l1_loss`).
+    #[default]
+    L1,
+    /// `e²/(2β)` for `|e| < β`, else `|e| − β/2` (PyTorch `smooth_l1_loss`, as T2M-GPT's motion
+    /// VQ-VAE uses by default).
+    SmoothL1 { beta: f64 },
 }
 
 impl VqVaeConfig {
@@ -128,22 +153,33 @@ impl VqVaeConfig {
             shared_codebook: true,
             use_vq: true,
             restart_after: 100,
+            rec_loss: RecLoss::L1,
         }
     }
 
-    /// A small model for CPU tests (same loss weights as the paper).
+    /// A small model for CPU tests. Width 64, 128 codes of 32 dims: with 32 channels and 32
+    /// codes of 16 dims (the first tiny preset) the fused face of the e2e test stayed at the mean
+    /// face. Smooth L1 in L_rec (module docs). λ_pos = λ_neg = 0.05 instead of the paper's 0.5:
+    /// L⁺ pulls the face and body codes of a position together, and in a model this small that
+    /// erases what only the face carries (e2e corpus, 1500-2000 steps, fused face L2 vs the
+    /// out-of-sync baseline's 0.493: λ 0.5 → 0.297, 0.05 → 0.271, 0 → 0.185), while some pull
+    /// helps the body's timing (PCA-8 velocity CCA 0.50 / 0.64 / 0.42, out-of-sync 0.43).
+    /// Dead codes restart after 20 unused steps (5 restarted some code almost every step).
     pub fn tiny() -> Self {
         Self {
             face_dim: 51,
             body_dim: 12,
-            channels: 32,
+            channels: 64,
             downsample: 2,
             res_blocks: 1,
-            codebook_size: 32,
-            code_dim: 16,
+            codebook_size: 128,
+            code_dim: 32,
             n_pos: 64,
             n_neg: 64,
-            restart_after: 5,
+            restart_after: 20,
+            rec_loss: RecLoss::SmoothL1 { beta: 1.0 },
+            lambda_pos: 0.05,
+            lambda_neg: 0.05,
             ..Self::paper()
         }
     }
@@ -171,6 +207,11 @@ impl VqVaeConfig {
         let w = [self.beta_face, self.beta_body, self.alpha_vel, self.alpha_acc, self.lambda_pos, self.lambda_neg, self.margin];
         if w.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
             return bad("loss weights and margin must be finite and non-negative");
+        }
+        if let RecLoss::SmoothL1 { beta } = self.rec_loss {
+            if !(beta.is_finite() && beta > 0.0) {
+                return bad("smooth L1 beta must be finite and positive");
+            }
         }
         Ok(())
     }
@@ -210,6 +251,10 @@ impl VqVaeConfig {
             margin: self.margin,
             n_pos: self.n_pos,
             n_neg: self.n_neg,
+            rec_beta: match self.rec_loss {
+                RecLoss::L1 => 0.0,
+                RecLoss::SmoothL1 { beta } => beta,
+            },
         }
     }
 }
@@ -458,10 +503,8 @@ pub struct VqVae {
     margin: f64,
     n_pos: usize,
     n_neg: usize,
-}
-
-fn l1<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> Tensor<1> {
-    (a - b).abs().mean()
+    /// β of smooth L1 in L_rec; 0 for the plain L1 ([`RecLoss`]).
+    rec_beta: f64,
 }
 
 fn diff(x: Tensor<3>) -> Tensor<3> {
@@ -544,15 +587,43 @@ impl VqVae {
 
     /// The training loss (eq. 18) against the normalised target `M₀ = [body ‖ face]`.
     pub fn loss<R: Rng + ?Sized>(&self, out: &VqVaeOutput, target: Tensor<3>, rng: &mut R) -> VqVaeLoss {
+        self.loss_weighted(out, target, None, rng)
+    }
+
+    /// [`Self::loss`] with per-channel weights `w [D+F]` inside every ‖·‖₁ of L_rec:
+    /// `mean_{b,t,c} w_c·|M̂−M|` (and likewise for Δ, Δ²); `None` or all-ones weights give
+    /// exactly [`Self::loss`]. The trainer uses them to measure the face in its own units
+    /// (module docs of `unigesture_train::tasks::vqvae`).
+    pub fn loss_weighted<R: Rng + ?Sized>(&self, out: &VqVaeOutput, target: Tensor<3>, weights: Option<&Tensor<1>>, rng: &mut R) -> VqVaeLoss {
         assert_eq!(out.motion.dims(), target.dims(), "VQ-VAE target shape");
         let device = target.device();
         let zero = || Tensor::<1>::zeros([1], &device);
+        let w = weights.map(|w| {
+            assert_eq!(w.dims(), [target.dims()[2]], "VQ-VAE loss weights: one per channel");
+            w.clone().reshape([1, 1, target.dims()[2]])
+        });
+        let beta = self.rec_beta;
+        let l1w = |a: Tensor<3>, b: Tensor<3>| {
+            let e = match beta > 0.0 {
+                false => (a - b).abs(),
+                true => {
+                    let e = (a - b).abs();
+                    let small = e.clone().lower_elem(beta);
+                    let quad = e.clone().square().div_scalar(2.0 * beta);
+                    quad.mask_where(small.bool_not(), e.sub_scalar(beta / 2.0))
+                }
+            };
+            match &w {
+                Some(w) => (e * w.clone()).mean(),
+                None => e.mean(),
+            }
+        };
         let pred = out.motion.clone();
-        let rec_pos = l1(pred.clone(), target.clone());
+        let rec_pos = l1w(pred.clone(), target.clone());
         let t = target.dims()[1];
-        let rec_vel = if t > 1 { l1(diff(pred.clone()), diff(target.clone())).mul_scalar(self.alpha_vel) } else { zero() };
+        let rec_vel = if t > 1 { l1w(diff(pred.clone()), diff(target.clone())).mul_scalar(self.alpha_vel) } else { zero() };
         let rec_acc = if t > 2 {
-            l1(diff(diff(pred)), diff(diff(target))).mul_scalar(self.alpha_acc)
+            l1w(diff(diff(pred)), diff(diff(target))).mul_scalar(self.alpha_acc)
         } else {
             zero()
         };
@@ -912,7 +983,7 @@ mod tests {
     fn loss_terms_follow_the_equations() {
         let device = Device::flex();
         device.seed(4);
-        let cfg = VqVaeConfig::tiny();
+        let cfg = VqVaeConfig { rec_loss: RecLoss::L1, ..VqVaeConfig::tiny() };
         let m = cfg.init(&device);
         let (f, b, target) = motion(&cfg, 2, 16, &device);
         let out = m.forward(f, b);
@@ -929,6 +1000,37 @@ mod tests {
         let again2 = m.loss(&out, out.motion.clone(), &mut ChaCha8Rng::seed_from_u64(7)).breakdown();
         assert_eq!(again, again2);
         assert_eq!(again.rec_pos, 0.0);
+    }
+
+    #[test]
+    fn weighted_and_smooth_l1_reconstruction_terms() {
+        let device = Device::flex();
+        device.seed(10);
+        let beta = 0.5;
+        let cfg = VqVaeConfig { rec_loss: RecLoss::SmoothL1 { beta }, ..VqVaeConfig::tiny() };
+        let m = cfg.init(&device);
+        let plain = VqVaeConfig { rec_loss: RecLoss::L1, ..VqVaeConfig::tiny() }.init(&device);
+        let (f, b, target) = motion(&cfg, 2, 16, &device);
+        let out = m.forward(f, b);
+        let d = cfg.motion_dim();
+        let w: Vec<f32> = (0..d).map(|c| 0.25 + (c % 5) as f32 * 0.4).collect();
+        let wt = Tensor::<1>::from_floats(w.as_slice(), &device);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let l = m.loss_weighted(&out, target.clone(), Some(&wt), &mut rng).breakdown();
+        let p: Vec<f32> = out.motion.clone().into_data().try_to_vec_as::<f32>().unwrap();
+        let g: Vec<f32> = target.clone().into_data().try_to_vec_as::<f32>().unwrap();
+        let huber = |e: f64| if e.abs() < beta { e * e / (2.0 * beta) } else { e.abs() - beta / 2.0 };
+        let want: f64 = p.iter().zip(&g).enumerate().map(|(i, (a, b))| w[i % d] as f64 * huber((a - b) as f64)).sum::<f64>() / p.len() as f64;
+        assert!((l.rec_pos as f64 - want).abs() < 1e-5 * want.max(1.0), "{} vs {want}", l.rec_pos);
+        assert!(p.iter().zip(&g).any(|(a, b)| ((a - b) as f64).abs() < beta) && p.iter().zip(&g).any(|(a, b)| ((a - b) as f64).abs() > beta), "both branches");
+        // unit weights and L1 give exactly the unweighted paper loss
+        let ones = Tensor::<1>::ones([d], &device);
+        let out2 = plain.forward(split_motion(target.clone(), cfg.body_dim).1, split_motion(target.clone(), cfg.body_dim).0);
+        let a = plain.loss(&out2, target.clone(), &mut ChaCha8Rng::seed_from_u64(4)).breakdown();
+        let b1 = plain.loss_weighted(&out2, target, Some(&ones), &mut ChaCha8Rng::seed_from_u64(4)).breakdown();
+        assert!((a.rec_pos - b1.rec_pos).abs() < 1e-6 && (a.rec_vel - b1.rec_vel).abs() < 1e-6 && (a.rec_acc - b1.rec_acc).abs() < 1e-6);
+        let bad = VqVaeConfig { rec_loss: RecLoss::SmoothL1 { beta: 0.0 }, ..VqVaeConfig::tiny() };
+        assert!(bad.validate().is_err());
     }
 
     #[test]
