@@ -46,6 +46,22 @@ fn main() {
             let _: f32 = model.forward(x.clone(), &[500; 8][..b], &cond).x0.sum().into_scalar();
         }
         println!("{mode}: {:.2} ms/iter wall, {:.2} ms/iter cpu", t0.elapsed().as_secs_f64() * 1e3 / reps as f64, (cpu_ms() - c0) / reps as f64);
+    } else if let Some(b) = mode.strip_prefix("gelu") {
+        let b: usize = b.parse().unwrap();
+        let x = Tensor::<3>::random([b, 145, 1024], n, &device);
+        for _ in 0..3 {
+            let t0 = std::time::Instant::now();
+            for _ in 0..reps {
+                let _: f32 = burn::tensor::activation::gelu(x.clone()).sum().into_scalar();
+            }
+            let a = t0.elapsed().as_secs_f64() * 1e3 / reps as f64;
+            let t0 = std::time::Instant::now();
+            for _ in 0..reps {
+                let _: f32 = unigesture_models::attention::gelu_fast(x.clone()).sum().into_scalar();
+            }
+            let c = t0.elapsed().as_secs_f64() * 1e3 / reps as f64;
+            println!("{mode}: burn gelu {a:.3} ms, gelu_fast {c:.3} ms");
+        }
     } else if let Some(b) = mode.strip_prefix("layer") {
         // The plain-device XL layer alone (paper sizes, memory 144), for perf.
         use unigesture_models::attention::{relative_encodings, GlobalLayer, LayerKind};

@@ -45,6 +45,8 @@
 //!   reciprocal sum.
 //! * Sampling: [`GlobalLayer::prepare`] computes `W_R R` and the memory's keys/values once per
 //!   chunk; [`GlobalLayer::forward_prepared`] reuses them at every diffusion step.
+//! * GELU: [`gelu_fast`] (vectorisable erf; burn-flex's GELU and its backward are scalar-erf
+//!   element loops, ~25% of an inference forward).
 //! * Sinusoid tables and masks are cached by shape ([`rotary_tables`], [`relative_encodings`],
 //!   [`local_window_bias`]).
 
@@ -301,6 +303,79 @@ pub fn rel_shift_view(full: Tensor<4>, k_len: usize) -> Tensor<4> {
     full.reshape([b, h, q * l]).slice_dim(2, start..start + len).unfold::<4, _>(2, k_len, l - 1)
 }
 
+/// GELU `x·Φ(x) = ½x(1 + erf(x/√2))` with a vectorisable erf, equal to burn's `gelu` within
+/// `2·10⁻⁷·(1 + |x|)`. burn-flex evaluates GELU (and its backward) one element at a time through
+/// a scalar `erf` (~12 ns per element here: ~25% of a paper-size forward). Hand-written because
+/// no crate of the stack offers a batched erf:
+/// * `erf(z)`, `z ≥ 0`: Abramowitz & Stegun 7.1.26, `1 − t(a₁ + t(a₂ + t(a₃ + t(a₄ + t a₅))))·e^{−z²}`,
+///   `t = 1/(1 + p z)` (`|error| ≤ 1.5·10⁻⁷`), odd extension for `z < 0`;
+/// * `e^y`, `y ≤ 0`: `2ⁿ·e^r` with `n = round(y/ln 2)` (magic-number rounding, `y ≥ −87`), `r` by a
+///   two-part `ln 2` (Cody–Waite) and `e^r` by its degree-7 Taylor polynomial (`|r| ≤ ln2/2`:
+///   relative error `< 10⁻⁸`).
+///
+/// On the autodiff device the value comes from the same host evaluation and the gradient from
+/// `GELU'(x) = Φ(x) + x·φ(x)` evaluated alongside: `y = GELU(x)_const + (x − detach(x))·GELU'(x)_const`
+/// (value exactly the constant, derivative exactly `GELU'`), three element passes instead of
+/// burn's two scalar-erf passes.
+pub fn gelu_fast<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    let device = x.device();
+    let shape = x.shape();
+    let train = device.is_autodiff();
+    let host = if train { x.clone().inner() } else { x.clone() };
+    let Ok(mut v) = host.try_into_vec_as::<f32>() else {
+        return gelu(x);
+    };
+    let mut d = if train { vec![0f32; v.len()] } else { Vec::new() };
+    gelu_host(&mut v, train.then_some(d.as_mut_slice()));
+    let y = Tensor::<D>::from_data(TensorData::new(v, shape.clone()), &device);
+    if !train {
+        return y;
+    }
+    let dy = Tensor::<D>::from_data(TensorData::new(d, shape), &device);
+    y + (x.clone() - x.detach()) * dy
+}
+
+/// In place `v ← GELU(v)`; `grad`, when given, receives `GELU'(v)` (see [`gelu_fast`]).
+fn gelu_host(v: &mut [f32], grad: Option<&mut [f32]>) {
+    const A: [f32; 5] = [0.254_829_6, -0.284_496_74, 1.421_413_8, -1.453_152_1, 1.061_405_4];
+    const P: f32 = 0.327_591_1;
+    const FRAC_1_SQRT_2: f32 = std::f32::consts::FRAC_1_SQRT_2;
+    const INV_SQRT_2PI: f32 = 0.398_942_3;
+    // e^y for y <= 0 (see gelu_fast).
+    #[inline(always)]
+    fn exp_neg(y: f32) -> f32 {
+        const MAGIC: f32 = 12_582_912.0; // 1.5·2²³: adding it rounds to an integer
+        const LOG2E: f32 = std::f32::consts::LOG2_E;
+        const LN2_HI: f32 = 0.693_145_75;
+        const LN2_LO: f32 = 1.428_606_8e-6;
+        let y = y.max(-87.0);
+        let k = y * LOG2E + MAGIC;
+        let n = k - MAGIC;
+        let r = (y - n * LN2_HI) - n * LN2_LO;
+        let p = 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
+        let ni = (k.to_bits() as i32).wrapping_sub(0x4B40_0000);
+        p * f32::from_bits(((ni + 127) as u32) << 23)
+    }
+    #[inline(always)]
+    fn one(x: f32) -> (f32, f32) {
+        let z = (x * FRAC_1_SQRT_2).abs();
+        let t = 1.0 / (1.0 + P * z);
+        let e = exp_neg(-z * z);
+        let poly = t * (A[0] + t * (A[1] + t * (A[2] + t * (A[3] + t * A[4]))));
+        let erf = (1.0 - poly * e).copysign(x);
+        let cdf = 0.5 * (1.0 + erf);
+        (x * cdf, cdf + x * INV_SQRT_2PI * e)
+    }
+    match grad {
+        None => v.iter_mut().for_each(|x| *x = one(*x).0),
+        Some(g) => v.iter_mut().zip(g.iter_mut()).for_each(|(x, g)| {
+            let (y, dy) = one(*x);
+            *x = y;
+            *g = dy;
+        }),
+    }
+}
+
 /// `x·w (+ b)` for `x: [B, T, C]` and a weight that may be a strided view (a column slice):
 /// one 2-D product of the `[B·T, C]` rows, which burn's matmul reads in place. (burn's
 /// `linear` broadcasts the weight to rank 3 first, and that reshape copies a strided view.)
@@ -414,7 +489,7 @@ impl GlobalLayer {
     /// Residual, norm and feed-forward after the attention.
     fn finish(&self, x: Tensor<3>, attn: Tensor<3>) -> Tensor<3> {
         let h = self.norm1.forward(x + dropout(&self.dropout, attn));
-        let ff = self.ff2.forward(dropout(&self.dropout, gelu(self.ff1.forward(h.clone()))));
+        let ff = self.ff2.forward(dropout(&self.dropout, gelu_fast(self.ff1.forward(h.clone()))));
         self.norm2.forward(h + dropout(&self.dropout, ff))
     }
 
@@ -594,6 +669,33 @@ mod tests {
         let ga = (a * w.clone()).sum().backward();
         let gb = (b * w).sum().backward();
         assert!(max_abs_diff(&s.grad(&ga).unwrap(), &s.grad(&gb).unwrap()) < 1e-6);
+    }
+
+    /// The fast GELU is burn's within 2e-7·(1 + |x|), its gradient burn's within 1e-6, on a
+    /// dense grid over [−12, 12] (tails included) and at the extremes.
+    #[test]
+    fn gelu_fast_matches_gelu_and_its_gradient() {
+        let ad = Device::flex().autodiff();
+        let mut xs: Vec<f32> = (0..=240_000).map(|i| -12.0 + i as f32 * 1e-4).collect();
+        xs.extend([0.0, -0.0, 1e-30, -1e-30, 30.0, -30.0, 1e4, -1e4, f32::MIN_POSITIVE]);
+        let n = xs.len();
+        let x = Tensor::<1>::from_data(TensorData::new(xs.clone(), [n]), &ad).require_grad();
+        let want = gelu(x.clone());
+        let got = gelu_fast(x.clone());
+        let (w, g): (Vec<f32>, Vec<f32>) =
+            (want.clone().inner().try_into_vec_as::<f32>().unwrap(), got.clone().inner().try_into_vec_as::<f32>().unwrap());
+        for i in 0..n {
+            assert!((w[i] - g[i]).abs() <= 2e-7 * (1.0 + xs[i].abs()), "x={} gelu {} fast {}", xs[i], w[i], g[i]);
+        }
+        let gw: Vec<f32> = x.grad(&want.sum().backward()).unwrap().try_into_vec_as::<f32>().unwrap();
+        let gg: Vec<f32> = x.grad(&got.clone().sum().backward()).unwrap().try_into_vec_as::<f32>().unwrap();
+        for i in 0..n {
+            assert!((gw[i] - gg[i]).abs() <= 1e-6, "x={} grad {} fast {}", xs[i], gw[i], gg[i]);
+        }
+        // The plain-device path gives the same values.
+        let plain = Device::flex();
+        let xp = Tensor::<1>::from_data(TensorData::new(xs, [n]), &plain);
+        assert_eq!(max_abs_diff(&gelu_fast(xp), &got.inner()), 0.0);
     }
 
     #[test]
