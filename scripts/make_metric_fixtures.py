@@ -6,9 +6,12 @@ inputs and what the reference libraries return:
 - Frechet distance: the pytorch-fid formula (scipy.linalg.sqrtm of sigma1 @ sigma2, the eps
   offset when the result is not finite, the real part kept).
 - CCA: sklearn CCA(n_components=1, scale=True).fit(X, Y).transform(X, Y), np.corrcoef of the
-  first pair; the PCA variant projects with sklearn PCA fit on a separate "train" set.
+  first pair; the PCA variant projects with sklearn PCA fit on a separate "train" set, and its
+  velocity form correlates np.diff of the projections.
 - Beat consistency: librosa.onset.onset_detect on an onset envelope, scipy argrelextrema for
-  speed minima, then the BC formula of crates/eval/src/metrics/beat.rs in numpy.
+  speed minima, then the BC formula of crates/eval/src/metrics/beat.rs in numpy. The filtered
+  form ("beat_filtered"): scipy.ndimage.gaussian_filter1d on the speed (sigma 5 frames), minima
+  kept where the smoothed speed exceeds 0.1 x a reference speed, sigma 0.1 s.
 - Face (LVD eq. 19, L2 eq. 20, velocity LVD), jerk and L1 diversity: numpy.
 Inputs are rounded to 6 decimals before computing so the JSON holds them exactly.
 """
@@ -20,6 +23,7 @@ from pathlib import Path
 import librosa
 import numpy as np
 import scipy.linalg
+from scipy.ndimage import gaussian_filter1d
 from scipy.signal import argrelextrema
 from sklearn.cross_decomposition import CCA
 from sklearn.decomposition import PCA
@@ -72,7 +76,7 @@ def mouth():
     return names, [i for i, n in enumerate(names) if n.startswith("mouth") or n.startswith("jaw")]
 
 
-cases = {"frechet": [], "cca": [], "cca_pca": [], "face": [], "beat": [], "motion": []}
+cases = {"frechet": [], "cca": [], "cca_pca": [], "face": [], "beat": [], "motion": [], "beat_filtered": []}
 
 # ---- Frechet distance
 def fd_case(name, a, b):
@@ -120,7 +124,8 @@ gen = r6(real + 0.5 * rng.normal(size=real.shape))
 pca = PCA(n_components=3).fit(train)
 cases["cca_pca"].append({"name": "pca3", "dim": 12, "k": 3, "train": train.ravel().tolist(),
                          "gen": gen.ravel().tolist(), "real": real.ravel().tolist(),
-                         "cca": cca(pca.transform(gen), pca.transform(real))})
+                         "cca": cca(pca.transform(gen), pca.transform(real)),
+                         "cca_vel": cca(np.diff(pca.transform(gen), axis=0), np.diff(pca.transform(real), axis=0))})
 
 # ---- face
 names, mi = mouth()
@@ -181,6 +186,37 @@ for name, p in [("random", rng.normal(size=(25, 9))), ("cubic", (np.arange(20.0)
                             "seqs": [s.ravel().tolist() for s in seqs],
                             "l1_pairwise": float(pair),
                             "l1_from_mean": float(np.abs(stack - stack.mean(0)).sum() / stack.shape[0])})
+
+# ---- filtered beat consistency (own generator, so the cases above keep their inputs)
+rng2 = np.random.default_rng(20261214)
+for name in ["strokes", "noise", "short"]:
+    fps = 30.0
+    frames = 12 if name == "short" else 150
+    tt = np.arange(frames) / fps
+    if name == "noise":
+        pos = rng2.normal(size=(frames, 9))
+    else:
+        # strokes: speed drops to rest between bursts, plus jitter
+        burst = np.clip(np.sin(2 * np.pi * 0.8 * tt), 0, None) ** 2
+        pos = np.stack([np.cumsum(burst) * a + 0.05 * rng2.normal(size=frames) for a in (3, -2, 1, 0.5, 2, -1, 1, 1, -3)], 1)
+    pos = r6(pos)
+    env = r6(0.2 * rng2.uniform(size=500))
+    for p_ in rng2.choice(490, size=14, replace=False) + 5:
+        env[p_:p_ + 3] += [2.0, 1.0, 0.4]
+    onsets = librosa.onset.onset_detect(onset_envelope=env, sr=16000, hop_length=160, units="time")
+    jp = pos.reshape(frames, -1, 3)
+    speed = np.linalg.norm(jp[1:] - jp[:-1], axis=2).mean(1) * fps
+    smooth = gaussian_filter1d(speed, 5.0, mode="reflect", truncate=4.0)
+    ref = float(np.round(speed.mean() * (1.56 if name == "strokes" else 1.3), 6))
+    mins = argrelextrema(smooth, np.less, order=7)[0]
+    mins = mins[smooth[mins] > 0.1 * ref]
+    beats = (mins + 0.5) / fps
+    cases["beat_filtered"].append({"name": name, "env": env.tolist(), "fps": fps, "pos": pos.ravel().tolist(), "dim": 9,
+                                   "onsets": onsets.tolist(), "smooth": smooth.tolist(), "ref_speed": ref,
+                                   "beats": beats.tolist(), "smooth_frames": 5.0, "min_speed_rel": 0.1,
+                                   "sigma": 0.1, "order": 7, "bc": bc(onsets, beats, 0.1)})
+# the reference speed threshold must drop beats in one case at least
+assert any(len(argrelextrema(np.asarray(c["smooth"]), np.less, order=7)[0]) > len(c["beats"]) for c in cases["beat_filtered"])
 
 OUT.parent.mkdir(parents=True, exist_ok=True)
 OUT.write_text(json.dumps(cases))

@@ -47,10 +47,21 @@ pub struct MetricRow {
     pub cca_pca_global: Option<f64>,
     pub cca_pca_seq_mean: Option<f64>,
     pub cca_pca_seq_std: Option<f64>,
+    /// CCA of the velocities (first differences) of the PCA projection (metrics::cca docs).
+    #[serde(default)]
+    pub cca_pca_vel_global: Option<f64>,
+    #[serde(default)]
+    pub cca_pca_vel_seq_mean: Option<f64>,
+    #[serde(default)]
+    pub cca_pca_vel_seq_std: Option<f64>,
     pub lvd: Option<f64>,
     pub face_l2: Option<f64>,
     pub lvd_velocity: Option<f64>,
+    /// BC with filtered motion beats (smoothed speed, speed threshold, σ 0.1 s; metrics::beat).
     pub bc: Option<f64>,
+    /// BC in the plain BEAT form (every speed minimum, σ 0.3 s).
+    #[serde(default)]
+    pub bc_raw: Option<f64>,
     pub jerk: Option<f64>,
     pub jerk_gt: Option<f64>,
     pub l1div_pairwise: Option<f64>,
@@ -149,10 +160,14 @@ pub fn evaluate_system(
         cca_pca_global: None,
         cca_pca_seq_mean: None,
         cca_pca_seq_std: None,
+        cca_pca_vel_global: None,
+        cca_pca_vel_seq_mean: None,
+        cca_pca_vel_seq_std: None,
         lvd: None,
         face_l2: None,
         lvd_velocity: None,
         bc: None,
+        bc_raw: None,
         jerk: None,
         jerk_gt: None,
         l1div_pairwise: None,
@@ -216,6 +231,22 @@ pub fn evaluate_system(
                             Ok(_) => notes.push("per-sequence CCA (PCA): NaN for a take".into()),
                             Err(e) => notes.push(format!("per-sequence CCA (PCA): {e}")),
                         }
+                        let vel = |s: &[Seq]| s.iter().map(metrics::velocity).collect::<Result<Vec<_>, _>>();
+                        match (vel(&g), vel(&r)) {
+                            (Ok(gv), Ok(rv)) => {
+                                row.cca_pca_vel_global =
+                                    keep(metrics::cca_global(&gv, &rv), "global CCA (PCA velocity)", &mut notes);
+                                match metrics::cca_per_sequence(&gv, &rv) {
+                                    Ok(s) if s.mean.is_finite() => {
+                                        row.cca_pca_vel_seq_mean = Some(s.mean);
+                                        row.cca_pca_vel_seq_std = Some(s.std);
+                                    }
+                                    Ok(_) => notes.push("per-sequence CCA (PCA velocity): NaN for a take".into()),
+                                    Err(e) => notes.push(format!("per-sequence CCA (PCA velocity): {e}")),
+                                }
+                            }
+                            (Err(e), _) | (_, Err(e)) => notes.push(format!("CCA (PCA velocity): {e}")),
+                        }
                     }
                     (Err(e), _) | (_, Err(e)) => notes.push(format!("CCA (PCA): {e}")),
                 }
@@ -240,13 +271,27 @@ pub fn evaluate_system(
             "L1div (from mean)",
             &mut notes,
         );
-        let mut bc_parts = Vec::new();
+        // reference speed of the filtered BC: the ground truth's mean joint speed
+        let (mut vs, mut vn) = (0.0, 0usize);
+        for g in gt.iter().filter_map(|g| g.body.as_ref()) {
+            if let Ok(v) = metrics::joint_speed(g) {
+                vs += v.iter().sum::<f64>();
+                vn += v.len();
+            }
+        }
+        let ref_speed = if vn > 0 { vs / vn as f64 } else { 0.0 };
+        let (mut bc_parts, mut raw_parts) = (Vec::new(), Vec::new());
         for (g, p) in gt.iter().zip(pred) {
             if let (Some(on), Some(b)) = (&g.onsets, &p.body) {
                 if !on.is_empty() {
-                    bc_parts.push(
+                    raw_parts.push(
                         metrics::motion_beats(b, ctx.beat.order)
                             .and_then(|m| metrics::beat_consistency(on, &m, ctx.beat.sigma_s))
+                            .map(|v| (v, on.len())),
+                    );
+                    bc_parts.push(
+                        metrics::motion_beats_filtered(b, &ctx.beat, ref_speed)
+                            .and_then(|m| metrics::beat_consistency(on, &m, ctx.beat.filtered_sigma_s))
                             .map(|v| (v, on.len())),
                     );
                 }
@@ -256,6 +301,7 @@ pub fn evaluate_system(
             notes.push("BC: no audio onsets given".into());
         } else {
             row.bc = keep(pooled(bc_parts), "BC", &mut notes);
+            row.bc_raw = keep(pooled(raw_parts), "BC (plain)", &mut notes);
         }
     }
     if faces.is_empty() {
@@ -311,16 +357,19 @@ fn pm(m: Option<f64>, s: Option<f64>) -> String {
 /// A plain-text table of rows, one system per line (columns with no value in any row dropped).
 pub fn format_table(rows: &[MetricRow]) -> String {
     type Col = (&'static str, fn(&MetricRow) -> String);
-    let cols: [Col; 13] = [
+    let cols: [Col; 16] = [
         ("FGD", |r| cell(r.fgd)),
         ("CCA", |r| cell(r.cca_global)),
         ("CCA/seq", |r| pm(r.cca_seq_mean, r.cca_seq_std)),
         ("CCA-PCA", |r| cell(r.cca_pca_global)),
         ("CCA-PCA/seq", |r| pm(r.cca_pca_seq_mean, r.cca_pca_seq_std)),
+        ("CCA-PCAv", |r| cell(r.cca_pca_vel_global)),
+        ("CCA-PCAv/seq", |r| pm(r.cca_pca_vel_seq_mean, r.cca_pca_vel_seq_std)),
         ("LVD", |r| cell(r.lvd)),
         ("L2", |r| cell(r.face_l2)),
         ("velLVD", |r| cell(r.lvd_velocity)),
         ("BC", |r| cell(r.bc)),
+        ("BC(raw)", |r| cell(r.bc_raw)),
         ("jerk", |r| cell(r.jerk)),
         ("jerk(GT)", |r| cell(r.jerk_gt)),
         ("L1div", |r| cell(r.l1div_pairwise)),

@@ -54,7 +54,10 @@ fn cca_after_pca_matches_sklearn() {
         let pca = Pca::fit(&[seq("train")], k).unwrap();
         let g = pca.project(&seq("gen")).unwrap();
         let r = pca.project(&seq("real")).unwrap();
-        close("cca_pca", cca_global(&[g], &[r]).unwrap(), c["cca"].as_f64().unwrap());
+        close("cca_pca", cca_global(&[g.clone()], &[r.clone()]).unwrap(), c["cca"].as_f64().unwrap());
+        let (gv, rv) = (velocity(&g).unwrap(), velocity(&r).unwrap());
+        assert_eq!(gv.frames(), g.frames() - 1);
+        close("cca_pca velocity", cca_global(&[gv], &[rv]).unwrap(), c["cca_vel"].as_f64().unwrap());
     }
 }
 
@@ -68,6 +71,44 @@ fn face_metrics_match_numpy() {
         close(&format!("{name} l2"), face_l2(&g, &r).unwrap(), c["l2"].as_f64().unwrap());
         close(&format!("{name} lvd_velocity"), lvd_velocity(&g, &r).unwrap(), c["lvd_velocity"].as_f64().unwrap());
     }
+}
+
+#[test]
+fn filtered_beat_consistency_matches_scipy() {
+    let cases = fixtures()["beat_filtered"].as_array().unwrap().clone();
+    assert_eq!(cases.len(), 3);
+    let mut dropped = 0;
+    for c in &cases {
+        let name = c["name"].as_str().unwrap();
+        let onsets = onset_times(&v(&c["env"]), 16000.0, 160.0);
+        assert_eq!(onsets, v(&c["onsets"]), "{name}: onsets");
+        let pos = Seq::new(c["fps"].as_f64().unwrap(), c["dim"].as_u64().unwrap() as usize, v(&c["pos"])).unwrap();
+        let p = BeatParams {
+            order: c["order"].as_u64().unwrap() as usize,
+            smooth_frames: c["smooth_frames"].as_f64().unwrap(),
+            min_speed_rel: c["min_speed_rel"].as_f64().unwrap(),
+            filtered_sigma_s: c["sigma"].as_f64().unwrap(),
+            ..BeatParams::default()
+        };
+        let smooth = gaussian_filter1d(&joint_speed(&pos).unwrap(), p.smooth_frames);
+        let want = v(&c["smooth"]);
+        assert_eq!(smooth.len(), want.len());
+        for (a, b) in smooth.iter().zip(&want) {
+            close(&format!("{name} smoothed speed"), *a, *b);
+        }
+        let beats = motion_beats_filtered(&pos, &p, c["ref_speed"].as_f64().unwrap()).unwrap();
+        let want_b = v(&c["beats"]);
+        assert_eq!(beats.len(), want_b.len(), "{name}: beats {beats:?} vs scipy {want_b:?}");
+        for (a, b) in beats.iter().zip(&want_b) {
+            assert!((a - b).abs() < 1e-12, "{name}: beat {a} vs {b}");
+        }
+        dropped += argrelmin(&smooth, p.order).len() - beats.len();
+        let bc = beat_consistency(&onsets, &beats, p.filtered_sigma_s).unwrap();
+        close(&format!("{name} bc"), bc, c["bc"].as_f64().unwrap());
+    }
+    assert!(dropped > 0, "the speed threshold is exercised");
+    // a kernel longer than the signal reflects repeatedly, as scipy does
+    assert_eq!(gaussian_filter1d(&[1.0], 3.0), vec![1.0]);
 }
 
 #[test]

@@ -123,6 +123,49 @@ fn bc_of_motion_pausing_at_onsets_beats_shuffled() {
     assert_eq!(beat_consistency(&[1.0], &[], 0.3).unwrap(), 0.0);
 }
 
+/// The plain BC rewards jitter (every speed minimum of noise is a beat, and dense beats lie near
+/// every onset); the filtered form (smoothed speed, speed threshold, σ 0.1 s) does not, and it
+/// still tells aligned from shuffled pauses.
+#[test]
+fn filtered_bc_does_not_reward_jitter() {
+    let onsets = [0.8, 1.9, 3.1, 4.0, 5.3, 6.6, 7.5, 8.9];
+    let half: Vec<f64> = onsets.iter().step_by(2).cloned().collect();
+    // pauses at every other onset only; speed rises linearly away from a pause (no plateau)
+    let peaked = |pauses: &[f64]| {
+        let mut x = 0.0;
+        let data: Vec<f64> = (0..300)
+            .flat_map(|t| {
+                let s = t as f64 / 30.0;
+                x += pauses.iter().map(|p| (s - p).abs()).fold(f64::INFINITY, f64::min) * 2.0;
+                [x, 0.5 * x, 0.0]
+            })
+            .collect();
+        Seq::new(30.0, 3, data).unwrap()
+    };
+    let clean = peaked(&half);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let jitter = |s: &Seq, amp: f64, rng: &mut ChaCha8Rng| {
+        Seq::new(s.fps, s.dim, s.data.iter().map(|v| v + amp * (rng.random::<f64>() - 0.5)).collect()).unwrap()
+    };
+    let noisy = jitter(&clean, 1.5, &mut rng);
+    let p = BeatParams::default();
+    let raw = |m: &Seq| beat_consistency(&onsets, &motion_beats(m, p.order).unwrap(), p.sigma_s).unwrap();
+    let ref_speed = { let v = joint_speed(&clean).unwrap(); v.iter().sum::<f64>() / v.len() as f64 };
+    let filt = |m: &Seq| beat_consistency(&onsets, &motion_beats_filtered(m, &p, ref_speed).unwrap(), p.filtered_sigma_s).unwrap();
+    let (rc, rn, fc, fn_) = (raw(&clean), raw(&noisy), filt(&clean), filt(&noisy));
+    println!("plain BC clean {rc:.3} jittered {rn:.3}; filtered clean {fc:.3} jittered {fn_:.3}");
+    assert!(rn > rc + 0.1, "plain BC rewards jitter: clean {rc}, jittered {rn}");
+    assert!(fn_ <= fc + 0.02, "filtered BC must not: clean {fc}, jittered {fn_}");
+    let aligned = peaked(&onsets);
+    let shuffled: Vec<f64> = onsets.iter().map(|_| rng.random::<f64>() * 9.5).collect();
+    let other = peaked(&shuffled);
+    let (fa, fs) = (filt(&aligned), filt(&other));
+    assert!(fa > 0.9 && fa > fs + 0.2, "aligned {fa}, shuffled {fs}");
+    // a body at rest has no beats: the threshold drops the minima of a still pose's round-off
+    let still = Seq::new(30.0, 3, (0..300).flat_map(|t| [1e-9 * (t % 3) as f64, 0.0, 0.0]).collect()).unwrap();
+    assert!(motion_beats_filtered(&still, &p, ref_speed).unwrap().is_empty());
+}
+
 #[test]
 fn jerk_of_linear_motion_is_zero_and_scales_with_fps_cubed() {
     let lin = Seq::new(30.0, 3, (0..20).flat_map(|t| [t as f64, 2.0 * t as f64, 5.0]).collect()).unwrap();

@@ -201,9 +201,10 @@ fn e2e_bundle_from_all_runs() {
 fn e2e_vqvae_resume_across_dead_code_restarts_repeats_the_uninterrupted_run() {
     let c = corpus();
     let tmp = tempfile::tempdir().unwrap();
-    // The tiny preset restarts codes unused for 5 steps: pausing at 8 of 14 puts restarts on
-    // both sides of the pause.
+    // Codes unused for 5 steps restart (the tiny preset waits 20): pausing at 8 of 14 puts
+    // restarts on both sides of the pause.
     let steps = |cfg: &mut vqvae::VqTrainConfig| {
+        cfg.model.restart_after = 5;
         cfg.train.max_steps = Some(14);
         cfg.train.batch = 4;
         cfg.train.checkpoint_every = 100;

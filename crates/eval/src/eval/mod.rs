@@ -8,7 +8,8 @@
 //!
 //! What is computed, per system (formulas in [`crate::metrics`]):
 //! - per (take, seed) sequence: face L2 (eq. 20), LVD (eq. 19), velocity LVD, CCA and CCA after
-//!   PCA-8, BC (audio onsets vs. motion speed minima), jerk; per take the mean over seeds;
+//!   PCA-8 (positions and velocities), BC (audio onsets vs. motion speed minima; filtered and
+//!   plain forms, [`crate::metrics::beat`]), jerk; per take the mean over seeds;
 //! - over all sequences: FGD (Fréchet distance between the FGD encoder's latents of all
 //!   ground-truth windows and all generated windows), global CCA (all frames concatenated) and
 //!   per-sequence CCA mean ± std (population std over sequences), both on the 225 joint

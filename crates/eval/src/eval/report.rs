@@ -3,7 +3,8 @@
 //! `report.md` lays the numbers out like the paper's tables: table 1 (body: global CCA,
 //! per-sequence CCA, FGD), table 2 (face: LVD, L2), table 3 (ablations: LVD, L2, FGD, global CCA;
 //! only when several models are evaluated), each with the baseline rows under the models, then
-//! the metrics the paper does not report (CCA on PCA-8, velocity LVD, BC, L1div, jerk) and the
+//! the metrics the paper does not report (CCA on PCA-8 positions and velocities, velocity LVD,
+//! BC filtered and plain, L1div, jerk) and the
 //! plots. `report.json` holds the same rows with every per-take score.
 
 use std::fmt::Write as _;
@@ -172,7 +173,12 @@ pub fn markdown(r: &Report) -> String {
         s,
         "CCA on all 225 joint coordinates saturates near 1 for any realistic motion of the same \
          speaker; the PCA-8 columns project both sides on 8 principal components fitted on {} \
-         train takes first, so they separate synchronised from unsynchronised motion.\n",
+         train takes first, so they separate synchronised from unsynchronised motion; the PCA-8 \
+         velocity columns correlate the first differences of those projections, so slow posture, \
+         sway and weight shifts (few effective samples per take) cannot correlate by chance. \
+         BC takes motion beats from the speed smoothed with a Gaussian of 5 frames, keeps those \
+         above 0.1 × the ground truth's mean speed and uses σ = 0.1 s; BC (plain) is the BEAT form \
+         (every speed minimum, σ = 0.3 s), which rewards jitter.\n",
         r.pca_fit_takes
     );
     let rows: Vec<Vec<String>> = r
@@ -183,8 +189,11 @@ pub fn markdown(r: &Report) -> String {
                 x.label.clone(),
                 f(x.summary.cca_pca_global, 3),
                 ms(x.summary.cca_pca_seq_mean, x.summary.cca_pca_seq_std, 3),
+                f(x.summary.cca_pca_vel_global, 3),
+                ms(x.summary.cca_pca_vel_seq_mean, x.summary.cca_pca_vel_seq_std, 3),
                 f(x.summary.lvd_velocity, 5),
                 f(x.summary.bc, 3),
+                f(x.summary.bc_raw, 3),
                 f(x.summary.l1div_from_mean, 3),
                 f(x.summary.l1div_pairwise, 3),
                 f(x.summary.jerk, 0),
@@ -193,7 +202,7 @@ pub fn markdown(r: &Report) -> String {
         .collect();
     table(
         &mut s,
-        &["Model", "Global CCA (PCA-8)", "Per-seq. CCA (PCA-8)", "Velocity LVD ↓", "BC", "L1div (from mean)", "L1div (pairwise)", "Jerk (cm/s³)"],
+        &["Model", "Global CCA (PCA-8)", "Per-seq. CCA (PCA-8)", "Global CCA (PCA-8 velocity)", "Per-seq. CCA (PCA-8 velocity)", "Velocity LVD ↓", "BC", "BC (plain)", "L1div (from mean)", "L1div (pairwise)", "Jerk (cm/s³)"],
         &rows,
     );
 

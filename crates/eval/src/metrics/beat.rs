@@ -11,6 +11,20 @@
 //!   time `(t + ½) / fps` (the midpoint of the difference). Motion beats: strict local minima of
 //!   `v` within `order` frames on each side ([`argrelmin`], scipy
 //!   `argrelextrema(v, np.less, order, mode="clip")`: the first and last values never qualify).
+//! - Filtered motion beats ([`motion_beats_filtered`], the `bc` column of reports; the plain
+//!   form above is kept as `bc_raw`): without them BC rewards jitter, since every speed
+//!   minimum of noise counts as a beat and a dense set of beats lies near every onset (noise
+//!   scored above ground truth). Two published steps remove that:
+//!   1. the speed curve is smoothed with a Gaussian of σ = `smooth_frames` frames before the
+//!      minima are taken (Bailando / HA2G's `gaussian_filter(kinetic_vel, 5)`; scipy
+//!      `gaussian_filter1d(v, σ, mode="reflect", truncate=4.0)`: radius `⌊4σ + ½⌋`, weights
+//!      `e^{−k²/2σ²}` normalised to sum 1, the curve reflected about its end samples
+//!      (`… v₁ v₀ | v₀ v₁ …`));
+//!   2. a minimum counts only where the (smoothed) speed exceeds `min_speed_rel` × a reference
+//!      speed (EMAGE's BC: speed divided by the mean training speed must exceed 0.10, so a
+//!      joint at rest does not produce beats); the reference is the mean speed of the
+//!      ground-truth set the system is scored against.
+//!   With σ = 0.1 s for the Gaussian of the formula (Bailando's `2·9` frames² at 30 fps).
 //! - Audio onsets: librosa 0.11's `onset_detect` on an onset-strength envelope (the `"mel"`
 //!   front end's onset column, 100 fps: `onset_strength(S=logmel)`, see crates/features):
 //!   the envelope is shifted to minimum 0 and divided by (max + tiny), then
@@ -120,23 +134,32 @@ pub fn argrelmin(v: &[f64], order: usize) -> Vec<usize> {
     out
 }
 
-/// Parameters of [`beat_consistency`].
+/// Parameters of [`beat_consistency`] and the motion beats (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BeatParams {
-    /// σ of the Gaussian, seconds.
+    /// σ of the Gaussian of the BC formula, seconds (plain form).
     pub sigma_s: f64,
     /// Neighbours on each side a speed minimum must beat.
     pub order: usize,
+    /// Filtered form: Gaussian σ (frames) that smooths the speed curve.
+    pub smooth_frames: f64,
+    /// Filtered form: a beat's speed must exceed this × the reference speed.
+    pub min_speed_rel: f64,
+    /// Filtered form: σ of the BC formula, seconds.
+    pub filtered_sigma_s: f64,
 }
 
 impl Default for BeatParams {
+    /// Plain: BEAT / EMAGE `(σ 0.3 s, order 7)`; filtered: speed smoothed with σ 5 frames,
+    /// beats above 0.10 × the reference speed, σ 0.1 s (module docs).
     fn default() -> Self {
-        BeatParams { sigma_s: 0.3, order: 7 }
+        BeatParams { sigma_s: 0.3, order: 7, smooth_frames: 5.0, min_speed_rel: 0.1, filtered_sigma_s: 0.1 }
     }
 }
 
-/// Motion beat times (seconds) of joint positions `frames × 3J` (module docs).
-pub fn motion_beats(pos: &Seq, order: usize) -> Result<Vec<f64>, MetricError> {
+/// Mean joint speed per frame difference, `v_t = (1/J) Σ_j ‖p_{t+1,j} − p_{t,j}‖ · fps`
+/// (`n − 1` values, module docs).
+pub fn joint_speed(pos: &Seq) -> Result<Vec<f64>, MetricError> {
     if !pos.dim.is_multiple_of(3) {
         return Err(MetricError::Shape(format!("joint positions need a width divisible by 3, got {}", pos.dim)));
     }
@@ -152,6 +175,42 @@ pub fn motion_beats(pos: &Seq, order: usize) -> Result<Vec<f64>, MetricError> {
         }
         v.push(s / j as f64 * pos.fps);
     }
+    Ok(v)
+}
+
+/// scipy `gaussian_filter1d(x, sigma, mode="reflect", truncate=4.0)` (module docs); `sigma ≤ 0`
+/// returns `x` unchanged.
+pub fn gaussian_filter1d(x: &[f64], sigma: f64) -> Vec<f64> {
+    let n = x.len();
+    if sigma <= 0.0 || n == 0 {
+        return x.to_vec();
+    }
+    let r = (4.0 * sigma + 0.5) as isize;
+    let w: Vec<f64> = (-r..=r).map(|k| (-0.5 * (k * k) as f64 / (sigma * sigma)).exp()).collect();
+    let sum: f64 = w.iter().sum();
+    // half-sample symmetric reflection, repeated for kernels longer than the signal
+    let at = |i: isize| -> f64 {
+        let p = 2 * n as isize;
+        let mut m = i.rem_euclid(p);
+        if m >= n as isize {
+            m = p - 1 - m;
+        }
+        x[m as usize]
+    };
+    (0..n as isize).map(|i| (-r..=r).zip(&w).map(|(k, wk)| wk * at(i + k)).sum::<f64>() / sum).collect()
+}
+
+/// Filtered motion beat times (seconds): minima of the smoothed speed whose speed exceeds
+/// `p.min_speed_rel × ref_speed` (module docs). `ref_speed`: the ground truth's mean speed.
+pub fn motion_beats_filtered(pos: &Seq, p: &BeatParams, ref_speed: f64) -> Result<Vec<f64>, MetricError> {
+    let v = gaussian_filter1d(&joint_speed(pos)?, p.smooth_frames);
+    let floor = p.min_speed_rel * ref_speed;
+    Ok(argrelmin(&v, p.order).into_iter().filter(|&t| v[t] > floor).map(|t| (t as f64 + 0.5) / pos.fps).collect())
+}
+
+/// Motion beat times (seconds) of joint positions `frames × 3J` (module docs).
+pub fn motion_beats(pos: &Seq, order: usize) -> Result<Vec<f64>, MetricError> {
+    let v = joint_speed(pos)?;
     Ok(argrelmin(&v, order).into_iter().map(|t| (t as f64 + 0.5) / pos.fps).collect())
 }
 

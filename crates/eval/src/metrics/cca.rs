@@ -25,6 +25,15 @@
 //! correlation tends to 1, as in sklearn (issue 6: on 225 joint coordinates CCA saturates for
 //! short takes; use the PCA-projected variant, [`Pca`], to tell sync from no sync).
 //!
+//! Velocity variant ([`velocity`], the `cca_pca_vel_*` columns): the same CCA on the first
+//! differences `x_{t+1} − x_t` of the PCA-projected sequences (per take, so no difference spans
+//! two takes). Positions of co-speech motion are dominated by slow components (posture, sway,
+//! weight shifts) that have few effective samples per take, so two unrelated takes reach
+//! canonical correlations near 1 by chance (on the synthetic corpus an out-of-sync take of the
+//! same speaker scores 0.97 per sequence on PCA-8 positions); differencing whitens them and
+//! leaves the movements whose timing the audio drives. The paper-style position CCA stays
+//! reported beside it.
+//!
 //! Hand-written (not a crate): no Rust crate reproduces sklearn's NIPALS CCA.
 
 use nalgebra::{DMatrix, DVector, SymmetricEigen};
@@ -177,6 +186,16 @@ fn concat_pairs(gen: &[Seq], real: &[Seq]) -> Result<(Vec<f64>, usize, Vec<f64>,
         y.extend_from_slice(&r.data);
     }
     Ok((x, px, y, py))
+}
+
+/// First differences along time, `frames − 1` rows (errors on fewer than 2 frames).
+pub fn velocity(s: &Seq) -> Result<Seq, MetricError> {
+    if s.frames() < 2 {
+        return Err(MetricError::TooShort(format!("velocity needs at least 2 frames, got {}", s.frames())));
+    }
+    let d = s.dim;
+    let data: Vec<f64> = s.data[d..].iter().zip(&s.data[..s.data.len() - d]).map(|(b, a)| b - a).collect();
+    Seq::new(s.fps, d, data)
 }
 
 /// Per-sequence CCA: one value per pair, with their mean and population std (`np.std`).

@@ -8,8 +8,11 @@ pub mod frechet;
 pub mod motion;
 pub mod stats;
 
-pub use beat::{argrelmin, beat_consistency, motion_beats, onset_times, peak_pick, BeatParams, PeakPick};
-pub use cca::{cca_first, cca_global, cca_per_sequence, CcaSummary, Pca};
+pub use beat::{
+    argrelmin, beat_consistency, gaussian_filter1d, joint_speed, motion_beats, motion_beats_filtered, onset_times, peak_pick, BeatParams,
+    PeakPick,
+};
+pub use cca::{cca_first, cca_global, cca_per_sequence, velocity, CcaSummary, Pca};
 pub use face::{face_l2, lvd, lvd_velocity};
 pub use frechet::{frechet_distance, frechet_from_latents, Gaussian};
 pub use motion::{jerk, l1_div_from_mean, l1_div_pairwise};

@@ -4,6 +4,13 @@
 //! step's codes and dead codes are restarted ([`VqVae::restart_dead_codes`]); codebook usage is
 //! written to `RUN/codebook.json`. Paper optimiser: Adam lr 1e-4, β (0.5, 0.98), batch 256.
 //!
+//! Face channel weights (`data.face_in_own_units`, on in both presets): the streams are
+//! normalised per channel, so a blendshape that never moves (std at the 1e-3 level: 34 of the
+//! synthetic corpus's 51, noise or a constant) weighs as much in L_rec as jawOpen (std 0.16).
+//! With the flag each face channel's terms are weighted by `σ_c / mean_k σ_k` (σ the training
+//! std of the raw weight, [`face_own_unit_weights`]): the face is measured in blendshape units,
+//! its weights averaging 1 so the face/body balance is unchanged. Body channels weigh 1.
+//!
 //! Resume: the codebook monitor (dead-code timers, usage counts) and the restart count are the
 //! task's state, saved in every checkpoint (`Task::state`), so a resumed run restarts the same
 //! codes at the same steps as an uninterrupted one.
@@ -30,6 +37,11 @@ pub struct VqData {
     /// Frames per window (a multiple of the model's `downsample`).
     pub window: usize,
     pub stride: usize,
+    /// Weigh each face channel in L_rec by its training std over the mean face std, so the
+    /// face is measured in its own units (blendshape weight) rather than per-channel
+    /// normalised units (module docs). `false`: every normalised channel weighs 1.
+    #[serde(default)]
+    pub face_in_own_units: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -47,7 +59,7 @@ impl VqTrainConfig {
     pub fn paper() -> Self {
         Self {
             model: VqVaeConfig::paper(),
-            data: VqData { window: 64, stride: 8 },
+            data: VqData { window: 64, stride: 8, face_in_own_units: true },
             optim: OptimConfig::adam(1e-4, 0.5, 0.98),
             schedule: ScheduleConfig::constant(),
             train: LoopConfig { batch: 256, epochs: 200, max_steps: None, checkpoint_every: 1000, max_valid_batches: 20, seed: 0 },
@@ -57,7 +69,7 @@ impl VqTrainConfig {
     pub fn tiny() -> Self {
         Self {
             model: VqVaeConfig::tiny(),
-            data: VqData { window: 32, stride: 8 },
+            data: VqData { window: 32, stride: 8, face_in_own_units: true },
             optim: OptimConfig::adam(1e-3, 0.5, 0.98),
             schedule: ScheduleConfig::cosine(20, 0.1),
             train: LoopConfig { batch: 16, epochs: 20, max_steps: None, checkpoint_every: 200, max_valid_batches: 8, seed: 0 },
@@ -97,6 +109,17 @@ pub struct VqTask<'a> {
     monitor: RefCell<CodebookMonitor>,
     last: RefCell<Option<VqVaeOutput>>,
     restarted: RefCell<u64>,
+    /// L_rec channel weights `[D+F]` (None: all 1).
+    rec_weights: Option<Vec<f32>>,
+}
+
+/// L_rec channel weights: 1 for every body channel, `σ_c / mean_k σ_k` for face channel c
+/// (σ the training std of the raw blendshape weight), so the face channels average 1.
+pub fn face_own_unit_weights(body_dim: usize, face_std: &[f32]) -> Vec<f32> {
+    let mean = face_std.iter().map(|&s| s as f64).sum::<f64>() / face_std.len().max(1) as f64;
+    let mut w = vec![1.0f32; body_dim];
+    w.extend(face_std.iter().map(|&s| if mean > 0.0 { (s as f64 / mean) as f32 } else { 1.0 }));
+    w
 }
 
 impl<'a> VqTask<'a> {
@@ -110,6 +133,10 @@ impl<'a> VqTask<'a> {
             monitor: RefCell::new(CodebookMonitor::new(&cfg.model)),
             last: RefCell::new(None),
             restarted: RefCell::new(0),
+            rec_weights: cfg
+                .data
+                .face_in_own_units
+                .then(|| face_own_unit_weights(cfg.model.body_dim, &ds.stats_of(Stream::Face).std)),
         }
     }
 
@@ -139,7 +166,8 @@ impl Task for VqTask<'_> {
         let face = tensor3(b.face.clone(), [b.b, t, fd], device);
         let target = Tensor::cat(vec![body.clone(), face.clone()], 2);
         let out = model.forward(face, body);
-        let loss = model.loss(&out, target, rng).total;
+        let w = self.rec_weights.as_ref().map(|w| Tensor::<1>::from_floats(w.as_slice(), device));
+        let loss = model.loss_weighted(&out, target, w.as_ref(), rng).total;
         if device.is_autodiff() {
             *self.last.borrow_mut() = Some(out);
         }
