@@ -35,6 +35,9 @@ fn v(x: Option<f64>, what: &str) -> f64 {
     x.unwrap_or_else(|| panic!("{what} was not computed"))
 }
 
+const BODY_STEPS: u64 = 500;
+const VQ_STEPS: u64 = 1500;
+
 #[test]
 fn e2e_trained_model_beats_the_baselines() {
     let untrained = std::env::var("UNIGESTURE_E2E_UNTRAINED").is_ok_and(|v| v == "1");
@@ -65,11 +68,11 @@ fn e2e_trained_model_beats_the_baselines() {
     let fr = face::train_face(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = steps(2500), &RunOptions::new(d("face"))).unwrap();
     eprintln!("face: {} steps, loss {:?} -> {:?}, valid {:?}, {:.1} s", fr.steps, fr.first_loss, fr.last_loss, fr.last_valid_loss, t.elapsed().as_secs_f64());
     let t = Instant::now();
-    let br = body::train_body(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = steps(500), &RunOptions::new(d("body"))).unwrap();
+    let br = body::train_body(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = steps(BODY_STEPS), &RunOptions::new(d("body"))).unwrap();
     eprintln!("body: {} steps, loss {:?} -> {:?}, valid {:?}, {:.1} s", br.steps, br.first_loss, br.last_loss, br.last_valid_loss, t.elapsed().as_secs_f64());
     let t = Instant::now();
-    let (vr, _) = vqvae::train_vqvae(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = steps(1500), &RunOptions::new(d("vq"))).unwrap();
-    eprintln!("vqvae: {} steps, loss {:?} -> {:?}, {:.1} s", vr.steps, vr.first_loss, vr.last_loss, t.elapsed().as_secs_f64());
+    let (vr, books) = vqvae::train_vqvae(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = steps(VQ_STEPS), &RunOptions::new(d("vq"))).unwrap();
+    eprintln!("vqvae: {} steps, loss {:?} -> {:?}, {:.1} s; codebook {books:?}", vr.steps, vr.first_loss, vr.last_loss, t.elapsed().as_secs_f64());
     let t = Instant::now();
     let gr = fgd::train_fgd(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = Some(300), &RunOptions::new(d("fgd"))).unwrap();
     eprintln!("fgd: {} steps, loss {:?} -> {:?}, {:.1} s", gr.steps, gr.first_loss, gr.last_loss, t.elapsed().as_secs_f64());
@@ -102,52 +105,81 @@ fn e2e_trained_model_beats_the_baselines() {
     let gt = &row(&report.systems, "GT vs GT").summary;
     assert!(v(gt.fgd, "GT FGD").abs() < 1e-6 && v(gt.face_l2, "GT L2") == 0.0, "the ceiling is exact");
 
-    // Measured on 2026-12-13 (dev profile, 2 shared cores; the whole test 187-242 s):
+    // Measured on 2026-12-14 (dev profile, 2 cores shared with other builds; the whole test
+    // 156-181 s, of which VQ-VAE 88-95 s, eval 33-40 s). Columns: FGD, global CCA on the 225 joint
+    // coordinates (the paper's), PCA-8 CCA global and per sequence, PCA-8 velocity CCA global
+    // and per sequence (metrics::cca docs), LVD, face L2, BC (filtered: smoothed speed, speed
+    // threshold, σ 0.1 s) and BC (plain BEAT form, σ 0.3 s), jerk (GT 3920):
     //
-    //   row                       FGD    CCA    CCA-PCA8  LVD     L2      BC     jerk
-    //   UnifiedGesture-F (fused)  240.2  0.944  0.644     0.2861  0.3700  0.708   707
-    //   - VQVAE (F̂, B̂ direct)    133.9  0.956  0.809     0.0756  0.1369  0.861  5084
-    //   mean pose                 322.1  –      –         0.2878  0.3726  0.000     0
-    //   other take (out of sync)    0.0  0.938  0.821     0.3820  0.4934  0.760  3920
-    //   time-reversed GT            0.3  0.918  0.823     0.3633  0.4934  0.769  3920
-    //   matched noise             300.6  0.535  0.114     0.4166  0.5621  0.865  6.1e5
+    //   row                       FGD    CCA    PCA8   /seq   PCA8v  /seq   LVD    L2     BC     BCraw  jerk
+    //   UnifiedGesture-F (fused)   94.3  0.957  0.681  0.834  0.640  0.692  0.198  0.270  0.214  0.828   5749
+    //   - VQVAE (F̂, B̂ direct)    132.1  0.955  0.807  0.776  0.230  0.370  0.076  0.137  0.126  0.863   4981
+    //   GT vs GT                    0.0  1.000  1.000  1.000  1.000  1.000  0.000  0.000  0.183  0.777   3920
+    //   mean pose                 322.1  –      –      –      –      –      0.288  0.373  0.000  0.000      0
+    //   other take (out of sync)    0.0  0.938  0.821  0.967  0.431  0.607  0.382  0.493  0.227  0.760   3920
+    //   time-reversed GT            0.3  0.918  0.823  0.944  0.432  0.634  0.363  0.493  0.219  0.769   3920
+    //   matched noise             300.6  0.535  0.114  0.244  0.049  0.186  0.417  0.562  0.250  0.865  6.1e5
     //
     // Untrained (UNIGESTURE_E2E_UNTRAINED=1: face, body and VQ-VAE 1 step each, FGD encoder
-    // trained as above), the same run otherwise:
+    // trained as above), the same run otherwise; every check below fails (8 of 8):
     //
-    //   UnifiedGesture-F (fused)  313.9  0.651  0.144     0.2872  0.3693  0.348    52
-    //   - VQVAE (F̂, B̂ direct)    190.6  0.958  0.761     0.3238  0.4095  0.825  10211
+    //   UnifiedGesture-F (fused)  315.2  0.662  0.310  0.433  0.098  0.227  0.286  0.367  0.000  0.833     27
+    //   - VQVAE (F̂, B̂ direct)    190.5  0.959  0.761  0.683  0.247  0.324  0.324  0.410  0.305  0.825  10209
     //
-    // So global CCA (225 coordinates, saturated) and BC (which rewards jitter: noise scores
-    // highest) cannot tell an untrained body from a trained one, and neither can a loose FGD
-    // margin (the untrained diffusion output is near the mean pose plus noise). The assertions
-    // below are the ones that separate the two: face L2 / LVD at half the out-of-sync
-    // baseline (untrained 0.83× / 0.85×), FGD at half the mean pose's (untrained 0.59×, fused
-    // 0.97×), and BC above the out-of-sync baseline only together with a jerk within 1.6× of
-    // the ground truth's (untrained 2.6×).
+    // Before the VQ-VAE fix (tiny preset 32 channels, 32 codes × 16, L1, λ_con 0.5; 2026-12-13)
+    // the fused row was FGD 240.2, LVD 0.286, L2 0.370 (the mean face's 0.373), jerk 707: the L1
+    // reconstruction kept the sparse blendshapes (lip rounding, closure, blinks) at their most
+    // frequent value and L_con erased what only the face carries (models vqvae docs). Codebook:
+    // before 32/32 codes used, perplexity 28.0 over training, 45 % of positions with the face
+    // and body streams on the same code; now 128/128, perplexity 113, 9 % on the same code.
     //
-    // The claims are asserted on the networks' own outputs (the "- VQVAE" row: face generator
-    // F̂ and body diffusion B̂): the tiny VQ-VAE, after 1500 steps, already brings the body's
-    // FGD below the mean pose's but still smooths the face to about the mean face (its L2
-    // 0.370 vs the mean pose's 0.373) and damps the motion (jerk 707 vs 3920).
-    let (l2, l2_o) = (v(m.face_l2, "L2"), v(other.face_l2, "other L2"));
-    let (lvd, lvd_o) = (v(m.lvd, "LVD"), v(other.lvd, "other LVD"));
-    let (fgd_m, fgd_mean) = (v(m.fgd, "FGD"), v(mean.fgd, "mean-pose FGD"));
-    let (cca, cca_o) = (v(m.cca_global, "CCA"), v(other.cca_global, "other CCA"));
-    let (bc, bc_o) = (v(m.bc, "BC"), v(other.bc, "other BC"));
+    // What the table shows, and why the checks are these:
+    // - Face: the fused face is well below the out-of-sync baseline (0.55× L2, 0.52× LVD;
+    //   untrained 0.74× / 0.75×), the networks' own face more so (0.28× / 0.20×).
+    // - FGD: fused 0.29× the mean pose's (untrained 0.98×), the diffusion's own 0.41× (0.59×).
+    // - CCA: the paper's global CCA saturates (untrained 0.96, out-of-sync 0.94) and PCA-8
+    //   positions correlate by chance (out-of-sync 0.82 global, 0.97 per sequence: sway,
+    //   breathing and weight shifts are slow, so a 15-s take has few effective samples). On
+    //   velocities of the same projection the out-of-sync take drops to 0.43 and noise to 0.05;
+    //   the fused body reaches 0.64 (untrained 0.10). The diffusion's own body does not (0.23,
+    //   untrained 0.25): with 500 steps its timing is not learnt; the fused body's is, from
+    //   the face stream through the joint decoder. So the CCA check is on the fused row.
+    // - BC: not asserted above out-of-sync. In this corpus the ground truth itself scores below
+    //   the out-of-sync take (filtered 0.183 vs 0.227; plain 0.777 vs 0.760 is within noise):
+    //   the synth's strokes peak 0.25 s after a stressed vowel starts, so speed minima need not
+    //   fall on audio onsets (not analysed further). A model that learnt the data's timing
+    //   exactly could not pass such a check. The filtered form no longer rewards jitter (tests/properties.rs) but noise still
+    //   scores 0.25 > GT 0.18 here. The plain form is kept in the check it had: above the
+    //   out-of-sync baseline only together with a jerk within 1.6× the ground truth's.
+
+    // Every check, evaluated before any assertion so a failing run reports all of them.
+    let mut checks: Vec<(bool, String)> = Vec::new();
+    let mut check = |ok: bool, msg: String| checks.push((ok, msg));
+    let ratio = |a: f64, b: f64| a / b;
+    // the fused output (UnifiedGesture-F)
+    let (l2_f, l2_o) = (v(full.face_l2, "fused L2"), v(other.face_l2, "other L2"));
+    let (lvd_f, lvd_o) = (v(full.lvd, "fused LVD"), v(other.lvd, "other LVD"));
+    let (fgd_f, fgd_mean) = (v(full.fgd, "fused FGD"), v(mean.fgd, "mean-pose FGD"));
+    let (vcca_f, vcca_o) = (v(full.cca_pca_vel_global, "fused velocity CCA"), v(other.cca_pca_vel_global, "other velocity CCA"));
+    check(l2_f < 0.65 * l2_o, format!("fused face L2 {l2_f:.4} not well below out-of-sync {l2_o:.4} ({:.2}×; measured 0.55×)", ratio(l2_f, l2_o)));
+    check(lvd_f < 0.65 * lvd_o, format!("fused LVD {lvd_f:.4} not well below out-of-sync {lvd_o:.4} ({:.2}×; measured 0.52×)", ratio(lvd_f, lvd_o)));
+    check(fgd_f < 0.5 * fgd_mean, format!("fused FGD {fgd_f:.2} not well below the mean pose {fgd_mean:.2} ({:.2}×; measured 0.29×)", ratio(fgd_f, fgd_mean)));
+    check(vcca_f > vcca_o + 0.1, format!("fused PCA-8 velocity CCA {vcca_f:.3} not above out-of-sync {vcca_o:.3} + 0.1 (measured 0.640 vs 0.431)"));
+    // the networks' own outputs (the "- VQVAE" row: face generator F̂, body diffusion B̂)
+    let (l2, lvd) = (v(m.face_l2, "L2"), v(m.lvd, "LVD"));
+    let fgd_m = v(m.fgd, "FGD");
+    let (bc_raw, bc_raw_o) = (v(m.bc_raw, "plain BC"), v(other.bc_raw, "other plain BC"));
     let (jerk, jerk_gt) = (v(m.jerk, "jerk"), v(m.jerk_gt, "GT jerk"));
-    let fgd_full = v(full.fgd, "fused FGD");
-    eprintln!(
-        "face L2 {l2:.4} vs {l2_o:.4}; LVD {lvd:.4} vs {lvd_o:.4}; FGD {fgd_m:.3} (fused {fgd_full:.3}) vs mean pose {fgd_mean:.3}; \
-         CCA {cca:.4} vs {cca_o:.4}; BC {bc:.3} vs {bc_o:.3}; jerk {jerk:.0} vs GT {jerk_gt:.0}"
+    check(l2 < 0.5 * l2_o, format!("face L2 {l2:.4} not well below out-of-sync {l2_o:.4} ({:.2}×; measured 0.28×)", ratio(l2, l2_o)));
+    check(lvd < 0.5 * lvd_o, format!("LVD {lvd:.4} not well below out-of-sync {lvd_o:.4} ({:.2}×; measured 0.20×)", ratio(lvd, lvd_o)));
+    check(fgd_m < 0.5 * fgd_mean, format!("FGD {fgd_m:.2} not well below the mean pose {fgd_mean:.2} ({:.2}×; measured 0.41×)", ratio(fgd_m, fgd_mean)));
+    check(
+        bc_raw > bc_raw_o && jerk < 1.6 * jerk_gt,
+        format!("plain BC {bc_raw:.3} vs out-of-sync {bc_raw_o:.3} with jerk {jerk:.0} vs GT {jerk_gt:.0} (measured 0.863 vs 0.760, 1.27×)"),
     );
-    assert!(l2 < 0.5 * l2_o, "face L2 {l2} not well below the out-of-sync baseline {l2_o} (measured 0.28×)");
-    assert!(lvd < 0.5 * lvd_o, "LVD {lvd} not well below the out-of-sync baseline {lvd_o} (measured 0.20×)");
-    assert!(fgd_m < 0.5 * fgd_mean, "FGD {fgd_m} not well below the mean pose {fgd_mean} (measured 0.42×)");
-    assert!(fgd_full < 0.9 * fgd_mean, "fused FGD {fgd_full} not below the mean pose {fgd_mean} (measured 0.75×)");
-    assert!(bc > bc_o && jerk < 1.6 * jerk_gt, "BC {bc} vs out-of-sync {bc_o} with jerk {jerk} vs GT {jerk_gt} (measured 0.861 vs 0.760, 1.3×)");
-    // Not asserted: CCA. Global CCA is above the out-of-sync baseline (0.956 vs 0.938) but so
-    // is the untrained model's (0.958); on PCA-8 the trained model stays below it (0.809 vs
-    // 0.821): with this budget the body's timing is not learnt well enough to show in the
-    // correlation.
+    for (ok, msg) in &checks {
+        eprintln!("{} {msg}", if *ok { "ok  " } else { "FAIL" });
+    }
+    let failed: Vec<&String> = checks.iter().filter(|c| !c.0).map(|c| &c.1).collect();
+    assert!(failed.is_empty(), "{} of {} checks failed: {failed:#?}", failed.len(), checks.len());
 }
