@@ -54,7 +54,7 @@ fn cca_after_pca_matches_sklearn() {
         let pca = Pca::fit(&[seq("train")], k).unwrap();
         let g = pca.project(&seq("gen")).unwrap();
         let r = pca.project(&seq("real")).unwrap();
-        close("cca_pca", cca_global(&[g.clone()], &[r.clone()]).unwrap(), c["cca"].as_f64().unwrap());
+        close("cca_pca", cca_global(std::slice::from_ref(&g), std::slice::from_ref(&r)).unwrap(), c["cca"].as_f64().unwrap());
         let (gv, rv) = (velocity(&g).unwrap(), velocity(&r).unwrap());
         assert_eq!(gv.frames(), g.frames() - 1);
         close("cca_pca velocity", cca_global(&[gv], &[rv]).unwrap(), c["cca_vel"].as_f64().unwrap());

@@ -24,7 +24,8 @@
 //!      speed (EMAGE's BC: speed divided by the mean training speed must exceed 0.10, so a
 //!      joint at rest does not produce beats); the reference is the mean speed of the
 //!      ground-truth set the system is scored against.
-//!   With σ = 0.1 s for the Gaussian of the formula (Bailando's `2·9` frames² at 30 fps).
+//!   3. the formula's σ is 0.1 s (Bailando's `exp(−d²/(2·9))` in frames is σ = 3 frames,
+//!      0.1 s at 30 fps; SAiD's default σ = 0.1 s).
 //! - Audio onsets: librosa 0.11's `onset_detect` on an onset-strength envelope (the `"mel"`
 //!   front end's onset column, 100 fps: `onset_strength(S=logmel)`, see crates/features):
 //!   the envelope is shifted to minimum 0 and divided by (max + tiny), then
