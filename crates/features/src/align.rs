@@ -16,6 +16,20 @@ pub fn frames_for(duration_s: f64, fps: f64) -> usize {
     }
 }
 
+/// The taps of [`align_to`]: for each output frame `i` in order, `(i0, i1, w)` with
+/// `y_i = (1 − w)·x[i0] + w·x[i1]`. `n_in` must be positive. The one place the align-corners
+/// mapping is written (the face encoder's training-time interpolation matrix uses it too).
+pub fn align_taps(n_in: usize, n_out: usize) -> impl Iterator<Item = (usize, usize, f32)> {
+    assert!(n_in > 0, "align_taps needs at least one input frame");
+    let scale = if n_out > 1 { (n_in - 1) as f64 / (n_out - 1) as f64 } else { 0.0 };
+    (0..n_out).map(move |i| {
+        let p = i as f64 * scale;
+        let i0 = (p.floor() as usize).min(n_in - 1);
+        let i1 = (i0 + 1).min(n_in - 1);
+        (i0, i1, (p - i0 as f64) as f32)
+    })
+}
+
 /// Resample `m` to `n_out` frames by linear interpolation with align-corners semantics, the
 /// behaviour of PyTorch `F.interpolate(x, size=n_out, mode="linear", align_corners=True)`:
 ///
@@ -31,12 +45,7 @@ pub fn align_to(m: &FeatureMatrix, n_out: usize, out_fps: f64) -> FeatureMatrix 
     if n_in == 0 || n_out == 0 {
         return out;
     }
-    let scale = if n_out > 1 { (n_in - 1) as f64 / (n_out - 1) as f64 } else { 0.0 };
-    for i in 0..n_out {
-        let p = i as f64 * scale;
-        let i0 = (p.floor() as usize).min(n_in - 1);
-        let i1 = (i0 + 1).min(n_in - 1);
-        let w = (p - i0 as f64) as f32;
+    for (i, (i0, i1, w)) in align_taps(n_in, n_out).enumerate() {
         let (a, b) = (m.row(i0), m.row(i1));
         let dst = out.row_mut(i);
         for d in 0..dim {

@@ -11,7 +11,7 @@ pub mod cache;
 mod matrix;
 pub mod mel;
 
-pub use align::{align_to, frames_for};
+pub use align::{align_taps, align_to, frames_for};
 pub use cache::{read_features, write_features, FeatureCache};
 pub use matrix::FeatureMatrix;
 pub use mel::{MelConfig, MelFeatures};

@@ -131,12 +131,7 @@ pub fn align_matrix(n_in: usize, n_out: usize) -> Vec<f32> {
     if n_in == 0 {
         return a;
     }
-    let scale = if n_out > 1 { (n_in - 1) as f64 / (n_out - 1) as f64 } else { 0.0 };
-    for i in 0..n_out {
-        let p = i as f64 * scale;
-        let i0 = (p.floor() as usize).min(n_in - 1);
-        let i1 = (i0 + 1).min(n_in - 1);
-        let w = (p - i0 as f64) as f32;
+    for (i, (i0, i1, w)) in unigesture_features::align_taps(n_in, n_out).enumerate() {
         a[i * n_in + i0] += 1.0 - w;
         a[i * n_in + i1] += w;
     }
