@@ -183,3 +183,139 @@ fn e2e_trained_model_beats_the_baselines() {
     let failed: Vec<&String> = checks.iter().filter(|c| !c.0).map(|c| &c.1).collect();
     assert!(failed.is_empty(), "{} of {} checks failed: {failed:#?}", failed.len(), checks.len());
 }
+
+/// The synthetic corpus's own beat consistency (the e2e corpus: 3 speakers × 7 neutral takes ×
+/// 15 s, seed 11): ground truth against its audio, against another take of the same speaker,
+/// and with its motion beats shifted in time; plus where audio onsets and motion beats fall
+/// relative to the stressed vowels. Prints a table, asserts that the ground truth is in sync
+/// (BC highest near zero shift and above the out-of-sync take). A few seconds.
+#[test]
+fn synth_ground_truth_is_beat_consistent() {
+    use unigesture_eval::align::{audio_onsets, load_body};
+    use unigesture_eval::metrics::{beat_consistency, joint_speed, motion_beats, motion_beats_filtered, BeatParams};
+    let tmp = tempfile::tempdir().unwrap();
+    let rules = SynthRules::default();
+    let p = BeatParams::default();
+    let ids = [1, 2, 57, 9, 10, 11, 12];
+    // per speaker, per take: (onsets, filtered beats, plain beats, stressed vowel starts)
+    let mut takes: Vec<Vec<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)>> = Vec::new();
+    let mut loaded = Vec::new();
+    for spk in &SPEAKERS[..3] {
+        for id in ids {
+            let tid = TakeId::new(spk.id, spk.name, 0, id, id);
+            let take = synth_take(&rules, &tid, 15.0, 11);
+            let dir = tmp.path().join(spk.id.to_string());
+            write_take(&dir, &take, &rules).unwrap();
+            let (pos, _, _) = load_body(&dir.join(format!("{tid}.bvh"))).unwrap();
+            let on = audio_onsets(&dir.join(format!("{tid}.wav"))).unwrap();
+            let stressed: Vec<f64> = take.plan.syllables.iter().filter(|s| s.stressed).map(|s| s.vowel_start).collect();
+            let all: Vec<(f64, f64)> = take.plan.syllables.iter().map(|s| (s.onset, s.vowel_start)).collect();
+            loaded.push((spk.id, pos, on, stressed, all));
+        }
+    }
+    let (mut vs, mut vn) = (0.0, 0usize);
+    for l in &loaded {
+        let v = joint_speed(&l.1).unwrap();
+        vs += v.iter().sum::<f64>();
+        vn += v.len();
+    }
+    let ref_speed = vs / vn as f64;
+    for chunk in loaded.chunks(ids.len()) {
+        takes.push(
+            chunk
+                .iter()
+                .map(|l| (l.2.clone(), motion_beats_filtered(&l.1, &p, ref_speed).unwrap(), motion_beats(&l.1, p.order).unwrap(), l.3.clone()))
+                .collect(),
+        );
+    }
+    let nearest = |x: f64, set: &[f64]| set.iter().map(|m| m - x).fold(f64::INFINITY, |a, b| if b.abs() < a.abs() { b } else { a });
+    // onsets relative to each syllable's consonant onset and vowel start
+    let (mut d_on, mut d_vs) = (Vec::new(), Vec::new());
+    for l in &loaded {
+        for &(o, v) in &l.4 {
+            if o < v {
+                d_on.push(nearest(o, &l.2));
+                d_vs.push(nearest(v, &l.2));
+            }
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let within = |v: &[f64], w: f64| v.iter().filter(|d| d.abs() <= w).count() as f64 / v.len() as f64;
+    eprintln!(
+        "syllables with a consonant: nearest onset − consonant start median {:.3} s (within 20 ms {:.2}), − vowel start median {:.3} s (within 20 ms {:.2})",
+        median(&mut d_on.clone()),
+        within(&d_on, 0.02),
+        median(&mut d_vs.clone()),
+        within(&d_vs, 0.02)
+    );
+    let mut d_beat: Vec<f64> = Vec::new();
+    for t in takes.iter().flatten() {
+        for &v in &t.3 {
+            d_beat.push(nearest(v, &t.1));
+        }
+    }
+    let mut b_near = Vec::new();
+    for t in takes.iter().flatten() {
+        for &b in &t.1 {
+            b_near.push(nearest(b, &t.3));
+        }
+    }
+    eprintln!("filtered motion beat → nearest stressed vowel start: within 50 ms {:.2}", within(&b_near, 0.05));
+    let mut iso = 0usize;
+    for t in takes.iter().flatten() {
+        for (i, &v) in t.3.iter().enumerate() {
+            let prev = if i > 0 { v - t.3[i - 1] } else { 9.0 };
+            let next = t.3.get(i + 1).map(|n| n - v).unwrap_or(9.0);
+            if prev.min(next) > 0.5 {
+                iso += 1;
+            }
+        }
+    }
+    eprintln!("stressed vowels {} of which isolated (±0.5 s) {iso}", d_beat.len());
+    eprintln!("stressed vowel start → nearest filtered motion beat: median {:.3} s, within 50 ms {:.2}", median(&mut d_beat.clone()), within(&d_beat, 0.05));
+    let secs = 15.0 * loaded.len() as f64;
+    let (n_on, n_b): (usize, usize) = takes.iter().flatten().fold((0, 0), |(a, b), t| (a + t.0.len(), b + t.1.len()));
+    eprintln!("onsets {:.2}/s, filtered motion beats {:.2}/s", n_on as f64 / secs, n_b as f64 / secs);
+    // pooled BC (weighted by onset count, as the eval pools takes)
+    let pooled = |f: &dyn Fn(usize, usize) -> (Vec<f64>, Vec<f64>, f64)| {
+        let (mut s, mut n) = (0.0, 0usize);
+        for (si, spk) in takes.iter().enumerate() {
+            for k in 0..spk.len() {
+                let (on, beats, sigma) = f(si, k);
+                s += beat_consistency(&on, &beats, sigma).unwrap() * on.len() as f64;
+                n += on.len();
+            }
+        }
+        s / n as f64
+    };
+    let gt = |raw: bool| pooled(&|s, k| {
+        let t = &takes[s][k];
+        if raw { (t.0.clone(), t.2.clone(), p.sigma_s) } else { (t.0.clone(), t.1.clone(), p.filtered_sigma_s) }
+    });
+    let other = |raw: bool| pooled(&|s, k| {
+        let (t, o) = (&takes[s][k], &takes[s][(k + 1) % takes[s].len()]);
+        if raw { (t.0.clone(), o.2.clone(), p.sigma_s) } else { (t.0.clone(), o.1.clone(), p.filtered_sigma_s) }
+    });
+    let shifted = |dt: f64, raw: bool| pooled(&|s, k| {
+        let t = &takes[s][k];
+        let b = if raw { &t.2 } else { &t.1 };
+        (t.0.clone(), b.iter().map(|x| x + dt).collect(), if raw { p.sigma_s } else { p.filtered_sigma_s })
+    });
+    let (g, g_raw, o, o_raw) = (gt(false), gt(true), other(false), other(true));
+    eprintln!("BC filtered / plain: GT {g:.3} / {g_raw:.3}, other take {o:.3} / {o_raw:.3}");
+    let mut best = (0.0, f64::MIN);
+    for i in -8..=8 {
+        let dt = i as f64 * 0.05;
+        let (a, b) = (shifted(dt, false), shifted(dt, true));
+        if a > best.1 {
+            best = (dt, a);
+        }
+        eprintln!("  motion beats shifted {dt:+.2} s: BC {a:.3} / {b:.3}");
+    }
+    // measured (2026-12-14): GT 0.306, out-of-sync 0.257 (filtered); BC peaks within ±0.05 s
+    assert!(g > o + 0.03 && g > 1.1 * o, "ground truth BC {g:.3} not above the out-of-sync take's {o:.3}");
+    assert!(best.0.abs() <= 0.05, "BC peaks at a shift of {:+.2} s, not at 0", best.0);
+}

@@ -8,7 +8,7 @@
 //! (`name,start_time,end_time,duration,score` without header, one row per take: the
 //! emotion name, 0, duration, duration, BEAT class index); semantic `.txt`
 //! (tab-separated `name start_time end_time duration score keywords`, one `beat` row per
-//! arm stroke: score = stroke amplitude, keywords = the word).
+//! arm stroke, stroke start to retraction end: score = stroke amplitude, keywords = the word).
 //!
 //! Take ids ([`take_ids`]) cycle through speech ids and conversations chosen so that
 //! every split of both schemes is non-empty from 1 speaker × 3 takes on, and the
@@ -37,21 +37,33 @@
 //!
 //! Body (120 fps, standing pose of the embedded skeleton's frame 1, rotations added in
 //! the parent frame):
-//! - arm strokes: `stroke = 1.5·tanh(Σ stressed pulses / 1.5)`, pulse peak
-//!   `0.25 s / tempo` after the stressed vowel starts, weighted by the syllable's
-//!   loudness; shoulder flexion / abduction, elbow and wrist rotations
-//!   ([`GestureAxes`]) times speaker amplitude (0.6-1.4) × emotion gesture scale
-//!   (capped at 1.6); pulses are `h(τ) = (τ/tp)²·e^(2(1−τ/tp))` ([`motion::pulse`]);
-//!   dominant hand per speaker (right 50 %, left 30 %, both 20 %; off hand 0.3);
-//! - head nods (Head, Neck pitch) on stressed syllables, tp `0.15 s / tempo`;
+//! - arm strokes (beat gestures): `stroke = 1.5·tanh(Σ stressed g(t − vowel start) / 1.5)`,
+//!   each term weighted by the syllable's loudness; shoulder flexion / abduction, elbow and
+//!   wrist rotations ([`GestureAxes`]) times speaker amplitude (0.6-1.4) × emotion gesture
+//!   scale (capped at 1.6); dominant hand per speaker (right 50 %, left 30 %, both 20 %; off
+//!   hand 0.3). `g` ([`motion::stroke`]) is the gesture-phase sequence of McNeill (1992):
+//!   stroke (raised cosine, `0.15 s / tempo`), post-stroke hold (`0.3 s / tempo`),
+//!   retraction (`0.15 s / tempo`), timed by the phonological synchrony rule (the stroke
+//!   precedes or ends at the stressed syllable, never follows it): the hold is centred on
+//!   the stressed vowel's start, so the kinematic apex (the speed minimum, the motion beat
+//!   of beat consistency) lands on the syllable's audio onset (librosa's onset detector
+//!   fires at the vowel start: median +14 ms, crates/eval e2e_learning's BC test) and the
+//!   arm starts moving `0.3 s / tempo` before the vowel. The hold is long enough that the
+//!   apex survives the speed smoothing of the filtered BC (σ 5 frames at 30 fps);
+//! - head nods (Head, Neck pitch) on stressed syllables: the same profile with a 0.1 s
+//!   stroke and a 0.2 s hold (÷ tempo);
 //! - slow sway (Spine roll 1.5°, 0.15 Hz), breathing (Spine1 pitch 0.6°, 0.25 Hz);
 //! - weight shifts: at each phrase end the side flips with p = 0.6; Hips x moves
 //!   3 cm towards it and tilts 1.5° (one-pole, 0.8 s), Spine counter-tilts;
 //! - noise: low-passed (0.4 s) Gaussian rotations, σ 0.6°, on spine, neck, head, arms.
 //!
-//! Every drive is causal: a pulse starts at its syllable, filters run forward in time.
-//! A model that hears the audio can time jaw, lips, brows, strokes and nods; one that
-//! does not can learn only the pose, the emotion offsets and the rhythm statistics.
+//! Face drives are causal (a pulse starts at its syllable, filters run forward in time);
+//! strokes and nods anticipate their syllable by the stroke plus half the hold, as speakers
+//! do, so a model needs the audio a few tenths of a second ahead (the generators see whole
+//! windows). A model that hears the audio can time jaw, lips, brows, strokes and nods; one
+//! that does not can learn only the pose, the emotion offsets and the rhythm statistics.
+//!
+//! Semantic `.txt` `beat` rows span each beat gesture, stroke start to retraction end.
 
 pub mod motion;
 pub mod plan;
@@ -112,10 +124,14 @@ pub struct SynthRules {
     pub off_hand: f64,
     /// Cap on speaker amplitude × emotion gesture scale.
     pub max_gesture: f64,
-    pub stroke_tp_s: f64,
+    /// Beat gesture: stroke (and retraction) duration and post-stroke hold, seconds at tempo 1.
+    pub stroke_rise_s: f64,
+    pub stroke_hold_s: f64,
     pub stroke_sat: f64,
     pub nod_deg: f64,
-    pub nod_tp_s: f64,
+    /// Head nod: the same profile, shorter.
+    pub nod_rise_s: f64,
+    pub nod_hold_s: f64,
     pub sway_deg: f64,
     pub sway_hz: f64,
     pub breath_deg: f64,
@@ -163,10 +179,12 @@ impl Default for SynthRules {
             },
             off_hand: 0.3,
             max_gesture: 1.6,
-            stroke_tp_s: 0.25,
+            stroke_rise_s: 0.15,
+            stroke_hold_s: 0.3,
             stroke_sat: 1.5,
             nod_deg: 6.0,
-            nod_tp_s: 0.15,
+            nod_rise_s: 0.1,
+            nod_hold_s: 0.2,
             sway_deg: 1.5,
             sway_hz: 0.15,
             breath_deg: 0.6,
@@ -338,10 +356,11 @@ pub fn emotion_csv(plan: &Plan) -> String {
 /// BEAT semantic `.txt` (module doc): one `beat` row per stressed syllable.
 pub fn semantic_txt(plan: &Plan, rules: &SynthRules) -> String {
     let mut s = String::new();
-    let tp = rules.stroke_tp_s / plan.voice.tempo as f64;
+    let tempo = plan.voice.tempo as f64;
+    let half = (rules.stroke_rise_s + 0.5 * rules.stroke_hold_s) / tempo;
     for syl in plan.syllables.iter().filter(|s| s.stressed) {
-        let start = syl.vowel_start;
-        let end = (start + 2.0 * tp).min(plan.seconds);
+        let start = (syl.vowel_start - half).max(0.0);
+        let end = (syl.vowel_start + half).min(plan.seconds);
         let score = ((syl.gain / rules.stress_gain) * plan.voice.arm_amp * plan.style.gesture).min(1.0);
         let word = plan.words.get(syl.word).map(|w| w.text.as_str()).unwrap_or("");
         let _ = writeln!(s, "beat\t{start:.3}\t{end:.3}\t{:.3}\t{score:.3}\t{word}", end - start);

@@ -9,7 +9,7 @@ use unigesture_motion::rotation::{axis_rotation, euler_to_mat, mat_mul, mat_to_e
 use unigesture_motion::{beat_bvh, Bvh, EulerOrder};
 
 /// Causal pulse `h(τ) = (τ/tp)²·e^(2(1−τ/tp))` for `τ ≥ 0` (peak 1 at `τ = tp`, zero
-/// value and slope at `τ = 0`, so strokes start smoothly), else 0.
+/// value and slope at `τ = 0`, so brow raises start smoothly), else 0.
 #[inline]
 pub fn pulse(tau: f64, tp: f64) -> f64 {
     if tau < 0.0 || tau > 8.0 * tp {
@@ -17,6 +17,27 @@ pub fn pulse(tau: f64, tp: f64) -> f64 {
     } else {
         let u = tau / tp;
         u * u * (2.0 * (1.0 - u)).exp()
+    }
+}
+
+/// Beat-gesture profile around its apex at `τ = 0` (module doc of [`super`]): a raised-cosine
+/// stroke over `rise` ending at `−hold/2`, a post-stroke hold at 1 until `+hold/2`, a
+/// raised-cosine retraction over `fall`; 0 outside `[−hold/2 − rise, hold/2 + fall]`.
+/// Continuous with a continuous first derivative; the speed is 0 throughout the hold, so
+/// the kinematic apex (the velocity minimum, the motion beat) is the hold's centre.
+#[inline]
+pub fn stroke(tau: f64, rise: f64, hold: f64, fall: f64) -> f64 {
+    use std::f64::consts::PI;
+    let a = tau + 0.5 * hold;
+    let b = tau - 0.5 * hold;
+    if a < -rise || b > fall {
+        0.0
+    } else if a < 0.0 {
+        0.5 + 0.5 * (PI * a / rise).cos()
+    } else if b <= 0.0 {
+        1.0
+    } else {
+        0.5 + 0.5 * (PI * b / fall).cos()
     }
 }
 
@@ -54,9 +75,15 @@ impl Drives<'_> {
     /// Σ stressed-syllable pulses (weighted by the syllable's gain normalised by the
     /// stress gain) with peak time `tp`, triggered at each stressed vowel's start.
     fn stress(&self, t: f64, tp: f64) -> f64 {
-        self.window(t, 8.0 * tp)
+        self.stress_kernel(t, 0.0, 8.0 * tp, |x| pulse(x, tp))
+    }
+
+    /// Σ stressed-syllable kernels `k(t − vowel_start)` (weighted as [`Self::stress`]),
+    /// `k` zero outside `[−ahead, back]`: `ahead > 0` lets a kernel start before its vowel.
+    fn stress_kernel(&self, t: f64, ahead: f64, back: f64, k: impl Fn(f64) -> f64) -> f64 {
+        self.window(t + ahead, back + ahead)
             .filter(|s| s.stressed)
-            .map(|s| (s.gain / self.rules.stress_gain) as f64 * pulse(t - s.vowel_start, tp))
+            .map(|s| (s.gain / self.rules.stress_gain) as f64 * k(t - s.vowel_start))
             .sum()
     }
 
@@ -248,11 +275,13 @@ pub fn render_body(plan: &Plan, rules: &SynthRules, rng: &mut Rng) -> Bvh {
     let mut prev: Vec<[f64; 3]> = base_rot.iter().map(|b| b.1).collect();
     for f in 0..n {
         let t = f as f64 * dt;
-        let stroke = {
-            let s = d.stress(t, rules.stroke_tp_s / tempo);
+        let arm = {
+            let (r, h) = (rules.stroke_rise_s / tempo, rules.stroke_hold_s / tempo);
+            let s = d.stress_kernel(t, r + 0.5 * h, r + 0.5 * h, |x| stroke(x, r, h, r));
             rules.stroke_sat * (s / rules.stroke_sat).tanh()
         };
-        let nod = d.stress(t, rules.nod_tp_s / tempo);
+        let (nr, nh) = (rules.nod_rise_s / tempo, rules.nod_hold_s / tempo);
+        let nod = d.stress_kernel(t, nr + 0.5 * nh, nr + 0.5 * nh, |x| stroke(x, nr, nh, nr));
         while next_phrase < plan.phrases.len() && plan.phrases[next_phrase].end <= t {
             if rng.uniform() < rules.shift_prob {
                 side = -side;
@@ -264,7 +293,7 @@ pub fn render_body(plan: &Plan, rules: &SynthRules, rng: &mut Rng) -> Bvh {
             *v += a_noise * (rng.normal() - *v);
         }
         let drive = |s: &Src| match s {
-            Src::StrokeR | Src::StrokeL => stroke,
+            Src::StrokeR | Src::StrokeL => arm,
             Src::Nod => nod,
             Src::Sway => (std::f64::consts::TAU * rules.sway_hz * t + sway_phase).sin(),
             Src::Breath => (std::f64::consts::TAU * rules.breath_hz * t + breath_phase).sin(),

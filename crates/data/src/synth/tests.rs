@@ -137,8 +137,9 @@ fn motion_is_predictable_from_audio_and_not_without_it() {
     assert!(matched > 0.5, "audio RMS vs jawOpen correlation {matched}");
     assert!(shuffled.abs() < 0.25 && shuffled.abs() < matched / 3.0, "shuffled pairing {shuffled} vs {matched}");
 
-    // Arms: the dominant hand's displacement from the rest pose follows a causal,
-    // low-passed loudness of the audio; a mismatched take's does not.
+    // Arms: the dominant hand's displacement from the rest pose follows a low-passed
+    // loudness of the audio (zero-phase: strokes straddle their stressed syllables);
+    // a mismatched take's does not.
     let hand = |t: &SynthTake| -> Vec<f64> {
         let sk = unigesture_motion::beat_skeleton();
         let name = match t.plan.voice.hand {
@@ -153,14 +154,26 @@ fn motion_is_predictable_from_audio_and_not_without_it() {
     };
     let loud = |t: &SynthTake| -> Vec<f64> {
         let r = rms_frames(&t.audio.samples, 16_000.0, 60.0, t.body.frames / 2);
-        let mut s = 0.0;
         let a = 1.0 - (-1.0f64 / 60.0 / 0.25).exp();
-        r.iter()
+        let mut s = 0.0;
+        let fwd: Vec<f64> = r
+            .iter()
             .map(|x| {
                 s += a * (x * x - s);
                 s
             })
-            .collect()
+            .collect();
+        s = 0.0;
+        let mut out: Vec<f64> = fwd
+            .iter()
+            .rev()
+            .map(|x| {
+                s += a * (x - s);
+                s
+            })
+            .collect();
+        out.reverse();
+        out
     };
     let (ha, hb, la) = (hand(&a), hand(&b), loud(&a));
     let arm_matched = corr(&la, &ha);
