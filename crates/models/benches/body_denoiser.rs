@@ -13,16 +13,21 @@
 //!   first formulation (kept below as `reference_xl_layer`) beside the current one, and burn's
 //!   `Dropout` beside [`unigesture_models::attention::dropout`].
 //!
+//! Allocator: mimalloc, as in the `unigesture` binary (the project's global allocator), so the
+//! figures are what users get. With glibc's malloc, burn's many large temporaries go back to the
+//! kernel when freed and the page faults and TLB shootdowns of re-allocating them took ~15–20% of
+//! a forward here (`MALLOC_MMAP_THRESHOLD_` etc. reach the twin through the environment, should
+//! one want to give torch the same treatment).
+//!
 //! The machine is shared: burn and torch are run in interleaved rounds (burn, torch, burn,
 //! torch, …) and every figure is the minimum over rounds of the per-round minimum; the ratios
 //! are burn / baseline of those minima. Per-round ratios are printed too, to show the spread.
 //! Env: ROUNDS (default 3), ITERS (forward repetitions per round, default 10), TITERS
-//! (training steps per round, default 2; the tiny preset runs 3×). The environment reaches the
-//! twin too, so glibc allocator settings apply to both sides, e.g.
-//! `MALLOC_MMAP_THRESHOLD_=4294967296 MALLOC_TRIM_THRESHOLD_=8589934592 MALLOC_TOP_PAD_=268435456`:
-//! with glibc's defaults burn's many large temporaries go back to the kernel when freed, and
-//! the page faults and TLB shootdowns of re-allocating them take ~15–20% of a forward here.
+//! (training steps per round, default 2; the tiny preset runs 3×).
 //! `body_profile` (same folder) runs one workload in a loop for `perf`.
+
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 use std::collections::BTreeMap;
 use std::process::Command;

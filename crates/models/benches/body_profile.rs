@@ -1,5 +1,10 @@
 //! Profiling driver (not a figure-printing bench): runs one workload in a loop so that
 //! `perf record` can attribute the time. `PROFILE=fwd1|fwd2|train8` (default fwd1), `N` repetitions.
+//! mimalloc, like the `unigesture` binary and the `body_denoiser` bench.
+
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::{Distribution, TensorData};
