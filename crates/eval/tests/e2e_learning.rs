@@ -15,7 +15,7 @@
 use std::time::Instant;
 
 use burn::prelude::*;
-use unigesture_data::synth::{synth_take, write_take, SynthRules};
+use unigesture_data::synth::{synth_take, write_take, GestureTiming, SynthRules};
 use unigesture_data::{TakeId, SPEAKERS};
 use unigesture_eval::eval::run::{run, EvalConfig};
 use unigesture_eval::eval::SystemResult;
@@ -144,13 +144,26 @@ fn e2e_trained_model_beats_the_baselines() {
     //   the fused body reaches 0.64 (untrained 0.10). The diffusion's own body does not (0.23,
     //   untrained 0.25): with 500 steps its timing is not learnt; the fused body's is, from
     //   the face stream through the joint decoder. So the CCA check is on the fused row.
-    // - BC: not asserted above out-of-sync. In this corpus the ground truth itself scores below
-    //   the out-of-sync take (filtered 0.183 vs 0.227; plain 0.777 vs 0.760 is within noise):
-    //   the synth's strokes peak 0.25 s after a stressed vowel starts, so speed minima need not
-    //   fall on audio onsets (not analysed further). A model that learnt the data's timing
-    //   exactly could not pass such a check. The filtered form no longer rewards jitter (tests/properties.rs) but noise still
-    //   scores 0.25 > GT 0.18 here. The plain form is kept in the check it had: above the
-    //   out-of-sync baseline only together with a jerk within 1.6× the ground truth's.
+    // - BC: not asserted above out-of-sync. In this corpus (the synth's default, reactive
+    //   gesture timing) the ground truth itself scores below the out-of-sync take (filtered
+    //   0.183 vs 0.227; plain 0.777 vs 0.760 is within noise): the strokes peak 0.25 s after a
+    //   stressed vowel starts, and the speed minima fall at rests before strokes and in pauses
+    //   (synth_ground_truth_is_beat_consistent below: BC highest with the beats shifted by
+    //   +0.25 s). A model that learnt the data's timing exactly could not pass such a check.
+    //   The filtered form no longer rewards jitter (tests/properties.rs) but noise still scores
+    //   0.25 > GT 0.18 here. The plain form is kept in the check it had: above the out-of-sync
+    //   baseline only together with a jerk within 1.6× the ground truth's.
+    //   With `GestureTiming::Synchronous` (stroke, post-stroke hold centred on the stressed
+    //   vowel, retraction; synth module doc) the ground truth is in sync (this eval, 2026-12-14:
+    //   filtered BC GT 0.331, out-of-sync 0.277, reversed 0.261, noise 0.251; plain 0.890 /
+    //   0.872 / 0.881 / 0.865), but within this test's budget no model learns that timing:
+    //     body / VQ steps   fused BC  - VQVAE BC  fused PCA8v (out-of-sync 0.344)  total
+    //     500 / 1500          0.202     0.076       0.358                             190 s
+    //     2000 / 1500         0.222     0.125       0.361                             249 s
+    //     500 / 2500          0.176     0.076       0.399                             250 s
+    //   and the fused velocity-CCA check fails there (the strokes lead the face by 0.3 s, so
+    //   the fused body no longer inherits its timing from the face stream). So this test
+    //   stays on the reactive corpus and BC stays unasserted.
 
     // Every check, evaluated before any assertion so a failing run reports all of them.
     let mut checks: Vec<(bool, String)> = Vec::new();
@@ -189,23 +202,24 @@ fn e2e_trained_model_beats_the_baselines() {
 /// and with its motion beats shifted in time; plus where audio onsets and motion beats fall
 /// relative to the stressed vowels. Prints a table, asserts that the ground truth is in sync
 /// (BC highest near zero shift and above the out-of-sync take). A few seconds.
-#[test]
-fn synth_ground_truth_is_beat_consistent() {
+/// Returns (GT BC, out-of-sync BC, the shift of the motion beats with the highest BC), filtered.
+fn synth_bc(rules: &SynthRules) -> (f64, f64, f64) {
     use unigesture_eval::align::{audio_onsets, load_body};
     use unigesture_eval::metrics::{beat_consistency, joint_speed, motion_beats, motion_beats_filtered, BeatParams};
+    eprintln!("gesture timing {:?}", rules.gesture_timing);
     let tmp = tempfile::tempdir().unwrap();
-    let rules = SynthRules::default();
     let p = BeatParams::default();
     let ids = [1, 2, 57, 9, 10, 11, 12];
     // per speaker, per take: (onsets, filtered beats, plain beats, stressed vowel starts)
-    let mut takes: Vec<Vec<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>)>> = Vec::new();
+    type Beats = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
+    let mut takes: Vec<Vec<Beats>> = Vec::new();
     let mut loaded = Vec::new();
     for spk in &SPEAKERS[..3] {
         for id in ids {
             let tid = TakeId::new(spk.id, spk.name, 0, id, id);
-            let take = synth_take(&rules, &tid, 15.0, 11);
+            let take = synth_take(rules, &tid, 15.0, 11);
             let dir = tmp.path().join(spk.id.to_string());
-            write_take(&dir, &take, &rules).unwrap();
+            write_take(&dir, &take, rules).unwrap();
             let (pos, _, _) = load_body(&dir.join(format!("{tid}.bvh"))).unwrap();
             let on = audio_onsets(&dir.join(format!("{tid}.wav"))).unwrap();
             let stressed: Vec<f64> = take.plan.syllables.iter().filter(|s| s.stressed).map(|s| s.vowel_start).collect();
@@ -315,7 +329,19 @@ fn synth_ground_truth_is_beat_consistent() {
         }
         eprintln!("  motion beats shifted {dt:+.2} s: BC {a:.3} / {b:.3}");
     }
-    // measured (2026-12-14): GT 0.306, out-of-sync 0.257 (filtered); BC peaks within ±0.05 s
-    assert!(g > o + 0.03 && g > 1.1 * o, "ground truth BC {g:.3} not above the out-of-sync take's {o:.3}");
-    assert!(best.0.abs() <= 0.05, "BC peaks at a shift of {:+.2} s, not at 0", best.0);
+    (g, o, best.0)
+}
+
+#[test]
+fn synth_ground_truth_is_beat_consistent() {
+    // Default (reactive) timing, measured 2026-12-14: filtered GT 0.171, out-of-sync 0.200,
+    // plain 0.777 / 0.753, highest BC at a shift of +0.25 s (beats at rests and in pauses).
+    let (g, o, shift) = synth_bc(&SynthRules::default());
+    eprintln!("reactive: GT {g:.3}, out-of-sync {o:.3}, best shift {shift:+.2} s\n");
+    // Synchronous timing, measured 2026-12-14: filtered GT 0.306, out-of-sync 0.257, plain
+    // 0.883 / 0.864, highest BC at −0.05 s (0.313; 0 s: 0.306, ±0.15 s: 0.268 / 0.202).
+    let sync = SynthRules { gesture_timing: GestureTiming::Synchronous, ..SynthRules::default() };
+    let (g, o, shift) = synth_bc(&sync);
+    assert!(g > o + 0.03 && g > 1.1 * o, "synchronous ground truth BC {g:.3} not above the out-of-sync take's {o:.3}");
+    assert!(shift.abs() <= 0.05, "synchronous BC peaks at a shift of {shift:+.2} s, not at 0");
 }

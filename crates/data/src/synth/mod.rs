@@ -8,7 +8,7 @@
 //! (`name,start_time,end_time,duration,score` without header, one row per take: the
 //! emotion name, 0, duration, duration, BEAT class index); semantic `.txt`
 //! (tab-separated `name start_time end_time duration score keywords`, one `beat` row per
-//! arm stroke, stroke start to retraction end: score = stroke amplitude, keywords = the word).
+//! arm stroke (module doc end): score = stroke amplitude, keywords = the word).
 //!
 //! Take ids ([`take_ids`]) cycle through speech ids and conversations chosen so that
 //! every split of both schemes is non-empty from 1 speaker × 3 takes on, and the
@@ -37,33 +37,41 @@
 //!
 //! Body (120 fps, standing pose of the embedded skeleton's frame 1, rotations added in
 //! the parent frame):
-//! - arm strokes (beat gestures): `stroke = 1.5·tanh(Σ stressed g(t − vowel start) / 1.5)`,
-//!   each term weighted by the syllable's loudness; shoulder flexion / abduction, elbow and
-//!   wrist rotations ([`GestureAxes`]) times speaker amplitude (0.6-1.4) × emotion gesture
-//!   scale (capped at 1.6); dominant hand per speaker (right 50 %, left 30 %, both 20 %; off
-//!   hand 0.3). `g` ([`motion::stroke`]) is the gesture-phase sequence of McNeill (1992):
-//!   stroke (raised cosine, `0.15 s / tempo`), post-stroke hold (`0.3 s / tempo`),
-//!   retraction (`0.15 s / tempo`), timed by the phonological synchrony rule (the stroke
-//!   precedes or ends at the stressed syllable, never follows it): the hold is centred on
-//!   the stressed vowel's start, so the kinematic apex (the speed minimum, the motion beat
-//!   of beat consistency) lands on the syllable's audio onset (librosa's onset detector
-//!   fires at the vowel start: median +14 ms, crates/eval e2e_learning's BC test) and the
-//!   arm starts moving `0.3 s / tempo` before the vowel. The hold is long enough that the
-//!   apex survives the speed smoothing of the filtered BC (σ 5 frames at 30 fps);
-//! - head nods (Head, Neck pitch) on stressed syllables: the same profile with a 0.1 s
-//!   stroke and a 0.2 s hold (÷ tempo);
+//! - arm strokes: `stroke = 1.5·tanh(Σ stressed g(t − vowel start) / 1.5)`, each term
+//!   weighted by the syllable's loudness; shoulder flexion / abduction, elbow and wrist
+//!   rotations ([`GestureAxes`]) times speaker amplitude (0.6-1.4) × emotion gesture scale
+//!   (capped at 1.6); dominant hand per speaker (right 50 %, left 30 %, both 20 %; off hand
+//!   0.3). The profile `g` depends on [`GestureTiming`]:
+//!   - `Reactive` (default): the causal pulse `g(τ) = h(τ)` with tp `0.25 s / tempo`,
+//!     `h(τ) = (τ/tp)²·e^(2(1−τ/tp))` ([`motion::pulse`]): the hand peaks 0.25 s after the
+//!     vowel starts, between syllable onsets. Its beat consistency is below chance: the
+//!     ground truth's speed minima fall at rests before strokes and in pauses (e2e corpus,
+//!     filtered BC: GT 0.171, another take of the speaker 0.200; crates/eval e2e_learning);
+//!   - `Synchronous`: McNeill's (1992) gesture phases timed by the phonological synchrony
+//!     rule (the stroke precedes or ends at the stressed syllable, never follows it):
+//!     raised-cosine stroke over `0.15 s / tempo`, post-stroke hold of `0.3 s / tempo`
+//!     centred on the stressed vowel's start, raised-cosine retraction over
+//!     `0.15 s / tempo` ([`motion::stroke`]). The kinematic apex (speed minimum, the motion
+//!     beat) lands on the syllable's audio onset (librosa's onset detector fires at the
+//!     vowel start, median +14 ms) and the arm starts moving `0.3 s / tempo` before the
+//!     vowel. A shorter hold does not survive the speed smoothing of the filtered BC (σ 5
+//!     frames at 30 fps; hold 0.2 s: GT 0.233 vs 0.215). Same corpus: GT 0.306 vs 0.257,
+//!     BC highest within ±0.05 s of zero shift;
+//! - head nods (Head, Neck pitch) on stressed syllables: the same timing, reactive tp
+//!   `0.15 s / tempo`, synchronous stroke 0.1 s and hold 0.2 s (÷ tempo);
 //! - slow sway (Spine roll 1.5°, 0.15 Hz), breathing (Spine1 pitch 0.6°, 0.25 Hz);
 //! - weight shifts: at each phrase end the side flips with p = 0.6; Hips x moves
 //!   3 cm towards it and tilts 1.5° (one-pole, 0.8 s), Spine counter-tilts;
 //! - noise: low-passed (0.4 s) Gaussian rotations, σ 0.6°, on spine, neck, head, arms.
 //!
-//! Face drives are causal (a pulse starts at its syllable, filters run forward in time);
-//! strokes and nods anticipate their syllable by the stroke plus half the hold, as speakers
-//! do, so a model needs the audio a few tenths of a second ahead (the generators see whole
-//! windows). A model that hears the audio can time jaw, lips, brows, strokes and nods; one
+//! Face drives are causal (a pulse starts at its syllable, filters run forward in time), so
+//! are reactive strokes and nods; synchronous ones anticipate their syllable by the stroke
+//! plus half the hold, as speakers do, so a model needs the audio a few tenths of a second
+//! ahead (the generators see whole windows). A model that hears the audio can time jaw, lips, brows, strokes and nods; one
 //! that does not can learn only the pose, the emotion offsets and the rhythm statistics.
 //!
-//! Semantic `.txt` `beat` rows span each beat gesture, stroke start to retraction end.
+//! Semantic `.txt` `beat` rows span each stroke: reactive from the vowel start for 2 tp,
+//! synchronous from stroke start to retraction end.
 
 pub mod motion;
 pub mod plan;
@@ -90,6 +98,15 @@ pub struct GestureAxes {
     pub shoulder_abd: (usize, f64, f64),
     pub elbow: (usize, f64, f64),
     pub wrist: (usize, f64, f64),
+}
+
+/// When arm strokes and head nods happen relative to their stressed syllable (module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GestureTiming {
+    /// Causal pulses triggered at the stressed vowel's start (the default corpus).
+    Reactive,
+    /// Phonological synchrony: stroke, post-stroke hold centred on the vowel's start, retraction.
+    Synchronous,
 }
 
 /// Every constant of the synthesiser (module doc).
@@ -124,12 +141,17 @@ pub struct SynthRules {
     pub off_hand: f64,
     /// Cap on speaker amplitude × emotion gesture scale.
     pub max_gesture: f64,
-    /// Beat gesture: stroke (and retraction) duration and post-stroke hold, seconds at tempo 1.
+    /// When strokes and nods happen relative to their stressed syllable (module doc).
+    pub gesture_timing: GestureTiming,
+    /// Reactive timing: peak time of the stroke / nod pulse after the vowel starts (tempo 1).
+    pub stroke_tp_s: f64,
+    pub nod_tp_s: f64,
+    /// Synchronous timing: stroke (and retraction) duration and post-stroke hold (tempo 1).
     pub stroke_rise_s: f64,
     pub stroke_hold_s: f64,
     pub stroke_sat: f64,
     pub nod_deg: f64,
-    /// Head nod: the same profile, shorter.
+    /// Synchronous timing, head nod: the same profile, shorter.
     pub nod_rise_s: f64,
     pub nod_hold_s: f64,
     pub sway_deg: f64,
@@ -179,6 +201,9 @@ impl Default for SynthRules {
             },
             off_hand: 0.3,
             max_gesture: 1.6,
+            gesture_timing: GestureTiming::Reactive,
+            stroke_tp_s: 0.25,
+            nod_tp_s: 0.15,
             stroke_rise_s: 0.15,
             stroke_hold_s: 0.3,
             stroke_sat: 1.5,
@@ -357,10 +382,16 @@ pub fn emotion_csv(plan: &Plan) -> String {
 pub fn semantic_txt(plan: &Plan, rules: &SynthRules) -> String {
     let mut s = String::new();
     let tempo = plan.voice.tempo as f64;
-    let half = (rules.stroke_rise_s + 0.5 * rules.stroke_hold_s) / tempo;
+    let (before, after) = match rules.gesture_timing {
+        GestureTiming::Reactive => (0.0, 2.0 * rules.stroke_tp_s / tempo),
+        GestureTiming::Synchronous => {
+            let half = (rules.stroke_rise_s + 0.5 * rules.stroke_hold_s) / tempo;
+            (half, half)
+        }
+    };
     for syl in plan.syllables.iter().filter(|s| s.stressed) {
-        let start = (syl.vowel_start - half).max(0.0);
-        let end = (syl.vowel_start + half).min(plan.seconds);
+        let start = (syl.vowel_start - before).max(0.0);
+        let end = (syl.vowel_start + after).min(plan.seconds);
         let score = ((syl.gain / rules.stress_gain) * plan.voice.arm_amp * plan.style.gesture).min(1.0);
         let word = plan.words.get(syl.word).map(|w| w.text.as_str()).unwrap_or("");
         let _ = writeln!(s, "beat\t{start:.3}\t{end:.3}\t{:.3}\t{score:.3}\t{word}", end - start);

@@ -3,13 +3,13 @@
 
 use super::plan::{Handedness, Plan};
 use super::rng::Rng;
-use super::SynthRules;
+use super::{GestureTiming, SynthRules};
 use unigesture_face::{FaceAnim, ARKIT_51};
 use unigesture_motion::rotation::{axis_rotation, euler_to_mat, mat_mul, mat_to_euler_near};
 use unigesture_motion::{beat_bvh, Bvh, EulerOrder};
 
 /// Causal pulse `h(τ) = (τ/tp)²·e^(2(1−τ/tp))` for `τ ≥ 0` (peak 1 at `τ = tp`, zero
-/// value and slope at `τ = 0`, so brow raises start smoothly), else 0.
+/// value and slope at `τ = 0`, so brow raises and reactive strokes start smoothly), else 0.
 #[inline]
 pub fn pulse(tau: f64, tp: f64) -> f64 {
     if tau < 0.0 || tau > 8.0 * tp {
@@ -275,13 +275,18 @@ pub fn render_body(plan: &Plan, rules: &SynthRules, rng: &mut Rng) -> Bvh {
     let mut prev: Vec<[f64; 3]> = base_rot.iter().map(|b| b.1).collect();
     for f in 0..n {
         let t = f as f64 * dt;
-        let arm = {
-            let (r, h) = (rules.stroke_rise_s / tempo, rules.stroke_hold_s / tempo);
-            let s = d.stress_kernel(t, r + 0.5 * h, r + 0.5 * h, |x| stroke(x, r, h, r));
-            rules.stroke_sat * (s / rules.stroke_sat).tanh()
+        let (arm, nod) = match rules.gesture_timing {
+            GestureTiming::Reactive => (d.stress(t, rules.stroke_tp_s / tempo), d.stress(t, rules.nod_tp_s / tempo)),
+            GestureTiming::Synchronous => {
+                let (r, h) = (rules.stroke_rise_s / tempo, rules.stroke_hold_s / tempo);
+                let (nr, nh) = (rules.nod_rise_s / tempo, rules.nod_hold_s / tempo);
+                (
+                    d.stress_kernel(t, r + 0.5 * h, r + 0.5 * h, |x| stroke(x, r, h, r)),
+                    d.stress_kernel(t, nr + 0.5 * nh, nr + 0.5 * nh, |x| stroke(x, nr, nh, nr)),
+                )
+            }
         };
-        let (nr, nh) = (rules.nod_rise_s / tempo, rules.nod_hold_s / tempo);
-        let nod = d.stress_kernel(t, nr + 0.5 * nh, nr + 0.5 * nh, |x| stroke(x, nr, nh, nr));
+        let arm = rules.stroke_sat * (arm / rules.stroke_sat).tanh();
         while next_phrase < plan.phrases.len() && plan.phrases[next_phrase].end <= t {
             if rng.uniform() < rules.shift_prob {
                 side = -side;

@@ -216,3 +216,49 @@ fn body_curves_are_smooth_and_gestures_scale_with_emotion() {
     // Same speaker: anger gestures wider than neutral, sadness narrower.
     assert!(ranges[1] > ranges[0] && ranges[0] > ranges[2], "hand height ranges {ranges:?}");
 }
+
+#[test]
+fn synchronous_strokes_hold_through_the_stressed_vowel() {
+    // The profile: 0 before the stroke, continuous, 1 through the hold, 0 after retraction.
+    let (r, h) = (0.15, 0.3);
+    assert_eq!(motion::stroke(-0.31, r, h, r), 0.0);
+    assert!((motion::stroke(-0.225, r, h, r) - 0.5).abs() < 1e-12);
+    for tau in [-0.15, 0.0, 0.15] {
+        assert_eq!(motion::stroke(tau, r, h, r), 1.0);
+    }
+    assert_eq!(motion::stroke(0.31, r, h, r), 0.0);
+    // Rendered: smooth, and the arm is moving before each isolated stressed vowel and still
+    // (within the hold) at its start.
+    let rules = SynthRules { gesture_timing: GestureTiming::Synchronous, ..SynthRules::default() };
+    let t = synth_take(&rules, &TakeId::new(2, "scott", 0, 9, 9), 12.0, 11);
+    let reactive = synth_take(&SynthRules::default(), &TakeId::new(2, "scott", 0, 9, 9), 12.0, 11);
+    assert_eq!(t.face.weights, reactive.face.weights, "the face does not depend on the gesture timing");
+    assert_eq!(t.audio.samples, reactive.audio.samples);
+    let ry = |f: usize| t.body.local_rotations(f);
+    let mut max_geo = 0.0f64;
+    for f in 1..t.body.frames {
+        for (a, b) in ry(f - 1).iter().zip(&ry(f)) {
+            max_geo = max_geo.max(unigesture_motion::rotation::angle_between(a, b));
+        }
+    }
+    assert!(max_geo < 0.15, "geodesic step {max_geo} rad/frame");
+    let sk = unigesture_motion::beat_skeleton();
+    let arm = sk.joint_index(if t.plan.voice.hand == plan::Handedness::Left { "LeftArm" } else { "RightArm" }).unwrap();
+    let step = |f: usize| unigesture_motion::rotation::angle_between(&ry(f)[arm], &ry(f + 1)[arm]);
+    let fps = rules.body_fps;
+    let stressed: Vec<f64> = t.plan.syllables.iter().filter(|s| s.stressed).map(|s| s.vowel_start).collect();
+    let mut checked = 0;
+    for (i, &v) in stressed.iter().enumerate() {
+        let prev = if i > 0 { v - stressed[i - 1] } else { 9.0 };
+        let next = stressed.get(i + 1).map(|n| n - v).unwrap_or(9.0);
+        if prev.min(next) < 1.0 || !(0.5..=11.5).contains(&v) {
+            continue;
+        }
+        let lead = (rules.stroke_rise_s * 0.5 + rules.stroke_hold_s * 0.5) / t.plan.voice.tempo as f64;
+        let at = |s: f64| step((s * fps) as usize);
+        // mid-stroke (lead before the vowel) the arm moves much faster than at the vowel start
+        assert!(at(v - lead) > 5.0 * at(v) + 1e-6, "stroke at {v:.2} s: {} vs {}", at(v - lead), at(v));
+        checked += 1;
+    }
+    assert!(checked >= 1, "no isolated stressed syllable to check");
+}
