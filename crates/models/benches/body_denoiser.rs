@@ -13,11 +13,12 @@
 //!   first formulation (kept below as `reference_xl_layer`) beside the current one, and burn's
 //!   `Dropout` beside [`unigesture_models::attention::dropout`].
 //!
-//! Allocator: mimalloc, as in the `unigesture` binary (the project's global allocator), so the
-//! figures are what users get. With glibc's malloc, burn's many large temporaries go back to the
-//! kernel when freed and the page faults and TLB shootdowns of re-allocating them took ~15–20% of
-//! a forward here (`MALLOC_MMAP_THRESHOLD_` etc. reach the twin through the environment, should
-//! one want to give torch the same treatment).
+//! Allocator: mimalloc with freed memory kept in the process (purge delay −1), exactly as the
+//! `unigesture` binary sets it up (crates/cli/src/main.rs), so the figures are what users get.
+//! burn allocates and frees many large temporaries; giving them back to the kernel and faulting
+//! them in again cost ~15–20% of a forward with glibc's defaults and made the paper-size training
+//! step 1.6× slower with mimalloc's default purging (2026-12-14: 13.3 s vs 8.5 s).
+//! (`MALLOC_*` / `MIMALLOC_*` variables reach the twin through the environment too.)
 //!
 //! The machine is shared: burn and torch are run in interleaved rounds (burn, torch, burn,
 //! torch, …) and every figure is the minimum over rounds of the per-round minimum; the ratios
@@ -317,6 +318,9 @@ fn min_over(rounds: &[Round]) -> Round {
 }
 
 fn main() {
+    // The CLI's allocator setting (crates/cli/src/main.rs `keep_freed_memory`): purge delay −1.
+    // SAFETY: sets one integer option, before any other thread exists.
+    unsafe { libmimalloc_sys::mi_option_set(15, -1) };
     let rounds = env("ROUNDS", 3);
     let iters = env("ITERS", 10);
     let titers = env("TITERS", 2);
