@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use std::path::PathBuf;
-use unigesture_data::synth::{write_corpus, SynthConfig, SynthRules};
+use unigesture_data::synth::{write_corpus, GestureTiming, SynthConfig, SynthRules};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -22,12 +22,28 @@ pub struct Args {
     /// Random seed: the same seed writes identical files.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// When arm strokes and head nods happen relative to their stressed syllable: `reactive`
+    /// (pulses after the vowel starts; the default corpus) or `synchronous` (stroke, then a hold
+    /// centred on the stressed vowel: the ground truth's motion beats land on audio onsets).
+    #[arg(long, value_enum, default_value_t = Timing::Reactive)]
+    pub gesture_timing: Timing,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum Timing {
+    Reactive,
+    Synchronous,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = SynthConfig { speakers: args.speakers, takes: args.takes, seconds: args.seconds, seed: args.seed };
     let t0 = std::time::Instant::now();
-    let report = write_corpus(&args.out, &cfg, &SynthRules::default())
+    let gesture_timing = match args.gesture_timing {
+        Timing::Reactive => GestureTiming::Reactive,
+        Timing::Synchronous => GestureTiming::Synchronous,
+    };
+    let rules = SynthRules { gesture_timing, ..SynthRules::default() };
+    let report = write_corpus(&args.out, &cfg, &rules)
         .with_context(|| format!("writing the synthetic corpus to {}", args.out.display()))?;
     println!(
         "wrote {} takes ({} speakers x {} takes x {} s, seed {}) = {} files, {:.1} MB in {:.2} s to {}",
