@@ -11,20 +11,6 @@ use clap::{Parser, Subcommand};
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
-/// mimalloc's `mi_option_purge_delay` (index 15 of `mi_option_e` in mimalloc.h, v2 and v3).
-const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
-
-/// Keep freed memory in the process (mimalloc purge delay -1: never give pages back to the OS).
-/// burn allocates and frees many large temporaries per step; returning them to the kernel and
-/// faulting them in again made a paper-size body training step 1.6× slower (measured with
-/// `cargo bench -p unigesture-models --bench body_denoiser`, 2026-12-14: train step bs 32
-/// 13.3 s with mimalloc's default, 8.5 s with `MIMALLOC_PURGE_DELAY=-1`, 8.3 s with glibc).
-/// The resident size stays at the run's peak instead of shrinking between steps.
-fn keep_freed_memory() {
-    // SAFETY: sets one integer option, before any other thread exists.
-    unsafe { libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1) };
-}
-
 #[derive(Parser)]
 #[command(name = "unigesture", version, about = "Speech to full-body 3D animation (UnifiedGesture-F)", long_about = None)]
 struct Cli {
@@ -57,7 +43,7 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
-    keep_freed_memory();
+    unigesture_io::alloc::keep_freed_memory();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Demo(a) => cmd::demo::run(a),

@@ -70,6 +70,7 @@ fn time_it(f: &dyn AudioFeatures, wav: &Waveform, reps: usize) -> f64 {
 }
 
 fn main() {
+    unigesture_io::alloc::keep_freed_memory();
     let (wav, what) = speech_60s();
     let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     println!("unigesture-encoders bench: {SECONDS} s of {what}, {threads} CPU threads, flex backend");

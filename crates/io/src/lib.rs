@@ -6,6 +6,8 @@
 //! renamed over the destination, so a crash, a Ctrl-C or an error half-way
 //! never leaves a truncated checkpoint or output behind.
 
+pub mod alloc;
+
 use std::fs::{self, File};
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};

@@ -14,7 +14,8 @@
 //!   `Dropout` beside [`unigesture_models::attention::dropout`].
 //!
 //! Allocator: mimalloc with freed memory kept in the process (purge delay −1), exactly as the
-//! `unigesture` binary sets it up (crates/cli/src/main.rs), so the figures are what users get.
+//! `unigesture` binary sets it up (`unigesture_io::alloc::keep_freed_memory`), so the figures
+//! are what users get.
 //! burn allocates and frees many large temporaries; giving them back to the kernel and faulting
 //! them in again cost ~15–20% of a forward with glibc's defaults and made the paper-size training
 //! step 1.6× slower with mimalloc's default purging (2026-12-14: 13.3 s vs 8.5 s).
@@ -318,9 +319,7 @@ fn min_over(rounds: &[Round]) -> Round {
 }
 
 fn main() {
-    // The CLI's allocator setting (crates/cli/src/main.rs `keep_freed_memory`): purge delay −1.
-    // SAFETY: sets one integer option, before any other thread exists.
-    unsafe { libmimalloc_sys::mi_option_set(15, -1) };
+    unigesture_io::alloc::keep_freed_memory();
     let rounds = env("ROUNDS", 3);
     let iters = env("ITERS", 10);
     let titers = env("TITERS", 2);

@@ -1,6 +1,6 @@
 //! Profiling driver (not a figure-printing bench): runs one workload in a loop so that
 //! `perf record` can attribute the time. `PROFILE=fwd1|fwd2|train8` (default fwd1), `N` repetitions.
-//! mimalloc, like the `unigesture` binary and the `body_denoiser` bench.
+//! mimalloc with freed memory kept (`unigesture_io::alloc`), like the `unigesture` binary.
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -29,6 +29,7 @@ fn cpu_ms() -> f64 {
 }
 
 fn main() {
+    unigesture_io::alloc::keep_freed_memory();
     let mode = std::env::var("PROFILE").unwrap_or_else(|_| "fwd1".into());
     let reps: usize = std::env::var("N").ok().and_then(|s| s.parse().ok()).unwrap_or(50);
     let device = Device::flex();

@@ -82,6 +82,7 @@ fn measure(enc: SpeechModel, fc: &FaceGeneratorConfig, b: usize, t: usize, steps
 }
 
 fn main() {
+    unigesture_io::alloc::keep_freed_memory();
     let steps: usize = std::env::var("STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(5);
     let dev = Device::flex().autodiff();
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../encoders/tests/fixtures/wav2vec2_base");

@@ -45,6 +45,7 @@ fn bare<T: Task>(task: &T, model: T::Model, optim: &unigesture_train::optim::Opt
 }
 
 fn main() {
+    unigesture_io::alloc::keep_freed_memory();
     let steps: usize = std::env::var("STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(40);
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("beat");
