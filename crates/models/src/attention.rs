@@ -58,6 +58,8 @@ use burn::tensor::module::attention;
 use burn::tensor::ops::AttentionModuleOptions;
 use burn::tensor::TensorData;
 
+use crate::host::{HostLayerCache, XlLayerHost, LAYER_NORM_EPS};
+
 /// `(cos, sin)` tables `[1, 1, len, dim]` of the rotary embedding for positions
 /// `offset .. offset + len` (half-split layout: both halves carry the same angles).
 pub fn rotary_tables(len: usize, offset: usize, dim: usize, device: &Device) -> (Tensor<4>, Tensor<4>) {
@@ -336,31 +338,18 @@ pub fn gelu_fast<const D: usize>(x: Tensor<D>) -> Tensor<D> {
 }
 
 /// In place `v ← GELU(v)`; `grad`, when given, receives `GELU'(v)` (see [`gelu_fast`]).
-fn gelu_host(v: &mut [f32], grad: Option<&mut [f32]>) {
+/// Inlined, so that inside a [`crate::host::simd_kernel`] it vectorises for the CPU's widest lanes.
+#[inline(always)]
+pub(crate) fn gelu_slice(v: &mut [f32], grad: Option<&mut [f32]>) {
     const A: [f32; 5] = [0.254_829_6, -0.284_496_74, 1.421_413_8, -1.453_152_1, 1.061_405_4];
     const P: f32 = 0.327_591_1;
     const FRAC_1_SQRT_2: f32 = std::f32::consts::FRAC_1_SQRT_2;
     const INV_SQRT_2PI: f32 = 0.398_942_3;
-    // e^y for y <= 0 (see gelu_fast).
-    #[inline(always)]
-    fn exp_neg(y: f32) -> f32 {
-        const MAGIC: f32 = 12_582_912.0; // 1.5·2²³: adding it rounds to an integer
-        const LOG2E: f32 = std::f32::consts::LOG2_E;
-        const LN2_HI: f32 = 0.693_145_75;
-        const LN2_LO: f32 = 1.428_606_8e-6;
-        let y = y.max(-87.0);
-        let k = y * LOG2E + MAGIC;
-        let n = k - MAGIC;
-        let r = (y - n * LN2_HI) - n * LN2_LO;
-        let p = 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
-        let ni = (k.to_bits() as i32).wrapping_sub(0x4B40_0000);
-        p * f32::from_bits(((ni + 127) as u32) << 23)
-    }
     #[inline(always)]
     fn one(x: f32) -> (f32, f32) {
         let z = (x * FRAC_1_SQRT_2).abs();
         let t = 1.0 / (1.0 + P * z);
-        let e = exp_neg(-z * z);
+        let e = crate::host::exp_neg(-z * z);
         let poly = t * (A[0] + t * (A[1] + t * (A[2] + t * (A[3] + t * A[4]))));
         let erf = (1.0 - poly * e).copysign(x);
         let cdf = 0.5 * (1.0 + erf);
@@ -373,6 +362,21 @@ fn gelu_host(v: &mut [f32], grad: Option<&mut [f32]>) {
             *x = y;
             *g = dy;
         }),
+    }
+}
+
+/// [`gelu_slice`] over rayon's threads, vectorised ([`crate::host::simd_kernel`]).
+fn gelu_host(v: &mut [f32], grad: Option<&mut [f32]>) {
+    use rayon::prelude::*;
+    crate::host::simd_kernel! {
+        fn chunk_kernel(v: &mut [f32], grad: Option<&mut [f32]>) {
+            gelu_slice(v, grad)
+        }
+    }
+    let chunk = v.len().div_ceil(rayon::current_num_threads().max(1)).max(4096);
+    match grad {
+        None => v.par_chunks_mut(chunk).for_each(|c| chunk_kernel(c, None)),
+        Some(g) => v.par_chunks_mut(chunk).zip(g.par_chunks_mut(chunk)).for_each(|(c, g)| chunk_kernel(c, Some(g))),
     }
 }
 
@@ -444,10 +448,10 @@ impl GlobalLayer {
             r: xl.then(|| LinearConfig::new(d_model, inner).with_bias(false).init(device)),
             u: xl.then(|| bias_init.init([heads, head_dim], device)),
             v: xl.then(|| bias_init.init([heads, head_dim], device)),
-            norm1: LayerNormConfig::new(d_model).init(device),
+            norm1: LayerNormConfig::new(d_model).with_epsilon(LAYER_NORM_EPS as f64).init(device),
             ff1: LinearConfig::new(d_model, d_ff).init(device),
             ff2: LinearConfig::new(d_ff, d_model).init(device),
-            norm2: LayerNormConfig::new(d_model).init(device),
+            norm2: LayerNormConfig::new(d_model).with_epsilon(LAYER_NORM_EPS as f64).init(device),
             dropout: DropoutConfig::new(dropout).init(),
             heads,
             head_dim,
@@ -457,6 +461,11 @@ impl GlobalLayer {
     /// `x: [B, Q, C]`; `memory: [B, M, C]` (Transformer-XL only, ignored otherwise);
     /// `rel: [Q + M + Q, C]` = [`relative_encodings`]`(Q, M + Q)` (Transformer-XL only).
     pub fn forward(&self, x: Tensor<3>, memory: Option<Tensor<3>>, rel: Option<&Tensor<2>>) -> Tensor<3> {
+        if let Some(rel) = rel.filter(|_| self.r.is_some() && !x.device().is_autodiff()) {
+            if let Some(y) = XlLayerHost::new(self).and_then(|h| h.forward_uncached(&x, memory.as_ref(), rel)) {
+                return y;
+            }
+        }
         let attn = match rel.filter(|_| self.r.is_some()) {
             Some(rel) => {
                 let k_len = x.dims()[1] + memory.as_ref().map(|m| m.dims()[1]).unwrap_or(0);
@@ -471,19 +480,32 @@ impl GlobalLayer {
     /// What a Transformer-XL layer computes from its memory and the relative encodings alone,
     /// for reuse across the diffusion steps of one sampling run (see [`LayerCache`]). `None`
     /// for the rotary kind.
-    pub fn prepare(&self, memory: Option<Tensor<3>>, rel: &Tensor<2>) -> Option<LayerCache> {
+    pub fn prepare(&self, memory: Option<Tensor<3>>, rel: &Tensor<2>, batch: usize) -> Option<LayerCache> {
         self.r.as_ref()?;
+        if !rel.device().is_autodiff() {
+            if let Some(cache) = XlLayerHost::new(self).and_then(|h| h.prepare(memory.as_ref(), rel, batch)) {
+                return Some(LayerCache::Host(cache));
+            }
+        }
         let mem_len = memory.as_ref().map(|m| m.dims()[1]).unwrap_or(0);
         let memory_kv = memory.map(|m| self.project_kv(m));
-        Some(LayerCache { rk: self.project_rel(rel), memory_kv, mem_len })
+        Some(LayerCache::Tensors { rk: self.project_rel(rel), memory_kv, mem_len })
     }
 
     /// [`Self::forward`] with the memory's keys/values and `W_R R` from [`Self::prepare`]
     /// (same `memory` and `rel`): equal to `forward(x, memory, Some(rel))` up to rounding.
     pub fn forward_prepared(&self, x: Tensor<3>, cache: &LayerCache) -> Tensor<3> {
-        let k_len = x.dims()[1] + cache.mem_len;
-        let attn = self.xl_attention(x.clone(), XlKeys::Cached(cache.memory_kv.as_ref()), &cache.rk, k_len);
-        self.finish(x, attn)
+        match cache {
+            LayerCache::Host(c) => match XlLayerHost::new(self).and_then(|h| h.forward(&x, c)) {
+                Some(y) => y,
+                None => panic!("a host layer cache used with a tensor off the flex backend"),
+            },
+            LayerCache::Tensors { rk, memory_kv, mem_len } => {
+                let k_len = x.dims()[1] + mem_len;
+                let attn = self.xl_attention(x.clone(), XlKeys::Cached(memory_kv.as_ref()), rk, k_len);
+                self.finish(x, attn)
+            }
+        }
     }
 
     /// Residual, norm and feed-forward after the attention.
@@ -559,13 +581,24 @@ enum XlKeys<'a> {
 }
 
 /// Step-invariant part of one Transformer-XL layer for a fixed memory and segment length:
-/// `W_R R` (`[1, H, e, L]`) and the memory's keys and values (`[B, H, M, e]`). Built by
-/// [`GlobalLayer::prepare`]; valid only for the memory and `rel` it was built from.
+/// `W_R R` and the memory's keys and values. Built by [`GlobalLayer::prepare`]; valid only
+/// for the memory, `rel` and batch it was built from.
 #[derive(Clone, Debug)]
-pub struct LayerCache {
-    pub rk: Tensor<4>,
-    pub memory_kv: Option<(Tensor<4>, Tensor<4>)>,
-    pub mem_len: usize,
+pub enum LayerCache {
+    /// burn tensors: `rk: [1, H, e, L]`, keys and values `[B, H, M, e]`.
+    Tensors { rk: Tensor<4>, memory_kv: Option<(Tensor<4>, Tensor<4>)>, mem_len: usize },
+    /// The host path's buffers (flex backend, inference): see [`crate::host`].
+    Host(HostLayerCache),
+}
+
+impl LayerCache {
+    /// Memory frames the cache was built for.
+    pub fn mem_len(&self) -> usize {
+        match self {
+            Self::Tensors { mem_len, .. } => *mem_len,
+            Self::Host(c) => c.mem_len(),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -627,7 +660,7 @@ mod tests {
                 let want = reference_xl_layer(&layer, x.clone(), mem.clone(), &rel);
                 let got = layer.forward(x.clone(), mem.clone(), Some(&rel));
                 assert!(max_abs_diff(&want, &got) < 1e-5, "inference b={b} m={m_len}: {}", max_abs_diff(&want, &got));
-                let cache = layer.prepare(mem.clone(), &rel).unwrap();
+                let cache = layer.prepare(mem.clone(), &rel, b).unwrap();
                 let prepared = layer.forward_prepared(x.clone(), &cache);
                 assert!(max_abs_diff(&want, &prepared) < 1e-5, "prepared b={b} m={m_len}");
                 let lad = layer.clone().fork(&ad);

@@ -505,7 +505,7 @@ impl BodyDenoiser {
                 self.layers
                     .iter()
                     .enumerate()
-                    .map(|(l, layer)| layer.prepare(mem.map(|m| m.layers[l].clone()), &rel).expect("xl layer"))
+                    .map(|(l, layer)| layer.prepare(mem.map(|m| m.layers[l].clone()), &rel, cond.batch()).expect("xl layer"))
                     .collect()
             }
         };
@@ -589,7 +589,7 @@ impl BodyDenoiser {
             GlobalAttention::TransformerXl => {
                 let mem = cond.memory.as_ref().filter(|m| !m.is_empty());
                 let m_len = mem.map(|m| m.len()).unwrap_or(0);
-                let prepared = cache.filter(|k| k.layers.len() == self.layers.len() && k.layers[0].mem_len == m_len);
+                let prepared = cache.filter(|k| k.layers.len() == self.layers.len() && k.layers[0].mem_len() == m_len);
                 let rel = match prepared {
                     Some(_) => None,
                     None => Some(relative_encodings(q_len, m_len + q_len, c.latent_dim, &device)),

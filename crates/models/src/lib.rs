@@ -6,5 +6,6 @@ pub mod body;
 pub mod diffusion;
 pub mod face;
 pub mod fgd;
+pub mod host;
 pub mod stats;
 pub mod vqvae;

@@ -1,0 +1,598 @@
+//! CPU inference kernels for burn-flex: the Transformer-XL layer of the body denoiser computed
+//! on the tensors' own `f32` storage (read in place, no copies) with `gemm` (the matrix library
+//! burn-flex itself calls) and fused element loops.
+//!
+//! # Why by hand
+//! A paper-size denoiser forward at batch 1 spent most of its non-matmul time, measured with
+//! `perf` on `benches/body_profile.rs`, in what burn-flex's op-by-op execution adds around the
+//! products, and none of it is something a crate of the stack offers fused:
+//! * its fused attention kernel copies `q`, `k`, `v` (head-split views) and the broadcast
+//!   position-score bias (a strided window view) to contiguous buffers, then evaluates the
+//!   softmax with scalar `expf` (~20% of the samples together);
+//! * layer norm, residual adds, the bias add and GELU are separate passes over the activations,
+//!   several of them single-threaded;
+//! * many small parallel ops wake and park rayon's workers in turn (~10% in futex/scheduler).
+//!
+//! Here one layer is: four projection products (`gemm`, split over threads when large), one
+//! rayon task per `(batch, head)` that does the whole attention of that head in a reused scratch
+//! buffer (content scores, position scores read at the relative-shift offset, softmax, weights
+//! × values written straight into the merged-heads output), and fused row loops for residual +
+//! layer norm and bias + GELU. The element loops are compiled for AVX-512 / AVX2 and picked at
+//! run time ([`simd`]).
+//!
+//! # Math (the same as [`crate::attention::GlobalLayer`], tested against it)
+//! With `x: [B, Q, C]`, memory hidden states `m: [B, M, C]` (possibly `M = 0`), keys/values over
+//! `[m ; x]` (`K = M + Q`) and `R: [L, C]` the relative encodings of distances `K−1 … −Q`:
+//! `S_ij = ((q_i + u)·k_j + (q_i + v)·(W_R R)_{Q−1−i+j}) / √e`, `A = softmax_j(S)·V`,
+//! `h = LN₁(x + A W_o)`, `y = LN₂(h + GELU(h W₁ + b₁) W₂ + b₂)`. Inference only: no dropout.
+//!
+//! [`XlLayerHost`] borrows a layer's weights; [`HostLayerCache`] holds `W_R R` and the memory's
+//! keys/values for the steps of one sampling run. Everything returns `None` when a tensor is
+//! not an `f32` tensor of the flex backend (autodiff, a GPU backend), and the caller then takes
+//! burn's path.
+
+use std::cell::RefCell;
+
+use burn::backend::Flex;
+use burn::prelude::*;
+use burn::tensor::{DType, TensorData};
+use burn_flex::FlexTensor;
+use rayon::prelude::*;
+
+use crate::attention::GlobalLayer;
+
+/// Epsilon of every layer norm of the global layers (burn's default, which
+/// [`GlobalLayer::new`] uses).
+pub const LAYER_NORM_EPS: f32 = 1e-5;
+
+/// A contiguous `f32` flex tensor whose storage is read in place.
+pub(crate) struct HostF32 {
+    t: FlexTensor,
+}
+
+impl HostF32 {
+    /// `None` unless `t` is an `f32` tensor of the (non-autodiff) flex backend. A strided view
+    /// is made contiguous (one copy).
+    pub fn of<const D: usize>(t: Tensor<D>) -> Option<Self> {
+        let t = t.try_into_primitive::<Flex>().ok()?;
+        if t.dtype() != DType::F32 {
+            return None;
+        }
+        let t = if t.layout().is_contiguous() { t } else { t.to_contiguous() };
+        Some(Self { t })
+    }
+
+    pub fn slice(&self) -> &[f32] {
+        let start = self.t.layout().start_offset();
+        let n = self.t.layout().num_elements();
+        &self.t.storage::<f32>()[start..start + n]
+    }
+
+    fn dims(&self) -> &[usize] {
+        self.t.layout().shape()
+    }
+}
+
+/// The weights of one Transformer-XL [`GlobalLayer`], borrowed from its parameters.
+pub(crate) struct XlLayerHost {
+    heads: usize,
+    head_dim: usize,
+    d_model: usize,
+    d_ff: usize,
+    wq: HostF32,
+    wkv: HostF32,
+    wo: HostF32,
+    wr: HostF32,
+    u: HostF32,
+    v: HostF32,
+    ln1: (HostF32, Option<HostF32>),
+    w1: HostF32,
+    b1: Option<HostF32>,
+    w2: HostF32,
+    b2: Option<HostF32>,
+    ln2: (HostF32, Option<HostF32>),
+}
+
+/// What [`XlLayerHost::prepare`] computes once per sampling chunk: `W_R R` (`[L, C]`) and the
+/// memory's keys/values (`[B, M, 2C]`, keys in the first `C` columns).
+#[derive(Clone, Debug)]
+pub struct HostLayerCache {
+    rk: Vec<f32>,
+    rel_len: usize,
+    memory_kv: Vec<f32>,
+    batch: usize,
+    mem_len: usize,
+}
+
+impl HostLayerCache {
+    /// Memory frames the cache was built for.
+    pub fn mem_len(&self) -> usize {
+        self.mem_len
+    }
+
+    /// Whether this cache fits a segment of `batch` × `q_len` frames.
+    fn fits(&self, batch: usize, q_len: usize) -> bool {
+        (self.mem_len == 0 || self.batch == batch) && self.rel_len == self.mem_len + 2 * q_len
+    }
+}
+
+impl XlLayerHost {
+    /// `None` for the rotary kind, for biased attention projections, or off the flex backend.
+    pub fn new(layer: &GlobalLayer) -> Option<Self> {
+        if layer.q.bias.is_some() || layer.kv.bias.is_some() || layer.o.bias.is_some() {
+            return None;
+        }
+        let p1 = |p: &burn::module::Param<Tensor<1>>| HostF32::of(p.val());
+        let p2 = |p: &burn::module::Param<Tensor<2>>| HostF32::of(p.val());
+        let ln = |n: &burn::nn::LayerNorm| -> Option<(HostF32, Option<HostF32>)> {
+            let beta = match &n.beta {
+                Some(b) => Some(p1(b)?),
+                None => None,
+            };
+            Some((p1(&n.gamma)?, beta))
+        };
+        let bias = |b: &Option<burn::module::Param<Tensor<1>>>| -> Option<Option<HostF32>> {
+            match b {
+                Some(b) => Some(Some(p1(b)?)),
+                None => Some(None),
+            }
+        };
+        let w1 = p2(&layer.ff1.weight)?;
+        let [d_model, d_ff] = [w1.dims()[0], w1.dims()[1]];
+        Some(Self {
+            heads: layer.heads,
+            head_dim: layer.head_dim,
+            d_model,
+            d_ff,
+            wq: p2(&layer.q.weight)?,
+            wkv: p2(&layer.kv.weight)?,
+            wo: p2(&layer.o.weight)?,
+            wr: p2(&layer.r.as_ref()?.weight)?,
+            u: p2(layer.u.as_ref()?)?,
+            v: p2(layer.v.as_ref()?)?,
+            ln1: ln(&layer.norm1)?,
+            w1,
+            b1: bias(&layer.ff1.bias)?,
+            w2: p2(&layer.ff2.weight)?,
+            b2: bias(&layer.ff2.bias)?,
+            ln2: ln(&layer.norm2)?,
+        })
+    }
+
+    fn inner(&self) -> usize {
+        self.heads * self.head_dim
+    }
+
+    /// `W_R R` for `rel: [L, C]` and the keys/values of `memory: [B, M, C]` (one parallel
+    /// region).
+    pub fn prepare(&self, memory: Option<&Tensor<3>>, rel: &Tensor<2>, batch: usize) -> Option<HostLayerCache> {
+        let (cache, _) = self.project(None, memory, rel, batch)?;
+        Some(cache)
+    }
+
+    /// The layer's output for `x: [B, Q, C]` with the keys/values and `W_R R` of `cache`.
+    pub fn forward(&self, x: &Tensor<3>, cache: &HostLayerCache) -> Option<Tensor<3>> {
+        let [b, q_len, c] = x.dims();
+        if c != self.d_model || !cache.fits(b, q_len) {
+            return None;
+        }
+        let xh = HostF32::of(x.clone())?;
+        let rows = b * q_len;
+        let inner = self.inner();
+        let mut q = vec![0f32; rows * inner];
+        let mut kv = vec![0f32; rows * 2 * inner];
+        par_matmuls(vec![
+            MatJob { a: xh.slice(), k: c, b: self.wq.slice(), n: inner, out: &mut q },
+            MatJob { a: xh.slice(), k: c, b: self.wkv.slice(), n: 2 * inner, out: &mut kv },
+        ]);
+        Some(self.finish(xh.slice(), &q, &kv, cache, [b, q_len, c], &x.device()))
+    }
+
+    /// [`Self::prepare`] then [`Self::forward`], with every projection of the two in one
+    /// parallel region.
+    pub fn forward_uncached(&self, x: &Tensor<3>, memory: Option<&Tensor<3>>, rel: &Tensor<2>) -> Option<Tensor<3>> {
+        let [b, q_len, c] = x.dims();
+        if c != self.d_model {
+            return None;
+        }
+        let xh = HostF32::of(x.clone())?;
+        let (cache, (q, kv)) = self.project(Some(xh.slice()), memory, rel, b)?;
+        if !cache.fits(b, q_len) {
+            return None;
+        }
+        Some(self.finish(xh.slice(), &q, &kv, &cache, [b, q_len, c], &x.device()))
+    }
+
+    /// `W_R R`, the memory's keys/values and (given `x`) the segment's queries and keys/values,
+    /// all in one parallel region.
+    #[allow(clippy::type_complexity)]
+    fn project(&self, x: Option<&[f32]>, memory: Option<&Tensor<3>>, rel: &Tensor<2>, batch: usize) -> Option<(HostLayerCache, (Vec<f32>, Vec<f32>))> {
+        let (c, inner) = (self.d_model, self.inner());
+        let rel = HostF32::of(rel.clone())?;
+        let rel_len = rel.dims()[0];
+        let mem = match memory {
+            Some(m) => {
+                let [mb, len, mc] = m.dims();
+                if mc != c || mb != batch {
+                    return None;
+                }
+                Some((HostF32::of(m.clone())?, len))
+            }
+            None => None,
+        };
+        let mem_len = mem.as_ref().map(|m| m.1).unwrap_or(0);
+        let mut rk = vec![0f32; rel_len * inner];
+        let mut memory_kv = vec![0f32; batch * mem_len * 2 * inner];
+        let rows = x.map(|x| x.len() / c).unwrap_or(0);
+        let mut q = vec![0f32; rows * inner];
+        let mut kv = vec![0f32; rows * 2 * inner];
+        let mut jobs = vec![MatJob { a: rel.slice(), k: c, b: self.wr.slice(), n: inner, out: &mut rk }];
+        if let Some((m, _)) = &mem {
+            jobs.push(MatJob { a: m.slice(), k: c, b: self.wkv.slice(), n: 2 * inner, out: &mut memory_kv });
+        }
+        if let Some(x) = x {
+            jobs.push(MatJob { a: x, k: c, b: self.wq.slice(), n: inner, out: &mut q });
+            jobs.push(MatJob { a: x, k: c, b: self.wkv.slice(), n: 2 * inner, out: &mut kv });
+        }
+        par_matmuls(jobs);
+        Some((HostLayerCache { rk, rel_len, memory_kv, batch, mem_len }, (q, kv)))
+    }
+
+    /// From the projections on: attention (one task per head), then per block of rows the
+    /// output projection, `LN₁`, the feed-forward and `LN₂` (one task per block).
+    fn finish(&self, x: &[f32], q: &[f32], kv: &[f32], cache: &HostLayerCache, dims: [usize; 3], device: &Device) -> Tensor<3> {
+        let [b, q_len, c] = dims;
+        let (inner, ff) = (self.inner(), self.d_ff);
+        let attn = self.attention(q, kv, cache, b, q_len);
+        let rows = b * q_len;
+        let block = row_block(rows);
+        let mut y = vec![0f32; rows * c];
+        y.par_chunks_mut(block * c).enumerate().for_each(|(i, y)| {
+            let n = y.len() / c;
+            let (x, attn) = (&x[i * block * c..][..n * c], &attn[i * block * inner..][..n * inner]);
+            // h = LN₁(x + A W_o)
+            let mut h = vec![0f32; n * c];
+            gemm_rows(attn, inner, self.wo.slice(), c, &mut h);
+            add_norm_chunk(&mut h, x, None, self.ln1.0.slice(), self.ln1.1.as_ref().map(|b| b.slice()), c);
+            // y = LN₂(h + GELU(h W₁ + b₁) W₂ + b₂)
+            let mut f = vec![0f32; n * ff];
+            gemm_rows(&h, c, self.w1.slice(), ff, &mut f);
+            bias_gelu_chunk(&mut f, self.b1.as_ref().map(|b| b.slice()), ff);
+            gemm_rows(&f, ff, self.w2.slice(), c, y);
+            add_norm_chunk(y, &h, self.b2.as_ref().map(|b| b.slice()), self.ln2.0.slice(), self.ln2.1.as_ref().map(|b| b.slice()), c);
+        });
+        Tensor::<3>::from_data(TensorData::new(y, [b, q_len, c]), device)
+    }
+
+    /// Multi-head relative attention, `[B·Q, H·e]` (heads merged), one task per `(b, h)`.
+    fn attention(&self, q: &[f32], kv_x: &[f32], cache: &HostLayerCache, b: usize, q_len: usize) -> Vec<f32> {
+        let (heads, e, inner) = (self.heads, self.head_dim, self.inner());
+        let m_len = cache.mem_len;
+        let k_len = m_len + q_len;
+        let l_len = cache.rel_len;
+        debug_assert_eq!(l_len, k_len + q_len);
+        let scale = 1.0 / (e as f32).sqrt();
+        let (u, v) = (self.u.slice(), self.v.slice());
+        let mut out = vec![0f32; b * q_len * inner];
+        let out_ptr = SendPtr(out.as_mut_ptr());
+        (0..b * heads).into_par_iter().for_each(|task| {
+            let (bi, hi) = (task / heads, task % heads);
+            SCRATCH.with(|cell| {
+                let mut buf = cell.borrow_mut();
+                let need = 2 * q_len * e + q_len * k_len + q_len * l_len;
+                if buf.len() < need {
+                    buf.resize(need, 0.0);
+                }
+                let (qu, rest) = buf.split_at_mut(q_len * e);
+                let (qv, rest) = rest.split_at_mut(q_len * e);
+                let (s, rest) = rest.split_at_mut(q_len * k_len);
+                let f = &mut rest[..q_len * l_len];
+                // (q + u)/√e and (q + v)/√e of this head.
+                for i in 0..q_len {
+                    let qrow = &q[(bi * q_len + i) * inner + hi * e..][..e];
+                    let (ub, vb) = (&u[hi * e..][..e], &v[hi * e..][..e]);
+                    for d in 0..e {
+                        qu[i * e + d] = (qrow[d] + ub[d]) * scale;
+                        qv[i * e + d] = (qrow[d] + vb[d]) * scale;
+                    }
+                }
+                let kv_stride = 2 * inner as isize;
+                let mem = &cache.memory_kv[..];
+                let mem_k = (m_len > 0).then(|| mem[bi * m_len * 2 * inner + hi * e..].as_ptr());
+                let x_k = kv_x[bi * q_len * 2 * inner + hi * e..].as_ptr();
+                // SAFETY (every gemm call below): the pointers address the slices above with
+                // the given strides, every index lies inside them (m ≤ Q rows, n ≤ K columns,
+                // k ≤ e), and `dst` is this task's own scratch or its own column block of `out`.
+                unsafe {
+                    // Content scores against memory keys (columns 0..M) and segment keys.
+                    if let Some(mk) = mem_k {
+                        gemm_f32(q_len, m_len, e, s.as_mut_ptr(), k_len as isize, false, qu.as_ptr(), e as isize, 1, mk, 1, kv_stride);
+                    }
+                    gemm_f32(q_len, q_len, e, s.as_mut_ptr().add(m_len), k_len as isize, false, qu.as_ptr(), e as isize, 1, x_k, 1, kv_stride);
+                    // Position scores for every distance: f[i, n] = qv_i · (W_R R)_n.
+                    gemm_f32(q_len, l_len, e, f.as_mut_ptr(), l_len as isize, false, qv.as_ptr(), e as isize, 1, cache.rk[hi * e..].as_ptr(), 1, inner as isize);
+                }
+                shifted_softmax_rows(s, f, q_len, k_len, l_len);
+                let dst = unsafe { out_ptr.get().add(bi * q_len * inner + hi * e) };
+                unsafe {
+                    if let Some(mk) = mem_k {
+                        gemm_f32(q_len, e, m_len, dst, inner as isize, false, s.as_ptr(), k_len as isize, 1, mk.add(inner), kv_stride, 1);
+                    }
+                    gemm_f32(q_len, e, q_len, dst, inner as isize, m_len > 0, s.as_ptr().add(m_len), k_len as isize, 1, x_k.add(inner), kv_stride, 1);
+                }
+            });
+        });
+        out
+    }
+}
+
+thread_local! {
+    /// Per-thread scratch of the attention tasks (scores, position scores, scaled queries),
+    /// kept between calls so that no task allocates or zero-fills ~0.4 MB.
+    static SCRATCH: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+}
+
+/// A raw pointer that tasks writing disjoint parts of one buffer may share.
+#[derive(Clone, Copy)]
+struct SendPtr(*mut f32);
+unsafe impl Send for SendPtr {}
+unsafe impl Sync for SendPtr {}
+impl SendPtr {
+    fn get(self) -> *mut f32 {
+        self.0
+    }
+}
+
+/// `dst[m×n] (+)= lhs[m×k] · rhs[k×n]` with row-major `dst` (row stride `dst_rs`) and
+/// arbitrary strides for `lhs`/`rhs` (row, column), single-threaded.
+#[allow(clippy::too_many_arguments)]
+unsafe fn gemm_f32(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: *mut f32,
+    dst_rs: isize,
+    accumulate: bool,
+    lhs: *const f32,
+    lhs_rs: isize,
+    lhs_cs: isize,
+    rhs: *const f32,
+    rhs_rs: isize,
+    rhs_cs: isize,
+) {
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst,
+            1,
+            dst_rs,
+            accumulate,
+            lhs,
+            lhs_cs,
+            lhs_rs,
+            rhs,
+            rhs_cs,
+            rhs_rs,
+            if accumulate { 1.0 } else { 0.0 },
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        )
+    }
+}
+
+/// One product `out[m×n] = a[m×k] · b[k×n]` (row-major, contiguous; `m = out.len() / n`).
+struct MatJob<'a> {
+    a: &'a [f32],
+    k: usize,
+    b: &'a [f32],
+    n: usize,
+    out: &'a mut [f32],
+}
+
+/// Rows per task when `rows` rows are split over rayon's threads: two blocks per thread (some
+/// slack for a thread that starts late), at least 8 rows.
+fn row_block(rows: usize) -> usize {
+    rows.div_ceil(2 * rayon::current_num_threads().max(1)).max(8)
+}
+
+/// Every job's product, all in one parallel region: each job's rows are split into blocks
+/// ([`row_block`]) and every block is one single-threaded `gemm`. Splitting rows (not
+/// columns) means no task packs another's share of `a`, and one region instead of one per
+/// product saves the wake-up of the workers per product (~10% of a forward in the scheduler
+/// when each product and element pass was its own region).
+fn par_matmuls(jobs: Vec<MatJob<'_>>) {
+    let mut tasks: Vec<(&[f32], usize, &[f32], usize, &mut [f32])> = Vec::new();
+    for MatJob { a, k, b, n, out } in jobs {
+        let block = row_block(out.len() / n.max(1));
+        for (i, out) in out.chunks_mut(block * n).enumerate() {
+            tasks.push((&a[i * block * k..], k, b, n, out));
+        }
+    }
+    tasks.into_par_iter().for_each(|(a, k, b, n, out)| gemm_rows(a, k, b, n, out));
+}
+
+/// `out[m×n] = a[m×k] · b[k×n]` on this thread, `m = out.len() / n` (row-major, contiguous).
+fn gemm_rows(a: &[f32], k: usize, b: &[f32], n: usize, out: &mut [f32]) {
+    let m = out.len() / n.max(1);
+    assert!(a.len() >= m * k && b.len() >= k * n, "host matmul: operands too short");
+    // SAFETY: `a`, `b` and `out` hold at least m·k, k·n and m·n elements (checked above),
+    // addressed row-major with the strides given.
+    unsafe { gemm_f32(m, n, k, out.as_mut_ptr(), n as isize, false, a.as_ptr(), k as isize, 1, b.as_ptr(), n as isize, 1) }
+}
+
+/// Defines a function whose body is compiled three times — for AVX-512, for AVX2 + FMA and
+/// for the baseline x86-64 target (SSE2) the binary is built for — and picks the widest the CPU
+/// has at run time (`is_x86_feature_detected!`, a cached flag). The body's element loops then
+/// vectorise 16 (8) lanes wide; helpers it calls must be `#[inline(always)]` to be compiled
+/// with it. (A closure passed into a `#[target_feature]` function is not inlined into it, so
+/// this is a macro over whole functions.)
+macro_rules! simd_kernel {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $body:block) => {
+        $(#[$meta])*
+        $vis fn $name($($arg: $ty),*) {
+            #[inline(always)]
+            fn imp($($arg: $ty),*) $body
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx2,fma")]
+                fn v4($($arg: $ty),*) {
+                    imp($($arg),*)
+                }
+                #[target_feature(enable = "avx2,fma")]
+                fn v3($($arg: $ty),*) {
+                    imp($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU has the features just detected.
+                    return unsafe { v4($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+                    // SAFETY: as above.
+                    return unsafe { v3($($arg),*) };
+                }
+            }
+            imp($($arg),*)
+        }
+    };
+}
+pub(crate) use simd_kernel;
+
+const LANES: usize = 16;
+
+#[inline(always)]
+fn add_assign(dst: &mut [f32], src: &[f32]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d += *s;
+    }
+}
+
+/// Sum with `LANES` partial sums (vectorisable; a plain fold is not, float addition being
+/// ordered).
+#[inline(always)]
+fn lane_sum(v: &[f32]) -> f32 {
+    let mut acc = [0f32; LANES];
+    let chunks = v.chunks_exact(LANES);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for l in 0..LANES {
+            acc[l] += c[l];
+        }
+    }
+    acc.iter().sum::<f32>() + tail.iter().sum::<f32>()
+}
+
+#[inline(always)]
+fn lane_max(v: &[f32]) -> f32 {
+    let mut acc = [f32::NEG_INFINITY; LANES];
+    let chunks = v.chunks_exact(LANES);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for l in 0..LANES {
+            acc[l] = if c[l] > acc[l] { c[l] } else { acc[l] };
+        }
+    }
+    acc.iter().chain(tail).fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m })
+}
+
+/// `row ← softmax(row)` as `exp(s − max) · (1/Σ)`.
+#[inline(always)]
+fn softmax_in_place(row: &mut [f32]) {
+    let max = lane_max(row);
+    for x in row.iter_mut() {
+        *x = exp_neg(*x - max);
+    }
+    let r = 1.0 / lane_sum(row);
+    for x in row.iter_mut() {
+        *x *= r;
+    }
+}
+
+/// `eʸ` for `y ≤ 0` (below −87 it returns `e⁻⁸⁷`, which is 0 next to the softmax's maximum
+/// term 1): `2ⁿ·eʳ` with `n = round(y/ln 2)` (magic-number rounding), `r` by a two-part `ln 2`
+/// (Cody–Waite) and `eʳ` by its degree-7 Taylor polynomial (`|r| ≤ ln2/2`: relative error
+/// `< 10⁻⁸`). Branch-free, so loops over it vectorise.
+#[inline(always)]
+pub(crate) fn exp_neg(y: f32) -> f32 {
+    const MAGIC: f32 = 12_582_912.0; // 1.5·2²³: adding it rounds to an integer
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    let y = if y > -87.0 { y } else { -87.0 };
+    let k = y * LOG2E + MAGIC;
+    let n = k - MAGIC;
+    let r = (y - n * LN2_HI) - n * LN2_LO;
+    let p = 1.0 + r * (1.0 + r * (0.5 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
+    let ni = (k.to_bits() as i32).wrapping_sub(0x4B40_0000);
+    p * f32::from_bits(((ni + 127) as u32) << 23)
+}
+
+simd_kernel! {
+    /// Per row `i < Q`: `s_i ← softmax(s_i + f_i[Q−1−i .. Q−1−i+K])` (the relative shift:
+    /// distance `M + i − j` sits at column `Q − 1 − i + j` of `f`).
+    fn shifted_softmax_rows(s: &mut [f32], f: &[f32], q_len: usize, k_len: usize, l_len: usize) {
+        for i in 0..q_len {
+            let row = &mut s[i * k_len..(i + 1) * k_len];
+            add_assign(row, &f[i * l_len + q_len - 1 - i..][..k_len]);
+            softmax_in_place(row);
+        }
+    }
+}
+
+
+simd_kernel! {
+    /// Row by row (`c` columns): `y ← LN(y + residual (+ bias))` with `(γ, β)`, as burn's
+    /// layer norm (biased variance, [`LAYER_NORM_EPS`]).
+    fn add_norm_chunk(y: &mut [f32], residual: &[f32], bias: Option<&[f32]>, gamma: &[f32], beta: Option<&[f32]>, c: usize) {
+        for (row, res) in y.chunks_exact_mut(c).zip(residual.chunks_exact(c)) {
+            add_assign(row, res);
+            if let Some(b) = bias {
+                add_assign(row, b);
+            }
+            let mean = lane_sum(row) / c as f32;
+            let mut sq = [0f32; LANES];
+            for x in row.iter_mut() {
+                *x -= mean;
+            }
+            let chunks = row.chunks_exact(LANES);
+            let tail: f32 = chunks.remainder().iter().map(|x| x * x).sum();
+            for ch in chunks {
+                for l in 0..LANES {
+                    sq[l] += ch[l] * ch[l];
+                }
+            }
+            let var = (sq.iter().sum::<f32>() + tail) / c as f32;
+            let inv = 1.0 / (var + LAYER_NORM_EPS).sqrt();
+            match beta {
+                Some(beta) => {
+                    for ((x, g), b) in row.iter_mut().zip(gamma).zip(beta) {
+                        *x = *x * inv * g + b;
+                    }
+                }
+                None => {
+                    for (x, g) in row.iter_mut().zip(gamma) {
+                        *x = *x * inv * g;
+                    }
+                }
+            }
+        }
+    }
+}
+
+
+simd_kernel! {
+    /// Row by row (`c` columns): `y ← GELU(y + bias)` ([`crate::attention::gelu_fast`]'s
+    /// evaluation).
+    fn bias_gelu_chunk(y: &mut [f32], bias: Option<&[f32]>, c: usize) {
+        for row in y.chunks_exact_mut(c) {
+            if let Some(b) = bias {
+                add_assign(row, b);
+            }
+            crate::attention::gelu_slice(row, None);
+        }
+    }
+}
