@@ -205,7 +205,7 @@ fn burn_round(iters: usize, titers: usize, first: bool) -> Round {
                 let _: f32 = reference_xl_layer(&xl, seq.clone(), mem.clone(), &rel).sum().into_scalar();
             }),
         );
-        let cache = xl.prepare(Some(mem.clone()), &rel).unwrap();
+        let cache = xl.prepare(Some(mem.clone()), &rel, b).unwrap();
         put(
             format!("part xl-layer-prepared bs={b}"),
             time(2, iters, || {

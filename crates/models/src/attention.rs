@@ -58,7 +58,7 @@ use burn::tensor::module::attention;
 use burn::tensor::ops::AttentionModuleOptions;
 use burn::tensor::TensorData;
 
-use crate::host::{HostLayerCache, XlLayerHost, LAYER_NORM_EPS};
+use crate::host::{HostLayerCache, HostLayer, LAYER_NORM_EPS};
 
 /// `(cos, sin)` tables `[1, 1, len, dim]` of the rotary embedding for positions
 /// `offset .. offset + len` (half-split layout: both halves carry the same angles).
@@ -462,7 +462,12 @@ impl GlobalLayer {
     /// `rel: [Q + M + Q, C]` = [`relative_encodings`]`(Q, M + Q)` (Transformer-XL only).
     pub fn forward(&self, x: Tensor<3>, memory: Option<Tensor<3>>, rel: Option<&Tensor<2>>) -> Tensor<3> {
         if let Some(rel) = rel.filter(|_| self.r.is_some() && !x.device().is_autodiff()) {
-            if let Some(y) = XlLayerHost::new(self).and_then(|h| h.forward_uncached(&x, memory.as_ref(), rel)) {
+            if let Some(y) = HostLayer::new(self).and_then(|h| h.forward_uncached(&x, memory.as_ref(), rel)) {
+                return y;
+            }
+        }
+        if rel.is_none() && self.r.is_none() && !x.device().is_autodiff() {
+            if let Some(y) = HostLayer::new(self).and_then(|h| h.forward_vanilla(&x)) {
                 return y;
             }
         }
@@ -483,7 +488,7 @@ impl GlobalLayer {
     pub fn prepare(&self, memory: Option<Tensor<3>>, rel: &Tensor<2>, batch: usize) -> Option<LayerCache> {
         self.r.as_ref()?;
         if !rel.device().is_autodiff() {
-            if let Some(cache) = XlLayerHost::new(self).and_then(|h| h.prepare(memory.as_ref(), rel, batch)) {
+            if let Some(cache) = HostLayer::new(self).and_then(|h| h.prepare(memory.as_ref(), rel, batch)) {
                 return Some(LayerCache::Host(cache));
             }
         }
@@ -496,7 +501,7 @@ impl GlobalLayer {
     /// (same `memory` and `rel`): equal to `forward(x, memory, Some(rel))` up to rounding.
     pub fn forward_prepared(&self, x: Tensor<3>, cache: &LayerCache) -> Tensor<3> {
         match cache {
-            LayerCache::Host(c) => match XlLayerHost::new(self).and_then(|h| h.forward(&x, c)) {
+            LayerCache::Host(c) => match HostLayer::new(self).and_then(|h| h.forward(&x, c)) {
                 Some(y) => y,
                 None => panic!("a host layer cache used with a tensor off the flex backend"),
             },
@@ -643,31 +648,78 @@ mod tests {
         layer.norm2.forward(hh + layer.dropout.forward(ff))
     }
 
-    /// The XL layer (fused inference path, autodiff path, and the prepared path of sampling)
-    /// equals the reference formulation, with and without memory, at batch 1 and 2.
+    /// `layer` with random layer-norm scales and shifts (their init, 1 and 0, would hide a
+    /// mistake in how a path applies them).
+    fn with_random_norms(mut layer: GlobalLayer, device: &Device) -> GlobalLayer {
+        let n = Distribution::Normal(0.0, 1.0);
+        for norm in [&mut layer.norm1, &mut layer.norm2] {
+            let [d] = norm.gamma.dims();
+            norm.gamma = Param::from_tensor(Tensor::<1>::random([d], Distribution::Uniform(0.5, 1.5), device));
+            norm.beta = Some(Param::from_tensor(Tensor::<1>::random([d], n, device)));
+        }
+        layer
+    }
+
+    /// The XL layer (host inference path, autodiff path, and the prepared path of sampling)
+    /// equals the reference formulation, with and without memory, at batch 1 and 2, for rows
+    /// shorter and longer than the host kernels' 16 lanes.
     #[test]
     fn xl_layer_matches_reference_formulation() {
         let plain = Device::flex();
         let ad = Device::flex().autodiff();
         let n = Distribution::Normal(0.0, 1.0);
-        let (c, heads, e, q_len) = (32usize, 4usize, 8usize, 13usize);
-        let layer = GlobalLayer::new(LayerKind::TransformerXl, c, heads, e, 64, 0.0, &plain);
-        for b in [1usize, 2] {
-            for m_len in [0usize, 7] {
-                let x = Tensor::<3>::random([b, q_len, c], n, &plain);
-                let mem = (m_len > 0).then(|| Tensor::<3>::random([b, m_len, c], n, &plain));
-                let rel = relative_encodings(q_len, m_len + q_len, c, &plain);
-                let want = reference_xl_layer(&layer, x.clone(), mem.clone(), &rel);
-                let got = layer.forward(x.clone(), mem.clone(), Some(&rel));
-                assert!(max_abs_diff(&want, &got) < 1e-5, "inference b={b} m={m_len}: {}", max_abs_diff(&want, &got));
-                let cache = layer.prepare(mem.clone(), &rel, b).unwrap();
-                let prepared = layer.forward_prepared(x.clone(), &cache);
-                assert!(max_abs_diff(&want, &prepared) < 1e-5, "prepared b={b} m={m_len}");
-                let lad = layer.clone().fork(&ad);
-                let got_ad = lad
-                    .forward(x.clone().to_device(&ad), mem.clone().map(|m| m.to_device(&ad)), Some(&rel.clone().to_device(&ad)))
-                    .to_device(&plain);
-                assert!(max_abs_diff(&want, &got_ad) < 1e-5, "autodiff b={b} m={m_len}: {}", max_abs_diff(&want, &got_ad));
+        let (c, heads, e) = (40usize, 5usize, 8usize);
+        let layer = with_random_norms(GlobalLayer::new(LayerKind::TransformerXl, c, heads, e, 72, 0.0, &plain), &plain);
+        assert!(HostLayer::new(&layer).is_some(), "the plain flex device takes the host path");
+        for q_len in [13usize, 37] {
+            for b in [1usize, 2] {
+                for m_len in [0usize, 7] {
+                    let x = Tensor::<3>::random([b, q_len, c], n, &plain);
+                    let mem = (m_len > 0).then(|| Tensor::<3>::random([b, m_len, c], n, &plain));
+                    let rel = relative_encodings(q_len, m_len + q_len, c, &plain);
+                    let want = reference_xl_layer(&layer, x.clone(), mem.clone(), &rel);
+                    let got = layer.forward(x.clone(), mem.clone(), Some(&rel));
+                    let at = format!("q={q_len} b={b} m={m_len}");
+                    assert!(max_abs_diff(&want, &got) < 1e-5, "inference {at}: {}", max_abs_diff(&want, &got));
+                    let cache = layer.prepare(mem.clone(), &rel, b).unwrap();
+                    assert!(matches!(cache, LayerCache::Host(_)), "{at}");
+                    let prepared = layer.forward_prepared(x.clone(), &cache);
+                    assert!(max_abs_diff(&want, &prepared) < 1e-5, "prepared {at}");
+                    let lad = layer.clone().fork(&ad);
+                    let got_ad = lad
+                        .forward(x.clone().to_device(&ad), mem.clone().map(|m| m.to_device(&ad)), Some(&rel.clone().to_device(&ad)))
+                        .to_device(&plain);
+                    assert!(max_abs_diff(&want, &got_ad) < 1e-5, "autodiff {at}: {}", max_abs_diff(&want, &got_ad));
+                }
+            }
+        }
+    }
+
+    /// The rotary kind's layer (vanilla attention with biased projections): the host inference
+    /// path equals burn's ops (the autodiff device's path) and PyTorch's post-norm encoder
+    /// layer written out here.
+    #[test]
+    fn rotary_layer_host_path_matches_burn_ops() {
+        let plain = Device::flex();
+        let ad = Device::flex().autodiff();
+        let n = Distribution::Normal(0.0, 1.0);
+        let (c, heads, e) = (40usize, 5usize, 8usize);
+        let layer = with_random_norms(GlobalLayer::new(LayerKind::Rotary, c, heads, e, 72, 0.0, &plain), &plain);
+        let host = HostLayer::new(&layer).expect("host path on the plain flex device");
+        for (b, q_len) in [(1usize, 13usize), (2, 37)] {
+            let x = Tensor::<3>::random([b, q_len, c], n, &plain);
+            let got = host.forward_vanilla(&x).expect("host vanilla forward");
+            let got_layer = layer.forward(x.clone(), None, None);
+            let q = split_heads(layer.q.forward(x.clone()), heads);
+            let kv = layer.kv.forward(x.clone());
+            let k = split_heads(kv.clone().slice_dim(2, 0..c), heads);
+            let v = split_heads(kv.slice_dim(2, c..2 * c), heads);
+            let w = softmax(q.matmul(k.swap_dims(2, 3)).mul_scalar(1.0 / (e as f64).sqrt()), 3);
+            let h = layer.norm1.forward(x.clone() + layer.o.forward(merge_heads(w.matmul(v))));
+            let want = layer.norm2.forward(h.clone() + layer.ff2.forward(gelu(layer.ff1.forward(h))));
+            let got_ad = layer.clone().fork(&ad).forward(x.clone().to_device(&ad), None, None).to_device(&plain);
+            for (name, t) in [("host", &got), ("layer.forward", &got_layer), ("autodiff", &got_ad)] {
+                assert!(max_abs_diff(&want, t) < 1e-5, "{name} b={b} q={q_len}: {}", max_abs_diff(&want, t));
             }
         }
     }

@@ -26,7 +26,7 @@
 //! `S_ij = ((q_i + u)·k_j + (q_i + v)·(W_R R)_{Q−1−i+j}) / √e`, `A = softmax_j(S)·V`,
 //! `h = LN₁(x + A W_o)`, `y = LN₂(h + GELU(h W₁ + b₁) W₂ + b₂)`. Inference only: no dropout.
 //!
-//! [`XlLayerHost`] borrows a layer's weights; [`HostLayerCache`] holds `W_R R` and the memory's
+//! [`HostLayer`] borrows a layer's weights; [`HostLayerCache`] holds `W_R R` and the memory's
 //! keys/values for the steps of one sampling run. Everything returns `None` when a tensor is
 //! not an `f32` tensor of the flex backend (autodiff, a GPU backend), and the caller then takes
 //! burn's path.
@@ -73,18 +73,20 @@ impl HostF32 {
     }
 }
 
-/// The weights of one Transformer-XL [`GlobalLayer`], borrowed from its parameters.
-pub(crate) struct XlLayerHost {
+/// The weights of one [`GlobalLayer`] (either kind), borrowed from its parameters.
+pub(crate) struct HostLayer {
     heads: usize,
     head_dim: usize,
     d_model: usize,
     d_ff: usize,
     wq: HostF32,
+    bq: Option<HostF32>,
     wkv: HostF32,
+    bkv: Option<HostF32>,
     wo: HostF32,
-    wr: HostF32,
-    u: HostF32,
-    v: HostF32,
+    bo: Option<HostF32>,
+    /// Transformer-XL: `W_R`, `u`, `v`; `None` for the rotary (vanilla attention) kind.
+    xl: Option<(HostF32, HostF32, HostF32)>,
     ln1: (HostF32, Option<HostF32>),
     w1: HostF32,
     b1: Option<HostF32>,
@@ -93,7 +95,7 @@ pub(crate) struct XlLayerHost {
     ln2: (HostF32, Option<HostF32>),
 }
 
-/// What [`XlLayerHost::prepare`] computes once per sampling chunk: `W_R R` (`[L, C]`) and the
+/// What [`HostLayer::prepare`] computes once per sampling chunk: `W_R R` (`[L, C]`) and the
 /// memory's keys/values (`[B, M, 2C]`, keys in the first `C` columns).
 #[derive(Clone, Debug)]
 pub struct HostLayerCache {
@@ -116,26 +118,31 @@ impl HostLayerCache {
     }
 }
 
-impl XlLayerHost {
-    /// `None` for the rotary kind, for biased attention projections, or off the flex backend.
+/// What the attention of one call sees besides the segment's own queries, keys and values.
+struct Context<'a> {
+    /// Memory keys/values `[B, M, 2C]` (empty when `M = 0`).
+    memory_kv: &'a [f32],
+    mem_len: usize,
+    /// Transformer-XL: `W_R R` `[L, C]` and `L`.
+    rk: Option<(&'a [f32], usize)>,
+}
+
+impl HostLayer {
+    /// `None` off the flex backend (or for a layer whose parts do not fit together).
     pub fn new(layer: &GlobalLayer) -> Option<Self> {
-        if layer.q.bias.is_some() || layer.kv.bias.is_some() || layer.o.bias.is_some() {
-            return None;
-        }
         let p1 = |p: &burn::module::Param<Tensor<1>>| HostF32::of(p.val());
         let p2 = |p: &burn::module::Param<Tensor<2>>| HostF32::of(p.val());
-        let ln = |n: &burn::nn::LayerNorm| -> Option<(HostF32, Option<HostF32>)> {
-            let beta = match &n.beta {
-                Some(b) => Some(p1(b)?),
-                None => None,
-            };
-            Some((p1(&n.gamma)?, beta))
-        };
-        let bias = |b: &Option<burn::module::Param<Tensor<1>>>| -> Option<Option<HostF32>> {
+        let ln = |n: &burn::nn::LayerNorm| -> Option<(HostF32, Option<HostF32>)> { Some((p1(&n.gamma)?, bias(&n.beta)?)) };
+        fn bias(b: &Option<burn::module::Param<Tensor<1>>>) -> Option<Option<HostF32>> {
             match b {
-                Some(b) => Some(Some(p1(b)?)),
+                Some(b) => Some(Some(HostF32::of(b.val())?)),
                 None => Some(None),
             }
+        }
+        let xl = match (&layer.r, &layer.u, &layer.v) {
+            (Some(r), Some(u), Some(v)) => Some((p2(&r.weight)?, p2(u)?, p2(v)?)),
+            (None, None, None) => None,
+            _ => return None,
         };
         let w1 = p2(&layer.ff1.weight)?;
         let [d_model, d_ff] = [w1.dims()[0], w1.dims()[1]];
@@ -145,11 +152,12 @@ impl XlLayerHost {
             d_model,
             d_ff,
             wq: p2(&layer.q.weight)?,
+            bq: bias(&layer.q.bias)?,
             wkv: p2(&layer.kv.weight)?,
+            bkv: bias(&layer.kv.bias)?,
             wo: p2(&layer.o.weight)?,
-            wr: p2(&layer.r.as_ref()?.weight)?,
-            u: p2(layer.u.as_ref()?)?,
-            v: p2(layer.v.as_ref()?)?,
+            bo: bias(&layer.o.bias)?,
+            xl,
             ln1: ln(&layer.norm1)?,
             w1,
             b1: bias(&layer.ff1.bias)?,
@@ -163,33 +171,28 @@ impl XlLayerHost {
         self.heads * self.head_dim
     }
 
-    /// `W_R R` for `rel: [L, C]` and the keys/values of `memory: [B, M, C]` (one parallel
-    /// region).
+    /// Transformer-XL: `W_R R` for `rel: [L, C]` and the keys/values of `memory: [B, M, C]`
+    /// (one parallel region).
     pub fn prepare(&self, memory: Option<&Tensor<3>>, rel: &Tensor<2>, batch: usize) -> Option<HostLayerCache> {
         let (cache, _) = self.project(None, memory, rel, batch)?;
         Some(cache)
     }
 
-    /// The layer's output for `x: [B, Q, C]` with the keys/values and `W_R R` of `cache`.
+    /// Transformer-XL: the layer's output for `x: [B, Q, C]` with the keys/values and `W_R R`
+    /// of `cache`.
     pub fn forward(&self, x: &Tensor<3>, cache: &HostLayerCache) -> Option<Tensor<3>> {
         let [b, q_len, c] = x.dims();
-        if c != self.d_model || !cache.fits(b, q_len) {
+        if c != self.d_model || !cache.fits(b, q_len) || self.xl.is_none() {
             return None;
         }
         let xh = HostF32::of(x.clone())?;
-        let rows = b * q_len;
-        let inner = self.inner();
-        let mut q = vec![0f32; rows * inner];
-        let mut kv = vec![0f32; rows * 2 * inner];
-        par_matmuls(vec![
-            MatJob { a: xh.slice(), k: c, b: self.wq.slice(), n: inner, out: &mut q },
-            MatJob { a: xh.slice(), k: c, b: self.wkv.slice(), n: 2 * inner, out: &mut kv },
-        ]);
-        Some(self.finish(xh.slice(), &q, &kv, cache, [b, q_len, c], &x.device()))
+        let (q, kv) = self.project_segment(xh.slice());
+        let ctx = Context { memory_kv: &cache.memory_kv, mem_len: cache.mem_len, rk: Some((&cache.rk, cache.rel_len)) };
+        Some(self.finish(xh.slice(), &q, &kv, &ctx, [b, q_len, c], &x.device()))
     }
 
-    /// [`Self::prepare`] then [`Self::forward`], with every projection of the two in one
-    /// parallel region.
+    /// Transformer-XL: [`Self::prepare`] then [`Self::forward`], with every projection of the
+    /// two in one parallel region.
     pub fn forward_uncached(&self, x: &Tensor<3>, memory: Option<&Tensor<3>>, rel: &Tensor<2>) -> Option<Tensor<3>> {
         let [b, q_len, c] = x.dims();
         if c != self.d_model {
@@ -200,7 +203,34 @@ impl XlLayerHost {
         if !cache.fits(b, q_len) {
             return None;
         }
-        Some(self.finish(xh.slice(), &q, &kv, &cache, [b, q_len, c], &x.device()))
+        let ctx = Context { memory_kv: &cache.memory_kv, mem_len: cache.mem_len, rk: Some((&cache.rk, cache.rel_len)) };
+        Some(self.finish(xh.slice(), &q, &kv, &ctx, [b, q_len, c], &x.device()))
+    }
+
+    /// Rotary kind: vanilla multi-head self-attention over the segment (positions entered
+    /// before the layer stack).
+    pub fn forward_vanilla(&self, x: &Tensor<3>) -> Option<Tensor<3>> {
+        let [b, q_len, c] = x.dims();
+        if c != self.d_model || self.xl.is_some() {
+            return None;
+        }
+        let xh = HostF32::of(x.clone())?;
+        let (q, kv) = self.project_segment(xh.slice());
+        let ctx = Context { memory_kv: &[], mem_len: 0, rk: None };
+        Some(self.finish(xh.slice(), &q, &kv, &ctx, [b, q_len, c], &x.device()))
+    }
+
+    /// The segment's queries `[B·Q, C]` and keys/values `[B·Q, 2C]` (one parallel region).
+    fn project_segment(&self, x: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let (c, inner) = (self.d_model, self.inner());
+        let rows = x.len() / c;
+        let mut q = vec![0f32; rows * inner];
+        let mut kv = vec![0f32; rows * 2 * inner];
+        par_matmuls(vec![
+            MatJob { a: x, k: c, b: self.wq.slice(), bias: slice_of(&self.bq), n: inner, out: &mut q },
+            MatJob { a: x, k: c, b: self.wkv.slice(), bias: slice_of(&self.bkv), n: 2 * inner, out: &mut kv },
+        ]);
+        (q, kv)
     }
 
     /// `W_R R`, the memory's keys/values and (given `x`) the segment's queries and keys/values,
@@ -208,6 +238,7 @@ impl XlLayerHost {
     #[allow(clippy::type_complexity)]
     fn project(&self, x: Option<&[f32]>, memory: Option<&Tensor<3>>, rel: &Tensor<2>, batch: usize) -> Option<(HostLayerCache, (Vec<f32>, Vec<f32>))> {
         let (c, inner) = (self.d_model, self.inner());
+        let wr = &self.xl.as_ref()?.0;
         let rel = HostF32::of(rel.clone())?;
         let rel_len = rel.dims()[0];
         let mem = match memory {
@@ -226,13 +257,13 @@ impl XlLayerHost {
         let rows = x.map(|x| x.len() / c).unwrap_or(0);
         let mut q = vec![0f32; rows * inner];
         let mut kv = vec![0f32; rows * 2 * inner];
-        let mut jobs = vec![MatJob { a: rel.slice(), k: c, b: self.wr.slice(), n: inner, out: &mut rk }];
+        let mut jobs = vec![MatJob { a: rel.slice(), k: c, b: wr.slice(), bias: None, n: inner, out: &mut rk }];
         if let Some((m, _)) = &mem {
-            jobs.push(MatJob { a: m.slice(), k: c, b: self.wkv.slice(), n: 2 * inner, out: &mut memory_kv });
+            jobs.push(MatJob { a: m.slice(), k: c, b: self.wkv.slice(), bias: slice_of(&self.bkv), n: 2 * inner, out: &mut memory_kv });
         }
         if let Some(x) = x {
-            jobs.push(MatJob { a: x, k: c, b: self.wq.slice(), n: inner, out: &mut q });
-            jobs.push(MatJob { a: x, k: c, b: self.wkv.slice(), n: 2 * inner, out: &mut kv });
+            jobs.push(MatJob { a: x, k: c, b: self.wq.slice(), bias: slice_of(&self.bq), n: inner, out: &mut q });
+            jobs.push(MatJob { a: x, k: c, b: self.wkv.slice(), bias: slice_of(&self.bkv), n: 2 * inner, out: &mut kv });
         }
         par_matmuls(jobs);
         Some((HostLayerCache { rk, rel_len, memory_kv, batch, mem_len }, (q, kv)))
@@ -240,39 +271,40 @@ impl XlLayerHost {
 
     /// From the projections on: attention (one task per head), then per block of rows the
     /// output projection, `LN₁`, the feed-forward and `LN₂` (one task per block).
-    fn finish(&self, x: &[f32], q: &[f32], kv: &[f32], cache: &HostLayerCache, dims: [usize; 3], device: &Device) -> Tensor<3> {
+    fn finish(&self, x: &[f32], q: &[f32], kv: &[f32], ctx: &Context<'_>, dims: [usize; 3], device: &Device) -> Tensor<3> {
         let [b, q_len, c] = dims;
         let (inner, ff) = (self.inner(), self.d_ff);
-        let attn = self.attention(q, kv, cache, b, q_len);
+        let attn = self.attention(q, kv, ctx, b, q_len);
         let rows = b * q_len;
         let block = row_block(rows);
         let mut y = vec![0f32; rows * c];
         y.par_chunks_mut(block * c).enumerate().for_each(|(i, y)| {
             let n = y.len() / c;
             let (x, attn) = (&x[i * block * c..][..n * c], &attn[i * block * inner..][..n * inner]);
-            // h = LN₁(x + A W_o)
+            // h = LN₁(x + A W_o (+ b_o))
             let mut h = vec![0f32; n * c];
             gemm_rows(attn, inner, self.wo.slice(), c, &mut h);
-            add_norm_chunk(&mut h, x, None, self.ln1.0.slice(), self.ln1.1.as_ref().map(|b| b.slice()), c);
+            add_norm_chunk(&mut h, x, slice_of(&self.bo), self.ln1.0.slice(), slice_of(&self.ln1.1), c);
             // y = LN₂(h + GELU(h W₁ + b₁) W₂ + b₂)
             let mut f = vec![0f32; n * ff];
             gemm_rows(&h, c, self.w1.slice(), ff, &mut f);
-            bias_gelu_chunk(&mut f, self.b1.as_ref().map(|b| b.slice()), ff);
+            bias_gelu_chunk(&mut f, slice_of(&self.b1), ff);
             gemm_rows(&f, ff, self.w2.slice(), c, y);
-            add_norm_chunk(y, &h, self.b2.as_ref().map(|b| b.slice()), self.ln2.0.slice(), self.ln2.1.as_ref().map(|b| b.slice()), c);
+            add_norm_chunk(y, &h, slice_of(&self.b2), self.ln2.0.slice(), slice_of(&self.ln2.1), c);
         });
         Tensor::<3>::from_data(TensorData::new(y, [b, q_len, c]), device)
     }
 
-    /// Multi-head relative attention, `[B·Q, H·e]` (heads merged), one task per `(b, h)`.
-    fn attention(&self, q: &[f32], kv_x: &[f32], cache: &HostLayerCache, b: usize, q_len: usize) -> Vec<f32> {
+    /// Multi-head attention, `[B·Q, H·e]` (heads merged), one task per `(b, h)`: keys/values
+    /// over `[memory ; segment]`, plus the relative position scores for Transformer-XL.
+    fn attention(&self, q: &[f32], kv_x: &[f32], ctx: &Context<'_>, b: usize, q_len: usize) -> Vec<f32> {
         let (heads, e, inner) = (self.heads, self.head_dim, self.inner());
-        let m_len = cache.mem_len;
+        let m_len = ctx.mem_len;
         let k_len = m_len + q_len;
-        let l_len = cache.rel_len;
-        debug_assert_eq!(l_len, k_len + q_len);
+        let l_len = ctx.rk.map(|(_, l)| l).unwrap_or(0);
+        debug_assert!(ctx.rk.is_none() || l_len == k_len + q_len);
         let scale = 1.0 / (e as f32).sqrt();
-        let (u, v) = (self.u.slice(), self.v.slice());
+        let biases = self.xl.as_ref().map(|(_, u, v)| (u.slice(), v.slice()));
         let mut out = vec![0f32; b * q_len * inner];
         let out_ptr = SendPtr(out.as_mut_ptr());
         (0..b * heads).into_par_iter().for_each(|task| {
@@ -287,18 +319,26 @@ impl XlLayerHost {
                 let (qv, rest) = rest.split_at_mut(q_len * e);
                 let (s, rest) = rest.split_at_mut(q_len * k_len);
                 let f = &mut rest[..q_len * l_len];
-                // (q + u)/√e and (q + v)/√e of this head.
+                // (q + u)/√e and (q + v)/√e of this head (q/√e without the XL biases).
                 for i in 0..q_len {
                     let qrow = &q[(bi * q_len + i) * inner + hi * e..][..e];
-                    let (ub, vb) = (&u[hi * e..][..e], &v[hi * e..][..e]);
-                    for d in 0..e {
-                        qu[i * e + d] = (qrow[d] + ub[d]) * scale;
-                        qv[i * e + d] = (qrow[d] + vb[d]) * scale;
+                    match biases {
+                        Some((u, v)) => {
+                            let (ub, vb) = (&u[hi * e..][..e], &v[hi * e..][..e]);
+                            for d in 0..e {
+                                qu[i * e + d] = (qrow[d] + ub[d]) * scale;
+                                qv[i * e + d] = (qrow[d] + vb[d]) * scale;
+                            }
+                        }
+                        None => {
+                            for d in 0..e {
+                                qu[i * e + d] = qrow[d] * scale;
+                            }
+                        }
                     }
                 }
                 let kv_stride = 2 * inner as isize;
-                let mem = &cache.memory_kv[..];
-                let mem_k = (m_len > 0).then(|| mem[bi * m_len * 2 * inner + hi * e..].as_ptr());
+                let mem_k = (m_len > 0).then(|| ctx.memory_kv[bi * m_len * 2 * inner + hi * e..].as_ptr());
                 let x_k = kv_x[bi * q_len * 2 * inner + hi * e..].as_ptr();
                 // SAFETY (every gemm call below): the pointers address the slices above with
                 // the given strides, every index lies inside them (m ≤ Q rows, n ≤ K columns,
@@ -310,9 +350,14 @@ impl XlLayerHost {
                     }
                     gemm_f32(q_len, q_len, e, s.as_mut_ptr().add(m_len), k_len as isize, false, qu.as_ptr(), e as isize, 1, x_k, 1, kv_stride);
                     // Position scores for every distance: f[i, n] = qv_i · (W_R R)_n.
-                    gemm_f32(q_len, l_len, e, f.as_mut_ptr(), l_len as isize, false, qv.as_ptr(), e as isize, 1, cache.rk[hi * e..].as_ptr(), 1, inner as isize);
+                    if let Some((rk, _)) = ctx.rk {
+                        gemm_f32(q_len, l_len, e, f.as_mut_ptr(), l_len as isize, false, qv.as_ptr(), e as isize, 1, rk[hi * e..].as_ptr(), 1, inner as isize);
+                    }
                 }
-                shifted_softmax_rows(s, f, q_len, k_len, l_len);
+                match ctx.rk {
+                    Some(_) => shifted_softmax_rows(s, f, q_len, k_len, l_len),
+                    None => softmax_rows(s, k_len),
+                }
                 let dst = unsafe { out_ptr.get().add(bi * q_len * inner + hi * e) };
                 unsafe {
                     if let Some(mk) = mem_k {
@@ -324,6 +369,10 @@ impl XlLayerHost {
         });
         out
     }
+}
+
+fn slice_of(t: &Option<HostF32>) -> Option<&[f32]> {
+    t.as_ref().map(|t| t.slice())
 }
 
 thread_local! {
@@ -385,11 +434,13 @@ unsafe fn gemm_f32(
     }
 }
 
-/// One product `out[m×n] = a[m×k] · b[k×n]` (row-major, contiguous; `m = out.len() / n`).
+/// One product `out[m×n] = a[m×k] · b[k×n] (+ bias)` (row-major, contiguous; `m = out.len() / n`).
 struct MatJob<'a> {
     a: &'a [f32],
     k: usize,
     b: &'a [f32],
+    /// Added to every row of the product.
+    bias: Option<&'a [f32]>,
     n: usize,
     out: &'a mut [f32],
 }
@@ -406,14 +457,19 @@ fn row_block(rows: usize) -> usize {
 /// product saves the wake-up of the workers per product (~10% of a forward in the scheduler
 /// when each product and element pass was its own region).
 fn par_matmuls(jobs: Vec<MatJob<'_>>) {
-    let mut tasks: Vec<(&[f32], usize, &[f32], usize, &mut [f32])> = Vec::new();
-    for MatJob { a, k, b, n, out } in jobs {
+    let mut tasks: Vec<(&[f32], usize, &[f32], Option<&[f32]>, usize, &mut [f32])> = Vec::new();
+    for MatJob { a, k, b, bias, n, out } in jobs {
         let block = row_block(out.len() / n.max(1));
         for (i, out) in out.chunks_mut(block * n).enumerate() {
-            tasks.push((&a[i * block * k..], k, b, n, out));
+            tasks.push((&a[i * block * k..], k, b, bias, n, out));
         }
     }
-    tasks.into_par_iter().for_each(|(a, k, b, n, out)| gemm_rows(a, k, b, n, out));
+    tasks.into_par_iter().for_each(|(a, k, b, bias, n, out)| {
+        gemm_rows(a, k, b, n, out);
+        if let Some(bias) = bias {
+            add_rows(out, bias);
+        }
+    });
 }
 
 /// `out[m×n] = a[m×k] · b[k×n]` on this thread, `m = out.len() / n` (row-major, contiguous).
@@ -486,29 +542,60 @@ fn lane_sum(v: &[f32]) -> f32 {
     acc.iter().sum::<f32>() + tail.iter().sum::<f32>()
 }
 
+
+/// `row ← softmax(row + add)` as `exp(s − max) · (1/Σ)`, in `LANES`-wide blocks; the last,
+/// partial block goes through a padded copy so that it runs vectorised too (a row of `K = 289`
+/// would otherwise leave 33 elements to a scalar loop: half the time of the row).
 #[inline(always)]
-fn lane_max(v: &[f32]) -> f32 {
-    let mut acc = [f32::NEG_INFINITY; LANES];
-    let chunks = v.chunks_exact(LANES);
-    let tail = chunks.remainder();
-    for c in chunks {
-        for l in 0..LANES {
-            acc[l] = if c[l] > acc[l] { c[l] } else { acc[l] };
+fn add_softmax_in_place(row: &mut [f32], add: Option<&[f32]>) {
+    let n = row.len();
+    let full = n - n % LANES;
+    let mut pad = [f32::NEG_INFINITY; LANES];
+    pad[..n - full].copy_from_slice(&row[full..]);
+    let mut mx = [f32::NEG_INFINITY; LANES];
+    match add {
+        Some(add) => {
+            for (p, a) in pad.iter_mut().zip(&add[full..n]) {
+                *p += *a;
+            }
+            for (c, a) in row[..full].chunks_exact_mut(LANES).zip(add.chunks_exact(LANES)) {
+                for l in 0..LANES {
+                    c[l] += a[l];
+                    mx[l] = if c[l] > mx[l] { c[l] } else { mx[l] };
+                }
+            }
+        }
+        None => {
+            for c in row[..full].chunks_exact(LANES) {
+                for l in 0..LANES {
+                    mx[l] = if c[l] > mx[l] { c[l] } else { mx[l] };
+                }
+            }
         }
     }
-    acc.iter().chain(tail).fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m })
-}
-
-/// `row ← softmax(row)` as `exp(s − max) · (1/Σ)`.
-#[inline(always)]
-fn softmax_in_place(row: &mut [f32]) {
-    let max = lane_max(row);
-    for x in row.iter_mut() {
-        *x = exp_neg(*x - max);
+    let max = mx.iter().chain(&pad).fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m });
+    let mut acc = [0f32; LANES];
+    for c in row[..full].chunks_exact_mut(LANES) {
+        for l in 0..LANES {
+            c[l] = exp_neg(c[l] - max);
+            acc[l] += c[l];
+        }
     }
-    let r = 1.0 / lane_sum(row);
-    for x in row.iter_mut() {
-        *x *= r;
+    for (l, p) in pad.iter_mut().enumerate() {
+        // Padding lanes are −∞: their exp is ~e⁻⁸⁷ (see exp_neg), kept out of the sum.
+        *p = exp_neg(*p - max);
+        if l < n - full {
+            acc[l] += *p;
+        }
+    }
+    let r = 1.0 / acc.iter().sum::<f32>();
+    for c in row[..full].chunks_exact_mut(LANES) {
+        for x in c {
+            *x *= r;
+        }
+    }
+    for (x, p) in row[full..].iter_mut().zip(pad) {
+        *x = p * r;
     }
 }
 
@@ -536,13 +623,29 @@ simd_kernel! {
     /// distance `M + i − j` sits at column `Q − 1 − i + j` of `f`).
     fn shifted_softmax_rows(s: &mut [f32], f: &[f32], q_len: usize, k_len: usize, l_len: usize) {
         for i in 0..q_len {
-            let row = &mut s[i * k_len..(i + 1) * k_len];
-            add_assign(row, &f[i * l_len + q_len - 1 - i..][..k_len]);
-            softmax_in_place(row);
+            add_softmax_in_place(&mut s[i * k_len..(i + 1) * k_len], Some(&f[i * l_len + q_len - 1 - i..][..k_len]));
         }
     }
 }
 
+
+simd_kernel! {
+    /// Every row of `K` columns: `s_i ← softmax(s_i)`.
+    fn softmax_rows(s: &mut [f32], k_len: usize) {
+        for row in s.chunks_exact_mut(k_len) {
+            add_softmax_in_place(row, None);
+        }
+    }
+}
+
+simd_kernel! {
+    /// `y_i ← y_i + bias` for every row of `bias.len()` columns.
+    fn add_rows(y: &mut [f32], bias: &[f32]) {
+        for row in y.chunks_exact_mut(bias.len()) {
+            add_assign(row, bias);
+        }
+    }
+}
 
 simd_kernel! {
     /// Row by row (`c` columns): `y ← LN(y + residual (+ bias))` with `(γ, β)`, as burn's
