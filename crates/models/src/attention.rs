@@ -589,6 +589,7 @@ enum XlKeys<'a> {
 /// `W_R R` and the memory's keys and values. Built by [`GlobalLayer::prepare`]; valid only
 /// for the memory, `rel` and batch it was built from.
 #[derive(Clone, Debug)]
+#[allow(clippy::large_enum_variant)] // one per layer per sampling chunk
 pub enum LayerCache {
     /// burn tensors: `rk: [1, H, e, L]`, keys and values `[B, H, M, e]`.
     Tensors { rk: Tensor<4>, memory_kv: Option<(Tensor<4>, Tensor<4>)>, mem_len: usize },

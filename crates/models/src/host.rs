@@ -457,14 +457,14 @@ fn row_block(rows: usize) -> usize {
 /// product saves the wake-up of the workers per product (~10% of a forward in the scheduler
 /// when each product and element pass was its own region).
 fn par_matmuls(jobs: Vec<MatJob<'_>>) {
-    let mut tasks: Vec<(&[f32], usize, &[f32], Option<&[f32]>, usize, &mut [f32])> = Vec::new();
+    let mut tasks: Vec<MatJob<'_>> = Vec::new();
     for MatJob { a, k, b, bias, n, out } in jobs {
         let block = row_block(out.len() / n.max(1));
         for (i, out) in out.chunks_mut(block * n).enumerate() {
-            tasks.push((&a[i * block * k..], k, b, bias, n, out));
+            tasks.push(MatJob { a: &a[i * block * k..], k, b, bias, n, out });
         }
     }
-    tasks.into_par_iter().for_each(|(a, k, b, bias, n, out)| {
+    tasks.into_par_iter().for_each(|MatJob { a, k, b, bias, n, out }| {
         gemm_rows(a, k, b, n, out);
         if let Some(bias) = bias {
             add_rows(out, bias);
