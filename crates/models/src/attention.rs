@@ -39,7 +39,10 @@
 //!   scatter-add instead of zero-filled `[B, H, Q, L]` slice-assigns.
 //! * Keys and values are two products with column halves of the `kv` weight ([`linear_view`]),
 //!   so head splits are views (parameter layout unchanged).
-//! * Inference uses burn's fused attention kernel with the bias broadcast, not expanded.
+//! * Inference on the plain flex device (sampling, memory passes) runs each [`GlobalLayer`] on
+//!   the host path of [`crate::host`] (same math, tested against the formulations here: ~0.35×
+//!   the time of the first formulation per XL layer); elsewhere it uses burn's fused
+//!   attention kernel with the bias broadcast, not expanded.
 //! * Training: [`dropout`] draws its mask from one ChaCha8 stream seeded from burn's generator
 //!   (burn's `Dropout` sampled element by element); [`softmax_last`] multiplies by the
 //!   reciprocal sum.

@@ -204,7 +204,12 @@ mod tests {
     fn global_clip_scales_to_max_norm() {
         use burn::nn::{Linear, LinearConfig};
         let dev = Device::flex().autodiff();
-        let lin: Linear = LinearConfig::new(4, 3).init(&dev);
+        // Initialising draws from burn's process-global generator: hold the lock so that a
+        // training run in a test beside this one stays deterministic.
+        let lin: Linear = {
+            let _guard = crate::trainer::backend_rng_lock();
+            LinearConfig::new(4, 3).init(&dev)
+        };
         let x = Tensor::<2>::ones([5, 4], &dev).mul_scalar(100.0);
         let loss = lin.forward(x).square().sum();
         let mut g = GradientsParams::from_grads(loss.backward(), &lin);

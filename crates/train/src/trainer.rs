@@ -502,6 +502,9 @@ mod tests {
     fn safetensors_roundtrip_and_mismatch() {
         let d = tempfile::tempdir().unwrap();
         let dev = Device::flex();
+        // Initialising draws from burn's process-global generator: held, so that the training
+        // runs of the tests beside this one stay deterministic.
+        let _guard = backend_rng_lock();
         let m = Toy::new(&dev);
         let p = d.path().join("model.safetensors");
         save_safetensors(&m, &p).unwrap();

@@ -277,7 +277,12 @@ mod tests {
         let (enc, layer) = load_pretrained(&cfg, &ad).unwrap();
         let mut fc = FaceGeneratorConfig::tiny();
         fc.audio_dim = enc.config.hidden_size;
-        let model = EncodedFace { encoder: enc.model, face: fc.init(&ad) };
+        // Held while initialising (burn's generator is process-global; see backend_rng_lock).
+        let face = {
+            let _guard = crate::trainer::backend_rng_lock();
+            fc.init(&ad)
+        };
+        let model = EncodedFace { encoder: enc.model, face };
         let (n, t) = (2, 30);
         let samples = 16_000;
         let t50 = enc.config.frames_for_samples(samples);
