@@ -142,15 +142,21 @@ pub fn merge_heads(x: Tensor<4>) -> Tensor<3> {
     x.swap_dims(1, 2).reshape([b, t, h * e])
 }
 
+/// The keys query frame `i` sees under the causal look-back-one window rule (window `W`):
+/// `j ≤ i` and `j ≥ (⌊i/W⌋ − 1)·W`.
+pub fn local_window_keys(i: usize, window: usize) -> std::ops::Range<usize> {
+    (i / window).saturating_sub(1) * window..i + 1
+}
+
 /// Additive mask `[1, 1, T, T]` of the causal look-back-one window rule (0 = visible,
 /// −1e9 = hidden).
 pub fn local_window_bias(t: usize, window: usize, device: &Device) -> Tensor<4> {
     let v = cached_table(TableKey::LocalBias { t, window }, || {
         let mut v = vec![0f32; t * t];
         for i in 0..t {
-            let lo = ((i / window) as isize - 1).max(0) as usize * window;
+            let visible = local_window_keys(i, window);
             for j in 0..t {
-                if j > i || j < lo {
+                if !visible.contains(&j) {
                     v[i * t + j] = -1.0e9;
                 }
             }
@@ -241,12 +247,18 @@ impl CrossLocalAttention {
         Self { dropout: DropoutConfig::new(dropout).init(), heads, window }
     }
 
-    /// `x: [B, T, H·e] -> [B, T, H·e]`.
+    /// `x: [B, T, H·e] -> [B, T, H·e]`. On the plain flex device (inference) the host path
+    /// ([`crate::host::cross_local`]) visits only the visible keys of each query.
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
         let [_, t, c] = x.dims();
         let device = x.device();
         let e = c / self.heads;
         let (cos, sin) = rotary_tables(t, 0, e, &device);
+        if !device.is_autodiff() {
+            if let Some(y) = crate::host::cross_local(&x, &cos, &sin, self.heads, self.window) {
+                return y;
+            }
+        }
         let xr = rotary(split_heads(x, self.heads), &cos, &sin);
         let bias = local_window_bias(t, self.window, &device);
         merge_heads(attend(xr.clone(), xr.clone(), xr, Some(bias), 1.0 / (e as f64).sqrt(), &self.dropout))
@@ -860,6 +872,24 @@ mod tests {
             for j in 0..k {
                 assert_eq!(out[i * k + j], (m + i) as f32 - j as f32, "i={i} j={j}");
             }
+        }
+    }
+
+    /// The cross-local attention's host path (visible keys only) equals the dense masked
+    /// product of burn's ops (the autodiff device's path).
+    #[test]
+    fn cross_local_host_path_equals_dense_masked_product() {
+        let plain = Device::flex();
+        let ad = Device::flex().autodiff();
+        let n = Distribution::Normal(0.0, 1.0);
+        for (b, t, heads, e, window) in [(1usize, 13usize, 4usize, 8usize, 6usize), (2, 37, 2, 16, 3), (1, 5, 1, 4, 6)] {
+            let att = CrossLocalAttention::new(heads, window, 0.0);
+            let x = Tensor::<3>::random([b, t, heads * e], n, &plain);
+            let (cos, sin) = rotary_tables(t, 0, e, &plain);
+            let host = crate::host::cross_local(&x, &cos, &sin, heads, window).expect("host path on the plain device");
+            let dense = att.forward(x.clone().to_device(&ad)).to_device(&plain);
+            assert!(max_abs_diff(&host, &dense) < 1e-5, "b={b} t={t} w={window}: {}", max_abs_diff(&host, &dense));
+            assert!(max_abs_diff(&att.forward(x), &dense) < 1e-5);
         }
     }
 

@@ -57,6 +57,7 @@ use burn::tensor::activation::silu;
 use burn::tensor::TensorData;
 use rand::Rng;
 
+use crate::host::AudioIn;
 use crate::attention::{
     merge_heads, relative_encodings, rotary, rotary_tables, split_heads, CrossLocalAttention, GlobalLayer, LayerCache,
     LayerKind,
@@ -564,13 +565,28 @@ impl BodyDenoiser {
             None => self.z_static(cond),
         } + temb; // [B, C]
 
-        let g = self.pose.forward(x_t);
-        let a = match cache {
-            Some(k) => k.audio.clone(),
-            None => self.audio.forward(cond.audio.clone()),
+        // fuse(concat(Z, G, A)): on the plain flex device by the host path, without the concat.
+        let host = (!device.is_autodiff())
+            .then(|| {
+                let audio = match cache {
+                    Some(k) => AudioIn::Embedded(&k.audio),
+                    None => AudioIn::Features(&cond.audio, &self.audio),
+                };
+                crate::host::fused_input(&x_t, &self.pose, audio, &self.fuse, &z)
+            })
+            .flatten();
+        let h = match host {
+            Some(h) => h,
+            None => {
+                let g = self.pose.forward(x_t);
+                let a = match cache {
+                    Some(k) => k.audio.clone(),
+                    None => self.audio.forward(cond.audio.clone()),
+                };
+                let zt = z.clone().unsqueeze_dim::<3>(1).expand([b, frames, c.latent_dim]);
+                self.fuse.forward(Tensor::cat(vec![zt, g, a], 2))
+            }
         };
-        let zt = z.clone().unsqueeze_dim::<3>(1).expand([b, frames, c.latent_dim]);
-        let h = self.fuse.forward(Tensor::cat(vec![zt, g, a], 2));
         let h = self.local.forward(h);
 
         let mut seq = Tensor::cat(vec![z.unsqueeze_dim::<3>(1), h], 1); // [B, T+1, C]
@@ -609,7 +625,9 @@ impl BodyDenoiser {
         if memory_only {
             return (None, inputs);
         }
-        let out = self.out.forward(seq.slice_dim(1, 1..q_len));
+        let frames_out = seq.slice_dim(1, 1..q_len);
+        let host = (!device.is_autodiff()).then(|| crate::host::linear(&frames_out, &self.out)).flatten();
+        let out = host.unwrap_or_else(|| self.out.forward(frames_out));
         (Some(out), inputs)
     }
 
@@ -751,36 +769,6 @@ pub(crate) mod tests {
         }
     }
 
-    /// Inference uses burn's fused attention, training the written-out product (for dropout):
-    /// with dropout 0 both give the same x̂0, for both variants and with memory.
-    #[test]
-    fn inference_and_training_paths_agree() {
-        let plain = Device::flex();
-        let ad = Device::flex().autodiff();
-        for kind in [GlobalAttention::TransformerXl, GlobalAttention::Rotary] {
-            let cfg = test_config(kind).with_dropout(0.0);
-            let model = cfg.init(&plain);
-            let t = cfg.chunk_len;
-            let cond = random_cond(&cfg, 2, t, &plain);
-            let x = Tensor::<3>::random([2, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &plain);
-            let mem = model.memory(x.clone().flip([1]), &cond);
-            let cond = cond.with_memory(mem);
-            let a = model.forward(x.clone(), &[3, 700], &cond).x0;
-            let adm = model.clone().fork(&ad);
-            let mv = |t: &Tensor<3>| t.clone().to_device(&ad);
-            let cond_ad = BodyCond {
-                seed: mv(&cond.seed),
-                style: cond.style.clone().to_device(&ad),
-                audio: mv(&cond.audio),
-                mask: cond.mask.clone(),
-                memory: cond.memory.as_ref().map(|m| Memory { layers: m.layers.iter().map(mv).collect() }),
-                cache: None,
-            };
-            let b = adm.forward(mv(&x), &[3, 700], &cond_ad).x0.to_device(&plain);
-            assert!(max_abs_diff(&a, &b) < 1e-4, "{kind:?}: {}", max_abs_diff(&a, &b));
-        }
-    }
-
     /// The step cache of `prepare` (sampling) gives the forward of the plain conditions, for
     /// both variants, with and without memory, and is dropped when the conditions change.
     #[test]
@@ -806,6 +794,41 @@ pub(crate) mod tests {
                 assert!(!p.concat(&c).is_prepared());
             }
         }
+    }
+
+    /// The plain flex device's forward (host paths: input fusion, cross-local and global
+    /// layers, output) equals burn's ops (the same network on the autodiff device, dropout
+    /// off), for both variants, with and without memory and step cache, at batch 1 and 2.
+    #[test]
+    fn host_inference_path_equals_burn_ops() {
+        let plain = Device::flex();
+        let ad = Device::flex().autodiff();
+        for kind in [GlobalAttention::TransformerXl, GlobalAttention::Rotary] {
+            let cfg = test_config(kind).with_dropout(0.0);
+            let model = cfg.init(&plain);
+            let model_ad = model.clone().fork(&ad);
+            let t = cfg.chunk_len;
+            for b in [1usize, 2] {
+                let cond = random_cond(&cfg, b, t, &plain);
+                let x = Tensor::<3>::random([b, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &plain);
+                let mem = model.memory(x.clone().flip([1]), &cond);
+                let steps = [3usize, 700];
+                for c in [cond.clone(), cond.clone().with_memory(mem)] {
+                    let want = model_ad.forward(x.clone().to_device(&ad), &steps[..b], &to_device(&c, &ad)).x0.to_device(&plain);
+                    let got = model.forward(x.clone(), &steps[..b], &c).x0;
+                    let prepared = model.forward(x.clone(), &steps[..b], &model.prepare(&c)).x0;
+                    assert!(max_abs_diff(&want, &got) < 1e-4, "{kind:?} b={b}: {}", max_abs_diff(&want, &got));
+                    assert!(max_abs_diff(&want, &prepared) < 1e-4, "{kind:?} b={b} prepared: {}", max_abs_diff(&want, &prepared));
+                }
+            }
+        }
+    }
+
+    fn to_device(c: &BodyCond, device: &Device) -> BodyCond {
+        let memory = c.memory.as_ref().map(|m| Memory { layers: m.layers.iter().map(|l| l.clone().to_device(device)).collect() });
+        BodyCond::new(c.seed.clone().to_device(device), c.style.clone().to_device(device), c.audio.clone().to_device(device))
+            .with_mask(c.mask.clone())
+            .with_memory(memory)
     }
 
     #[test]

@@ -34,12 +34,13 @@
 use std::cell::RefCell;
 
 use burn::backend::Flex;
+use burn::nn::Linear;
 use burn::prelude::*;
 use burn::tensor::{DType, TensorData};
 use burn_flex::FlexTensor;
 use rayon::prelude::*;
 
-use crate::attention::GlobalLayer;
+use crate::attention::{local_window_keys, GlobalLayer};
 
 /// Epsilon of every layer norm of the global layers (burn's default, which
 /// [`GlobalLayer::new`] uses).
@@ -375,6 +376,162 @@ fn slice_of(t: &Option<HostF32>) -> Option<&[f32]> {
     t.as_ref().map(|t| t.slice())
 }
 
+/// The audio input of [`fused_input`]: features and the audio linear, or the embedding already
+/// computed (a prepared step cache).
+pub(crate) enum AudioIn<'a> {
+    Features(&'a Tensor<3>, &'a Linear),
+    Embedded(&'a Tensor<3>),
+}
+
+/// The denoiser's input fusion `fuse(concat(Z, x_t W_p + b_p, A))`, `A = a W_a + b_a`, for
+/// `x_t: [B, T, D]`, `z: [B, C]`, without the concatenation: with the fuse weight's row blocks
+/// `W_f = [W_z ; W_g ; W_a']`, `h = G W_g + A W_a' + (Z W_z + b_f)`, the last term once per
+/// sample. Every product of a block of rows in one task (one parallel region).
+pub(crate) fn fused_input(x_t: &Tensor<3>, pose: &Linear, audio: AudioIn<'_>, fuse: &Linear, z: &Tensor<2>) -> Option<Tensor<3>> {
+    let [b, t, d] = x_t.dims();
+    let [wp_in, c] = pose.weight.dims();
+    let [fuse_in, fuse_out] = fuse.weight.dims();
+    let [zb, zc] = z.dims();
+    let bias = |l: &Linear| -> Option<Option<HostF32>> {
+        match &l.bias {
+            Some(p) => Some(Some(HostF32::of(p.val())?)),
+            None => Some(None),
+        }
+    };
+    // The audio rows and, for raw features, the audio linear's weight and bias.
+    let (aud, wa) = match &audio {
+        AudioIn::Features(f, lin) => (HostF32::of((*f).clone())?, Some((HostF32::of(lin.weight.val())?, bias(lin)?))),
+        AudioIn::Embedded(e) => (HostF32::of((*e).clone())?, None),
+    };
+    let a_in = aud.dims()[2];
+    let a_dim = wa.as_ref().map(|(w, _)| w.dims()[1]).unwrap_or(a_in);
+    if wp_in != d || zb != b || zc != c || fuse_out != c || fuse_in != 2 * c + a_dim || aud.dims()[..2] != [b, t] {
+        return None;
+    }
+    if let Some((w, _)) = &wa {
+        if w.dims()[0] != a_in {
+            return None;
+        }
+    }
+    let (xh, wp, bp, wf, bf, zh) =
+        (HostF32::of(x_t.clone())?, HostF32::of(pose.weight.val())?, bias(pose)?, HostF32::of(fuse.weight.val())?, bias(fuse)?, HostF32::of(z.clone())?);
+    let wf = wf.slice();
+    let (wf_z, wf_g, wf_a) = (&wf[..c * c], &wf[c * c..2 * c * c], &wf[2 * c * c..]);
+    // Z W_z + b_f, one row per sample.
+    let mut zrow = vec![0f32; b * c];
+    gemm_rows(zh.slice(), c, wf_z, c, &mut zrow);
+    if let Some(bf) = slice_of(&bf) {
+        add_rows(&mut zrow, bf);
+    }
+    let rows = b * t;
+    let block = row_block(rows);
+    let (x, aud) = (xh.slice(), aud.slice());
+    let mut h = vec![0f32; rows * c];
+    h.par_chunks_mut(block * c).enumerate().for_each(|(i, h)| {
+        let (r0, n) = (i * block, h.len() / c);
+        let mut g = vec![0f32; n * c];
+        gemm_rows(&x[r0 * d..][..n * d], d, wp.slice(), c, &mut g);
+        if let Some(bp) = slice_of(&bp) {
+            add_rows(&mut g, bp);
+        }
+        gemm_rows(&g, c, wf_g, c, h);
+        let a_rows = &aud[r0 * a_in..][..n * a_in];
+        match &wa {
+            Some((w, ba)) => {
+                let mut a = vec![0f32; n * a_dim];
+                gemm_rows(a_rows, a_in, w.slice(), a_dim, &mut a);
+                if let Some(ba) = slice_of(ba) {
+                    add_rows(&mut a, ba);
+                }
+                gemm_rows_into(&a, a_dim, wf_a, c, h, true);
+            }
+            None => gemm_rows_into(a_rows, a_dim, wf_a, c, h, true),
+        }
+        for (k, row) in h.chunks_exact_mut(c).enumerate() {
+            let sample = (r0 + k) / t;
+            add_rows(row, &zrow[sample * c..][..c]);
+        }
+    });
+    Some(Tensor::<3>::from_data(TensorData::new(h, [b, t, c]), &x_t.device()))
+}
+
+/// `x W (+ b)` for `x: [B, T, K]` (one parallel region of row blocks).
+pub(crate) fn linear(x: &Tensor<3>, lin: &Linear) -> Option<Tensor<3>> {
+    let [b, t, k] = x.dims();
+    let [w_in, n] = lin.weight.dims();
+    if w_in != k {
+        return None;
+    }
+    let (xh, w) = (HostF32::of(x.clone())?, HostF32::of(lin.weight.val())?);
+    let bias = match &lin.bias {
+        Some(p) => Some(HostF32::of(p.val())?),
+        None => None,
+    };
+    let mut out = vec![0f32; b * t * n];
+    par_matmuls(vec![MatJob { a: xh.slice(), k, b: w.slice(), bias: slice_of(&bias), n, out: &mut out }]);
+    Some(Tensor::<3>::from_data(TensorData::new(out, [b, t, n]), &x.device()))
+}
+
+/// Cross-local attention ([`crate::attention::CrossLocalAttention`]) of `x: [B, T, H·e]`:
+/// `q = k = v = rot(x)` per head, each query attending only the keys of
+/// [`local_window_keys`] (at most `2W`), one task per `(b, h)`. The dense masked form of the
+/// autodiff path adds −10⁹ to the hidden scores, whose weights are then exactly 0; this sums
+/// over the visible keys alone. `cos`, `sin`: [`crate::attention::rotary_tables`]`(T, 0, e)`.
+pub(crate) fn cross_local(x: &Tensor<3>, cos: &Tensor<4>, sin: &Tensor<4>, heads: usize, window: usize) -> Option<Tensor<3>> {
+    let [b, t, c] = x.dims();
+    let e = c / heads;
+    if heads * e != c || !e.is_multiple_of(2) || window == 0 {
+        return None;
+    }
+    let (xh, cos, sin) = (HostF32::of(x.clone())?, HostF32::of(cos.clone())?, HostF32::of(sin.clone())?);
+    let (xs, cos, sin) = (xh.slice(), cos.slice(), sin.slice());
+    if cos.len() != t * e || sin.len() != t * e {
+        return None;
+    }
+    let scale = 1.0 / (e as f32).sqrt();
+    let half = e / 2;
+    let mut out = vec![0f32; b * t * c];
+    let out_ptr = SendPtr(out.as_mut_ptr());
+    (0..b * heads).into_par_iter().for_each(|task| {
+        let (bi, hi) = (task / heads, task % heads);
+        // rot(x) of this head, [T, e].
+        let mut xr = vec![0f32; t * e];
+        for i in 0..t {
+            let row = &xs[(bi * t + i) * c + hi * e..][..e];
+            let (cr, sr) = (&cos[i * e..][..e], &sin[i * e..][..e]);
+            for d in 0..e {
+                let rot = if d < half { -row[d + half] } else { row[d - half] };
+                xr[i * e + d] = row[d] * cr[d] + rot * sr[d];
+            }
+        }
+        let mut w = vec![0f32; 2 * window];
+        for i in 0..t {
+            let keys = local_window_keys(i, window);
+            let qi = &xr[i * e..][..e];
+            let w = &mut w[..keys.len()];
+            for (wj, j) in w.iter_mut().zip(keys.clone()) {
+                *wj = qi.iter().zip(&xr[j * e..][..e]).map(|(a, b)| a * b).sum::<f32>() * scale;
+            }
+            let max = w.iter().fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m });
+            let mut sum = 0.0;
+            for wj in w.iter_mut() {
+                *wj = exp_neg(*wj - max);
+                sum += *wj;
+            }
+            let r = 1.0 / sum;
+            // SAFETY: row i of batch bi, columns hi·e .. (hi+1)·e: this task's own block of `out`.
+            let dst = unsafe { std::slice::from_raw_parts_mut(out_ptr.get().add((bi * t + i) * c + hi * e), e) };
+            for (wj, j) in w.iter().zip(keys) {
+                let wj = wj * r;
+                for (o, v) in dst.iter_mut().zip(&xr[j * e..][..e]) {
+                    *o += wj * v;
+                }
+            }
+        }
+    });
+    Some(Tensor::<3>::from_data(TensorData::new(out, [b, t, c]), &x.device()))
+}
+
 thread_local! {
     /// Per-thread scratch of the attention tasks (scores, position scores, scaled queries),
     /// kept between calls so that no task allocates or zero-fills ~0.4 MB.
@@ -474,11 +631,16 @@ fn par_matmuls(jobs: Vec<MatJob<'_>>) {
 
 /// `out[m×n] = a[m×k] · b[k×n]` on this thread, `m = out.len() / n` (row-major, contiguous).
 fn gemm_rows(a: &[f32], k: usize, b: &[f32], n: usize, out: &mut [f32]) {
+    gemm_rows_into(a, k, b, n, out, false)
+}
+
+/// [`gemm_rows`], adding to `out` when `accumulate`.
+fn gemm_rows_into(a: &[f32], k: usize, b: &[f32], n: usize, out: &mut [f32], accumulate: bool) {
     let m = out.len() / n.max(1);
     assert!(a.len() >= m * k && b.len() >= k * n, "host matmul: operands too short");
     // SAFETY: `a`, `b` and `out` hold at least m·k, k·n and m·n elements (checked above),
     // addressed row-major with the strides given.
-    unsafe { gemm_f32(m, n, k, out.as_mut_ptr(), n as isize, false, a.as_ptr(), k as isize, 1, b.as_ptr(), n as isize, 1) }
+    unsafe { gemm_f32(m, n, k, out.as_mut_ptr(), n as isize, accumulate, a.as_ptr(), k as isize, 1, b.as_ptr(), n as isize, 1) }
 }
 
 /// Defines a function whose body is compiled three times — for AVX-512, for AVX2 + FMA and
