@@ -27,6 +27,11 @@
 //! Env: ROUNDS (default 3), ITERS (forward repetitions per round, default 10), TITERS
 //! (training steps per round, default 2; the tiny preset runs 3×).
 //! `body_profile` (same folder) runs one workload in a loop for `perf`.
+//!
+//! The forwards here run on the plain flex device, so they take the host inference path
+//! (`crates/models/src/host.rs`); the "first formulation" XL layer is burn's ops throughout and
+//! so is that path's in-process baseline. The training step runs on the autodiff device (burn's
+//! ops) except its memory pass, which is inference.
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;

@@ -44,7 +44,7 @@ use crate::attention::{local_window_keys, GlobalLayer};
 
 /// Epsilon of every layer norm of the global layers (burn's default, which
 /// [`GlobalLayer::new`] uses).
-pub const LAYER_NORM_EPS: f32 = 1e-5;
+pub const LAYER_NORM_EPS: f64 = 1e-5;
 
 /// A contiguous `f32` flex tensor whose storage is read in place.
 pub(crate) struct HostF32 {
@@ -831,7 +831,7 @@ simd_kernel! {
                 }
             }
             let var = (sq.iter().sum::<f32>() + tail) / c as f32;
-            let inv = 1.0 / (var + LAYER_NORM_EPS).sqrt();
+            let inv = 1.0 / (var + LAYER_NORM_EPS as f32).sqrt();
             match beta {
                 Some(beta) => {
                     for ((x, g), b) in row.iter_mut().zip(gamma).zip(beta) {
