@@ -780,23 +780,123 @@ pub(crate) fn exp_neg(y: f32) -> f32 {
     p * f32::from_bits(((ni + 127) as u32) << 23)
 }
 
-simd_kernel! {
-    /// Per row `i < Q`: `s_i ← softmax(s_i + f_i[Q−1−i .. Q−1−i+K])` (the relative shift:
-    /// distance `M + i − j` sits at column `Q − 1 − i + j` of `f`).
-    fn shifted_softmax_rows(s: &mut [f32], f: &[f32], q_len: usize, k_len: usize, l_len: usize) {
-        for i in 0..q_len {
-            add_softmax_in_place(&mut s[i * k_len..(i + 1) * k_len], Some(&f[i * l_len + q_len - 1 - i..][..k_len]));
+/// Per row `i < Q`: `s_i ← softmax(s_i + f_i[Q−1−i .. Q−1−i+K])` (the relative shift:
+/// distance `M + i − j` sits at column `Q − 1 − i + j` of `f`).
+fn shifted_softmax_rows(s: &mut [f32], f: &[f32], q_len: usize, k_len: usize, l_len: usize) {
+    let row = |i: usize| i * l_len + q_len - 1 - i;
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        for (i, s) in s.chunks_exact_mut(k_len).take(q_len).enumerate() {
+            // SAFETY: the CPU has AVX-512F (detected above).
+            unsafe { avx512::add_softmax(s, Some(&f[row(i)..][..k_len])) }
+        }
+        return;
+    }
+    simd_kernel! {
+        fn rows(s: &mut [f32], f: &[f32], q_len: usize, k_len: usize, l_len: usize) {
+            for i in 0..q_len {
+                add_softmax_in_place(&mut s[i * k_len..(i + 1) * k_len], Some(&f[i * l_len + q_len - 1 - i..][..k_len]));
+            }
         }
     }
+    rows(s, f, q_len, k_len, l_len)
 }
 
-
-simd_kernel! {
-    /// Every row of `K` columns: `s_i ← softmax(s_i)`.
-    fn softmax_rows(s: &mut [f32], k_len: usize) {
-        for row in s.chunks_exact_mut(k_len) {
-            add_softmax_in_place(row, None);
+/// Every row of `K` columns: `s_i ← softmax(s_i)`.
+fn softmax_rows(s: &mut [f32], k_len: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        for s in s.chunks_exact_mut(k_len) {
+            // SAFETY: the CPU has AVX-512F (detected above).
+            unsafe { avx512::add_softmax(s, None) }
         }
+        return;
+    }
+    simd_kernel! {
+        fn rows(s: &mut [f32], k_len: usize) {
+            for row in s.chunks_exact_mut(k_len) {
+                add_softmax_in_place(row, None);
+            }
+        }
+    }
+    rows(s, k_len)
+}
+
+/// The softmax row in AVX-512 intrinsics. Written out because the auto-vectorised
+/// [`add_softmax_in_place`] ran at ~1.5 ns per element (LLVM vectorised it partly across blocks,
+/// with gathers): this is the same arithmetic (no fused multiply-adds, so each `exp` rounds as
+/// [`exp_neg`] does), with the row's last partial block under a mask.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    /// `row ← softmax(row + add)`.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn add_softmax(row: &mut [f32], add: Option<&[f32]>) {
+        let n = row.len();
+        let full = n - n % 16;
+        let tail_mask = ((1u32 << (n - full)) - 1) as __mmask16;
+        if let Some(a) = add {
+            assert!(a.len() >= n, "softmax row: bias shorter than the row");
+        }
+        let p = row.as_mut_ptr();
+        let neg = _mm512_set1_ps(f32::NEG_INFINITY);
+        // SAFETY (all loads and stores): offsets below `full` address whole 16-lane blocks of
+        // `row` (and of `add`, at least as long); the tail is masked to its `n − full` lanes.
+        unsafe {
+            let mut mx = neg;
+            let mut i = 0;
+            while i < full {
+                let mut x = _mm512_loadu_ps(p.add(i));
+                if let Some(a) = add {
+                    x = _mm512_add_ps(x, _mm512_loadu_ps(a.as_ptr().add(i)));
+                    _mm512_storeu_ps(p.add(i), x);
+                }
+                mx = _mm512_max_ps(mx, x);
+                i += 16;
+            }
+            let mut tail = _mm512_mask_loadu_ps(neg, tail_mask, p.add(full));
+            if let Some(a) = add {
+                tail = _mm512_add_ps(tail, _mm512_maskz_loadu_ps(tail_mask, a.as_ptr().add(full)));
+            }
+            mx = _mm512_max_ps(mx, tail);
+            let m = _mm512_set1_ps(_mm512_reduce_max_ps(mx));
+            let mut acc = _mm512_setzero_ps();
+            i = 0;
+            while i < full {
+                let e = exp_neg(_mm512_sub_ps(_mm512_loadu_ps(p.add(i)), m));
+                _mm512_storeu_ps(p.add(i), e);
+                acc = _mm512_add_ps(acc, e);
+                i += 16;
+            }
+            let te = _mm512_maskz_mov_ps(tail_mask, exp_neg(_mm512_sub_ps(tail, m)));
+            acc = _mm512_add_ps(acc, te);
+            let r = _mm512_set1_ps(1.0 / _mm512_reduce_add_ps(acc));
+            i = 0;
+            while i < full {
+                _mm512_storeu_ps(p.add(i), _mm512_mul_ps(_mm512_loadu_ps(p.add(i)), r));
+                i += 16;
+            }
+            _mm512_mask_storeu_ps(p.add(full), tail_mask, _mm512_mul_ps(te, r));
+        }
+    }
+
+    /// [`super::exp_neg`] on 16 lanes, operation for operation.
+    #[inline]
+    #[target_feature(enable = "avx512f")]
+    fn exp_neg(y: __m512) -> __m512 {
+        let c = _mm512_set1_ps;
+        let y = _mm512_max_ps(y, c(-87.0));
+        let k = _mm512_add_ps(_mm512_mul_ps(y, c(std::f32::consts::LOG2_E)), c(12_582_912.0));
+        let n = _mm512_sub_ps(k, c(12_582_912.0));
+        let r = _mm512_sub_ps(_mm512_sub_ps(y, _mm512_mul_ps(n, c(0.693_145_75))), _mm512_mul_ps(n, c(1.428_606_8e-6)));
+        let mut p = c(1.0 / 5040.0);
+        for coef in [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+            p = _mm512_add_ps(c(coef), _mm512_mul_ps(r, p));
+        }
+        let ni = _mm512_sub_epi32(_mm512_castps_si512(k), _mm512_set1_epi32(0x4B40_0000));
+        let scale = _mm512_castsi512_ps(_mm512_slli_epi32::<23>(_mm512_add_epi32(ni, _mm512_set1_epi32(127))));
+        _mm512_mul_ps(p, scale)
     }
 }
 
@@ -858,6 +958,59 @@ simd_kernel! {
                 add_assign(row, b);
             }
             crate::attention::gelu_slice(row, None);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reference_softmax(row: &[f32], add: Option<&[f32]>) -> Vec<f64> {
+        let v: Vec<f64> = row.iter().enumerate().map(|(j, &x)| x as f64 + add.map(|a| a[j] as f64).unwrap_or(0.0)).collect();
+        let m = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let e: Vec<f64> = v.iter().map(|x| (x - m).exp()).collect();
+        let s: f64 = e.iter().sum();
+        e.iter().map(|x| x / s).collect()
+    }
+
+    /// Both softmax rows (the auto-vectorised one every CPU has and the AVX-512 one) equal a
+    /// double-precision softmax, for rows shorter than, equal to and longer than 16 lanes.
+    #[test]
+    fn softmax_rows_match_double_precision() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for n in [1usize, 5, 15, 16, 17, 33, 64, 289] {
+            let row: Vec<f32> = (0..n).map(|_| rng.random_range(-30.0f32..30.0)).collect();
+            let add: Vec<f32> = (0..n).map(|_| rng.random_range(-5.0f32..5.0)).collect();
+            for a in [None, Some(add.as_slice())] {
+                let want = reference_softmax(&row, a);
+                let mut got = row.clone();
+                add_softmax_in_place(&mut got, a);
+                let mut rows: Vec<(&str, Vec<f32>)> = vec![("auto-vectorised", got)];
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    let mut v = row.clone();
+                    // SAFETY: feature detected.
+                    unsafe { avx512::add_softmax(&mut v, a) };
+                    rows.push(("avx512", v));
+                }
+                for (name, got) in rows {
+                    for (g, w) in got.iter().zip(&want) {
+                        assert!((*g as f64 - w).abs() < 1e-6 * (1.0 + w), "{name} n={n}: {g} vs {w}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// `exp_neg` against `f64::exp` over its domain (relative error below 2·10⁻⁷ down to −80).
+    #[test]
+    fn exp_neg_is_accurate() {
+        for i in 0..=8000 {
+            let y = -(i as f32) * 0.01;
+            let (got, want) = (exp_neg(y) as f64, (y as f64).exp());
+            assert!((got - want).abs() <= 2e-7 * want, "exp({y}) = {got}, want {want}");
         }
     }
 }
