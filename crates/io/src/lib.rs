@@ -1,4 +1,5 @@
-//! Small file-system helpers shared by every crate that writes user files.
+//! Small file-system helpers shared by every crate that writes user files (and, in
+//! [`raster`], the canvas the PNG charts are drawn on; [`alloc`]: the allocator setting).
 //!
 //! The one guarantee: a file written through [`write_atomic`] or [`AtomicFile`]
 //! is either the complete new content or the old file untouched. Content goes
@@ -7,6 +8,7 @@
 //! never leaves a truncated checkpoint or output behind.
 
 pub mod alloc;
+pub mod raster;
 
 use std::fs::{self, File};
 use std::io::{self, BufWriter, Write};

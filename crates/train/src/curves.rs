@@ -1,12 +1,12 @@
 //! Loss curves: `losses.csv` and a `loss.png` line plot.
 //!
-//! The plot is drawn by hand on an RGB buffer and encoded with the `png` crate: a plotting
-//! library would pull a font stack for the few numbers we print, so the axis labels use a
-//! built-in 3×5 pixel digit font instead. Y is log10 of the loss (losses span decades).
+//! The plot is drawn on the project's canvas ([`unigesture_io::raster`]: lines, dots, the 3×5
+//! digit font for the axis labels, PNG). Y is log10 of the loss (losses span decades).
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
+use unigesture_io::raster::Canvas;
 
 use crate::error::Result;
 
@@ -45,87 +45,6 @@ const R: usize = 20;
 const T: usize = 20;
 const B: usize = 40;
 
-struct Canvas {
-    px: Vec<u8>,
-}
-
-impl Canvas {
-    fn new() -> Self {
-        Self { px: vec![255; W * H * 3] }
-    }
-    fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as usize) < W && (y as usize) < H {
-            let i = (y as usize * W + x as usize) * 3;
-            self.px[i..i + 3].copy_from_slice(&c);
-        }
-    }
-    /// Bresenham line.
-    fn line(&mut self, x0: i64, y0: i64, x1: i64, y1: i64, c: [u8; 3]) {
-        let (dx, dy) = ((x1 - x0).abs(), -(y1 - y0).abs());
-        let (sx, sy) = (if x0 < x1 { 1 } else { -1 }, if y0 < y1 { 1 } else { -1 });
-        let (mut x, mut y, mut err) = (x0, y0, dx + dy);
-        loop {
-            self.set(x, y, c);
-            if x == x1 && y == y1 {
-                break;
-            }
-            let e2 = 2 * err;
-            if e2 >= dy {
-                err += dy;
-                x += sx;
-            }
-            if e2 <= dx {
-                err += dx;
-                y += sy;
-            }
-        }
-    }
-    fn dot(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        for dy in -2..=2 {
-            for dx in -2..=2 {
-                self.set(x + dx, y + dy, c);
-            }
-        }
-    }
-    /// Text in the 3×5 font, scale 2, top-left at (x, y).
-    fn text(&mut self, x: i64, y: i64, s: &str) {
-        for (k, ch) in s.chars().enumerate() {
-            let g = glyph(ch);
-            for (row, bits) in g.iter().enumerate() {
-                for col in 0..3 {
-                    if bits & (4 >> col) != 0 {
-                        for sy in 0..2 {
-                            for sx in 0..2 {
-                                self.set(x + k as i64 * 8 + col * 2 + sx, y + row as i64 * 2 + sy, [0, 0, 0]);
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// 3×5 glyphs, one row per entry, bit 2 = left column.
-fn glyph(c: char) -> [u8; 5] {
-    match c {
-        '0' => [7, 5, 5, 5, 7],
-        '1' => [2, 6, 2, 2, 7],
-        '2' => [7, 1, 7, 4, 7],
-        '3' => [7, 1, 7, 1, 7],
-        '4' => [5, 5, 7, 1, 1],
-        '5' => [7, 4, 7, 1, 7],
-        '6' => [7, 4, 7, 5, 7],
-        '7' => [7, 1, 1, 1, 1],
-        '8' => [7, 5, 7, 5, 7],
-        '9' => [7, 5, 7, 1, 7],
-        '.' => [0, 0, 0, 0, 2],
-        '-' => [0, 0, 7, 0, 0],
-        'e' => [7, 5, 7, 4, 7],
-        _ => [0; 5],
-    }
-}
-
 fn fmt_num(v: f64) -> String {
     if v != 0.0 && (v.abs() < 0.01 || v.abs() >= 1e4) {
         format!("{v:.1e}")
@@ -136,7 +55,7 @@ fn fmt_num(v: f64) -> String {
 
 /// The loss plot as PNG bytes: train loss (blue line), validation loss (red dots), log-y.
 pub fn plot_png(rows: &[LossRow]) -> Vec<u8> {
-    let mut c = Canvas::new();
+    let mut c = Canvas::new(W, H);
     let (x0, x1, y0, y1) = (L as i64, (W - R) as i64, T as i64, (H - B) as i64);
     let axis = [0, 0, 0];
     c.line(x0, y1, x1, y1, axis);
@@ -180,15 +99,7 @@ pub fn plot_png(rows: &[LossRow]) -> Vec<u8> {
         let last = format!("{}", s_max as u64);
         c.text(x1 - last.len() as i64 * 8, y1 + 10, &last);
     }
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, W as u32, H as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().expect("in-memory PNG header");
-        w.write_image_data(&c.px).expect("in-memory PNG data");
-    }
-    out
+    c.png()
 }
 
 /// Write `loss.png` atomically.

@@ -1,10 +1,10 @@
 //! The report's PNG plots: a grouped bar chart (one metric per take, one bar per system) and
 //! overlaid histograms (frame speeds of generated motion vs ground truth).
 //!
-//! Drawn on an RGB buffer and encoded with the `png` crate. The plots carry no text: the
-//! colours, the value range and the bin edges are written next to each image in `report.md`
-//! (a font would be the only reason to pull a plotting stack; crates/train's loss plot has a
-//! private 3×5 digit font that could be shared if it were made public).
+//! Drawn on the project's canvas ([`unigesture_io::raster`]). The plots carry no text: the
+//! colours, the value range and the bin edges are written next to each image in `report.md`.
+
+use unigesture_io::raster::Canvas;
 
 /// Series colours, in system order (the report names them with [`COLOUR_NAMES`]).
 pub const COLOURS: [[u8; 3]; 8] =
@@ -20,44 +20,17 @@ const W: usize = 900;
 const H: usize = 360;
 const M: usize = 20;
 
-struct Canvas {
-    px: Vec<u8>,
-}
-
-impl Canvas {
-    fn new() -> Self {
-        Canvas { px: vec![255; W * H * 3] }
+/// A white `W × H` canvas with the frame and 4 horizontal grid lines.
+fn framed() -> Canvas {
+    let mut c = Canvas::new(W, H);
+    let (x0, x1, y0, y1) = (M as i64, (W - M) as i64, M as i64, (H - M) as i64);
+    for k in 1..4 {
+        let y = y0 + (y1 - y0) * k / 4;
+        c.rect(x0, y, x1, y, [225, 225, 225]);
     }
-    fn rect(&mut self, x0: i64, y0: i64, x1: i64, y1: i64, c: [u8; 3]) {
-        let (xa, xb) = (x0.min(x1).max(0), x0.max(x1).min(W as i64 - 1));
-        let (ya, yb) = (y0.min(y1).max(0), y0.max(y1).min(H as i64 - 1));
-        for y in ya..=yb {
-            for x in xa..=xb {
-                let i = (y as usize * W + x as usize) * 3;
-                self.px[i..i + 3].copy_from_slice(&c);
-            }
-        }
-    }
-    fn png(&self) -> Vec<u8> {
-        let mut out = Vec::new();
-        let mut enc = png::Encoder::new(&mut out, W as u32, H as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().expect("in-memory PNG header");
-        w.write_image_data(&self.px).expect("in-memory PNG data");
-        drop(w);
-        out
-    }
-    /// Frame and 4 horizontal grid lines.
-    fn frame(&mut self) {
-        let (x0, x1, y0, y1) = (M as i64, (W - M) as i64, M as i64, (H - M) as i64);
-        for k in 1..4 {
-            let y = y0 + (y1 - y0) * k / 4;
-            self.rect(x0, y, x1, y, [225, 225, 225]);
-        }
-        self.rect(x0, y0, x0, y1, [0, 0, 0]);
-        self.rect(x0, y1, x1, y1, [0, 0, 0]);
-    }
+    c.rect(x0, y0, x0, y1, [0, 0, 0]);
+    c.rect(x0, y1, x1, y1, [0, 0, 0]);
+    c
 }
 
 /// The value range `(lo, hi)` a bar chart of `series` spans (0 always included).
@@ -74,8 +47,7 @@ pub fn bar_range(series: &[Vec<f64>]) -> (f64, f64) {
 /// Grouped bars: `series[s][t]` is system `s` on take `t`; the y axis spans [`bar_range`], a black
 /// line marks 0. Non-finite values draw nothing.
 pub fn bar_chart(series: &[Vec<f64>]) -> Vec<u8> {
-    let mut c = Canvas::new();
-    c.frame();
+    let mut c = framed();
     let (lo, hi) = bar_range(series);
     let takes = series.iter().map(Vec::len).max().unwrap_or(0);
     let (x0, x1, y0, y1) = (M as f64 + 4.0, (W - M) as f64, M as f64, (H - M) as f64);
@@ -125,8 +97,7 @@ pub fn histogram(samples: &[f64], edges: &[f64]) -> Vec<f64> {
 
 /// Overlaid step outlines (3 px) of the histograms of `series` over `edges` (see [`hist_edges`]).
 pub fn hist_chart(series: &[Vec<f64>], edges: &[f64]) -> Vec<u8> {
-    let mut c = Canvas::new();
-    c.frame();
+    let mut c = framed();
     let hs: Vec<Vec<f64>> = series.iter().map(|s| histogram(s, edges)).collect();
     let top = hs.iter().flatten().copied().fold(0.0f64, f64::max).max(1e-12);
     let bins = edges.len() - 1;

@@ -277,12 +277,10 @@ mod tests {
         let (enc, layer) = load_pretrained(&cfg, &ad).unwrap();
         let mut fc = FaceGeneratorConfig::tiny();
         fc.audio_dim = enc.config.hidden_size;
-        // Held while initialising (burn's generator is process-global; see backend_rng_lock).
-        let face = {
-            let _guard = crate::trainer::backend_rng_lock();
-            fc.init(&ad)
-        };
-        let model = EncodedFace { encoder: enc.model, face };
+        // Initialising and the forward (dropout) draw from burn's process-global generator: held
+        // from here on, so that a training run in a test beside this one stays deterministic.
+        let _guard = crate::trainer::backend_rng_lock();
+        let model = EncodedFace { encoder: enc.model, face: fc.init(&ad) };
         let (n, t) = (2, 30);
         let samples = 16_000;
         let t50 = enc.config.frames_for_samples(samples);
