@@ -248,7 +248,7 @@ impl CrossLocalAttention {
     }
 
     /// `x: [B, T, H·e] -> [B, T, H·e]`. On the plain flex device (inference) the host path
-    /// ([`crate::host::cross_local`]) visits only the visible keys of each query.
+    /// (`host::cross_local`) visits only the visible keys of each query.
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
         let [_, t, c] = x.dims();
         let device = x.device();

@@ -1,6 +1,7 @@
-//! CPU inference kernels for burn-flex: the Transformer-XL layer of the body denoiser computed
-//! on the tensors' own `f32` storage (read in place, no copies) with `gemm` (the matrix library
-//! burn-flex itself calls) and fused element loops.
+//! CPU inference kernels for burn-flex: the body denoiser's layers computed on the tensors' own
+//! `f32` storage (read in place, no copies) with `gemm` (the matrix library burn-flex itself
+//! calls) and fused element loops. Used on the plain flex device (sampling, memory passes,
+//! evaluation); training (autodiff) runs burn's ops.
 //!
 //! # Why by hand
 //! A paper-size denoiser forward at batch 1 spent most of its non-matmul time, measured with
@@ -13,20 +14,28 @@
 //!   several of them single-threaded;
 //! * many small parallel ops wake and park rayon's workers in turn (~10% in futex/scheduler).
 //!
-//! Here one layer is: four projection products (`gemm`, split over threads when large), one
-//! rayon task per `(batch, head)` that does the whole attention of that head in a reused scratch
-//! buffer (content scores, position scores read at the relative-shift offset, softmax, weights
-//! × values written straight into the merged-heads output), and fused row loops for residual +
-//! layer norm and bias + GELU. The element loops are compiled for AVX-512 / AVX2 and picked at
-//! run time ([`simd`]).
+//! # What runs here
+//! * `HostLayer`: one global layer (Transformer-XL or the rotary kind's vanilla attention) in
+//!   three parallel regions: (1) every projection as row blocks of single-threaded `gemm` calls
+//!   (`par_matmuls`: one region, not one per product), (2) one task per `(batch, head)` doing
+//!   that head's whole attention in a reused scratch buffer (content scores, position scores read
+//!   at the relative-shift offset, softmax, weights × values written straight into the
+//!   merged-heads output), (3) per block of rows the output projection, residual + `LN₁`, the
+//!   feed-forward with bias + GELU, residual + `LN₂`.
+//! * `cross_local`: the cross-local attention over each query's visible keys only.
+//! * `fused_input` (the denoiser's input fusion without the concatenation) and `linear`.
+//!
+//! The element loops are compiled for AVX-512 / AVX2 + FMA / baseline and picked at run time
+//! (`simd_kernel!`); the softmax row is written in AVX-512 intrinsics where available.
 //!
 //! # Math (the same as [`crate::attention::GlobalLayer`], tested against it)
 //! With `x: [B, Q, C]`, memory hidden states `m: [B, M, C]` (possibly `M = 0`), keys/values over
 //! `[m ; x]` (`K = M + Q`) and `R: [L, C]` the relative encodings of distances `K−1 … −Q`:
 //! `S_ij = ((q_i + u)·k_j + (q_i + v)·(W_R R)_{Q−1−i+j}) / √e`, `A = softmax_j(S)·V`,
-//! `h = LN₁(x + A W_o)`, `y = LN₂(h + GELU(h W₁ + b₁) W₂ + b₂)`. Inference only: no dropout.
+//! `h = LN₁(x + A W_o)`, `y = LN₂(h + GELU(h W₁ + b₁) W₂ + b₂)`; the rotary kind drops the
+//! position term and `u`, `v`, and has biased projections. Inference only: no dropout.
 //!
-//! [`HostLayer`] borrows a layer's weights; [`HostLayerCache`] holds `W_R R` and the memory's
+//! `HostLayer` borrows a layer's weights; [`HostLayerCache`] holds `W_R R` and the memory's
 //! keys/values for the steps of one sampling run. Everything returns `None` when a tensor is
 //! not an `f32` tensor of the flex backend (autodiff, a GPU backend), and the caller then takes
 //! burn's path.
@@ -96,7 +105,7 @@ pub(crate) struct HostLayer {
     ln2: (HostF32, Option<HostF32>),
 }
 
-/// What [`HostLayer::prepare`] computes once per sampling chunk: `W_R R` (`[L, C]`) and the
+/// What `HostLayer::prepare` computes once per sampling chunk: `W_R R` (`[L, C]`) and the
 /// memory's keys/values (`[B, M, 2C]`, keys in the first `C` columns).
 #[derive(Clone, Debug)]
 pub struct HostLayerCache {
@@ -479,8 +488,8 @@ pub(crate) fn linear(x: &Tensor<3>, lin: &Linear) -> Option<Tensor<3>> {
 /// over the visible keys alone. `cos`, `sin`: [`crate::attention::rotary_tables`]`(T, 0, e)`.
 pub(crate) fn cross_local(x: &Tensor<3>, cos: &Tensor<4>, sin: &Tensor<4>, heads: usize, window: usize) -> Option<Tensor<3>> {
     let [b, t, c] = x.dims();
-    let e = c / heads;
-    if heads * e != c || !e.is_multiple_of(2) || window == 0 {
+    let e = c / heads.max(1);
+    if heads == 0 || heads * e != c || !e.is_multiple_of(2) || window == 0 {
         return None;
     }
     let (xh, cos, sin) = (HostF32::of(x.clone())?, HostF32::of(cos.clone())?, HostF32::of(sin.clone())?);
