@@ -61,7 +61,11 @@ use burn::tensor::module::attention;
 use burn::tensor::ops::AttentionModuleOptions;
 use burn::tensor::TensorData;
 
-use crate::host::{HostLayerCache, HostLayer, LAYER_NORM_EPS};
+use crate::host::{HostLayer, HostLayerCache};
+
+/// Epsilon of every layer norm of the global layers (burn's default; the host path reads it
+/// too).
+pub const LAYER_NORM_EPS: f64 = 1e-5;
 
 /// `(cos, sin)` tables `[1, 1, len, dim]` of the rotary embedding for positions
 /// `offset .. offset + len` (half-split layout: both halves carry the same angles).
@@ -476,17 +480,17 @@ impl GlobalLayer {
     /// `x: [B, Q, C]`; `memory: [B, M, C]` (Transformer-XL only, ignored otherwise);
     /// `rel: [Q + M + Q, C]` = [`relative_encodings`]`(Q, M + Q)` (Transformer-XL only).
     pub fn forward(&self, x: Tensor<3>, memory: Option<Tensor<3>>, rel: Option<&Tensor<2>>) -> Tensor<3> {
-        if let Some(rel) = rel.filter(|_| self.r.is_some() && !x.device().is_autodiff()) {
-            if let Some(y) = HostLayer::new(self).and_then(|h| h.forward_uncached(&x, memory.as_ref(), rel)) {
+        let rel = rel.filter(|_| self.r.is_some());
+        if !x.device().is_autodiff() {
+            let host = HostLayer::new(self).and_then(|h| match rel {
+                Some(rel) => h.forward_uncached(&x, memory.as_ref(), rel),
+                None => h.forward_vanilla(&x),
+            });
+            if let Some(y) = host {
                 return y;
             }
         }
-        if rel.is_none() && self.r.is_none() && !x.device().is_autodiff() {
-            if let Some(y) = HostLayer::new(self).and_then(|h| h.forward_vanilla(&x)) {
-                return y;
-            }
-        }
-        let attn = match rel.filter(|_| self.r.is_some()) {
+        let attn = match rel {
             Some(rel) => {
                 let k_len = x.dims()[1] + memory.as_ref().map(|m| m.dims()[1]).unwrap_or(0);
                 let rk = self.project_rel(rel);

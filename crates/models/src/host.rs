@@ -49,11 +49,7 @@ use burn::tensor::{DType, TensorData};
 use burn_flex::FlexTensor;
 use rayon::prelude::*;
 
-use crate::attention::{local_window_keys, GlobalLayer};
-
-/// Epsilon of every layer norm of the global layers (burn's default, which
-/// [`GlobalLayer::new`] uses).
-pub const LAYER_NORM_EPS: f64 = 1e-5;
+use crate::attention::{local_window_keys, GlobalLayer, LAYER_NORM_EPS};
 
 /// A contiguous `f32` flex tensor whose storage is read in place.
 pub(crate) struct HostF32 {
@@ -83,26 +79,81 @@ impl HostF32 {
     }
 }
 
+/// A [`Linear`]'s weight `[in, out]` and bias, read in place.
+struct HostLinear {
+    w: HostF32,
+    b: Option<HostF32>,
+}
+
+impl HostLinear {
+    fn of(l: &Linear) -> Option<Self> {
+        Some(Self { w: HostF32::of(l.weight.val())?, b: optional(&l.bias)? })
+    }
+
+    /// `(in, out)`.
+    fn dims(&self) -> (usize, usize) {
+        (self.w.dims()[0], self.w.dims()[1])
+    }
+
+    fn bias(&self) -> Option<&[f32]> {
+        self.b.as_ref().map(|b| b.slice())
+    }
+
+    /// The product `out = a W + b` as a job of [`par_matmuls`] (`a`: rows of `in` columns).
+    fn job<'a>(&'a self, a: &'a [f32], out: &'a mut [f32]) -> MatJob<'a> {
+        let (k, n) = self.dims();
+        MatJob { a, k, b: self.w.slice(), bias: self.bias(), n, out }
+    }
+
+    /// `out = a W + b` on this thread.
+    fn rows(&self, a: &[f32], out: &mut [f32]) {
+        let (k, n) = self.dims();
+        gemm_rows(a, k, self.w.slice(), n, out);
+        if let Some(b) = self.bias() {
+            add_rows(out, b);
+        }
+    }
+}
+
+/// A [`burn::nn::LayerNorm`]'s `(γ, β)`, read in place.
+struct HostNorm {
+    gamma: HostF32,
+    beta: Option<HostF32>,
+}
+
+impl HostNorm {
+    fn of(n: &burn::nn::LayerNorm) -> Option<Self> {
+        Some(Self { gamma: HostF32::of(n.gamma.val())?, beta: optional(&n.beta)? })
+    }
+
+    /// Row by row (`c` columns): `y ← LN(y + residual (+ bias))`.
+    fn add_norm(&self, y: &mut [f32], residual: &[f32], bias: Option<&[f32]>, c: usize) {
+        add_norm_chunk(y, residual, bias, self.gamma.slice(), self.beta.as_ref().map(|b| b.slice()), c);
+    }
+}
+
+/// An optional parameter read in place: `Some(None)` when absent, `None` when present but not
+/// readable on the host.
+fn optional(p: &Option<burn::module::Param<Tensor<1>>>) -> Option<Option<HostF32>> {
+    match p {
+        Some(p) => Some(Some(HostF32::of(p.val())?)),
+        None => Some(None),
+    }
+}
+
 /// The weights of one [`GlobalLayer`] (either kind), borrowed from its parameters.
 pub(crate) struct HostLayer {
     heads: usize,
     head_dim: usize,
-    d_model: usize,
-    d_ff: usize,
-    wq: HostF32,
-    bq: Option<HostF32>,
-    wkv: HostF32,
-    bkv: Option<HostF32>,
-    wo: HostF32,
-    bo: Option<HostF32>,
-    /// Transformer-XL: `W_R`, `u`, `v`; `None` for the rotary (vanilla attention) kind.
-    xl: Option<(HostF32, HostF32, HostF32)>,
-    ln1: (HostF32, Option<HostF32>),
-    w1: HostF32,
-    b1: Option<HostF32>,
-    w2: HostF32,
-    b2: Option<HostF32>,
-    ln2: (HostF32, Option<HostF32>),
+    q: HostLinear,
+    kv: HostLinear,
+    o: HostLinear,
+    /// Transformer-XL: `W_R` (no bias), `u`, `v`; `None` for the rotary (vanilla attention) kind.
+    xl: Option<(HostLinear, HostF32, HostF32)>,
+    ln1: HostNorm,
+    ff1: HostLinear,
+    ff2: HostLinear,
+    ln2: HostNorm,
 }
 
 /// What `HostLayer::prepare` computes once per sampling chunk: `W_R R` (`[L, C]`) and the
@@ -120,6 +171,11 @@ impl HostLayerCache {
     /// Memory frames the cache was built for.
     pub fn mem_len(&self) -> usize {
         self.mem_len
+    }
+
+    /// What the attention sees of this cache.
+    fn context(&self) -> Context<'_> {
+        Context { memory_kv: &self.memory_kv, mem_len: self.mem_len, rk: Some((&self.rk, self.rel_len)) }
     }
 
     /// Whether this cache fits a segment of `batch` × `q_len` frames.
@@ -140,41 +196,27 @@ struct Context<'a> {
 impl HostLayer {
     /// `None` off the flex backend (or for a layer whose parts do not fit together).
     pub fn new(layer: &GlobalLayer) -> Option<Self> {
-        let p1 = |p: &burn::module::Param<Tensor<1>>| HostF32::of(p.val());
-        let p2 = |p: &burn::module::Param<Tensor<2>>| HostF32::of(p.val());
-        let ln = |n: &burn::nn::LayerNorm| -> Option<(HostF32, Option<HostF32>)> { Some((p1(&n.gamma)?, bias(&n.beta)?)) };
-        fn bias(b: &Option<burn::module::Param<Tensor<1>>>) -> Option<Option<HostF32>> {
-            match b {
-                Some(b) => Some(Some(HostF32::of(b.val())?)),
-                None => Some(None),
-            }
-        }
         let xl = match (&layer.r, &layer.u, &layer.v) {
-            (Some(r), Some(u), Some(v)) => Some((p2(&r.weight)?, p2(u)?, p2(v)?)),
+            (Some(r), Some(u), Some(v)) => Some((HostLinear::of(r)?, HostF32::of(u.val())?, HostF32::of(v.val())?)),
             (None, None, None) => None,
             _ => return None,
         };
-        let w1 = p2(&layer.ff1.weight)?;
-        let [d_model, d_ff] = [w1.dims()[0], w1.dims()[1]];
         Some(Self {
             heads: layer.heads,
             head_dim: layer.head_dim,
-            d_model,
-            d_ff,
-            wq: p2(&layer.q.weight)?,
-            bq: bias(&layer.q.bias)?,
-            wkv: p2(&layer.kv.weight)?,
-            bkv: bias(&layer.kv.bias)?,
-            wo: p2(&layer.o.weight)?,
-            bo: bias(&layer.o.bias)?,
+            q: HostLinear::of(&layer.q)?,
+            kv: HostLinear::of(&layer.kv)?,
+            o: HostLinear::of(&layer.o)?,
             xl,
-            ln1: ln(&layer.norm1)?,
-            w1,
-            b1: bias(&layer.ff1.bias)?,
-            w2: p2(&layer.ff2.weight)?,
-            b2: bias(&layer.ff2.bias)?,
-            ln2: ln(&layer.norm2)?,
+            ln1: HostNorm::of(&layer.norm1)?,
+            ff1: HostLinear::of(&layer.ff1)?,
+            ff2: HostLinear::of(&layer.ff2)?,
+            ln2: HostNorm::of(&layer.norm2)?,
         })
+    }
+
+    fn d_model(&self) -> usize {
+        self.ff1.dims().0
     }
 
     fn inner(&self) -> usize {
@@ -192,20 +234,19 @@ impl HostLayer {
     /// of `cache`.
     pub fn forward(&self, x: &Tensor<3>, cache: &HostLayerCache) -> Option<Tensor<3>> {
         let [b, q_len, c] = x.dims();
-        if c != self.d_model || !cache.fits(b, q_len) || self.xl.is_none() {
+        if c != self.d_model() || !cache.fits(b, q_len) || self.xl.is_none() {
             return None;
         }
         let xh = HostF32::of(x.clone())?;
         let (q, kv) = self.project_segment(xh.slice());
-        let ctx = Context { memory_kv: &cache.memory_kv, mem_len: cache.mem_len, rk: Some((&cache.rk, cache.rel_len)) };
-        Some(self.finish(xh.slice(), &q, &kv, &ctx, [b, q_len, c], &x.device()))
+        Some(self.finish(xh.slice(), &q, &kv, &cache.context(), [b, q_len, c], &x.device()))
     }
 
     /// Transformer-XL: [`Self::prepare`] then [`Self::forward`], with every projection of the
     /// two in one parallel region.
     pub fn forward_uncached(&self, x: &Tensor<3>, memory: Option<&Tensor<3>>, rel: &Tensor<2>) -> Option<Tensor<3>> {
         let [b, q_len, c] = x.dims();
-        if c != self.d_model {
+        if c != self.d_model() {
             return None;
         }
         let xh = HostF32::of(x.clone())?;
@@ -213,15 +254,14 @@ impl HostLayer {
         if !cache.fits(b, q_len) {
             return None;
         }
-        let ctx = Context { memory_kv: &cache.memory_kv, mem_len: cache.mem_len, rk: Some((&cache.rk, cache.rel_len)) };
-        Some(self.finish(xh.slice(), &q, &kv, &ctx, [b, q_len, c], &x.device()))
+        Some(self.finish(xh.slice(), &q, &kv, &cache.context(), [b, q_len, c], &x.device()))
     }
 
     /// Rotary kind: vanilla multi-head self-attention over the segment (positions entered
     /// before the layer stack).
     pub fn forward_vanilla(&self, x: &Tensor<3>) -> Option<Tensor<3>> {
         let [b, q_len, c] = x.dims();
-        if c != self.d_model || self.xl.is_some() {
+        if c != self.d_model() || self.xl.is_some() {
             return None;
         }
         let xh = HostF32::of(x.clone())?;
@@ -232,23 +272,26 @@ impl HostLayer {
 
     /// The segment's queries `[B·Q, C]` and keys/values `[B·Q, 2C]` (one parallel region).
     fn project_segment(&self, x: &[f32]) -> (Vec<f32>, Vec<f32>) {
-        let (c, inner) = (self.d_model, self.inner());
-        let rows = x.len() / c;
-        let mut q = vec![0f32; rows * inner];
-        let mut kv = vec![0f32; rows * 2 * inner];
-        par_matmuls(vec![
-            MatJob { a: x, k: c, b: self.wq.slice(), bias: slice_of(&self.bq), n: inner, out: &mut q },
-            MatJob { a: x, k: c, b: self.wkv.slice(), bias: slice_of(&self.bkv), n: 2 * inner, out: &mut kv },
-        ]);
+        let (mut q, mut kv) = self.segment_buffers(x);
+        par_matmuls(self.segment_jobs(x, &mut q, &mut kv).into());
         (q, kv)
+    }
+
+    fn segment_buffers(&self, x: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let rows = x.len() / self.d_model();
+        (vec![0f32; rows * self.inner()], vec![0f32; rows * 2 * self.inner()])
+    }
+
+    fn segment_jobs<'a>(&'a self, x: &'a [f32], q: &'a mut [f32], kv: &'a mut [f32]) -> [MatJob<'a>; 2] {
+        [self.q.job(x, q), self.kv.job(x, kv)]
     }
 
     /// `W_R R`, the memory's keys/values and (given `x`) the segment's queries and keys/values,
     /// all in one parallel region.
     #[allow(clippy::type_complexity)]
     fn project(&self, x: Option<&[f32]>, memory: Option<&Tensor<3>>, rel: &Tensor<2>, batch: usize) -> Option<(HostLayerCache, (Vec<f32>, Vec<f32>))> {
-        let (c, inner) = (self.d_model, self.inner());
-        let wr = &self.xl.as_ref()?.0;
+        let (c, inner) = (self.d_model(), self.inner());
+        let r = &self.xl.as_ref()?.0;
         let rel = HostF32::of(rel.clone())?;
         let rel_len = rel.dims()[0];
         let mem = match memory {
@@ -264,16 +307,13 @@ impl HostLayer {
         let mem_len = mem.as_ref().map(|m| m.1).unwrap_or(0);
         let mut rk = vec![0f32; rel_len * inner];
         let mut memory_kv = vec![0f32; batch * mem_len * 2 * inner];
-        let rows = x.map(|x| x.len() / c).unwrap_or(0);
-        let mut q = vec![0f32; rows * inner];
-        let mut kv = vec![0f32; rows * 2 * inner];
-        let mut jobs = vec![MatJob { a: rel.slice(), k: c, b: wr.slice(), bias: None, n: inner, out: &mut rk }];
+        let (mut q, mut kv) = self.segment_buffers(x.unwrap_or(&[]));
+        let mut jobs = vec![r.job(rel.slice(), &mut rk)];
         if let Some((m, _)) = &mem {
-            jobs.push(MatJob { a: m.slice(), k: c, b: self.wkv.slice(), bias: slice_of(&self.bkv), n: 2 * inner, out: &mut memory_kv });
+            jobs.push(self.kv.job(m.slice(), &mut memory_kv));
         }
         if let Some(x) = x {
-            jobs.push(MatJob { a: x, k: c, b: self.wq.slice(), bias: slice_of(&self.bq), n: inner, out: &mut q });
-            jobs.push(MatJob { a: x, k: c, b: self.wkv.slice(), bias: slice_of(&self.bkv), n: 2 * inner, out: &mut kv });
+            jobs.extend(self.segment_jobs(x, &mut q, &mut kv));
         }
         par_matmuls(jobs);
         Some((HostLayerCache { rk, rel_len, memory_kv, batch, mem_len }, (q, kv)))
@@ -283,7 +323,7 @@ impl HostLayer {
     /// output projection, `LN₁`, the feed-forward and `LN₂` (one task per block).
     fn finish(&self, x: &[f32], q: &[f32], kv: &[f32], ctx: &Context<'_>, dims: [usize; 3], device: &Device) -> Tensor<3> {
         let [b, q_len, c] = dims;
-        let (inner, ff) = (self.inner(), self.d_ff);
+        let (inner, ff) = (self.inner(), self.ff1.dims().1);
         let attn = self.attention(q, kv, ctx, b, q_len);
         let rows = b * q_len;
         let block = row_block(rows);
@@ -293,14 +333,14 @@ impl HostLayer {
             let (x, attn) = (&x[i * block * c..][..n * c], &attn[i * block * inner..][..n * inner]);
             // h = LN₁(x + A W_o (+ b_o))
             let mut h = vec![0f32; n * c];
-            gemm_rows(attn, inner, self.wo.slice(), c, &mut h);
-            add_norm_chunk(&mut h, x, slice_of(&self.bo), self.ln1.0.slice(), slice_of(&self.ln1.1), c);
+            gemm_rows(attn, inner, self.o.w.slice(), c, &mut h);
+            self.ln1.add_norm(&mut h, x, self.o.bias(), c);
             // y = LN₂(h + GELU(h W₁ + b₁) W₂ + b₂)
             let mut f = vec![0f32; n * ff];
-            gemm_rows(&h, c, self.w1.slice(), ff, &mut f);
-            bias_gelu_chunk(&mut f, slice_of(&self.b1), ff);
-            gemm_rows(&f, ff, self.w2.slice(), c, y);
-            add_norm_chunk(y, &h, slice_of(&self.b2), self.ln2.0.slice(), slice_of(&self.ln2.1), c);
+            gemm_rows(&h, c, self.ff1.w.slice(), ff, &mut f);
+            bias_gelu_chunk(&mut f, self.ff1.bias(), ff);
+            gemm_rows(&f, ff, self.ff2.w.slice(), c, y);
+            self.ln2.add_norm(y, &h, self.ff2.bias(), c);
         });
         Tensor::<3>::from_data(TensorData::new(y, [b, q_len, c]), device)
     }
@@ -364,10 +404,7 @@ impl HostLayer {
                         gemm_f32(q_len, l_len, e, f.as_mut_ptr(), l_len as isize, false, qv.as_ptr(), e as isize, 1, rk[hi * e..].as_ptr(), 1, inner as isize);
                     }
                 }
-                match ctx.rk {
-                    Some(_) => shifted_softmax_rows(s, f, q_len, k_len, l_len),
-                    None => softmax_rows(s, k_len),
-                }
+                softmax_rows(s, k_len, ctx.rk.map(|_| (&f[..], l_len)));
                 let dst = unsafe { out_ptr.get().add(bi * q_len * inner + hi * e) };
                 unsafe {
                     if let Some(mk) = mem_k {
@@ -379,10 +416,6 @@ impl HostLayer {
         });
         out
     }
-}
-
-fn slice_of(t: &Option<HostF32>) -> Option<&[f32]> {
-    t.as_ref().map(|t| t.slice())
 }
 
 /// The audio input of [`fused_input`]: features and the audio linear, or the embedding already
@@ -398,38 +431,29 @@ pub(crate) enum AudioIn<'a> {
 /// sample. Every product of a block of rows in one task (one parallel region).
 pub(crate) fn fused_input(x_t: &Tensor<3>, pose: &Linear, audio: AudioIn<'_>, fuse: &Linear, z: &Tensor<2>) -> Option<Tensor<3>> {
     let [b, t, d] = x_t.dims();
-    let [wp_in, c] = pose.weight.dims();
-    let [fuse_in, fuse_out] = fuse.weight.dims();
     let [zb, zc] = z.dims();
-    let bias = |l: &Linear| -> Option<Option<HostF32>> {
-        match &l.bias {
-            Some(p) => Some(Some(HostF32::of(p.val())?)),
-            None => Some(None),
-        }
-    };
-    // The audio rows and, for raw features, the audio linear's weight and bias.
-    let (aud, wa) = match &audio {
-        AudioIn::Features(f, lin) => (HostF32::of((*f).clone())?, Some((HostF32::of(lin.weight.val())?, bias(lin)?))),
+    let (pose, fuse) = (HostLinear::of(pose)?, HostLinear::of(fuse)?);
+    let ((wp_in, c), (fuse_in, fuse_out)) = (pose.dims(), fuse.dims());
+    // The audio rows and, for raw features, the audio linear.
+    let (aud, audio_lin) = match &audio {
+        AudioIn::Features(f, lin) => (HostF32::of((*f).clone())?, Some(HostLinear::of(lin)?)),
         AudioIn::Embedded(e) => (HostF32::of((*e).clone())?, None),
     };
     let a_in = aud.dims()[2];
-    let a_dim = wa.as_ref().map(|(w, _)| w.dims()[1]).unwrap_or(a_in);
+    let a_dim = audio_lin.as_ref().map(|l| l.dims().1).unwrap_or(a_in);
     if wp_in != d || zb != b || zc != c || fuse_out != c || fuse_in != 2 * c + a_dim || aud.dims()[..2] != [b, t] {
         return None;
     }
-    if let Some((w, _)) = &wa {
-        if w.dims()[0] != a_in {
-            return None;
-        }
+    if audio_lin.as_ref().is_some_and(|l| l.dims().0 != a_in) {
+        return None;
     }
-    let (xh, wp, bp, wf, bf, zh) =
-        (HostF32::of(x_t.clone())?, HostF32::of(pose.weight.val())?, bias(pose)?, HostF32::of(fuse.weight.val())?, bias(fuse)?, HostF32::of(z.clone())?);
-    let wf = wf.slice();
+    let (xh, zh) = (HostF32::of(x_t.clone())?, HostF32::of(z.clone())?);
+    let wf = fuse.w.slice();
     let (wf_z, wf_g, wf_a) = (&wf[..c * c], &wf[c * c..2 * c * c], &wf[2 * c * c..]);
     // Z W_z + b_f, one row per sample.
     let mut zrow = vec![0f32; b * c];
     gemm_rows(zh.slice(), c, wf_z, c, &mut zrow);
-    if let Some(bf) = slice_of(&bf) {
+    if let Some(bf) = fuse.bias() {
         add_rows(&mut zrow, bf);
     }
     let rows = b * t;
@@ -439,19 +463,13 @@ pub(crate) fn fused_input(x_t: &Tensor<3>, pose: &Linear, audio: AudioIn<'_>, fu
     h.par_chunks_mut(block * c).enumerate().for_each(|(i, h)| {
         let (r0, n) = (i * block, h.len() / c);
         let mut g = vec![0f32; n * c];
-        gemm_rows(&x[r0 * d..][..n * d], d, wp.slice(), c, &mut g);
-        if let Some(bp) = slice_of(&bp) {
-            add_rows(&mut g, bp);
-        }
+        pose.rows(&x[r0 * d..][..n * d], &mut g);
         gemm_rows(&g, c, wf_g, c, h);
         let a_rows = &aud[r0 * a_in..][..n * a_in];
-        match &wa {
-            Some((w, ba)) => {
+        match &audio_lin {
+            Some(lin) => {
                 let mut a = vec![0f32; n * a_dim];
-                gemm_rows(a_rows, a_in, w.slice(), a_dim, &mut a);
-                if let Some(ba) = slice_of(ba) {
-                    add_rows(&mut a, ba);
-                }
+                lin.rows(a_rows, &mut a);
                 gemm_rows_into(&a, a_dim, wf_a, c, h, true);
             }
             None => gemm_rows_into(a_rows, a_dim, wf_a, c, h, true),
@@ -467,17 +485,14 @@ pub(crate) fn fused_input(x_t: &Tensor<3>, pose: &Linear, audio: AudioIn<'_>, fu
 /// `x W (+ b)` for `x: [B, T, K]` (one parallel region of row blocks).
 pub(crate) fn linear(x: &Tensor<3>, lin: &Linear) -> Option<Tensor<3>> {
     let [b, t, k] = x.dims();
-    let [w_in, n] = lin.weight.dims();
+    let lin = HostLinear::of(lin)?;
+    let (w_in, n) = lin.dims();
     if w_in != k {
         return None;
     }
-    let (xh, w) = (HostF32::of(x.clone())?, HostF32::of(lin.weight.val())?);
-    let bias = match &lin.bias {
-        Some(p) => Some(HostF32::of(p.val())?),
-        None => None,
-    };
+    let xh = HostF32::of(x.clone())?;
     let mut out = vec![0f32; b * t * n];
-    par_matmuls(vec![MatJob { a: xh.slice(), k, b: w.slice(), bias: slice_of(&bias), n, out: &mut out }]);
+    par_matmuls(vec![lin.job(xh.slice(), &mut out)]);
     Some(Tensor::<3>::from_data(TensorData::new(out, [b, t, n]), &x.device()))
 }
 
@@ -789,46 +804,34 @@ pub(crate) fn exp_neg(y: f32) -> f32 {
     p * f32::from_bits(((ni + 127) as u32) << 23)
 }
 
-/// Per row `i < Q`: `s_i ← softmax(s_i + f_i[Q−1−i .. Q−1−i+K])` (the relative shift:
-/// distance `M + i − j` sits at column `Q − 1 − i + j` of `f`).
-fn shifted_softmax_rows(s: &mut [f32], f: &[f32], q_len: usize, k_len: usize, l_len: usize) {
-    let row = |i: usize| i * l_len + q_len - 1 - i;
+/// Every row `i` of `K` columns: `s_i ← softmax(s_i)`, or with `shift = (f, L)` (Transformer-XL)
+/// `s_i ← softmax(s_i + f_i[Q−1−i .. Q−1−i+K])`, `f` of rows of `L`: the relative shift (distance
+/// `M + i − j` sits at column `Q − 1 − i + j` of `f`), `Q` the number of rows.
+fn softmax_rows(s: &mut [f32], k_len: usize, shift: Option<(&[f32], usize)>) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx512f") {
-        for (i, s) in s.chunks_exact_mut(k_len).take(q_len).enumerate() {
+        let q_len = s.len() / k_len;
+        for (i, row) in s.chunks_exact_mut(k_len).enumerate() {
             // SAFETY: the CPU has AVX-512F (detected above).
-            unsafe { avx512::add_softmax(s, Some(&f[row(i)..][..k_len])) }
+            unsafe { avx512::add_softmax(row, shifted_row(shift, q_len, k_len, i)) }
         }
         return;
     }
     simd_kernel! {
-        fn rows(s: &mut [f32], f: &[f32], q_len: usize, k_len: usize, l_len: usize) {
-            for i in 0..q_len {
-                add_softmax_in_place(&mut s[i * k_len..(i + 1) * k_len], Some(&f[i * l_len + q_len - 1 - i..][..k_len]));
+        fn rows(s: &mut [f32], k_len: usize, shift: Option<(&[f32], usize)>) {
+            let q_len = s.len() / k_len;
+            for (i, row) in s.chunks_exact_mut(k_len).enumerate() {
+                add_softmax_in_place(row, shifted_row(shift, q_len, k_len, i));
             }
         }
     }
-    rows(s, f, q_len, k_len, l_len)
+    rows(s, k_len, shift)
 }
 
-/// Every row of `K` columns: `s_i ← softmax(s_i)`.
-fn softmax_rows(s: &mut [f32], k_len: usize) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        for s in s.chunks_exact_mut(k_len) {
-            // SAFETY: the CPU has AVX-512F (detected above).
-            unsafe { avx512::add_softmax(s, None) }
-        }
-        return;
-    }
-    simd_kernel! {
-        fn rows(s: &mut [f32], k_len: usize) {
-            for row in s.chunks_exact_mut(k_len) {
-                add_softmax_in_place(row, None);
-            }
-        }
-    }
-    rows(s, k_len)
+/// The `K` position scores row `i` of [`softmax_rows`] adds: `f_i[Q−1−i .. Q−1−i+K]`.
+#[inline(always)]
+fn shifted_row(shift: Option<(&[f32], usize)>, q_len: usize, k_len: usize, i: usize) -> Option<&[f32]> {
+    shift.map(|(f, l_len)| &f[i * l_len + q_len - 1 - i..][..k_len])
 }
 
 /// The softmax row in AVX-512 intrinsics. Written out because the auto-vectorised
