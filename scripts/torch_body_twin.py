@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """PyTorch twin of unigesture's body denoiser (crates/models/src/body.rs, attention.rs) for the
-speed comparison printed by `cargo bench -p unigesture-models --bench body_denoiser`.
+speed comparison printed by `cargo bench -p unigesture-train --bench body_denoiser`.
 
 Same layers, widths and data flow as the Rust network (paper preset): timestep MLP, style /
 seed / pose / audio linears, fuse 576 -> 256, cross-local attention (q = k = v = rotary(x),

@@ -8,6 +8,8 @@
 //! - [`resample`]: band-limited sinc resampling (rubato), filter documented in [`resample`](mod@resample).
 //! - [`write_wav`]: 16/24-bit PCM WAV, atomic.
 
+#![forbid(unsafe_code)]
+
 pub mod decode;
 mod error;
 pub mod resample;

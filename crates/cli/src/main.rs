@@ -4,6 +4,8 @@
 //! its arguments with clap and calls the library crates; errors are formatted here
 //! with `anyhow`, never unwrapped.
 
+#![forbid(unsafe_code)]
+
 mod cmd;
 
 use clap::{Parser, Subcommand};

@@ -10,6 +10,8 @@
 //! - [`synth`]: a synthetic corpus in BEAT's exact layout and formats whose motion is
 //!   a learnable function of its audio (the learning tests of later crates train on it).
 
+#![forbid(unsafe_code)]
+
 pub mod beat;
 pub mod index;
 pub mod synth;

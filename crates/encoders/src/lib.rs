@@ -16,6 +16,8 @@
 //! Numerical parity with `transformers` / `ctranslate2` is checked by the tests in `tests/`
 //! against fixtures written by `scripts/make_encoder_fixtures.py`.
 
+#![forbid(unsafe_code)]
+
 pub mod chunk;
 pub mod ct2;
 pub mod front;

@@ -142,17 +142,7 @@ pub fn pair_files(gt: &[PathBuf], pred: &[PathBuf], audio: &[PathBuf]) -> Result
 
 /// Body positions (module docs) of a BVH motion: `frames × 3J` at its fps.
 pub fn positions_of(body: &BodyMotion, skel: &Skeleton) -> Seq {
-    let g = body.global_positions(skel);
-    let j = body.joints;
-    let mut data = Vec::with_capacity(g.len() * 3);
-    for f in 0..body.frames() {
-        let row = &g[f * j..(f + 1) * j];
-        let (rx, rz) = (row[0][0], row[0][2]);
-        for p in row {
-            data.extend_from_slice(&[p[0] - rx, p[1], p[2] - rz]);
-        }
-    }
-    Seq { fps: body.fps, dim: 3 * j, data }
+    Seq { fps: body.fps, dim: 3 * body.joints, data: body.root_relative_positions(skel) }
 }
 
 /// Read a BVH → 30 fps positions and the joint count.

@@ -1,4 +1,4 @@
-//! unigesture-eval: the metrics of SPEC §8 (paper §3.1.2) and the baselines of issue 6.
+//! unigesture-eval: the metrics of SPEC §8 (paper §3.1.2) and the baselines it is compared with.
 //!
 //! - [`metrics`]: plain f64 numerics, each formula in its module docs: Fréchet distance (FGD on
 //!   encoder latents), CCA (sklearn semantics, global / per sequence / PCA-projected), LVD / L2 /
@@ -14,6 +14,8 @@
 //!
 //! Parity with the Python references (scipy / sklearn / numpy / librosa) is tested against the
 //! fixtures written by `scripts/make_metric_fixtures.py` (tests/fixtures/).
+
+#![forbid(unsafe_code)]
 
 pub mod align;
 pub mod baselines;

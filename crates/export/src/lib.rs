@@ -11,6 +11,8 @@
 //! The writers take a [`Clip`] (plain arrays, see [`clip`] for the conventions), so they can be
 //! used and tested without a model.
 
+#![forbid(unsafe_code)]
+
 pub mod clip;
 pub mod fixture;
 pub mod glb;

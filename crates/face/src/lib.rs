@@ -19,6 +19,8 @@
 //! the wrong number of weights, NaN); weights outside [0, 1] are accepted with a warning
 //! (solvers overshoot slightly), see [`read_beat_json_checked`].
 
+#![forbid(unsafe_code)]
+
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 

@@ -6,6 +6,8 @@
 //! them to a motion frame count with [`align_to`] (linear interpolation, align-corners
 //! semantics, SPEC §4).
 
+#![forbid(unsafe_code)]
+
 mod align;
 pub mod cache;
 mod matrix;

@@ -44,7 +44,10 @@
 //! - [`output`]: writing a [`Generated`] through `unigesture-export` with timings in the metadata,
 //!   and the NDJSON frame stream of `--stream`.
 
+#![forbid(unsafe_code)]
+
 pub mod embedded;
+pub mod long;
 pub mod output;
 pub mod shard;
 
@@ -57,12 +60,14 @@ use serde::Serialize;
 use unigesture_audio::Waveform;
 use unigesture_features::AudioFeatures;
 pub use unigesture_models::diffusion::Sampler;
-use unigesture_models::diffusion::{sample_long, GaussianDiffusion, LongSampleOptions};
+use unigesture_models::cpu::CpuDenoiser;
+use unigesture_models::diffusion::GaussianDiffusion;
+use long::{sample_long, LongSampleOptions};
 use unigesture_models::face::style_one_hot;
 use unigesture_models::vqvae::split_motion;
 use unigesture_motion::BodyMotion;
 use unigesture_face::FaceAnim;
-pub use unigesture_train::bundle::Bundle;
+pub use unigesture_models::bundle::Bundle;
 
 /// Sample rate every front end reads.
 pub const SPEECH_RATE: u32 = 16_000;
@@ -83,7 +88,7 @@ pub enum GenerateError {
     #[error("{stage}: {problem}")]
     Stage { stage: &'static str, problem: String },
     #[error(transparent)]
-    Train(#[from] unigesture_train::TrainError),
+    BundleLoad(#[from] unigesture_models::bundle::BundleError),
     #[error(transparent)]
     Export(#[from] unigesture_export::ExportError),
     #[error(transparent)]
@@ -186,6 +191,8 @@ pub struct Generator {
     /// `None`: the body uses the face's front end (same spec), features computed once.
     body_front: Option<Box<dyn AudioFeatures>>,
     diffusion: GaussianDiffusion,
+    /// The body denoiser on the CPU engine, when the bundle lives on the flex device.
+    cpu_body: Option<CpuDenoiser>,
     device: Device,
     /// Where the bundle came from (for the metadata), e.g. its folder or "embedded demo".
     pub label: String,
@@ -225,7 +232,8 @@ impl Generator {
         }
         let diffusion = GaussianDiffusion::cosine(bundle.meta.diffusion_steps);
         let label = bundle.dir.display().to_string();
-        Ok(Self { bundle, face_front, body_front, diffusion, device: Device::flex(), label })
+        let cpu_body = CpuDenoiser::new(&bundle.body);
+        Ok(Self { bundle, face_front, body_front, diffusion, cpu_body, device: Device::flex(), label })
     }
 
     /// Load the bundle folder `dir` and build a generator.
@@ -248,10 +256,10 @@ impl Generator {
 
     /// A style given as an index (`"0"` … when no speaker has that id), a speaker id, a name, or
     /// `"{id}_{name}"`. Unknown styles are an error listing the table. Lookup order: the
-    /// table's id/name/key ([`unigesture_train::bundle::style_index`]); then a plain index.
+    /// table's id/name/key ([`unigesture_models::bundle::style_index`]); then a plain index.
     pub fn resolve_style(&self, s: &str) -> Result<usize> {
         let styles = self.styles();
-        if let Some(i) = unigesture_train::bundle::style_index(styles, s) {
+        if let Some(i) = unigesture_models::bundle::style_index(styles, s) {
             return Ok(i);
         }
         if let Ok(i) = s.trim().parse::<usize>() {
@@ -331,7 +339,7 @@ impl Generator {
         let (bd, fd) = (b.body_config.pose_dim, b.face_config.out_dim);
 
         // 1. features (normalised per part)
-        let norm = |m: unigesture_features::FeatureMatrix, part: &unigesture_train::bundle::AudioPart, what| -> Result<Tensor<3>> {
+        let norm = |m: unigesture_features::FeatureMatrix, part: &unigesture_models::bundle::AudioPart, what| -> Result<Tensor<3>> {
             let mut data = m.data;
             if let Some(i) = data.iter().position(|v| !v.is_finite()) {
                 return Err(stage("audio features", format!("non-finite value at frame {}", i / m.dim.max(1))));
@@ -367,7 +375,7 @@ impl Generator {
         let mut n_chunks = 1;
         let mut first_chunk: Option<f64> = None;
         let mut stream_err: Option<GenerateError> = None;
-        let body_hat = sample_long(&b.body, &self.diffusion, body_audio, style_b, seed, &lopts, |info, run| {
+        let on_run = |info: &long::ChunkInfo, run: Tensor<3>| {
             n_chunks = info.n_chunks;
             if stream_err.is_some() {
                 return;
@@ -389,7 +397,12 @@ impl Generator {
             first_chunk.get_or_insert(elapsed_s);
             let face = face_stream[start * fd..end * fd].to_vec();
             on_chunk(&StreamChunk { chunk: info.chunk, n_chunks: info.n_chunks, start, end, body, face, elapsed_s });
-        })
+        };
+        // The body network: the CPU engine on the flex device, burn's ops elsewhere.
+        let body_hat = match &self.cpu_body {
+            Some(cpu) => sample_long(cpu, &self.diffusion, body_audio, style_b, seed, &lopts, on_run),
+            None => sample_long(&b.body, &self.diffusion, body_audio, style_b, seed, &lopts, on_run),
+        }
         .map_err(|e| stage("body diffusion", e))?;
         if let Some(e) = stream_err {
             return Err(e);
@@ -462,7 +475,7 @@ pub fn random_bundle(
     diffusion_steps: usize,
 ) -> Result<Bundle> {
     use unigesture_models::stats::NormStats;
-    use unigesture_train::bundle::{AudioPart, BundleMeta, PartInfo, BUNDLE_VERSION};
+    use unigesture_models::bundle::{AudioPart, BundleMeta, PartInfo, BUNDLE_VERSION};
     let dir = PathBuf::from(format!("random:{spec}"));
     let fe = unigesture_encoders::from_spec(spec).map_err(|e| GenerateError::Bundle { dir: dir.clone(), problem: e.to_string() })?;
     let a = fe.dim();
@@ -470,7 +483,7 @@ pub fn random_bundle(
     face.n_styles = n_styles;
     let body = body.with_audio_dim(a).with_n_styles(n_styles);
     let dev = Device::flex();
-    let dims = unigesture_train::cache::Dims { body: body.pose_dim, face: face.out_dim, audio: a };
+    let dims = unigesture_models::bundle::Dims { body: body.pose_dim, face: face.out_dim, audio: a };
     let part = || PartInfo { audio_features: spec.to_string(), dims };
     let meta = BundleMeta {
         version: BUNDLE_VERSION,

@@ -7,7 +7,7 @@ const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
 /// Keep freed memory in the process (mimalloc purge delay −1: never give pages back to the OS).
 /// burn allocates and frees many large temporaries per step; returning them to the kernel and
 /// faulting them in again made a paper-size body training step 1.6× slower (measured with
-/// `cargo bench -p unigesture-models --bench body_denoiser`, 2026-12-14: train step bs 32
+/// `cargo bench -p unigesture-train --bench body_denoiser`, 2026-12-14: train step bs 32
 /// 13.3 s with mimalloc's default, 8.5 s with `MIMALLOC_PURGE_DELAY=-1`, 8.3 s with glibc).
 /// The resident size stays at the run's peak instead of shrinking between steps. Call it first
 /// thing in `main`; it only matters in a process whose global allocator is mimalloc.

@@ -27,7 +27,7 @@
 //!     whole window), so distances run from `−(Q−1)` to `K−1`; the `(q+v)·R` term is computed
 //!     for all distances and rearranged with the "relative shift" reshape (see [`rel_shift`]).
 //!
-//! # Speed (CPU, burn-flex; figures from `cargo bench -p unigesture-models --bench body_denoiser`)
+//! # Speed (CPU, burn-flex; figures from `cargo bench -p unigesture-train --bench body_denoiser`)
 //! The formulas above are computed in forms chosen for burn-flex's costs, each tested against
 //! the plain form (`tests` keeps the first formulation of the XL layer as reference):
 //! * The scale `1/√e` multiplies the `[Q, e]` factors, not the `[Q, K]` score matrices (a scalar
@@ -39,31 +39,26 @@
 //!   scatter-add instead of zero-filled `[B, H, Q, L]` slice-assigns.
 //! * Keys and values are two products with column halves of the `kv` weight ([`linear_view`]),
 //!   so head splits are views (parameter layout unchanged).
-//! * Inference on the plain flex device (sampling, memory passes) runs each [`GlobalLayer`] on
-//!   the host path of [`crate::host`] (same math, tested against the formulations here: ~0.35×
-//!   the time of the first formulation per XL layer); elsewhere it uses burn's fused
-//!   attention kernel with the bias broadcast, not expanded.
-//! * Training: [`dropout`] draws its mask from one ChaCha8 stream seeded from burn's generator
-//!   (burn's `Dropout` sampled element by element); [`softmax_last`] multiplies by the
-//!   reciprocal sum.
+//! * Inference uses burn's fused attention kernel with the bias broadcast, not expanded. (On the
+//!   plain flex device the sampling pipeline runs the CPU engine of [`crate::cpu`] instead of
+//!   these layers: same math, tested against the formulations here.)
+//! * Training: [`softmax_last`] multiplies by the reciprocal sum; dropout and GELU are
+//!   [`crate::cpu::elementwise`]'s (burn's ops, with vectorised kernels on flex).
 //! * Sampling: [`GlobalLayer::prepare`] computes `W_R R` and the memory's keys/values once per
 //!   chunk; [`GlobalLayer::forward_prepared`] reuses them at every diffusion step.
-//! * GELU: [`gelu_fast`] (vectorisable erf; burn-flex's GELU and its backward are scalar-erf
-//!   element loops, ~25% of an inference forward).
 //! * Sinusoid tables and masks are cached by shape ([`rotary_tables`], [`relative_encodings`],
 //!   [`local_window_bias`]).
 
 use burn::module::Param;
 use burn::nn::{Dropout, DropoutConfig, Initializer, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::gelu;
 use burn::tensor::module::attention;
 use burn::tensor::ops::AttentionModuleOptions;
 use burn::tensor::TensorData;
 
-use crate::host::{HostLayer, HostLayerCache};
+use crate::cpu::elementwise::{dropout, gelu};
 
-/// Epsilon of every layer norm of the global layers (burn's default; the host path reads it
+/// Epsilon of every layer norm of the global layers (burn's default; the CPU engine reads it
 /// too).
 pub const LAYER_NORM_EPS: f64 = 1e-5;
 
@@ -170,51 +165,12 @@ pub fn local_window_bias(t: usize, window: usize, device: &Device) -> Tensor<4> 
     Tensor::<4>::from_data(TensorData::new(v.to_vec(), [1, 1, t, t]), device)
 }
 
-/// Dropout with burn's semantics (identity off the autodiff device, when the layer is not
-/// training, or for `p = 0`; else each element kept with probability `1 − p` and scaled by
-/// `1/(1 − p)`), with a faster mask: burn's own `Dropout::forward` draws one Bernoulli sample
-/// per element through its generic sampler and then multiplies twice, which took ~15% of a
-/// training step. Here one 64-bit seed is drawn from burn's process-global generator (so
-/// `device.seed` still fixes every mask), a ChaCha8 stream gives one `u32` per element, kept
-/// iff `u < round((1 − p)·2³²)`, and the mask holds `0` or `1/(1 − p)` so that one product
-/// applies it (`x·(1/(1 − p))` rounds exactly as burn's `(x·1)·(1/(1 − p))`).
-pub fn dropout<const D: usize>(layer: &Dropout, x: Tensor<D>) -> Tensor<D> {
-    if !layer.training.is_enabled() || !x.device().is_autodiff() || layer.prob == 0.0 {
-        return x;
-    }
-    use rand::{Rng, SeedableRng};
-    let device = x.device();
-    let keep = 1.0 - layer.prob;
-    // Three uniforms in [0, 1) from burn's generator: 3 × 24 bits of entropy for the seed.
-    let draws: Vec<f32> = Tensor::<1>::random([3], burn::tensor::Distribution::Default, &device.clone().inner())
-        .try_into_vec_as::<f32>()
-        .unwrap_or_default();
-    let seed = draws.iter().fold(0x9e37_79b9_7f4a_7c15u64, |h, v| (h ^ ((v * 16_777_216.0) as u64)).wrapping_mul(0x0100_0000_01b3).rotate_left(29));
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let shape = x.shape();
-    let n = shape.num_elements();
-    let threshold = (keep * 4_294_967_296.0).round().min(u32::MAX as f64) as u64;
-    let scale = (1.0 / keep) as f32;
-    let mut mask = vec![0f32; n];
-    let mut buf = [0u32; 1024];
-    for chunk in mask.chunks_mut(1024) {
-        let r = &mut buf[..chunk.len()];
-        rng.fill(r);
-        for (m, &u) in chunk.iter_mut().zip(r.iter()) {
-            if (u as u64) < threshold {
-                *m = scale;
-            }
-        }
-    }
-    x * Tensor::<D>::from_data(TensorData::new(mask, shape), &device)
-}
-
 /// `softmax(q·kᵀ·scale + bias)·v` over `[B, H, ·, e]`; `bias` may broadcast over its leading
-/// two dims (`[1|B, 1|H, Tq, Tk]`, any strides). On an autodiff device (training) it is written
-/// out so that dropout can act on the weights, with the scale applied to `q` (`[Tq, e]`)
-/// rather than to the scores (`[Tq, Tk]`); elsewhere (inference, where dropout is the
-/// identity) it calls burn's fused attention kernel, which computes the same expression and
-/// reads a broadcast bias without expanding it.
+/// two dims (`[1|B, 1|H, Tq, Tk]`, any strides). Where a backward pass is recorded it is
+/// written out (dropout acts on the weights; the scale multiplies `q` (`[Tq, e]`) rather than
+/// the scores (`[Tq, Tk]`); [`softmax_last`]); elsewhere (inference) it calls burn's fused
+/// attention kernel, which computes the same expression and reads a broadcast bias without
+/// expanding it.
 pub fn attend(q: Tensor<4>, k: Tensor<4>, v: Tensor<4>, bias: Option<Tensor<4>>, scale: f64, drop: &Dropout) -> Tensor<4> {
     if !q.device().is_autodiff() {
         let options = AttentionModuleOptions { scale: Some(scale), softcap: None, is_causal: false };
@@ -251,18 +207,12 @@ impl CrossLocalAttention {
         Self { dropout: DropoutConfig::new(dropout).init(), heads, window }
     }
 
-    /// `x: [B, T, H·e] -> [B, T, H·e]`. On the plain flex device (inference) the host path
-    /// (`host::cross_local`) visits only the visible keys of each query.
+    /// `x: [B, T, H·e] -> [B, T, H·e]`.
     pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
         let [_, t, c] = x.dims();
         let device = x.device();
         let e = c / self.heads;
         let (cos, sin) = rotary_tables(t, 0, e, &device);
-        if !device.is_autodiff() {
-            if let Some(y) = crate::host::cross_local(&x, &cos, &sin, self.heads, self.window) {
-                return y;
-            }
-        }
         let xr = rotary(split_heads(x, self.heads), &cos, &sin);
         let bias = local_window_bias(t, self.window, &device);
         merge_heads(attend(xr.clone(), xr.clone(), xr, Some(bias), 1.0 / (e as f64).sqrt(), &self.dropout))
@@ -322,81 +272,6 @@ pub fn rel_shift_view(full: Tensor<4>, k_len: usize) -> Tensor<4> {
     let start = q - 1;
     let len = (q - 1) * (l - 1) + k_len;
     full.reshape([b, h, q * l]).slice_dim(2, start..start + len).unfold::<4, _>(2, k_len, l - 1)
-}
-
-/// GELU `x·Φ(x) = ½x(1 + erf(x/√2))` with a vectorisable erf, equal to burn's `gelu` within
-/// `2·10⁻⁷·(1 + |x|)`. burn-flex evaluates GELU (and its backward) one element at a time through
-/// a scalar `erf` (~12 ns per element here: ~25% of a paper-size forward). Hand-written because
-/// no crate of the stack offers a batched erf:
-/// * `erf(z)`, `z ≥ 0`: Abramowitz & Stegun 7.1.26, `1 − t(a₁ + t(a₂ + t(a₃ + t(a₄ + t a₅))))·e^{−z²}`,
-///   `t = 1/(1 + p z)` (`|error| ≤ 1.5·10⁻⁷`), odd extension for `z < 0`;
-/// * `e^y`, `y ≤ 0`: `2ⁿ·e^r` with `n = round(y/ln 2)` (magic-number rounding, `y ≥ −87`), `r` by a
-///   two-part `ln 2` (Cody–Waite) and `e^r` by its degree-7 Taylor polynomial (`|r| ≤ ln2/2`:
-///   relative error `< 10⁻⁸`).
-///
-/// On the autodiff device the value comes from the same host evaluation and the gradient from
-/// `GELU'(x) = Φ(x) + x·φ(x)` evaluated alongside: `y = GELU(x)_const + (x − detach(x))·GELU'(x)_const`
-/// (value exactly the constant, derivative exactly `GELU'`), three element passes instead of
-/// burn's two scalar-erf passes.
-pub fn gelu_fast<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    let device = x.device();
-    let shape = x.shape();
-    let train = device.is_autodiff();
-    let host = if train { x.clone().inner() } else { x.clone() };
-    let Ok(mut v) = host.try_into_vec_as::<f32>() else {
-        return gelu(x);
-    };
-    let mut d = if train { vec![0f32; v.len()] } else { Vec::new() };
-    gelu_host(&mut v, train.then_some(d.as_mut_slice()));
-    let y = Tensor::<D>::from_data(TensorData::new(v, shape.clone()), &device);
-    if !train {
-        return y;
-    }
-    let dy = Tensor::<D>::from_data(TensorData::new(d, shape), &device);
-    y + (x.clone() - x.detach()) * dy
-}
-
-/// In place `v ← GELU(v)`; `grad`, when given, receives `GELU'(v)` (see [`gelu_fast`]).
-/// Inlined, so that inside a [`crate::host::simd_kernel`] it vectorises for the CPU's widest lanes.
-#[inline(always)]
-pub(crate) fn gelu_slice(v: &mut [f32], grad: Option<&mut [f32]>) {
-    const A: [f32; 5] = [0.254_829_6, -0.284_496_74, 1.421_413_8, -1.453_152_1, 1.061_405_4];
-    const P: f32 = 0.327_591_1;
-    const FRAC_1_SQRT_2: f32 = std::f32::consts::FRAC_1_SQRT_2;
-    const INV_SQRT_2PI: f32 = 0.398_942_3;
-    #[inline(always)]
-    fn one(x: f32) -> (f32, f32) {
-        let z = (x * FRAC_1_SQRT_2).abs();
-        let t = 1.0 / (1.0 + P * z);
-        let e = crate::host::exp_neg(-z * z);
-        let poly = t * (A[0] + t * (A[1] + t * (A[2] + t * (A[3] + t * A[4]))));
-        let erf = (1.0 - poly * e).copysign(x);
-        let cdf = 0.5 * (1.0 + erf);
-        (x * cdf, cdf + x * INV_SQRT_2PI * e)
-    }
-    match grad {
-        None => v.iter_mut().for_each(|x| *x = one(*x).0),
-        Some(g) => v.iter_mut().zip(g.iter_mut()).for_each(|(x, g)| {
-            let (y, dy) = one(*x);
-            *x = y;
-            *g = dy;
-        }),
-    }
-}
-
-/// [`gelu_slice`] over rayon's threads, vectorised ([`crate::host::simd_kernel`]).
-fn gelu_host(v: &mut [f32], grad: Option<&mut [f32]>) {
-    use rayon::prelude::*;
-    crate::host::simd_kernel! {
-        fn chunk_kernel(v: &mut [f32], grad: Option<&mut [f32]>) {
-            gelu_slice(v, grad)
-        }
-    }
-    let chunk = v.len().div_ceil(rayon::current_num_threads().max(1)).max(4096);
-    match grad {
-        None => v.par_chunks_mut(chunk).for_each(|c| chunk_kernel(c, None)),
-        Some(g) => v.par_chunks_mut(chunk).zip(g.par_chunks_mut(chunk)).for_each(|(c, g)| chunk_kernel(c, Some(g))),
-    }
 }
 
 /// `x·w (+ b)` for `x: [B, T, C]` and a weight that may be a strided view (a column slice):
@@ -481,15 +356,6 @@ impl GlobalLayer {
     /// `rel: [Q + M + Q, C]` = [`relative_encodings`]`(Q, M + Q)` (Transformer-XL only).
     pub fn forward(&self, x: Tensor<3>, memory: Option<Tensor<3>>, rel: Option<&Tensor<2>>) -> Tensor<3> {
         let rel = rel.filter(|_| self.r.is_some());
-        if !x.device().is_autodiff() {
-            let host = HostLayer::new(self).and_then(|h| match rel {
-                Some(rel) => h.forward_uncached(&x, memory.as_ref(), rel),
-                None => h.forward_vanilla(&x),
-            });
-            if let Some(y) = host {
-                return y;
-            }
-        }
         let attn = match rel {
             Some(rel) => {
                 let k_len = x.dims()[1] + memory.as_ref().map(|m| m.dims()[1]).unwrap_or(0);
@@ -504,38 +370,25 @@ impl GlobalLayer {
     /// What a Transformer-XL layer computes from its memory and the relative encodings alone,
     /// for reuse across the diffusion steps of one sampling run (see [`LayerCache`]). `None`
     /// for the rotary kind.
-    pub fn prepare(&self, memory: Option<Tensor<3>>, rel: &Tensor<2>, batch: usize) -> Option<LayerCache> {
+    pub fn prepare(&self, memory: Option<Tensor<3>>, rel: &Tensor<2>) -> Option<LayerCache> {
         self.r.as_ref()?;
-        if !rel.device().is_autodiff() {
-            if let Some(cache) = HostLayer::new(self).and_then(|h| h.prepare(memory.as_ref(), rel, batch)) {
-                return Some(LayerCache::Host(cache));
-            }
-        }
         let mem_len = memory.as_ref().map(|m| m.dims()[1]).unwrap_or(0);
         let memory_kv = memory.map(|m| self.project_kv(m));
-        Some(LayerCache::Tensors { rk: self.project_rel(rel), memory_kv, mem_len })
+        Some(LayerCache { rk: self.project_rel(rel), memory_kv, mem_len })
     }
 
     /// [`Self::forward`] with the memory's keys/values and `W_R R` from [`Self::prepare`]
     /// (same `memory` and `rel`): equal to `forward(x, memory, Some(rel))` up to rounding.
     pub fn forward_prepared(&self, x: Tensor<3>, cache: &LayerCache) -> Tensor<3> {
-        match cache {
-            LayerCache::Host(c) => match HostLayer::new(self).and_then(|h| h.forward(&x, c)) {
-                Some(y) => y,
-                None => panic!("a host layer cache used with a tensor off the flex backend"),
-            },
-            LayerCache::Tensors { rk, memory_kv, mem_len } => {
-                let k_len = x.dims()[1] + mem_len;
-                let attn = self.xl_attention(x.clone(), XlKeys::Cached(memory_kv.as_ref()), rk, k_len);
-                self.finish(x, attn)
-            }
-        }
+        let k_len = x.dims()[1] + cache.mem_len;
+        let attn = self.xl_attention(x.clone(), XlKeys::Cached(cache.memory_kv.as_ref()), &cache.rk, k_len);
+        self.finish(x, attn)
     }
 
     /// Residual, norm and feed-forward after the attention.
     fn finish(&self, x: Tensor<3>, attn: Tensor<3>) -> Tensor<3> {
         let h = self.norm1.forward(x + dropout(&self.dropout, attn));
-        let ff = self.ff2.forward(dropout(&self.dropout, gelu_fast(self.ff1.forward(h.clone()))));
+        let ff = self.ff2.forward(dropout(&self.dropout, gelu(self.ff1.forward(h.clone()))));
         self.norm2.forward(h + dropout(&self.dropout, ff))
     }
 
@@ -605,29 +458,18 @@ enum XlKeys<'a> {
 }
 
 /// Step-invariant part of one Transformer-XL layer for a fixed memory and segment length:
-/// `W_R R` and the memory's keys and values. Built by [`GlobalLayer::prepare`]; valid only
-/// for the memory, `rel` and batch it was built from.
+/// `W_R R` (`rk: [1, H, e, L]`) and the memory's keys and values (`[B, H, M, e]`). Built by
+/// [`GlobalLayer::prepare`]; valid only for the memory and `rel` it was built from.
 #[derive(Clone, Debug)]
-#[allow(clippy::large_enum_variant)] // one per layer per sampling chunk
-pub enum LayerCache {
-    /// burn tensors: `rk: [1, H, e, L]`, keys and values `[B, H, M, e]`.
-    Tensors { rk: Tensor<4>, memory_kv: Option<(Tensor<4>, Tensor<4>)>, mem_len: usize },
-    /// The host path's buffers (flex backend, inference): see [`crate::host`].
-    Host(HostLayerCache),
-}
-
-impl LayerCache {
+pub struct LayerCache {
+    pub rk: Tensor<4>,
+    pub memory_kv: Option<(Tensor<4>, Tensor<4>)>,
     /// Memory frames the cache was built for.
-    pub fn mem_len(&self) -> usize {
-        match self {
-            Self::Tensors { mem_len, .. } => *mem_len,
-            Self::Host(c) => c.mem_len(),
-        }
-    }
+    pub mem_len: usize,
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use burn::tensor::activation::softmax;
     use burn::tensor::Distribution;
@@ -640,7 +482,7 @@ mod tests {
     /// faster formulation: one `kv` product sliced, `(q + v)·W_R R` as an `[H, B·Q, e]` batch,
     /// the copying relative shift, the scale applied to the score matrices, and the written-out
     /// softmax product.
-    fn reference_xl_layer(layer: &GlobalLayer, x: Tensor<3>, memory: Option<Tensor<3>>, rel: &Tensor<2>) -> Tensor<3> {
+    pub(crate) fn reference_xl_layer(layer: &GlobalLayer, x: Tensor<3>, memory: Option<Tensor<3>>, rel: &Tensor<2>) -> Tensor<3> {
         let [_, q_len, _] = x.dims();
         let keys_in = match memory {
             Some(m) => Tensor::cat(vec![m, x.clone()], 1),
@@ -670,7 +512,7 @@ mod tests {
 
     /// `layer` with random layer-norm scales and shifts (their init, 1 and 0, would hide a
     /// mistake in how a path applies them).
-    fn with_random_norms(mut layer: GlobalLayer, device: &Device) -> GlobalLayer {
+    pub(crate) fn with_random_norms(mut layer: GlobalLayer, device: &Device) -> GlobalLayer {
         let n = Distribution::Normal(0.0, 1.0);
         for norm in [&mut layer.norm1, &mut layer.norm2] {
             let [d] = norm.gamma.dims();
@@ -680,9 +522,8 @@ mod tests {
         layer
     }
 
-    /// The XL layer (host inference path, autodiff path, and the prepared path of sampling)
-    /// equals the reference formulation, with and without memory, at batch 1 and 2, for rows
-    /// shorter and longer than the host kernels' 16 lanes.
+    /// The XL layer (plain device, autodiff device, and the prepared path of sampling) equals
+    /// the reference formulation, with and without memory, at batch 1 and 2.
     #[test]
     fn xl_layer_matches_reference_formulation() {
         let plain = Device::flex();
@@ -690,7 +531,6 @@ mod tests {
         let n = Distribution::Normal(0.0, 1.0);
         let (c, heads, e) = (40usize, 5usize, 8usize);
         let layer = with_random_norms(GlobalLayer::new(LayerKind::TransformerXl, c, heads, e, 72, 0.0, &plain), &plain);
-        assert!(HostLayer::new(&layer).is_some(), "the plain flex device takes the host path");
         for q_len in [13usize, 37] {
             for b in [1usize, 2] {
                 for m_len in [0usize, 7] {
@@ -701,8 +541,8 @@ mod tests {
                     let got = layer.forward(x.clone(), mem.clone(), Some(&rel));
                     let at = format!("q={q_len} b={b} m={m_len}");
                     assert!(max_abs_diff(&want, &got) < 1e-5, "inference {at}: {}", max_abs_diff(&want, &got));
-                    let cache = layer.prepare(mem.clone(), &rel, b).unwrap();
-                    assert!(matches!(cache, LayerCache::Host(_)), "{at}");
+                    let cache = layer.prepare(mem.clone(), &rel).unwrap();
+                    assert_eq!(cache.mem_len, m_len);
                     let prepared = layer.forward_prepared(x.clone(), &cache);
                     assert!(max_abs_diff(&want, &prepared) < 1e-5, "prepared {at}");
                     let lad = layer.clone().fork(&ad);
@@ -711,35 +551,6 @@ mod tests {
                         .to_device(&plain);
                     assert!(max_abs_diff(&want, &got_ad) < 1e-5, "autodiff {at}: {}", max_abs_diff(&want, &got_ad));
                 }
-            }
-        }
-    }
-
-    /// The rotary kind's layer (vanilla attention with biased projections): the host inference
-    /// path equals burn's ops (the autodiff device's path) and PyTorch's post-norm encoder
-    /// layer written out here.
-    #[test]
-    fn rotary_layer_host_path_matches_burn_ops() {
-        let plain = Device::flex();
-        let ad = Device::flex().autodiff();
-        let n = Distribution::Normal(0.0, 1.0);
-        let (c, heads, e) = (40usize, 5usize, 8usize);
-        let layer = with_random_norms(GlobalLayer::new(LayerKind::Rotary, c, heads, e, 72, 0.0, &plain), &plain);
-        let host = HostLayer::new(&layer).expect("host path on the plain flex device");
-        for (b, q_len) in [(1usize, 13usize), (2, 37)] {
-            let x = Tensor::<3>::random([b, q_len, c], n, &plain);
-            let got = host.forward_vanilla(&x).expect("host vanilla forward");
-            let got_layer = layer.forward(x.clone(), None, None);
-            let q = split_heads(layer.q.forward(x.clone()), heads);
-            let kv = layer.kv.forward(x.clone());
-            let k = split_heads(kv.clone().slice_dim(2, 0..c), heads);
-            let v = split_heads(kv.slice_dim(2, c..2 * c), heads);
-            let w = softmax(q.matmul(k.swap_dims(2, 3)).mul_scalar(1.0 / (e as f64).sqrt()), 3);
-            let h = layer.norm1.forward(x.clone() + layer.o.forward(merge_heads(w.matmul(v))));
-            let want = layer.norm2.forward(h.clone() + layer.ff2.forward(gelu(layer.ff1.forward(h))));
-            let got_ad = layer.clone().fork(&ad).forward(x.clone().to_device(&ad), None, None).to_device(&plain);
-            for (name, t) in [("host", &got), ("layer.forward", &got_layer), ("autodiff", &got_ad)] {
-                assert!(max_abs_diff(&want, t) < 1e-5, "{name} b={b} q={q_len}: {}", max_abs_diff(&want, t));
             }
         }
     }
@@ -776,33 +587,6 @@ mod tests {
         assert!(max_abs_diff(&s.grad(&ga).unwrap(), &s.grad(&gb).unwrap()) < 1e-6);
     }
 
-    /// The fast GELU is burn's within 2e-7·(1 + |x|), its gradient burn's within 1e-6, on a
-    /// dense grid over [−12, 12] (tails included) and at the extremes.
-    #[test]
-    fn gelu_fast_matches_gelu_and_its_gradient() {
-        let ad = Device::flex().autodiff();
-        let mut xs: Vec<f32> = (0..=240_000).map(|i| -12.0 + i as f32 * 1e-4).collect();
-        xs.extend([0.0, -0.0, 1e-30, -1e-30, 30.0, -30.0, 1e4, -1e4, f32::MIN_POSITIVE]);
-        let n = xs.len();
-        let x = Tensor::<1>::from_data(TensorData::new(xs.clone(), [n]), &ad).require_grad();
-        let want = gelu(x.clone());
-        let got = gelu_fast(x.clone());
-        let (w, g): (Vec<f32>, Vec<f32>) =
-            (want.clone().inner().try_into_vec_as::<f32>().unwrap(), got.clone().inner().try_into_vec_as::<f32>().unwrap());
-        for i in 0..n {
-            assert!((w[i] - g[i]).abs() <= 2e-7 * (1.0 + xs[i].abs()), "x={} gelu {} fast {}", xs[i], w[i], g[i]);
-        }
-        let gw: Vec<f32> = x.grad(&want.sum().backward()).unwrap().try_into_vec_as::<f32>().unwrap();
-        let gg: Vec<f32> = x.grad(&got.clone().sum().backward()).unwrap().try_into_vec_as::<f32>().unwrap();
-        for i in 0..n {
-            assert!((gw[i] - gg[i]).abs() <= 1e-6, "x={} grad {} fast {}", xs[i], gw[i], gg[i]);
-        }
-        // The plain-device path gives the same values.
-        let plain = Device::flex();
-        let xp = Tensor::<1>::from_data(TensorData::new(xs, [n]), &plain);
-        assert_eq!(max_abs_diff(&gelu_fast(xp), &got.inner()), 0.0);
-    }
-
     #[test]
     fn rel_shift_view_equals_rel_shift() {
         let device = Device::flex();
@@ -825,37 +609,6 @@ mod tests {
         assert!(max_abs_diff(&full.slice_dim(2, 3..7), &got) < 1e-6);
     }
 
-    /// The fast dropout keeps each element with probability 1 − p, scales kept ones by
-    /// 1/(1 − p), is the identity off the autodiff device and when disabled, and is fixed by
-    /// the device seed.
-    #[test]
-    fn dropout_rate_scale_and_seed() {
-        let ad = Device::flex().autodiff();
-        let layer = DropoutConfig::new(0.1).init();
-        let x = Tensor::<1>::ones([200_000], &ad);
-        ad.seed(5);
-        let y: Vec<f32> = dropout(&layer, x.clone()).try_into_vec_as::<f32>().unwrap();
-        let kept = y.iter().filter(|&&v| v != 0.0).count() as f64 / y.len() as f64;
-        // Binomial std at n = 2e5 is 6.7e-4; 4 sigma.
-        assert!((kept - 0.9).abs() < 0.003, "keep rate {kept}");
-        assert!(y.iter().all(|&v| v == 0.0 || v == (1.0f64 / 0.9) as f32));
-        ad.seed(5);
-        let y2: Vec<f32> = dropout(&layer, x.clone()).try_into_vec_as::<f32>().unwrap();
-        assert_eq!(y, y2);
-        let y3: Vec<f32> = dropout(&layer, x.clone()).try_into_vec_as::<f32>().unwrap();
-        assert_ne!(y, y3);
-        let plain = Device::flex();
-        let xp = Tensor::<1>::ones([1000], &plain);
-        assert_eq!(max_abs_diff(&dropout(&layer, xp.clone()), &xp), 0.0);
-        // A gradient flows through the kept elements only, scaled.
-        let xg = Tensor::<1>::ones([1000], &ad).require_grad();
-        ad.seed(6);
-        let out = dropout(&layer, xg.clone());
-        let mask: Vec<f32> = out.clone().inner().try_into_vec_as::<f32>().unwrap();
-        let g: Vec<f32> = xg.grad(&out.sum().backward()).unwrap().try_into_vec_as::<f32>().unwrap();
-        assert_eq!(g, mask);
-    }
-
     #[test]
     fn rel_shift_places_each_distance() {
         // full[i, n] = distance K-1-n encoded as a number; after the shift entry (i, j) must
@@ -876,24 +629,6 @@ mod tests {
             for j in 0..k {
                 assert_eq!(out[i * k + j], (m + i) as f32 - j as f32, "i={i} j={j}");
             }
-        }
-    }
-
-    /// The cross-local attention's host path (visible keys only) equals the dense masked
-    /// product of burn's ops (the autodiff device's path).
-    #[test]
-    fn cross_local_host_path_equals_dense_masked_product() {
-        let plain = Device::flex();
-        let ad = Device::flex().autodiff();
-        let n = Distribution::Normal(0.0, 1.0);
-        for (b, t, heads, e, window) in [(1usize, 13usize, 4usize, 8usize, 6usize), (2, 37, 2, 16, 3), (1, 5, 1, 4, 6)] {
-            let att = CrossLocalAttention::new(heads, window, 0.0);
-            let x = Tensor::<3>::random([b, t, heads * e], n, &plain);
-            let (cos, sin) = rotary_tables(t, 0, e, &plain);
-            let host = crate::host::cross_local(&x, &cos, &sin, heads, window).expect("host path on the plain device");
-            let dense = att.forward(x.clone().to_device(&ad)).to_device(&plain);
-            assert!(max_abs_diff(&host, &dense) < 1e-5, "b={b} t={t} w={window}: {}", max_abs_diff(&host, &dense));
-            assert!(max_abs_diff(&att.forward(x), &dense) < 1e-5);
         }
     }
 

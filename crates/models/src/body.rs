@@ -40,24 +40,24 @@
 //!   step-invariant work done (for the steps of one sampling run; `forward` gives the same
 //!   output with either, up to rounding; `with_mask`, `with_memory`, `concat` and
 //!   `without_cache` drop it). [`BodyCond::is_prepared`].
-//! * [`BodyDenoiser::save`]`(path)` / [`BodyDenoiser::load`]`(path, &device)`: safetensors at
-//!   `path` (burn-store) plus the config as JSON at `path.with_extension("json")`, both written
-//!   atomically.
+//! * [`BodyDenoiser::save`]`(dir)` / [`BodyDenoiser::load`]`(dir, &device)`: a checkpoint
+//!   folder ([`crate::checkpoint`]: `config.json` + `model.safetensors`, written atomically).
 //! * [`BodyCond`], [`CondMask`] (`keep_all`, `drop_all`, `sample`), [`Memory`].
 //!
-//! The diffusion process, samplers, guidance and losses are in [`crate::diffusion`].
+//! The diffusion process, samplers and guidance are in [`crate::diffusion`]; the training
+//! objective is the training crate's.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+use crate::checkpoint::{self, CheckpointError};
 use std::sync::Arc;
 
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
-use burn::store::{ModuleSnapshot, SafetensorsStore};
 use burn::tensor::activation::silu;
 use burn::tensor::TensorData;
 use rand::Rng;
 
-use crate::host::AudioIn;
 use crate::attention::{
     merge_heads, relative_encodings, rotary, rotary_tables, split_heads, CrossLocalAttention, GlobalLayer, LayerCache,
     LayerKind,
@@ -68,10 +68,8 @@ use crate::attention::{
 pub enum BodyModelError {
     #[error(transparent)]
     Io(#[from] unigesture_io::IoError),
-    #[error("{path}: not a body denoiser config: {msg}")]
-    ConfigFile { path: PathBuf, msg: String },
-    #[error("{path}: cannot use body denoiser weights: {msg}")]
-    Weights { path: PathBuf, msg: String },
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
     #[error("invalid body denoiser config: {0}")]
     Invalid(String),
     #[error("body denoiser input: {0}")]
@@ -390,6 +388,52 @@ impl BodyCond {
     }
 }
 
+impl crate::diffusion::Guidable for BodyCond {
+    fn batch(&self) -> usize {
+        BodyCond::batch(self)
+    }
+
+    /// `[c1 ; c2]` with `c2 = [∅, ∅, a]` (eq. 5). The memory is kept as it is when it already
+    /// holds both halves (`2B` samples, as chunked sampling computes it); a `B`-sample memory
+    /// serves both halves.
+    fn with_unconditional(&self) -> Self {
+        let b = self.batch();
+        let memory = self.memory.clone().map(|m| if m.layers.first().is_some_and(|l| l.dims()[0] == b) { m.concat(&m) } else { m });
+        let plain = self.clone().with_memory(None);
+        let uncond = plain.clone().with_mask(CondMask::drop_all(b));
+        plain.concat(&uncond).with_memory(memory)
+    }
+}
+
+/// What chunked sampling needs of a body network: denoising under [`BodyCond`] and the
+/// Transformer-XL segment memory. Implemented by [`BodyDenoiser`] (burn's ops, any device) and
+/// by the CPU engine [`crate::cpu::CpuDenoiser`] (the flex device's fast path).
+pub trait BodyNetwork: crate::diffusion::Denoise<Cond = BodyCond> {
+    fn config(&self) -> &BodyDenoiserConfig;
+    /// See [`BodyDenoiser::memory`].
+    fn memory(&self, x0: Tensor<3>, cond: &BodyCond) -> Option<Memory>;
+}
+
+impl crate::diffusion::Denoise for BodyDenoiser {
+    type Cond = BodyCond;
+    type Prepared = BodyCond;
+    fn prepare(&self, cond: &BodyCond) -> BodyCond {
+        BodyDenoiser::prepare(self, cond)
+    }
+    fn denoise(&self, x_t: Tensor<3>, t: &[usize], cond: &BodyCond) -> Tensor<3> {
+        self.forward(x_t, t, cond).x0
+    }
+}
+
+impl BodyNetwork for BodyDenoiser {
+    fn config(&self) -> &BodyDenoiserConfig {
+        &self.config
+    }
+    fn memory(&self, x0: Tensor<3>, cond: &BodyCond) -> Option<Memory> {
+        BodyDenoiser::memory(self, x0, cond)
+    }
+}
+
 /// Output of [`BodyDenoiser::forward`].
 #[derive(Clone, Debug)]
 pub struct BodyOutput {
@@ -506,7 +550,7 @@ impl BodyDenoiser {
                 self.layers
                     .iter()
                     .enumerate()
-                    .map(|(l, layer)| layer.prepare(mem.map(|m| m.layers[l].clone()), &rel, cond.batch()).expect("xl layer"))
+                    .map(|(l, layer)| layer.prepare(mem.map(|m| m.layers[l].clone()), &rel).expect("xl layer"))
                     .collect()
             }
         };
@@ -515,7 +559,7 @@ impl BodyDenoiser {
     }
 
     /// `concat(S, D)` of the denoiser (before `+ T_emb`), with the classifier-free masks.
-    fn z_static(&self, cond: &BodyCond) -> Tensor<2> {
+    pub(crate) fn z_static(&self, cond: &BodyCond) -> Tensor<2> {
         let c = &self.config;
         let device = cond.seed.device();
         let b = cond.batch();
@@ -526,7 +570,7 @@ impl BodyDenoiser {
         Tensor::cat(vec![s, d], 1)
     }
 
-    fn memory_from(&self, inputs: Vec<Tensor<3>>, old: Option<&Memory>) -> Option<Memory> {
+    pub(crate) fn memory_from(&self, inputs: Vec<Tensor<3>>, old: Option<&Memory>) -> Option<Memory> {
         if self.config.global_attention != GlobalAttention::TransformerXl {
             return None;
         }
@@ -565,28 +609,14 @@ impl BodyDenoiser {
             None => self.z_static(cond),
         } + temb; // [B, C]
 
-        // fuse(concat(Z, G, A)): on the plain flex device by the host path, without the concat.
-        let host = (!device.is_autodiff())
-            .then(|| {
-                let audio = match cache {
-                    Some(k) => AudioIn::Embedded(&k.audio),
-                    None => AudioIn::Features(&cond.audio, &self.audio),
-                };
-                crate::host::fused_input(&x_t, &self.pose, audio, &self.fuse, &z)
-            })
-            .flatten();
-        let h = match host {
-            Some(h) => h,
-            None => {
-                let g = self.pose.forward(x_t);
-                let a = match cache {
-                    Some(k) => k.audio.clone(),
-                    None => self.audio.forward(cond.audio.clone()),
-                };
-                let zt = z.clone().unsqueeze_dim::<3>(1).expand([b, frames, c.latent_dim]);
-                self.fuse.forward(Tensor::cat(vec![zt, g, a], 2))
-            }
+        // fuse(concat(Z, G, A))
+        let g = self.pose.forward(x_t);
+        let a = match cache {
+            Some(k) => k.audio.clone(),
+            None => self.audio.forward(cond.audio.clone()),
         };
+        let zt = z.clone().unsqueeze_dim::<3>(1).expand([b, frames, c.latent_dim]);
+        let h = self.fuse.forward(Tensor::cat(vec![zt, g, a], 2));
         let h = self.local.forward(h);
 
         let mut seq = Tensor::cat(vec![z.unsqueeze_dim::<3>(1), h], 1); // [B, T+1, C]
@@ -605,7 +635,7 @@ impl BodyDenoiser {
             GlobalAttention::TransformerXl => {
                 let mem = cond.memory.as_ref().filter(|m| !m.is_empty());
                 let m_len = mem.map(|m| m.len()).unwrap_or(0);
-                let prepared = cache.filter(|k| k.layers.len() == self.layers.len() && k.layers[0].mem_len() == m_len);
+                let prepared = cache.filter(|k| k.layers.len() == self.layers.len() && k.layers[0].mem_len == m_len);
                 let rel = match prepared {
                     Some(_) => None,
                     None => Some(relative_encodings(q_len, m_len + q_len, c.latent_dim, &device)),
@@ -625,52 +655,23 @@ impl BodyDenoiser {
         if memory_only {
             return (None, inputs);
         }
-        let frames_out = seq.slice_dim(1, 1..q_len);
-        let host = (!device.is_autodiff()).then(|| crate::host::linear(&frames_out, &self.out)).flatten();
-        let out = host.unwrap_or_else(|| self.out.forward(frames_out));
+        let out = self.out.forward(seq.slice_dim(1, 1..q_len));
         (Some(out), inputs)
     }
 
-    /// Saves the weights as safetensors at `path` and the config as JSON at
-    /// `path.with_extension("json")`, each atomically.
-    pub fn save(&self, path: &Path) -> Result<(), BodyModelError> {
-        let werr = |msg: String| BodyModelError::Weights { path: path.to_path_buf(), msg };
-        let mut store = SafetensorsStore::from_bytes(None);
-        self.save_into(&mut store).map_err(|e| werr(e.to_string()))?;
-        let bytes = store.get_bytes().map_err(|e| werr(e.to_string()))?;
-        let json = serde_json::to_string_pretty(&self.config).map_err(|e| werr(e.to_string()))?;
-        unigesture_io::write_atomic(&config_path(path), json.as_bytes())?;
-        unigesture_io::write_atomic(path, &bytes)?;
-        Ok(())
+    /// Writes the checkpoint folder `dir` ([`crate::checkpoint`]: `config.json` +
+    /// `model.safetensors`).
+    pub fn save(&self, dir: &Path) -> Result<(), BodyModelError> {
+        Ok(checkpoint::save(dir, &self.config, self)?)
     }
 
-    /// Loads a denoiser saved by [`Self::save`]: config from `path.with_extension("json")`,
-    /// then every weight from `path` (a missing or misshapen tensor is an error).
-    pub fn load(path: &Path, device: &Device) -> Result<Self, BodyModelError> {
-        let cpath = config_path(path);
-        let text = unigesture_io::read_to_string(&cpath)?;
-        let config: BodyDenoiserConfig =
-            serde_json::from_str(&text).map_err(|e| BodyModelError::ConfigFile { path: cpath.clone(), msg: e.to_string() })?;
-        config.validate().map_err(|e| BodyModelError::ConfigFile { path: cpath.clone(), msg: e.to_string() })?;
-        let bytes = unigesture_io::read(path)?;
-        let mut model = config.init(device);
-        let werr = |msg: String| BodyModelError::Weights { path: path.to_path_buf(), msg };
-        let mut store = SafetensorsStore::from_bytes(Some(bytes));
-        let result = model.load_from(&mut store).map_err(|e| werr(e.to_string()))?;
-        if !result.missing.is_empty() || !result.errors.is_empty() {
-            return Err(werr(format!(
-                "missing tensors {:?}, errors {:?}",
-                result.missing.iter().map(|m| &m.0).collect::<Vec<_>>(),
-                result.errors
-            )));
-        }
-        Ok(model)
+    /// Loads a checkpoint folder written by [`Self::save`]: the config (validated), then every
+    /// weight (a missing, misshapen or unexpected tensor is an error naming it).
+    pub fn load(dir: &Path, device: &Device) -> Result<Self, BodyModelError> {
+        let config: BodyDenoiserConfig = checkpoint::load_config(dir)?;
+        config.validate().map_err(|e| CheckpointError::Config { path: dir.join(checkpoint::CONFIG_FILE), msg: e.to_string() })?;
+        Ok(checkpoint::load_weights(config.init(device), dir)?)
     }
-}
-
-/// `model.safetensors` -> `model.json`.
-pub fn config_path(weights: &Path) -> PathBuf {
-    weights.with_extension("json")
 }
 
 #[cfg(test)]
@@ -796,41 +797,6 @@ pub(crate) mod tests {
         }
     }
 
-    /// The plain flex device's forward (host paths: input fusion, cross-local and global
-    /// layers, output) equals burn's ops (the same network on the autodiff device, dropout
-    /// off), for both variants, with and without memory and step cache, at batch 1 and 2.
-    #[test]
-    fn host_inference_path_equals_burn_ops() {
-        let plain = Device::flex();
-        let ad = Device::flex().autodiff();
-        for kind in [GlobalAttention::TransformerXl, GlobalAttention::Rotary] {
-            let cfg = test_config(kind).with_dropout(0.0);
-            let model = cfg.init(&plain);
-            let model_ad = model.clone().fork(&ad);
-            let t = cfg.chunk_len;
-            for b in [1usize, 2] {
-                let cond = random_cond(&cfg, b, t, &plain);
-                let x = Tensor::<3>::random([b, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &plain);
-                let mem = model.memory(x.clone().flip([1]), &cond);
-                let steps = [3usize, 700];
-                for c in [cond.clone(), cond.clone().with_memory(mem)] {
-                    let want = model_ad.forward(x.clone().to_device(&ad), &steps[..b], &to_device(&c, &ad)).x0.to_device(&plain);
-                    let got = model.forward(x.clone(), &steps[..b], &c).x0;
-                    let prepared = model.forward(x.clone(), &steps[..b], &model.prepare(&c)).x0;
-                    assert!(max_abs_diff(&want, &got) < 1e-4, "{kind:?} b={b}: {}", max_abs_diff(&want, &got));
-                    assert!(max_abs_diff(&want, &prepared) < 1e-4, "{kind:?} b={b} prepared: {}", max_abs_diff(&want, &prepared));
-                }
-            }
-        }
-    }
-
-    fn to_device(c: &BodyCond, device: &Device) -> BodyCond {
-        let memory = c.memory.as_ref().map(|m| Memory { layers: m.layers.iter().map(|l| l.clone().to_device(device)).collect() });
-        BodyCond::new(c.seed.clone().to_device(device), c.style.clone().to_device(device), c.audio.clone().to_device(device))
-            .with_mask(c.mask.clone())
-            .with_memory(memory)
-    }
-
     #[test]
     fn masks_remove_the_dropped_condition() {
         let device = Device::flex();
@@ -883,25 +849,15 @@ pub(crate) mod tests {
         for kind in [GlobalAttention::TransformerXl, GlobalAttention::Rotary] {
             let cfg = test_config(kind);
             let model = cfg.init(&device);
-            let diffusion = crate::diffusion::GaussianDiffusion::cosine(1000);
             let (b, t) = (3, cfg.chunk_len);
-            let c = random_cond(&cfg, b, t, &device);
-            let p = random_cond(&cfg, b, t, &device);
             let n = Distribution::Normal(0.0, 1.0);
-            let batch = crate::diffusion::BodyBatch {
-                motion: Tensor::<3>::random([b, t, cfg.pose_dim], n, &device),
-                seed: c.seed,
-                style: c.style,
-                audio: c.audio,
-                prev: Some(crate::diffusion::PrevWindow {
-                    motion: Tensor::<3>::random([b, t, cfg.pose_dim], n, &device),
-                    seed: p.seed,
-                    audio: p.audio,
-                }),
-            };
-            let mut rng = ChaCha8Rng::seed_from_u64(1);
-            let out = crate::diffusion::body_loss(&model, &diffusion, &batch, &mut rng);
-            let grads = GradientsParams::from_grads(out.loss.backward(), &model);
+            let prev = random_cond(&cfg, b, t, &device);
+            let memory = model.memory(Tensor::<3>::random([b, t, cfg.pose_dim], n, &device), &prev);
+            let cond = random_cond(&cfg, b, t, &device).with_memory(memory);
+            let x0 = Tensor::<3>::random([b, t, cfg.pose_dim], n, &device);
+            let x_t = Tensor::<3>::random([b, t, cfg.pose_dim], n, &device);
+            let loss = (model.forward(x_t, &[10, 500, 999], &cond).x0 - x0).abs().mean();
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
             let mut ids = Ids(Vec::new());
             model.visit(&mut ids);
             assert!(ids.0.len() > 20);
@@ -921,11 +877,11 @@ pub(crate) mod tests {
     fn save_load_roundtrip() {
         let device = Device::flex();
         let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("body.safetensors");
+        let path = dir.path().join("body");
         let cfg = test_config(GlobalAttention::TransformerXl);
         let model = cfg.init(&device);
         model.save(&path).unwrap();
-        assert!(config_path(&path).exists());
+        assert!(path.join("config.json").exists());
         let back = BodyDenoiser::load(&path, &device).unwrap();
         assert_eq!(back.config(), &cfg);
         let cond = random_cond(&cfg, 1, cfg.chunk_len, &device);
@@ -933,12 +889,12 @@ pub(crate) mod tests {
         assert_eq!(max_abs_diff(&model.forward(x.clone(), &[7], &cond).x0, &back.forward(x, &[7], &cond).x0), 0.0);
         // A config of another shape does not silently load these weights.
         let other = test_config(GlobalAttention::TransformerXl).with_pose_dim(13);
-        std::fs::write(config_path(&path), serde_json::to_string(&other).unwrap()).unwrap();
+        std::fs::write(path.join("config.json"), serde_json::to_string(&other).unwrap()).unwrap();
         let err = BodyDenoiser::load(&path, &device).unwrap_err();
-        assert!(err.to_string().contains("body.safetensors"), "{err}");
-        std::fs::write(config_path(&path), "{ not json").unwrap();
+        assert!(err.to_string().contains("model.safetensors"), "{err}");
+        std::fs::write(path.join("config.json"), "{ not json").unwrap();
         let err = BodyDenoiser::load(&path, &device).unwrap_err();
-        assert!(err.to_string().contains("body.json"), "{err}");
+        assert!(err.to_string().contains("config.json"), "{err}");
     }
 
     #[test]

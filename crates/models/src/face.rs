@@ -44,7 +44,7 @@ use burn::prelude::*;
 use burn::tensor::activation::relu;
 use serde::{Deserialize, Serialize};
 
-use crate::stats::checkpoint::{self, CheckpointError};
+use crate::checkpoint::{self, CheckpointError};
 
 /// Errors of model inputs and configs (shape mismatches the caller can trigger with user data).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -40,7 +40,7 @@ use burn::tensor::activation::leaky_relu;
 use serde::{Deserialize, Serialize};
 
 use crate::face::ModelError;
-use crate::stats::checkpoint::{self, CheckpointError};
+use crate::checkpoint::{self, CheckpointError};
 
 const SLOPE: f64 = 0.2;
 

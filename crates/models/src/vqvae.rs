@@ -73,7 +73,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::face::ModelError;
-use crate::stats::checkpoint::{self, CheckpointError};
+use crate::checkpoint::{self, CheckpointError};
 
 /// Hyperparameters of the VQ-VAE and its loss.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -167,6 +167,22 @@ impl BodyMotion {
         out
     }
 
+    /// The positions every motion metric and the FGD encoder read: per frame the joints' global
+    /// positions with that frame's root horizontal position (x, z) subtracted, flat
+    /// `[x₀, y₀, z₀, x₁, …]`, `frames × 3·joints` (the skeleton's units, cm for BEAT).
+    pub fn root_relative_positions(&self, skel: &Skeleton) -> Vec<f64> {
+        let g = self.global_positions(skel);
+        let j = self.joints;
+        let mut out = Vec::with_capacity(g.len() * 3);
+        for row in g.chunks_exact(j.max(1)) {
+            let (rx, rz) = (row[0][0], row[0][2]);
+            for p in row {
+                out.extend_from_slice(&[p[0] - rx, p[1], p[2] - rz]);
+            }
+        }
+        out
+    }
+
     /// BEAT's Euler form of a joint subset (e.g. the 141-d upper body), `frames × 3·n`
     /// degrees, computed through [`BodyMotion::to_bvh`] on `template`.
     pub fn euler_subset(&self, template: &Bvh, subset: crate::skeleton::JointSubset) -> Result<Vec<f64>, MotionError> {

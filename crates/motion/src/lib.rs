@@ -8,6 +8,8 @@
 //! - [`resample`]: frame-rate conversion (linear positions, slerp rotations).
 //! - [`body`]: the 453-d body representation of SPEC §3 and its inverse to BVH.
 
+#![forbid(unsafe_code)]
+
 pub mod body;
 pub mod bvh;
 pub mod resample;

@@ -36,12 +36,7 @@ pub const CACHE_VERSION: u32 = 2;
 pub const META_FILE: &str = "meta.json";
 
 /// Feature widths of the cache.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Dims {
-    pub body: usize,
-    pub face: usize,
-    pub audio: usize,
-}
+pub use unigesture_models::bundle::Dims;
 
 /// One take of the cache.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -35,6 +35,9 @@ pub enum TrainError {
     /// A model bundle with a missing or mismatched part.
     #[error("bundle {path}: {reason}")]
     Bundle { path: PathBuf, reason: String },
+    /// An assembled bundle that does not load.
+    #[error(transparent)]
+    BundleLoad(#[from] unigesture_models::bundle::BundleError),
     /// The loss became NaN or infinite.
     #[error("training diverged at step {step}: loss {loss}")]
     Diverged { step: u64, loss: f32 },

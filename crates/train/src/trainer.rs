@@ -13,7 +13,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Instant;
 
 use burn::module::Module;
@@ -127,14 +127,7 @@ pub struct Outcome<M> {
     pub steps_this_run: u64,
 }
 
-static BACKEND_RNG_LOCK: Mutex<()> = Mutex::new(());
-
-/// Hold this while drawing from the backend's process-global generator (a training run, or
-/// initialising networks before loading weights), so that a training run in another thread of
-/// the same process sees only its own draws and stays deterministic.
-pub fn backend_rng_lock() -> std::sync::MutexGuard<'static, ()> {
-    BACKEND_RNG_LOCK.lock().unwrap_or_else(|p| p.into_inner())
-}
+pub use unigesture_models::backend_rng_lock;
 
 /// SplitMix64 finaliser: decorrelates consecutive integers into seeds.
 pub fn mix(a: u64, b: u64) -> u64 {

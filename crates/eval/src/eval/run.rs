@@ -10,7 +10,8 @@ use serde_json::json;
 use unigesture_data::{Split, SplitScheme};
 use unigesture_generate::{sampler_name, GenerateOptions, Generator, Sampler};
 
-use super::bundle::{BundleFgd, GeneratorSystem};
+use super::bundle::GeneratorSystem;
+use crate::fgd_encoder::FgdEncoder;
 use super::report::{write_report, Report};
 use super::{baseline_description, evaluate, load_split, BaselineEntry, EvalError, EvalSet, ModelEntry, RunOptions};
 use crate::baselines::Baseline;
@@ -88,7 +89,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     let device = Device::flex();
     let fgd_from = generators.iter().find(|(_, g)| g.bundle().fgd.is_some());
     let fgd: Option<Box<dyn LatentEncoder>> =
-        fgd_from.and_then(|(_, g)| BundleFgd::of(g.bundle(), cfg.fgd_stride, &device)).map(|e| Box::new(e) as Box<dyn LatentEncoder>);
+        fgd_from.and_then(|(_, g)| FgdEncoder::of_bundle(g.bundle(), cfg.fgd_stride, &device)).map(|e| Box::new(e) as Box<dyn LatentEncoder>);
     let fgd_source = fgd_from.map(|(d, _)| d.display().to_string());
 
     let (takes, skipped) = load_split(&cfg.data, cfg.scheme, cfg.split, fps, cfg.limit)?;

@@ -1,9 +1,9 @@
 //! The takes an evaluation runs on, with the ground truth in the forms the metrics read.
 //!
-//! Body positions (the input of CCA, FGD, BC, L1div and jerk) are those of the FGD encoder,
-//! fixed once in [`unigesture_train::tasks::fgd::fgd_positions`]: forward kinematics on the
-//! BEAT skeleton, per frame the 75 joints' global positions with the root's horizontal position
-//! of that frame subtracted, `[x₀,y₀,z₀,x₁,…]` (225 values, centimetres). Face: the 51 ARKit
+//! Body positions (the input of CCA, FGD, BC, L1div and jerk) are those the FGD encoder is
+//! trained on, [`BodyMotion::root_relative_positions`]: forward kinematics on the BEAT
+//! skeleton, per frame the 75 joints' global positions with the root's horizontal position of
+//! that frame subtracted, `[x₀,y₀,z₀,x₁,…]` (225 values, centimetres). Face: the 51 ARKit
 //! weights in BEAT's order.
 
 use std::path::Path;
@@ -41,9 +41,7 @@ pub fn body_positions(body: &BodyMotion, skel: &Skeleton) -> Result<Seq, EvalErr
     if body.joints != skel.num_joints() {
         return Err(EvalError::Invalid(format!("body motion has {} joints, the BEAT skeleton {}", body.joints, skel.num_joints())));
     }
-    let p = unigesture_train::tasks::fgd::fgd_positions(&body.to_features(), body.frames(), body.fps, skel)
-        .map_err(|e| EvalError::Invalid(e.to_string()))?;
-    Ok(Seq::new(body.fps, 3 * skel.num_joints(), p.into_iter().map(f64::from).collect())?)
+    Ok(Seq::new(body.fps, 3 * skel.num_joints(), body.root_relative_positions(skel))?)
 }
 
 /// The face weights of `face` as a metric sequence, reordered to `names` (missing shapes 0).

@@ -1,7 +1,11 @@
 //! Body diffusion training (SPEC §6): consecutive window pairs (see [`crate::dataset`]); the
 //! current window is `x0`, its first `N_seed` frames the seed, the previous window the
 //! Transformer-XL memory source. The objective (timestep, noise and classifier-free mask draws,
-//! Huber loss on x0) is the models crate's [`body_loss`]. Paper optimiser: AdamW lr 3e-5.
+//! Huber loss on x0) is [`loss::body_loss`]. Paper optimiser: AdamW lr 3e-5.
+
+pub mod loss;
+
+pub use loss::{body_loss, huber_loss, BodyBatch, BodyLoss, PrevWindow};
 
 use std::path::Path;
 
@@ -10,7 +14,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use unigesture_data::Split;
 use unigesture_models::body::{BodyDenoiser, BodyDenoiserConfig, GlobalAttention};
-use unigesture_models::diffusion::{body_loss, BodyBatch, GaussianDiffusion, PrevWindow};
+use unigesture_models::diffusion::GaussianDiffusion;
 use unigesture_models::face::style_one_hot;
 
 use super::{tensor3, TrainReport};
@@ -169,10 +173,6 @@ pub fn train_body(cache: &Path, cfg_src: &ConfigSource, adjust: impl FnOnce(&mut
     setup_run_dir(&opts.run_dir, &json, &info, &ds.stats, opts.resume)?;
     let out = trainer::train(&task, |d| cfg.model.init(d), &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
     let model = out.model.valid();
-    model.save(&opts.run_dir.join(BODY_WEIGHTS)).map_err(|e| TrainError::record(&opts.run_dir, e))?;
-    unigesture_io::write_atomic(&opts.run_dir.join("config.json"), &serde_json::to_vec_pretty(&cfg.model).expect("json"))?;
+    model.save(&opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
     Ok(TrainReport::new(opts.run_dir.clone(), &out, task.train.len(), task.valid.len()))
 }
-
-/// The body weights file of a run / bundle part (its config sits beside it as `model.json`).
-pub const BODY_WEIGHTS: &str = "model.safetensors";

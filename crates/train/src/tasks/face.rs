@@ -154,7 +154,7 @@ impl Task for FaceTask<'_> {
 
 /// The run folder's record of the fine-tuned encoder (`encoder.json`) and its folder.
 pub const ENCODER_INFO: &str = "encoder.json";
-pub const ENCODER_DIR: &str = "encoder";
+pub use unigesture_models::bundle::ENCODER_DIR;
 
 /// Train the face generator (with the encoder of `cfg.encoder`, if any) on `cache` into
 /// `opts.run_dir` (module docs).

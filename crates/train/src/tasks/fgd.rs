@@ -29,18 +29,8 @@ use crate::trainer::{self, LoopConfig, Part, RunOptions, Task};
 
 /// The FGD input of raw body features `[frames, 3 + 6J]` (module docs): `[frames, 3J]`.
 pub fn fgd_positions(body: &[f32], frames: usize, fps: f64, skel: &Skeleton) -> Result<Vec<f32>> {
-    let joints = skel.num_joints();
-    let m = BodyMotion::from_features(body, frames, joints, fps).map_err(|e| TrainError::Data(format!("FGD positions: {e}")))?;
-    let g = m.global_positions(skel);
-    let mut out = Vec::with_capacity(frames * joints * 3);
-    for f in 0..frames {
-        let row = &g[f * joints..(f + 1) * joints];
-        let (rx, rz) = (row[0][0], row[0][2]);
-        for p in row {
-            out.extend_from_slice(&[(p[0] - rx) as f32, p[1] as f32, (p[2] - rz) as f32]);
-        }
-    }
-    Ok(out)
+    let m = BodyMotion::from_features(body, frames, skel.num_joints(), fps).map_err(|e| TrainError::Data(format!("FGD positions: {e}")))?;
+    Ok(m.root_relative_positions(skel).into_iter().map(|v| v as f32).collect())
 }
 
 /// The statistics file of the encoder's input inside a run / bundle part.

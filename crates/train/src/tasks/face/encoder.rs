@@ -75,18 +75,7 @@ impl FaceEncoderConfig {
     }
 }
 
-/// What a run folder (`RUN/encoder.json`) and a bundle (`bundle.json`'s `face_encoder`) record
-/// about the fine-tuned encoder stored next to the face generator (folder `encoder/`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FaceEncoderInfo {
-    /// `wav2vec2`, `hubert` or `wavlm`.
-    pub family: String,
-    /// Hidden state of the saved encoder fed to the generator; `None`: `last_hidden_state`.
-    pub layer: Option<usize>,
-    /// The pretrained spec the fine-tuning started from.
-    pub pretrained: String,
-    pub freeze_feature_encoder: bool,
-}
+pub use unigesture_models::bundle::FaceEncoderInfo;
 
 /// The pretrained encoder of `cfg`, ready to train: loaded on `device`, truncated to `layer`,
 /// the feature extractor frozen if asked. Returns it with its (possibly truncated) config and

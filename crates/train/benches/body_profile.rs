@@ -11,7 +11,8 @@ use burn::tensor::{Distribution, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unigesture_models::body::{BodyCond, BodyDenoiserConfig};
-use unigesture_models::diffusion::{body_loss, BodyBatch, GaussianDiffusion, PrevWindow};
+use unigesture_models::diffusion::GaussianDiffusion;
+use unigesture_train::tasks::body::{body_loss, BodyBatch, PrevWindow};
 
 fn one_hot(b: usize, s: usize, device: &Device) -> Tensor<2> {
     let v: Vec<f32> = (0..b * s).map(|i| if i % s == (i / s) % s { 1.0 } else { 0.0 }).collect();
@@ -37,19 +38,19 @@ fn main() {
     let cfg = BodyDenoiserConfig::paper();
     if let Some(b) = mode.strip_prefix("fwd") {
         let b: usize = b.parse().unwrap();
-        let model = cfg.init(&device);
+        let model = unigesture_models::cpu::CpuDenoiser::new(&cfg.init(&device)).expect("CPU engine on the flex device");
         let x = Tensor::<3>::random([b, 144, cfg.pose_dim], n, &device);
         let cond = BodyCond::new(
             Tensor::<3>::random([b, cfg.n_seed, cfg.pose_dim], n, &device),
             one_hot(b, cfg.n_styles, &device),
             Tensor::<3>::random([b, 144, cfg.audio_dim], n, &device),
         );
-        let mem = model.memory(x.clone(), &cond);
+        let mem = unigesture_models::body::BodyNetwork::memory(&model, x.clone(), &cond);
         let cond = cond.with_memory(mem);
         let t0 = std::time::Instant::now();
         let c0 = cpu_ms();
         for _ in 0..reps {
-            let _: f32 = model.forward(x.clone(), &[500; 8][..b], &cond).x0.sum().into_scalar();
+            let _: f32 = model.forward(x.clone(), &[500; 8][..b], &cond).sum().into_scalar();
         }
         println!("{mode}: {:.2} ms/iter wall, {:.2} ms/iter cpu", t0.elapsed().as_secs_f64() * 1e3 / reps as f64, (cpu_ms() - c0) / reps as f64);
     } else if let Some(b) = mode.strip_prefix("gelu") {
@@ -63,10 +64,10 @@ fn main() {
             let a = t0.elapsed().as_secs_f64() * 1e3 / reps as f64;
             let t0 = std::time::Instant::now();
             for _ in 0..reps {
-                let _: f32 = unigesture_models::attention::gelu_fast(x.clone()).sum().into_scalar();
+                let _: f32 = unigesture_models::cpu::elementwise::gelu(x.clone()).sum().into_scalar();
             }
             let c = t0.elapsed().as_secs_f64() * 1e3 / reps as f64;
-            println!("{mode}: burn gelu {a:.3} ms, gelu_fast {c:.3} ms");
+            println!("{mode}: burn gelu {a:.3} ms, cpu gelu {c:.3} ms");
         }
     } else if let Some(b) = mode.strip_prefix("layer") {
         // The plain-device XL layer alone (paper sizes, memory 144), for perf.

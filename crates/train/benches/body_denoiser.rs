@@ -11,7 +11,7 @@
 //!   count burn's pool uses;
 //! * in this process: burn's own `TransformerEncoder` of the same size, the XL layer in its
 //!   first formulation (kept below as `reference_xl_layer`) beside the current one, and burn's
-//!   `Dropout` beside [`unigesture_models::attention::dropout`].
+//!   `Dropout` beside [`unigesture_models::cpu::elementwise::dropout`].
 //!
 //! Allocator: mimalloc with freed memory kept in the process (purge delay −1), exactly as the
 //! `unigesture` binary sets it up (`unigesture_io::alloc::keep_freed_memory`), so the figures
@@ -28,10 +28,10 @@
 //! (training steps per round, default 2; the tiny preset runs 3×).
 //! `body_profile` (same folder) runs one workload in a loop for `perf`.
 //!
-//! The forwards here run on the plain flex device, so they take the host inference path
-//! (`crates/models/src/host.rs`); the "first formulation" XL layer is burn's ops throughout and
-//! so is that path's in-process baseline. The training step runs on the autodiff device (burn's
-//! ops) except its memory pass, which is inference.
+//! The denoiser forwards run on the CPU engine (`unigesture_models::cpu::CpuDenoiser`), as the
+//! sampling pipeline runs them on the flex device, beside the same network on burn's ops
+//! (`burn-ops forward …`). The "part" timings are burn's ops of single layers. The training
+//! step runs on the autodiff device (burn's ops) except its memory pass, which is inference.
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -50,11 +50,12 @@ use burn::tensor::ops::AttentionModuleOptions;
 use burn::tensor::{Distribution, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use unigesture_models::attention::{
-    dropout, merge_heads, rel_shift, relative_encodings, split_heads, CrossLocalAttention, GlobalLayer, LayerKind,
-};
-use unigesture_models::body::{BodyCond, BodyDenoiserConfig, GlobalAttention};
-use unigesture_models::diffusion::{body_loss, BodyBatch, GaussianDiffusion, PrevWindow};
+use unigesture_models::attention::{merge_heads, rel_shift, relative_encodings, split_heads, CrossLocalAttention, GlobalLayer, LayerKind};
+use unigesture_models::body::{BodyCond, BodyDenoiserConfig, BodyNetwork, GlobalAttention};
+use unigesture_models::cpu::elementwise::dropout;
+use unigesture_models::cpu::CpuDenoiser;
+use unigesture_models::diffusion::{Denoise, GaussianDiffusion};
+use unigesture_train::tasks::body::{body_loss, BodyBatch, PrevWindow};
 
 /// (median, min) in ms of `iters` runs after `warm` runs.
 fn time<F: FnMut()>(warm: usize, iters: usize, mut f: F) -> (f64, f64) {
@@ -151,24 +152,31 @@ fn burn_round(iters: usize, titers: usize, first: bool) -> Round {
         for &kind in kinds {
             let cfg = base.clone().with_global_attention(kind);
             let model = cfg.init(&device);
+            let cpu = CpuDenoiser::new(&model).expect("CPU engine on the flex device");
             let kname = if kind == GlobalAttention::TransformerXl { "xl" } else { "rotary" };
             for b in [1usize, 2] {
                 let (x, cond) = forward_cond(&cfg, b, n, &device);
-                let mem = model.memory(x.clone(), &cond);
+                let mem = cpu.memory(x.clone(), &cond);
                 let cond = cond.with_memory(mem);
                 let t = vec![500; b];
                 put(
                     format!("{pname}forward {kname} bs={b}"),
                     time(2, iters, || {
+                        let _: f32 = cpu.forward(x.clone(), &t, &cond).sum().into_scalar();
+                    }),
+                );
+                put(
+                    format!("{pname}burn-ops forward {kname} bs={b}"),
+                    time(1, iters.div_ceil(2), || {
                         let _: f32 = model.forward(x.clone(), &t, &cond).x0.sum().into_scalar();
                     }),
                 );
                 if kind == GlobalAttention::TransformerXl {
-                    let prepared = model.prepare(&cond);
+                    let prepared = cpu.prepare(&cond);
                     put(
                         format!("{pname}sampling_step {kname} bs={b}"),
                         time(2, iters, || {
-                            let _: f32 = model.forward(x.clone(), &t, &prepared).x0.sum().into_scalar();
+                            let _: f32 = cpu.denoise(x.clone(), &t, &prepared).sum().into_scalar();
                         }),
                     );
                 }
@@ -210,7 +218,7 @@ fn burn_round(iters: usize, titers: usize, first: bool) -> Round {
                 let _: f32 = reference_xl_layer(&xl, seq.clone(), mem.clone(), &rel).sum().into_scalar();
             }),
         );
-        let cache = xl.prepare(Some(mem.clone()), &rel, b).unwrap();
+        let cache = xl.prepare(Some(mem.clone()), &rel).unwrap();
         put(
             format!("part xl-layer-prepared bs={b}"),
             time(2, iters, || {

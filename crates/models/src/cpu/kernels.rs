@@ -1,44 +1,6 @@
-//! CPU inference kernels for burn-flex: the body denoiser's layers computed on the tensors' own
-//! `f32` storage (read in place, no copies) with `gemm` (the matrix library burn-flex itself
-//! calls) and fused element loops. Used on the plain flex device (sampling, memory passes,
-//! evaluation); training (autodiff) runs burn's ops.
-//!
-//! # Why by hand
-//! A paper-size denoiser forward at batch 1 spent most of its non-matmul time, measured with
-//! `perf` on `benches/body_profile.rs`, in what burn-flex's op-by-op execution adds around the
-//! products, and none of it is something a crate of the stack offers fused:
-//! * its fused attention kernel copies `q`, `k`, `v` (head-split views) and the broadcast
-//!   position-score bias (a strided window view) to contiguous buffers, then evaluates the
-//!   softmax with scalar `expf` (~20% of the samples together);
-//! * layer norm, residual adds, the bias add and GELU are separate passes over the activations,
-//!   several of them single-threaded;
-//! * many small parallel ops wake and park rayon's workers in turn (~10% in futex/scheduler).
-//!
-//! # What runs here
-//! * `HostLayer`: one global layer (Transformer-XL or the rotary kind's vanilla attention) in
-//!   three parallel regions: (1) every projection as row blocks of single-threaded `gemm` calls
-//!   (`par_matmuls`: one region, not one per product), (2) one task per `(batch, head)` doing
-//!   that head's whole attention in a reused scratch buffer (content scores, position scores read
-//!   at the relative-shift offset, softmax, weights × values written straight into the
-//!   merged-heads output), (3) per block of rows the output projection, residual + `LN₁`, the
-//!   feed-forward with bias + GELU, residual + `LN₂`.
-//! * `cross_local`: the cross-local attention over each query's visible keys only.
-//! * `fused_input` (the denoiser's input fusion without the concatenation) and `linear`.
-//!
-//! The element loops are compiled for AVX-512 / AVX2 + FMA / baseline and picked at run time
-//! (`simd_kernel!`); the softmax row is written in AVX-512 intrinsics where available.
-//!
-//! # Math (the same as [`crate::attention::GlobalLayer`], tested against it)
-//! With `x: [B, Q, C]`, memory hidden states `m: [B, M, C]` (possibly `M = 0`), keys/values over
-//! `[m ; x]` (`K = M + Q`) and `R: [L, C]` the relative encodings of distances `K−1 … −Q`:
-//! `S_ij = ((q_i + u)·k_j + (q_i + v)·(W_R R)_{Q−1−i+j}) / √e`, `A = softmax_j(S)·V`,
-//! `h = LN₁(x + A W_o)`, `y = LN₂(h + GELU(h W₁ + b₁) W₂ + b₂)`; the rotary kind drops the
-//! position term and `u`, `v`, and has biased projections. Inference only: no dropout.
-//!
-//! `HostLayer` borrows a layer's weights; [`HostLayerCache`] holds `W_R R` and the memory's
-//! keys/values for the steps of one sampling run. Everything returns `None` when a tensor is
-//! not an `f32` tensor of the flex backend (autodiff, a GPU backend), and the caller then takes
-//! burn's path.
+//! The CPU engine's kernels (module docs of [`super`]): burn-flex tensors' `f32` storage read
+//! in place, `gemm` row blocks, fused element loops. Every function returns `None` when a
+//! tensor is not an `f32` tensor of the plain flex backend, and its caller then uses burn's ops.
 
 use std::cell::RefCell;
 
@@ -168,11 +130,6 @@ pub struct HostLayerCache {
 }
 
 impl HostLayerCache {
-    /// Memory frames the cache was built for.
-    pub fn mem_len(&self) -> usize {
-        self.mem_len
-    }
-
     /// What the attention sees of this cache.
     fn context(&self) -> Context<'_> {
         Context { memory_kv: &self.memory_kv, mem_len: self.mem_len, rk: Some((&self.rk, self.rel_len)) }
@@ -405,7 +362,11 @@ impl HostLayer {
                     }
                 }
                 softmax_rows(s, k_len, ctx.rk.map(|_| (&f[..], l_len)));
+                // SAFETY: the offset of row 0 of batch `bi`, head `hi`'s columns, inside `out`
+                // (`B·Q·inner` elements).
                 let dst = unsafe { out_ptr.get().add(bi * q_len * inner + hi * e) };
+                // SAFETY: weights × values into this task's own column block of `out` (rows of
+                // batch `bi`, columns `hi·e ..`), operands as for the score products above.
                 unsafe {
                     if let Some(mk) = mem_k {
                         gemm_f32(q_len, e, m_len, dst, inner as isize, false, s.as_ptr(), k_len as isize, 1, mk.add(inner), kv_stride, 1);
@@ -565,7 +526,12 @@ thread_local! {
 /// A raw pointer that tasks writing disjoint parts of one buffer may share.
 #[derive(Clone, Copy)]
 struct SendPtr(*mut f32);
+// SAFETY: a `SendPtr` only carries the address of a buffer that outlives the parallel region it
+// is shared in; each task writes a disjoint part of it (stated at every dereference), so moving
+// or sharing the address between threads creates no data race.
 unsafe impl Send for SendPtr {}
+// SAFETY: as for `Send`: shared references give only the address, and writes through it are to
+// disjoint parts.
 unsafe impl Sync for SendPtr {}
 impl SendPtr {
     fn get(self) -> *mut f32 {
@@ -575,6 +541,11 @@ impl SendPtr {
 
 /// `dst[m×n] (+)= lhs[m×k] · rhs[k×n]` with row-major `dst` (row stride `dst_rs`) and
 /// arbitrary strides for `lhs`/`rhs` (row, column), single-threaded.
+///
+/// # Safety
+/// For every `i < m`, `j < n`, `p < k`: `dst + i·dst_rs + j` must be valid for reads and writes,
+/// `lhs + i·lhs_rs + p·lhs_cs` and `rhs + p·rhs_rs + j·rhs_cs` valid for reads, and no other
+/// thread may access the `dst` elements during the call.
 #[allow(clippy::too_many_arguments)]
 unsafe fn gemm_f32(
     m: usize,
@@ -590,6 +561,7 @@ unsafe fn gemm_f32(
     rhs_rs: isize,
     rhs_cs: isize,
 ) {
+    // SAFETY: the caller upholds this function's contract (# Safety), which is gemm's.
     unsafe {
         gemm::gemm(
             m,
@@ -962,14 +934,14 @@ simd_kernel! {
 
 
 simd_kernel! {
-    /// Row by row (`c` columns): `y ← GELU(y + bias)` ([`crate::attention::gelu_fast`]'s
+    /// Row by row (`c` columns): `y ← GELU(y + bias)` ([`super::elementwise::gelu`]'s
     /// evaluation).
     fn bias_gelu_chunk(y: &mut [f32], bias: Option<&[f32]>, c: usize) {
         for row in y.chunks_exact_mut(c) {
             if let Some(b) = bias {
                 add_assign(row, b);
             }
-            crate::attention::gelu_slice(row, None);
+            super::elementwise::gelu_slice(row, None);
         }
     }
 }

@@ -1,0 +1,283 @@
+//! The model bundle: every trained network of UnifiedGesture-F in one folder, loaded by
+//! generation and evaluation with one path ([`Bundle::load`]). The inference side owns the
+//! format; training writes it (`unigesture_train::bundle::assemble`).
+//!
+//! ```text
+//! BUNDLE/bundle.json          BundleMeta: fps, style table, face names, per part: feature spec + dims
+//! BUNDLE/stats/body.json      body NormStats  ┐ train split, shared by the parts
+//! BUNDLE/stats/face.json      face NormStats  ┘
+//! BUNDLE/face/   config.json model.safetensors audio_stats.json   face generator + its features' stats
+//! BUNDLE/face/encoder/  config.json preprocessor_config.json model.safetensors   (optional)
+//!                                                                  its fine-tuned speech encoder
+//! BUNDLE/body/   config.json model.safetensors audio_stats.json   body denoiser
+//! BUNDLE/vqvae/  config.json model.safetensors                    VQ-VAE fusion
+//! BUNDLE/fgd/    config.json model.safetensors positions.json     FGD autoencoder (optional)
+//! ```
+//! The face and body parts may use different audio features (the paper: wav2vec 2.0 for the
+//! face, WavLM for the body): each part records its own spec and statistics. Parts must come
+//! from the same data: same fps, style table and motion statistics — the training crate's
+//! `assemble` refuses anything else, naming the runs that disagree. `bundle.json` is written last, so a folder with
+//! `bundle.json` is complete.
+//!
+//! A face run trained with an encoder (`encoder.json` in the run) brings its
+//! fine-tuned encoder: `bundle.json` then has `face_encoder` (family, layer, the pretrained
+//! spec it started from), the face part's `audio_features` is `"{family}:face/encoder[@L]"`
+//! (relative to the bundle), its statistics are the identity (the encoder's outputs feed the
+//! generator unscaled), and [`Bundle::load`] loads the encoder into [`Bundle::face_encoder`];
+//! generation computes the face features with it, whole takes through the chunked
+//! `SpeechFeatures` path. The body keeps its own feature spec. Without `face_encoder` a bundle
+//! loads exactly as before.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::body::{BodyDenoiser, BodyDenoiserConfig};
+use crate::face::{FaceGenerator, FaceGeneratorConfig};
+use crate::fgd::{FgdAutoencoder, FgdConfig};
+use crate::stats::NormStats;
+use crate::vqvae::{VqVae, VqVaeConfig};
+
+/// Errors of loading a bundle; each names the file or part folder and what is wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum BundleError {
+    #[error(transparent)]
+    Io(#[from] unigesture_io::IoError),
+    /// `bundle.json` that does not parse.
+    #[error("{path}: {source}")]
+    Parse { path: PathBuf, source: serde_json::Error },
+    /// A part that is missing, does not load, or does not fit the rest of the bundle.
+    #[error("bundle {path}: {reason}")]
+    Part { path: PathBuf, reason: String },
+    /// A network of the bundle that does not load.
+    #[error("bundle part {path}: {source}")]
+    Checkpoint { path: PathBuf, source: Box<dyn std::error::Error + Send + Sync> },
+}
+
+impl BundleError {
+    fn part(path: &Path, reason: impl ToString) -> Self {
+        Self::Part { path: path.to_path_buf(), reason: reason.to_string() }
+    }
+    fn checkpoint(path: &Path, source: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self::Checkpoint { path: path.to_path_buf(), source: Box::new(source) }
+    }
+}
+
+pub type Result<T, E = BundleError> = std::result::Result<T, E>;
+
+/// Feature widths of the data a part was trained on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Dims {
+    pub body: usize,
+    pub face: usize,
+    pub audio: usize,
+}
+
+/// What a run folder (`RUN/encoder.json`) and a bundle (`bundle.json`'s `face_encoder`) record
+/// about the fine-tuned encoder stored next to the face generator (folder `encoder/`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FaceEncoderInfo {
+    /// `wav2vec2`, `hubert` or `wavlm`.
+    pub family: String,
+    /// Hidden state of the saved encoder fed to the generator; `None`: `last_hidden_state`.
+    pub layer: Option<usize>,
+    /// The pretrained spec the fine-tuning started from.
+    pub pretrained: String,
+    pub freeze_feature_encoder: bool,
+}
+
+/// The fine-tuned encoder's folder inside a face run / the bundle's `face/`.
+pub const ENCODER_DIR: &str = "encoder";
+/// The FGD encoder's input statistics inside its part folder.
+pub const FGD_POSITIONS: &str = "positions.json";
+
+pub const BUNDLE_VERSION: u32 = 1;
+pub const BUNDLE_FILE: &str = "bundle.json";
+
+/// What one part was trained on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartInfo {
+    pub audio_features: String,
+    pub dims: Dims,
+}
+
+/// `bundle.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BundleMeta {
+    pub version: u32,
+    pub fps: f64,
+    /// Style table: index -> speaker key `"{id}_{name}"`.
+    pub styles: Vec<String>,
+    pub face_names: Vec<String>,
+    pub face: PartInfo,
+    pub body: PartInfo,
+    pub vqvae: PartInfo,
+    #[serde(default)]
+    pub fgd: Option<PartInfo>,
+    /// Diffusion steps T the body denoiser was trained with.
+    pub diffusion_steps: usize,
+    /// The face part's fine-tuned encoder (in `face/encoder/`), if it was trained with one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub face_encoder: Option<FaceEncoderInfo>,
+}
+
+/// A part's audio front end: the spec to build it with and the statistics to normalise with.
+#[derive(Debug, Clone)]
+pub struct AudioPart {
+    pub spec: String,
+    pub stats: NormStats,
+}
+
+/// The face part's fine-tuned speech encoder and the hidden state the generator reads.
+#[derive(Debug, Clone)]
+pub struct FaceEncoderPart {
+    pub encoder: unigesture_encoders::SpeechEncoder,
+    pub layer: Option<usize>,
+}
+
+/// The FGD encoder and the statistics of its input.
+#[derive(Debug, Clone)]
+pub struct FgdPart {
+    pub model: FgdAutoencoder,
+    pub config: FgdConfig,
+    pub stats: NormStats,
+}
+
+/// A loaded bundle (networks on the device given to [`Bundle::load`]).
+#[derive(Debug, Clone)]
+pub struct Bundle {
+    pub dir: PathBuf,
+    pub meta: BundleMeta,
+    pub body_stats: NormStats,
+    pub face_stats: NormStats,
+    pub face: FaceGenerator,
+    pub face_config: FaceGeneratorConfig,
+    /// `spec`: for a fine-tuned encoder, `"{family}:{BUNDLE}/face/encoder[@L]"` (absolute).
+    pub face_audio: AudioPart,
+    /// The fine-tuned face encoder, if the bundle has one (module docs).
+    pub face_encoder: Option<FaceEncoderPart>,
+    pub body: BodyDenoiser,
+    pub body_config: BodyDenoiserConfig,
+    pub body_audio: AudioPart,
+    pub vqvae: VqVae,
+    pub vqvae_config: VqVaeConfig,
+    pub fgd: Option<FgdPart>,
+}
+
+fn stats(path: &Path) -> Result<NormStats> {
+    NormStats::load(path).map_err(|e| BundleError::checkpoint(path, e))
+}
+
+fn check_dim(dir: &Path, what: &str, model: usize, data: usize) -> Result<()> {
+    if model != data {
+        return Err(BundleError::part(dir, format!("{what}: the network has {model}, the bundle's data {data}")));
+    }
+    Ok(())
+}
+
+impl Bundle {
+    /// Load the bundle at `dir`; every part is checked against `bundle.json`.
+    pub fn load(dir: &Path, device: &Device) -> Result<Bundle> {
+        // Networks are initialised (drawing random weights) before their weights are loaded.
+        let _guard = crate::backend_rng_lock();
+        let mp = dir.join(BUNDLE_FILE);
+        if !mp.is_file() {
+            return Err(BundleError::part(dir, "no bundle.json: not a model bundle (see `unigesture train bundle`)"));
+        }
+        let meta: BundleMeta = serde_json::from_slice(&unigesture_io::read(&mp)?).map_err(|source| BundleError::Parse { path: mp.clone(), source })?;
+        if meta.version != BUNDLE_VERSION {
+            return Err(BundleError::part(dir, format!("bundle version {} (this build reads {BUNDLE_VERSION})", meta.version)));
+        }
+        let body_stats = stats(&dir.join("stats/body.json"))?;
+        let face_stats = stats(&dir.join("stats/face.json"))?;
+        check_dim(dir, "body statistics width", body_stats.dim(), meta.body.dims.body)?;
+        check_dim(dir, "face statistics width", face_stats.dim(), meta.face.dims.face)?;
+        let ns = meta.styles.len();
+
+        let fdir = dir.join("face");
+        let (face, face_config) = FaceGenerator::load(&fdir, device).map_err(|e| BundleError::checkpoint(&fdir, e))?;
+        check_dim(&fdir, "face generator audio features", face_config.audio_dim, meta.face.dims.audio)?;
+        check_dim(&fdir, "face generator outputs", face_config.out_dim, meta.face.dims.face)?;
+        check_dim(&fdir, "face generator styles", face_config.n_styles, ns)?;
+        let mut face_audio = AudioPart { spec: meta.face.audio_features.clone(), stats: stats(&fdir.join("audio_stats.json"))? };
+        check_dim(&fdir, "face audio statistics width", face_audio.stats.dim(), meta.face.dims.audio)?;
+        let face_encoder = match &meta.face_encoder {
+            None => None,
+            Some(info) => {
+                let edir = fdir.join(ENCODER_DIR);
+                let family = unigesture_encoders::Family::from_name(&info.family)
+                    .ok_or_else(|| BundleError::part(&mp, format!("face_encoder.family {:?} (expected wav2vec2, hubert or wavlm)", info.family)))?;
+                let encoder = unigesture_encoders::SpeechEncoder::load(&edir, family, device).map_err(|e| BundleError::checkpoint(&edir, e))?;
+                check_dim(&edir, "face encoder width (hidden_size)", encoder.config.hidden_size, face_config.audio_dim)?;
+                if let Some(l) = info.layer.filter(|&l| l > encoder.num_layers()) {
+                    return Err(BundleError::part(&mp, format!("face_encoder.layer {l}: the encoder has hidden states 0..={}", encoder.num_layers())));
+                }
+                face_audio.spec = encoder_spec(&info.family, &edir, info.layer);
+                Some(FaceEncoderPart { encoder, layer: info.layer })
+            }
+        };
+
+        let bdir = dir.join("body");
+        let body = BodyDenoiser::load(&bdir, device).map_err(|e| BundleError::checkpoint(&bdir, e))?;
+        let body_config = body.config().clone();
+        check_dim(&bdir, "body denoiser pose width", body_config.pose_dim, meta.body.dims.body)?;
+        check_dim(&bdir, "body denoiser audio features", body_config.audio_dim, meta.body.dims.audio)?;
+        check_dim(&bdir, "body denoiser styles", body_config.n_styles, ns)?;
+        let body_audio = AudioPart { spec: meta.body.audio_features.clone(), stats: stats(&bdir.join("audio_stats.json"))? };
+        check_dim(&bdir, "body audio statistics width", body_audio.stats.dim(), meta.body.dims.audio)?;
+
+        let vdir = dir.join("vqvae");
+        let (vqvae, vqvae_config) = VqVae::load(&vdir, device).map_err(|e| BundleError::checkpoint(&vdir, e))?;
+        check_dim(&vdir, "VQ-VAE body width", vqvae_config.body_dim, meta.body.dims.body)?;
+        check_dim(&vdir, "VQ-VAE face width", vqvae_config.face_dim, meta.face.dims.face)?;
+
+        let fgd = match &meta.fgd {
+            None => None,
+            Some(_) => {
+                let gdir = dir.join("fgd");
+                let (model, config) = FgdAutoencoder::load(&gdir, device).map_err(|e| BundleError::checkpoint(&gdir, e))?;
+                let s = stats(&gdir.join(FGD_POSITIONS))?;
+                check_dim(&gdir, "FGD input statistics width", s.dim(), config.input_dim())?;
+                Some(FgdPart { model, config, stats: s })
+            }
+        };
+        Ok(Bundle {
+            dir: dir.to_path_buf(),
+            meta,
+            body_stats,
+            face_stats,
+            face,
+            face_config,
+            face_audio,
+            face_encoder,
+            body,
+            body_config,
+            body_audio,
+            vqvae,
+            vqvae_config,
+            fgd,
+        })
+    }
+
+    /// The style index of a speaker given as `"2_scott"`, `"scott"` or `"2"`.
+    pub fn style_index(&self, speaker: &str) -> Option<usize> {
+        style_index(&self.meta.styles, speaker)
+    }
+}
+
+/// The spec string naming an encoder folder (`{family}:{dir}[@{layer}]`).
+pub fn encoder_spec(family: &str, dir: &Path, layer: Option<usize>) -> String {
+    format!("{family}:{}{}", dir.display(), layer.map(|l| format!("@{l}")).unwrap_or_default())
+}
+
+/// The style index of `speaker` (`"2_scott"`, `"scott"` or `"2"`) in a style table.
+pub fn style_index(styles: &[String], speaker: &str) -> Option<usize> {
+    let s = speaker.trim().to_ascii_lowercase();
+    styles.iter().position(|k| {
+        let k = k.to_ascii_lowercase();
+        let (id, name) = k.split_once('_').unwrap_or((&k, ""));
+        k == s || id == s || name == s
+    })
+}
+

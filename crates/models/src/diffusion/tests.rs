@@ -1,0 +1,104 @@
+
+use super::*;
+use crate::body::tests::{random_cond, test_config};
+use crate::body::{CondMask, GlobalAttention};
+use burn::tensor::Distribution;
+use rand::SeedableRng;
+
+fn max_abs_diff(a: &Tensor<3>, b: &Tensor<3>) -> f32 {
+    (a.clone() - b.clone()).abs().max().into_scalar()
+}
+
+#[test]
+fn cosine_schedule_matches_closed_form() {
+    let d = GaussianDiffusion::cosine(1000);
+    assert_eq!(d.num_steps(), 1000);
+    let f = |s: f64| ((s + 0.008) / 1.008 * std::f64::consts::FRAC_PI_2).cos().powi(2);
+    for t in [0usize, 1, 10, 500, 900, 990] {
+        let want = f((t + 1) as f64 / 1000.0) / f(0.0);
+        assert!((d.alphas_cumprod[t] - want).abs() < 1e-9 * want.max(1e-3), "t={t}");
+    }
+    assert!(d.betas.iter().all(|&b| b > 0.0 && b <= 0.999));
+    assert!(d.alphas_cumprod.windows(2).all(|w| w[1] < w[0]));
+    assert!(d.alphas_cumprod[999] < 1e-6 && d.alphas_cumprod[0] > 0.9999);
+    assert_eq!(*d.betas.last().unwrap(), 0.999); // the clip
+}
+
+#[test]
+fn q_sample_closed_form() {
+    let device = Device::flex();
+    let d = GaussianDiffusion::cosine(1000);
+    let x0 = Tensor::<3>::ones([2, 3, 4], &device);
+    let eps = Tensor::<3>::ones([2, 3, 4], &device).mul_scalar(2.0);
+    let xt: Vec<f32> = d.q_sample(x0, &[0, 600], eps).try_into_vec_as::<f32>().unwrap();
+    let want = |t: usize| (d.alphas_cumprod[t].sqrt() + 2.0 * (1.0 - d.alphas_cumprod[t]).sqrt()) as f32;
+    assert!((xt[0] - want(0)).abs() < 1e-5 && (xt[12] - want(600)).abs() < 1e-5);
+}
+
+#[test]
+fn respacing() {
+    assert_eq!(respaced_timesteps(1000, 1000), (0..1000).collect::<Vec<_>>());
+    let r = respaced_timesteps(1000, 50);
+    assert_eq!((r.len(), r[0], r[49]), (50, 0, 999));
+    assert!(r.windows(2).all(|w| w[1] > w[0]));
+    assert_eq!(respaced_timesteps(1000, 1), vec![999]);
+}
+
+/// DDIM(η = 1, all 1000 steps) equals DDPM: (a) per step, the DDIM update written in
+/// `(x̂0, x_t)` has exactly the posterior coefficients and `σ² = β̃_t` (f64, every t);
+/// (b) whole trajectories with a real (tiny, untrained) denoiser from the same `x_T`:
+/// noise-free mean paths agree, and with noise from identically seeded streams they agree.
+#[test]
+fn ddim_all_steps_eta_one_equals_ddpm() {
+    let d = GaussianDiffusion::cosine(1000);
+    for t in 0..1000 {
+        let (c0, ct, var) = d.posterior_coefficients(t);
+        let prev = (t > 0).then(|| t - 1);
+        let (d0, de, sigma) = d.ddim_coefficients(t, prev, 1.0);
+        let abar = d.alphas_cumprod[t];
+        // x_prev = d0 x0 + de (x_t - √ᾱ x0)/√(1-ᾱ)
+        let dx0 = d0 - de * abar.sqrt() / (1.0 - abar).sqrt();
+        let dxt = de / (1.0 - abar).sqrt();
+        assert!((dx0 - c0).abs() < 1e-9 && (dxt - ct).abs() < 1e-9, "t={t}: {dx0} {c0} {dxt} {ct}");
+        assert!((sigma * sigma - var).abs() < 1e-12, "t={t}");
+    }
+    let device = Device::flex();
+    let cfg = test_config(GlobalAttention::TransformerXl);
+    let model = cfg.init(&device);
+    let cond = random_cond(&cfg, 1, cfg.chunk_len, &device);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let xt = gaussian([1, cfg.chunk_len, cfg.pose_dim], &mut rng, &device);
+    let (ddpm, ddim) = (Ddpm::new(&d), Ddim::new(&d, 1000, 1.0));
+    let a = sample(&model, &ddpm, &cond, xt.clone(), None);
+    let b = sample(&model, &ddim, &cond, xt.clone(), None);
+    let scale: f32 = a.clone().abs().max().into_scalar();
+    assert!(max_abs_diff(&a, &b) < 1e-4 * scale.max(1.0), "mean paths differ by {}", max_abs_diff(&a, &b));
+    let a = sample(&model, &ddpm, &cond, xt.clone(), Some(&mut ChaCha8Rng::seed_from_u64(5)));
+    let b = sample(&model, &ddim, &cond, xt.clone(), Some(&mut ChaCha8Rng::seed_from_u64(5)));
+    assert!(max_abs_diff(&a, &b) < 1e-3 * scale.max(1.0), "noisy paths differ by {}", max_abs_diff(&a, &b));
+    // And DDIM with η = 0 is a different (deterministic) sampler.
+    let c = sample(&model, &Ddim::new(&d, 1000, 0.0), &cond, xt, None);
+    assert!(max_abs_diff(&a, &c) > 1e-3);
+}
+
+#[test]
+fn guidance_is_eq5() {
+    let device = Device::flex();
+    let cfg = test_config(GlobalAttention::TransformerXl);
+    let model = cfg.init(&device);
+    let t = cfg.chunk_len;
+    let cond = random_cond(&cfg, 2, t, &device);
+    let x = Tensor::<3>::random([2, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+    let c1 = model.denoise(x.clone(), &[50, 50], &model.prepare(&cond));
+    let c2 = model.denoise(x.clone(), &[50, 50], &cond.clone().with_mask(CondMask::drop_all(2)));
+    for gamma in [1.0, 0.0, 2.5] {
+        let g = Guided::new(&model, gamma);
+        let out = g.denoise(x.clone(), &[50, 50], &g.prepare(&cond));
+        let want = c1.clone().mul_scalar(gamma) + c2.clone().mul_scalar(1.0 - gamma);
+        assert!(max_abs_diff(&out, &want) < 1e-4, "gamma {gamma}");
+    }
+    // The doubled condition's c2 half drops seed and style, nothing else.
+    let both = cond.with_unconditional();
+    assert_eq!(both.batch(), 4);
+    assert_eq!(both.mask, CondMask::keep_all(2).concat(&CondMask::drop_all(2)));
+}
