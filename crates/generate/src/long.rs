@@ -161,7 +161,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::optim::{AdamWConfig, GradientsParams, Optimizer};
+    use burn::optim::{AdamWConfig, GradientsParams};
     use burn::tensor::Distribution;
     use unigesture_models::body::{BodyDenoiser, BodyDenoiserConfig, GlobalAttention};
     use unigesture_train::tasks::body::{body_loss, BodyBatch, PrevWindow};
