@@ -20,7 +20,16 @@ Run by hand (or by CI when this script changes) with torch + transformers instal
    LayerNorm applied while transformers 5's `hidden_states[-1]` does not).
 2. A random-weight Whisper encoder (d_model 32, 2 layers) as an HF folder with its reference
    hidden states for the frames of the same input (padded to 30 s as Whisper does).
-3. With --whisper-ct2 (a folder holding CTranslate2's Whisper tiny.en model.bin), the real
+3. Real speech for the group-norm ("base") layout: 8 s of LibriVox speech from
+   pocketsphinx-testdata (two utterances joined) as `real_speech.flac` (16-bit, lossless), and
+   for wav2vec2_base and hubert_base (the committed folders, loaded back with
+   `from_pretrained`) `real_speech.safetensors` with `hidden_states.0` and `last_hidden_state`
+   of the first 1 s, 3 s and 8 s (`{secs}s.every{step}.{name}`: every frame for 1 s and 3 s,
+   every 4th for 8 s, to keep the file small). The group norm normalises the
+   first conv's output over the whole input, samples past the last full frame included, so
+   its statistics depend on the length: this catches front ends that cut or pad the input.
+   `--real-speech-only` writes just this part (the models stay as committed).
+4. With --whisper-ct2 (a folder holding CTranslate2's Whisper tiny.en model.bin), the real
    utterance goforward.raw (pocketsphinx-testdata) stored as int16, Whisper's log-mel from
    transformers' WhisperFeatureExtractor, and ctranslate2's `Whisper.encode` output in
    float32, both subsampled (every 4th frame) to keep the fixture small.
@@ -131,6 +140,45 @@ def make_speech(wave):
               "files", sorted(os.listdir(d)))
 
 
+REAL_SPEECH = [
+    "/usr/share/pocketsphinx/test/data/librivox/sense_and_sensibility_01_austen_64kb-0870.wav",
+    "/usr/share/pocketsphinx/test/data/librivox/sense_and_sensibility_01_austen_64kb-0880.wav",
+]
+# (seconds, keep every n-th frame)
+REAL_LENGTHS = [(1, 1), (3, 1), (8, 4)]
+
+
+def make_real_speech():
+    import soundfile as sf
+
+    parts = []
+    for f in REAL_SPEECH:
+        x, sr = sf.read(f, dtype="int16")
+        assert sr == SR and x.ndim == 1, f
+        parts.append(x)
+    pcm = np.concatenate(parts)[: max(s for s, _ in REAL_LENGTHS) * SR]
+    path = os.path.join(OUT, "real_speech.flac")
+    sf.write(path, pcm, SR, format="FLAC", subtype="PCM_16")
+    back, _ = sf.read(path, dtype="int16")
+    assert np.array_equal(back, pcm), "FLAC must be lossless"
+    wave = pcm.astype(np.float32) / 32768.0
+    for name, model_cls in [("wav2vec2_base", tf.Wav2Vec2Model), ("hubert_base", tf.HubertModel)]:
+        d = os.path.join(OUT, name)
+        model = model_cls.from_pretrained(d).eval()
+        assert model.config.feat_extract_norm == "group"
+        fe = tf.Wav2Vec2FeatureExtractor.from_pretrained(d)
+        ref = {}
+        for secs, step in REAL_LENGTHS:
+            inputs = fe(wave[: secs * SR], sampling_rate=SR, return_tensors="pt").input_values
+            with torch.no_grad():
+                out = model(inputs, output_hidden_states=True)
+            tensors = {"hidden_states.0": out.hidden_states[0], "last_hidden_state": out.last_hidden_state}
+            for key, h in tensors.items():
+                ref[f"{secs}s.every{step}.{key}"] = h[0, ::step].contiguous().clone()
+            print(name, f"{secs} s", out.last_hidden_state.shape[1], "frames")
+        save_file(ref, os.path.join(d, "real_speech.safetensors"))
+
+
 def whisper_mel(wave):
     fe = tf.WhisperFeatureExtractor(feature_size=80, sampling_rate=SR, hop_length=160,
                                     chunk_length=30, n_fft=400)
@@ -203,12 +251,18 @@ def make_whisper_ct2(ct2_dir):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--whisper-ct2", help="folder with CTranslate2 Whisper tiny.en model.bin")
+    ap.add_argument("--real-speech-only", action="store_true",
+                    help="only the real-speech references of the committed base models")
     args = ap.parse_args()
     os.makedirs(OUT, exist_ok=True)
     torch.set_grad_enabled(False)
+    if args.real_speech_only:
+        make_real_speech()
+        return
     wave = test_waveform()
     save_file({"waveform": torch.from_numpy(wave)}, os.path.join(OUT, "waveform.safetensors"))
     make_speech(wave)
+    make_real_speech()
     make_whisper_random(wave)
     if args.whisper_ct2:
         make_whisper_ct2(args.whisper_ct2)

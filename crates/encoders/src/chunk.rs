@@ -15,11 +15,12 @@
 //! same features as one pass over the whole file (up to float rounding). For wav2vec 2.0 /
 //! HuBERT / WavLM this holds for the conv feature extractor and hidden state 0 (positional conv
 //! of `K` taps: `K/2` frames) when `context ≥ K/2`; the "group" norm of base models normalises
-//! over the whole input, so its statistics are first accumulated over the whole file in
-//! bounded blocks and then used by every window; deeper layers attend over the whole window,
-//! so they see `window` frames of context instead of the whole file (what every long-audio
-//! pipeline for these models does; the default window is 30 s, longer than their training
-//! crops). Whisper always runs on its own 30-s windows.
+//! over the whole input (every first-conv frame, those of the samples past the last full
+//! encoder frame included), so its statistics are first accumulated over the whole file in
+//! bounded blocks and then used by every window, and a single window runs on the whole file;
+//! deeper layers attend over the whole window, so they see `window` frames of context instead
+//! of the whole file (what every long-audio pipeline for these models does; the default window
+//! is 30 s, longer than their training crops). Whisper always runs on its own 30-s windows.
 
 use std::ops::Range;
 

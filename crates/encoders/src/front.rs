@@ -89,7 +89,11 @@ impl AudioFeatures for SpeechFeatures {
         let mut out = FeatureMatrix::zeros(self.native_fps(), n, dim);
         for span in spans {
             let s0 = hop * span.window.start;
-            let s1 = hop * (span.window.end - 1) + rf;
+            // The window that ends at the file's end runs to its last sample: the samples past
+            // the last full frame give no output frame but are part of the first conv's
+            // output, which the "group" norm's statistics span (a single window then sees
+            // exactly the input of one pass).
+            let s1 = if span.window.end == n { x.len() } else { hop * (span.window.end - 1) + rf };
             let h = self.encoder.layer_output_prepared(&x[s0..s1], self.layer, stats.as_ref());
             let vals = h.into_data().try_into_vec::<f32>().map_err(|e| FeatureError::Backend(format!("{e:?}")))?;
             debug_assert_eq!(vals.len(), span.window.len() * dim);

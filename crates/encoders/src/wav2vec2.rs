@@ -471,8 +471,12 @@ impl SpeechModel {
     }
 
     /// For a "group"-norm feature extractor: the norm's statistics over the whole of `x`
-    /// (one mono waveform), accumulated in blocks of `block` conv frames so that memory stays
-    /// bounded; `None` for the "layer" norm (which is local in time).
+    /// (one mono waveform: every output frame of the first conv, including those of samples
+    /// past the last full encoder frame), accumulated in blocks of `block` conv frames so that
+    /// memory stays bounded; `None` for the "layer" norm (which is local in time). Each block
+    /// gives its mean and centred sum of squares (two passes, as the norm itself computes
+    /// them); blocks are merged in f64 by the pairwise update of Chan et al.
+    /// (`M₂ = M₂ᵃ + M₂ᵇ + δ² nₐ n_b / (nₐ + n_b)`, `δ` the difference of the block means).
     pub fn group_stats(&self, x: &[f32], block: usize, device: &Device) -> Option<GroupStats> {
         let first = self.feature_extractor.conv_layers.first()?;
         if !matches!(first.layer_norm, Some(FeatNorm::Group(_))) {
@@ -484,25 +488,32 @@ impl SpeechModel {
             return None;
         }
         let n = (x.len() - k) / s + 1;
-        let (mut sum, mut sq) = (vec![0f64; c], vec![0f64; c]);
+        let (mut count, mut mean, mut m2) = (0f64, vec![0f64; c], vec![0f64; c]);
         let mut a = 0;
         while a < n {
-            let b = (a + block.max(1)).min(n);
+            let b = a.saturating_add(block.max(1)).min(n);
             let seg = x[s * a..s * (b - 1) + k].to_vec();
             let len = seg.len();
             let t = Tensor::<3>::from_data(TensorData::new(seg, [1, 1, len]), device);
             let y = first.conv.forward(t); // [1, C, b - a]
-            let s1 = y.clone().sum_dim(2).into_data().try_into_vec::<f32>().unwrap_or_default();
-            let s2 = (y.clone() * y).sum_dim(2).into_data().try_into_vec::<f32>().unwrap_or_default();
-            for ch in 0..c.min(s1.len()).min(s2.len()) {
-                sum[ch] += s1[ch] as f64;
-                sq[ch] += s2[ch] as f64;
+            let mb = y.clone().mean_dim(2); // [1, C, 1]
+            let m2b = (y - mb.clone()).square().sum_dim(2);
+            let mb = mb.into_data().try_into_vec::<f32>().ok()?;
+            let m2b = m2b.into_data().try_into_vec::<f32>().ok()?;
+            let nb = (b - a) as f64;
+            let total = count + nb;
+            for ch in 0..c {
+                let delta = mb[ch] as f64 - mean[ch];
+                mean[ch] += delta * nb / total;
+                m2[ch] += m2b[ch] as f64 + delta * delta * count * nb / total;
             }
+            count = total;
             a = b;
         }
-        let mean: Vec<f64> = sum.iter().map(|v| v / n as f64).collect();
-        let var = sq.iter().zip(&mean).map(|(q, m)| ((q / n as f64) - m * m).max(0.0) as f32).collect();
-        Some(GroupStats { mean: mean.into_iter().map(|m| m as f32).collect(), var })
+        Some(GroupStats {
+            mean: mean.iter().map(|&m| m as f32).collect(),
+            var: m2.iter().map(|&q| (q / count) as f32).collect(),
+        })
     }
 
     /// One selected output `[B, T, hidden]` of a waveform batch `[B, N]`: hidden state `layer`,
