@@ -304,11 +304,13 @@ fn write_wav_round_trips_16_and_24_bit() {
 
 #[test]
 fn real_speech_from_pocketsphinx_testdata() {
-    let p = Path::new("/usr/share/pocketsphinx/test/data/librivox/sense_and_sensibility_01_austen_64kb-0870.wav");
-    if !p.exists() {
-        eprintln!("SKIP real_speech_from_pocketsphinx_testdata: {} absent (apt install pocketsphinx-testdata)", p.display());
+    let Some(p) = unigesture_testkit::file(
+        "/usr/share/pocketsphinx/test/data/librivox/sense_and_sensibility_01_austen_64kb-0870.wav",
+        "apt-get install pocketsphinx-testdata",
+    ) else {
         return;
-    }
+    };
+    let p = p.as_path();
     let (w, d) = load_speech(p).unwrap();
     assert_eq!((d.container.as_str(), d.codec.as_str(), d.channels), ("wav", "pcm_s16le", 1));
     assert_eq!(w.sample_rate, 16_000);

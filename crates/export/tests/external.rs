@@ -1,5 +1,5 @@
 //! The writers' outputs on the synthetic fixture clip, read back by independent programs
-//! (see common/mod.rs; a test whose tool is absent prints SKIP and passes).
+//! (see common/mod.rs; a test whose tool is absent follows the workspace's skip rule, crates/testkit).
 
 mod common;
 

@@ -1,9 +1,7 @@
 //! Real files: the BEAT skeleton and the CMU / Boxing BVHs of Debian's `assimp-testmodels`
 //! (ZYX and ZXY orders), checked against an independent reference (PyPI `bvh` parser +
 //! scipy rotations, `scripts/motion_fixtures.py` → `tests/fixtures/reference_fk.json`).
-//! Files that are absent are skipped with a message.
-
-use std::path::Path;
+//! Absent files follow the workspace's skip rule (crates/testkit: SKIP, or a failure under CI).
 
 use unigesture_motion::bvh::{Bvh, BvhWarningKind};
 use unigesture_motion::skeleton::{Skeleton, BEAT_SKELETON_BVH};
@@ -19,12 +17,8 @@ fn load(entry: &serde_json::Value) -> Option<(Bvh, Vec<unigesture_motion::BvhWar
     if label == "assets/beat_skeleton.bvh" {
         return Some(Bvh::parse(BEAT_SKELETON_BVH, label).unwrap());
     }
-    let path = Path::new(entry["path"].as_str().unwrap());
-    if !path.exists() {
-        eprintln!("SKIP {label}: {} absent (install Debian package assimp-testmodels)", path.display());
-        return None;
-    }
-    Some(Bvh::read(path).unwrap_or_else(|e| panic!("{e}")))
+    let path = unigesture_testkit::file(entry["path"].as_str().unwrap(), "apt-get install assimp-testmodels")?;
+    Some(Bvh::read(&path).unwrap_or_else(|e| panic!("{label}: {e}")))
 }
 
 #[test]
@@ -123,12 +117,10 @@ fn beat_skeleton_text_reproduced() {
 
 #[test]
 fn cmu_zyx_through_the_body_representation() {
-    let path = Path::new("/usr/share/assimp/models/BVH/01_01.bvh");
-    if !path.exists() {
-        eprintln!("SKIP: {} absent (install Debian package assimp-testmodels)", path.display());
+    let Some(path) = unigesture_testkit::file("/usr/share/assimp/models/BVH/01_01.bvh", "apt-get install assimp-testmodels") else {
         return;
-    }
-    let (take, _) = Bvh::read(path).unwrap();
+    };
+    let (take, _) = Bvh::read(&path).unwrap();
     assert_eq!(take.fps(), 120.0);
     let m = BodyMotion::from_bvh(&take, 30.0).unwrap();
     assert_eq!(m.frames(), (take.frames - 1) / 4 + 1);

@@ -1,7 +1,7 @@
 //! Helpers shared by the tests: each output read back by an independent program: the Khronos glTF validator (npm
 //! `gltf-validator` in tests/js, `npm ci` there), the `gltf` crate, assimp (`assimp-utils`),
-//! NumPy, and headless Chromium. A test whose tool is absent prints SKIP and passes, unless
-//! UNIGESTURE_REQUIRE_TOOLS is set (then it fails).
+//! NumPy, and headless Chromium. A test whose tool is absent follows the workspace's skip rule
+//! (crates/testkit: `SKIP <test>: <why>`, a failure under `CI=true` or `UNIGESTURE_REQUIRE_TOOLS=1`).
 
 #![allow(dead_code)]
 
@@ -10,13 +10,10 @@ use std::process::Command;
 
 use unigesture_export::{fixture, Clip};
 
-/// A tool is missing: print SKIP, or fail when UNIGESTURE_REQUIRE_TOOLS is set (for CI, so that
-/// a missing install cannot pass silently).
+/// A tool is missing: the workspace's skip rule ([`unigesture_testkit::missing`]).
+#[track_caller]
 pub fn skip(msg: &str) {
-    if std::env::var_os("UNIGESTURE_REQUIRE_TOOLS").is_some() {
-        panic!("UNIGESTURE_REQUIRE_TOOLS is set but {msg}");
-    }
-    eprintln!("SKIP: {msg}");
+    unigesture_testkit::missing(msg);
 }
 
 pub fn tmp() -> tempfile::TempDir {
