@@ -49,11 +49,23 @@ impl DataInfo {
     }
 }
 
+/// Refuse to start a new run (`resume == false`) in a folder that already holds a checkpoint,
+/// before anything in it is written: the existing run's files stay as they were.
+pub fn check_new_run(run_dir: &Path, resume: bool) -> Result<()> {
+    let ckpt = run_dir.join("checkpoint");
+    if !resume && crate::checkpoint::exists(&ckpt) {
+        return Err(TrainError::checkpoint(&ckpt, "already holds a checkpoint: pass --resume or choose a new run folder"));
+    }
+    Ok(())
+}
+
 /// Create (or, resuming, check) the run folder: `train.json`, `data.json`, `stats/`.
 ///
-/// Resuming requires the same network and windows (`train.json` keys `model` and `data`) and the
-/// same data; the loop settings (epochs, max steps) may change.
+/// A new run in a folder with a checkpoint is refused first ([`check_new_run`]). Resuming
+/// requires the same network and windows (`train.json` keys `model` and `data`) and the same
+/// data; the loop settings (epochs, max steps) may change.
 pub fn setup_run_dir(run_dir: &Path, train_json: &serde_json::Value, info: &DataInfo, stats: &CacheStats, resume: bool) -> Result<()> {
+    check_new_run(run_dir, resume)?;
     let tp = run_dir.join("train.json");
     if resume && tp.is_file() {
         let old: serde_json::Value =

@@ -184,10 +184,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
                 let file = &files[i];
                 if let Err(e) = one(&g, file, &args, &opts, &out_opts, &pb) {
+                    // Name the input once: most errors (the decoder's) start with it already.
+                    let (name, msg) = (file.display().to_string(), format!("{e:#}"));
+                    let line = if msg.starts_with(&name) { msg } else { format!("{name}: {msg}") };
                     if n_files > 1 {
-                        pb.suspend(|| eprintln!("error: {}: {e:#}", file.display()));
+                        pb.suspend(|| eprintln!("error: {line}"));
                     }
-                    failures.lock().unwrap().push(format!("{}: {e:#}", file.display()));
+                    failures.lock().unwrap().push(line);
                 }
                 let d = done.fetch_add(1, Ordering::SeqCst) + 1;
                 pb.set_message(format!("{d}/{n_files} files"));
@@ -211,7 +214,8 @@ fn one(g: &Generator, file: &PathBuf, args: &Args, opts: &GenerateOptions, out_o
     let stem = file.file_stem().unwrap().to_string_lossy().into_owned();
     let (wav, dec) = unigesture_audio::load_speech(file)?; // its errors name the file
     for w in &dec.warnings {
-        pb.suspend(|| eprintln!("warning: {}: {w}", file.display()));
+        // the decoder's warnings name the file
+        pb.suspend(|| eprintln!("warning: {w}"));
     }
     let wav = if args.start.is_some() || args.end.is_some() { unigesture_generate::trim(&wav, args.start, args.end)? } else { wav };
     let frames = unigesture_features::frames_for(wav.duration_s(), g.fps());

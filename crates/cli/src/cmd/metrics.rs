@@ -54,6 +54,11 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
+    for (what, p) in a.gt.iter().map(|p| ("--gt", p)).chain(a.pred.iter().map(|p| ("--pred", p))).chain(a.audio.iter().map(|p| ("--audio", p))) {
+        if !p.is_file() {
+            bail!("{what} {}: {}", p.display(), if p.exists() { "not a file" } else { "no such file" });
+        }
+    }
     let (pairs, mut notes) = pair_files(&a.gt, &a.pred, &a.audio)?;
     let mut gt = Vec::new();
     let mut pred = Vec::new();

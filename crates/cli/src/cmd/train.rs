@@ -172,17 +172,44 @@ fn print_report(what: &str, r: &TrainReport) {
     );
 }
 
+/// `--config` as a preset or an existing file (a missing file is named together with the presets).
+fn config_source(config: &str) -> anyhow::Result<ConfigSource> {
+    let src = ConfigSource::parse(config);
+    if !src.is_preset() && !Path::new(config).is_file() {
+        anyhow::bail!("--config {config}: no such file, and not a preset (the presets are `paper` and `tiny`)");
+    }
+    Ok(src)
+}
+
 fn train_one(which: &str, a: &TrainArgs, run: &Path, stop: &Arc<AtomicBool>) -> anyhow::Result<TrainReport> {
-    let src = ConfigSource::parse(&a.config);
-    let ov = a.overrides();
+    let src = config_source(&a.config)?;
     let o = a.options(run, which, stop);
+    let ctx = || format!("training {which} from {} into {}", a.cache.display(), run.display());
+    unigesture_train::run::check_new_run(run, a.resume).with_context(ctx)?;
+    // The outermost folder this command creates (none when the run folder exists).
+    let created = run.ancestors().take_while(|p| !p.as_os_str().is_empty() && !p.exists()).last().map(Path::to_path_buf);
     std::fs::create_dir_all(run).with_context(|| format!("creating {}", run.display()))?;
     write_args(run)?;
-    let ctx = || format!("training {which} from {} into {}", a.cache.display(), run.display());
-    let r = match which {
+    let r = train_network(which, a, &src, &o);
+    if let (Err(_), Some(created)) = (&r, created) {
+        // Refused before training started (bad cache, config, ...): leave no folder behind that
+        // holds nothing but the command line.
+        let only_args = std::fs::read_dir(run).map(|d| d.flatten().all(|e| e.file_name() == "args.json")).unwrap_or(false);
+        if only_args {
+            let _ = std::fs::remove_dir_all(created);
+        }
+    }
+    let r = r.with_context(ctx)?;
+    print_report(which, &r);
+    Ok(r)
+}
+
+fn train_network(which: &str, a: &TrainArgs, src: &ConfigSource, o: &RunOptions) -> anyhow::Result<TrainReport> {
+    let ov = a.overrides();
+    Ok(match which {
         "face" => face::train_face(
             &a.cache,
-            &src,
+            src,
             |c| {
                 ov.apply(c);
                 if let Some(spec) = &a.encoder {
@@ -191,12 +218,11 @@ fn train_one(which: &str, a: &TrainArgs, run: &Path, stop: &Arc<AtomicBool>) -> 
                     c.encoder = Some(e);
                 }
             },
-            &o,
-        )
-        .with_context(ctx)?,
-        "body" => body::train_body(&a.cache, &src, |c| ov.apply(c), &o).with_context(ctx)?,
+            o,
+        )?,
+        "body" => body::train_body(&a.cache, src, |c| ov.apply(c), o)?,
         "vqvae" => {
-            let (r, usage) = vqvae::train_vqvae(&a.cache, &src, |c| ov.apply(c), &o).with_context(ctx)?;
+            let (r, usage) = vqvae::train_vqvae(&a.cache, src, |c| ov.apply(c), o)?;
             for u in usage {
                 println!(
                     "codebook {}: {}/{} codes used, perplexity {:.1}, {} dead, {} restarted",
@@ -205,11 +231,9 @@ fn train_one(which: &str, a: &TrainArgs, run: &Path, stop: &Arc<AtomicBool>) -> 
             }
             r
         }
-        "fgd" => fgd::train_fgd(&a.cache, &src, |c| ov.apply(c), &o).with_context(ctx)?,
+        "fgd" => fgd::train_fgd(&a.cache, src, |c| ov.apply(c), o)?,
         _ => unreachable!("subcommand names"),
-    };
-    print_report(which, &r);
-    Ok(r)
+    })
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {

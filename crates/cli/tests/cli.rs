@@ -1,0 +1,552 @@
+//! The `unigesture` binary end to end, every subcommand: `--help`, exit codes (0 success, 1 an
+//! error printed as `error: …`, 2 a command-line usage error), and what the messages say for a
+//! missing file, a corrupt BVH, a file that is not audio, an MP3 named `.wav`, an unknown style,
+//! a checkpoint of the wrong shape and an existing run folder without `--resume`. No command
+//! may panic. Inputs are small and generated (`unigesture synth`, 3-s takes; tiny configs,
+//! one training step; one DDIM step), so the whole file runs in seconds.
+
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+const SUBCOMMANDS: [&str; 10] = ["demo", "generate", "index", "synth", "inspect", "features", "prepare", "train", "eval", "metrics"];
+const TRAIN_SUBCOMMANDS: [&str; 7] = ["face", "body", "vqvae", "fgd", "all", "bundle", "config"];
+
+/// What one run of the binary did.
+#[derive(Debug)]
+struct Run {
+    code: i32,
+    stdout: String,
+    stderr: String,
+}
+
+/// Shared inputs, made once per test process: a corpus of 2 speakers × 5 takes × 3 s (two test
+/// takes per speaker), its training cache, a copy of the demo bundle, one take's speech.
+struct Fixture {
+    dir: tempfile::TempDir,
+    corpus: PathBuf,
+    cache: PathBuf,
+    bundle: PathBuf,
+    speech: PathBuf,
+}
+
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let corpus = dir.path().join("corpus");
+        let cache = dir.path().join("cache");
+        ok(&cli_in(dir.path(), ["synth", "--out", s(&corpus), "--speakers", "2", "--takes", "5", "--seconds", "3"]));
+        ok(&cli_in(dir.path(), ["prepare", "--data", s(&corpus), "--out", s(&cache), "--quiet", "--jobs", "2"]));
+        let bundle = dir.path().join("demo-bundle");
+        copy_dir(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/demo/bundle"), &bundle);
+        let speech = corpus.join("2/2_scott_0_1_1.wav");
+        assert!(speech.is_file());
+        Fixture { dir, corpus, cache, bundle, speech }
+    })
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("temp paths are UTF-8")
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap_or_else(|e| panic!("{}: {e}", from.display())) {
+        let e = e.unwrap();
+        let dst = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &dst);
+        } else {
+            std::fs::copy(e.path(), dst).unwrap();
+        }
+    }
+}
+
+/// Run the binary in `cwd` (the demo bundle's extraction cache under the fixture's folder).
+fn cli_in<I, A>(cwd: &Path, args: I) -> Run
+where
+    I: IntoIterator<Item = A>,
+    A: AsRef<OsStr>,
+{
+    let args: Vec<std::ffi::OsString> = args.into_iter().map(|a| a.as_ref().to_owned()).collect();
+    let out = Command::new(env!("CARGO_BIN_EXE_unigesture"))
+        .args(&args)
+        .current_dir(cwd)
+        .env("UNIGESTURE_CACHE", cwd.join(".unigesture-cache"))
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .unwrap();
+    let run = Run {
+        code: out.status.code().unwrap_or(-1),
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    };
+    assert!(!run.stderr.contains("panicked"), "unigesture {args:?} panicked:\n{}", run.stderr);
+    assert!(run.code >= 0, "unigesture {args:?} was killed: {run:?}");
+    run
+}
+
+/// Run the binary in a fresh folder of its own under the fixture's.
+fn cli<I, A>(args: I) -> Run
+where
+    I: IntoIterator<Item = A>,
+    A: AsRef<OsStr>,
+{
+    cli_in(fixture().dir.path(), args)
+}
+
+#[track_caller]
+fn ok(r: &Run) -> &Run {
+    assert_eq!(r.code, 0, "expected success:\n{}\n{}", r.stdout, r.stderr);
+    r
+}
+
+/// Exit code 1 and one `error: …` message that contains every needle.
+#[track_caller]
+fn fails(r: &Run, needles: &[&str]) {
+    assert_eq!(r.code, 1, "expected exit code 1:\nstdout: {}\nstderr: {}", r.stdout, r.stderr);
+    let at = if r.stderr.starts_with("error: ") { Some(0) } else { r.stderr.find("\nerror: ").map(|i| i + 1) };
+    let err = &r.stderr[at.unwrap_or_else(|| panic!("no line starting `error: ` in stderr: {}", r.stderr))..];
+    for n in needles {
+        assert!(err.contains(n), "the error does not say {n:?}:\n{}", r.stderr);
+    }
+}
+
+fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir_in(fixture().dir.path()).unwrap()
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = match std::fs::read_dir(dir) {
+        Ok(rd) => rd.map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect(),
+        Err(_) => Vec::new(),
+    };
+    v.sort();
+    v
+}
+
+#[test]
+fn help_of_every_subcommand() {
+    let top = cli(["--help"]);
+    ok(&top);
+    for sub in SUBCOMMANDS {
+        assert!(top.stdout.contains(&format!("  {sub} ")), "`unigesture --help` lists {sub}:\n{}", top.stdout);
+        let r = cli([sub, "--help"]);
+        ok(&r);
+        assert!(r.stdout.contains(&format!("Usage: unigesture {sub}")), "{sub} --help:\n{}", r.stdout);
+    }
+    let train = cli(["train", "--help"]);
+    for sub in TRAIN_SUBCOMMANDS {
+        assert!(train.stdout.contains(&format!("  {sub} ")), "`train --help` lists {sub}:\n{}", train.stdout);
+        let r = cli(["train", sub, "--help"]);
+        ok(&r);
+        assert!(r.stdout.contains(&format!("Usage: unigesture train {sub}")), "train {sub} --help:\n{}", r.stdout);
+    }
+    let v = cli(["--version"]);
+    assert!(ok(&v).stdout.starts_with("unigesture "), "{}", v.stdout);
+    // Usage errors: exit code 2 and clap's usage line.
+    for args in [&[][..], &["no-such-command"][..], &["generate"][..], &["generate", "--audio", "a.wav", "--out", "o", "--bogus"][..]] {
+        let r = cli(args);
+        assert_eq!(r.code, 2, "{args:?}: {r:?}");
+        assert!(r.stderr.contains("Usage: unigesture"), "{args:?}: {}", r.stderr);
+    }
+}
+
+#[test]
+fn missing_inputs_are_named() {
+    let f = fixture();
+    let gone = f.dir.path().join("no-such-dir");
+    let g = |name: &str| gone.join(name).to_str().unwrap().to_string();
+    let nofile = "No such file";
+    let cases: Vec<(Vec<String>, Vec<String>)> = vec![
+        (vec!["generate".into(), "--audio".into(), g("talk.wav"), "--out".into(), g("out")], vec![g("talk.wav"), nofile.into()]),
+        (vec!["inspect".into(), g("take.bvh")], vec![g("take.bvh"), nofile.into()]),
+        (vec!["features".into(), g("talk.wav"), "--out".into(), g("f.safetensors")], vec![g("talk.wav"), nofile.into()]),
+        (vec!["index".into(), g("beat")], vec![g("beat"), nofile.into()]),
+        (vec!["prepare".into(), "--data".into(), g("beat"), "--out".into(), g("cache")], vec![g("beat"), nofile.into()]),
+        (
+            vec!["train".into(), "face".into(), "--cache".into(), g("cache"), "--config".into(), "tiny".into(), "--out".into(), g("run")],
+            vec![g("cache"), "not a prepared cache".into()],
+        ),
+        (
+            vec!["train".into(), "body".into(), "--cache".into(), s(&f.cache).into(), "--config".into(), g("body.json"), "--out".into(), g("run")],
+            vec![g("body.json"), "no such file".into(), "`paper` and `tiny`".into()],
+        ),
+        (
+            vec!["train".into(), "face".into(), "--cache".into(), s(&f.cache).into(), "--config".into(), "huge".into(), "--out".into(), g("run")],
+            vec!["--config huge".into(), "not a preset".into()],
+        ),
+        (
+            vec![
+                "train".into(), "bundle".into(), "--face".into(), g("face"), "--body".into(), g("body"), "--vqvae".into(), g("vq"),
+                "--out".into(), g("bundle"),
+            ],
+            vec![g("face"), "not a training run folder".into()],
+        ),
+        (
+            vec!["eval".into(), "--model".into(), g("bundle"), "--data".into(), s(&f.corpus).into(), "--out".into(), g("report")],
+            vec![g("bundle"), "not a model bundle".into()],
+        ),
+        (
+            vec!["eval".into(), "--model".into(), s(&f.bundle).into(), "--data".into(), g("beat"), "--out".into(), g("report")],
+            vec![g("beat"), nofile.into()],
+        ),
+        (
+            vec!["generate".into(), "--audio".into(), s(&f.speech).into(), "--model".into(), g("bundle"), "--out".into(), g("out")],
+            vec![g("bundle"), "not a model bundle".into()],
+        ),
+        (vec!["metrics".into(), "--gt".into(), g("a.bvh"), "--pred".into(), g("a.bvh")], vec![format!("--gt {}: no such file", g("a.bvh"))]),
+        (
+            vec!["metrics".into(), "--gt".into(), s(&f.corpus.join("1/1_wayne_0_1_1.bvh")).into(), "--pred".into(), g("1_wayne_0_1_1.bvh")],
+            vec![format!("--pred {}: no such file", g("1_wayne_0_1_1.bvh"))],
+        ),
+    ];
+    for (args, needles) in &cases {
+        let r = cli(args);
+        fails(&r, &needles.iter().map(String::as_str).collect::<Vec<_>>());
+    }
+    assert!(!gone.exists(), "a failed command created {}", gone.display());
+}
+
+#[test]
+fn a_corrupt_bvh_is_named_with_its_line() {
+    let f = fixture();
+    let d = tmp();
+    let good = std::fs::read_to_string(f.corpus.join("1/1_wayne_0_9_9.bvh")).unwrap();
+    // Line 4 of a BEAT BVH is the root's OFFSET.
+    let bad_text: String = good.lines().enumerate().map(|(i, l)| if i == 3 { "  OFFSET 0.0 zz 0.0\n".to_string() } else { format!("{l}\n") }).collect();
+    let bad = d.path().join("1_wayne_0_9_9.bvh");
+    std::fs::write(&bad, &bad_text).unwrap();
+    fails(&cli(["inspect", s(&bad)]), &[&format!("{}:4", bad.display()), "OFFSET", "'zz'"]);
+    fails(&cli(["metrics", "--gt", s(&bad), "--pred", s(&f.corpus.join("1/1_wayne_0_9_9.bvh"))]), &[&format!("{}:4", bad.display())]);
+    // Truncated motion (the file cut 200 bytes short): read, with the partial last row reported.
+    let cut = d.path().join("cut.bvh");
+    std::fs::write(&cut, &good[..good.len() - 200]).unwrap();
+    let r = cli(["inspect", s(&cut)]);
+    ok(&r);
+    assert!(r.stdout.contains("359 present, 360 declared"), "{}", r.stdout);
+    let problem = r.stdout.lines().find(|l| l.contains("last frame row has")).unwrap_or_else(|| panic!("{}", r.stdout));
+    assert!(problem.trim_start().starts_with(&format!("{}:", cut.display())) && problem.ends_with("of 228 values (truncated file?); row dropped"), "{problem}");
+    // prepare skips the take, naming the file and line, and caches the rest.
+    let corpus = d.path().join("corpus");
+    copy_dir(&f.corpus, &corpus);
+    std::fs::write(corpus.join("1/1_wayne_0_9_9.bvh"), &bad_text).unwrap();
+    let r = cli(["prepare", "--data", s(&corpus), "--out", s(&d.path().join("cache")), "--quiet"]);
+    ok(&r);
+    assert!(r.stderr.contains(&format!("skipped 1_wayne_0_9_9: {}:4: OFFSET", corpus.join("1/1_wayne_0_9_9.bvh").display())), "{}", r.stderr);
+    assert!(r.stdout.contains("9 takes (9 computed, 0 reused, 1 skipped)"), "{}", r.stdout);
+}
+
+#[test]
+fn files_that_are_not_audio_are_refused() {
+    let f = fixture();
+    let d = tmp();
+    let text = d.path().join("notes.wav");
+    std::fs::write(&text, "hello, this is a text file\n").unwrap();
+    let bvh = d.path().join("take.wav");
+    std::fs::copy(f.corpus.join("1/1_wayne_0_9_9.bvh"), &bvh).unwrap();
+    let empty = d.path().join("empty.wav");
+    std::fs::write(&empty, b"").unwrap();
+    for (p, why) in [(&text, "unsupported or unrecognised audio"), (&bvh, "unsupported or unrecognised audio"), (&empty, "empty file (0 bytes)")] {
+        let out = d.path().join("out");
+        let gen = cli(["generate", "--audio", s(p), "--out", s(&out), "--steps", "1"]);
+        fails(&gen, &[&format!("{}: {why}", p.display())]);
+        assert!(!gen.stderr.contains(&format!("{0}: {0}", p.display())), "the file is named once:\n{}", gen.stderr);
+        assert!(files_in(&out).is_empty(), "nothing written for {}: {:?}", p.display(), files_in(&out));
+        fails(&cli(["features", s(p), "--out", s(&d.path().join("f.safetensors"))]), &[&format!("{}: {why}", p.display())]);
+        assert!(!d.path().join("f.safetensors").exists());
+    }
+    // inspect tells a BVH from audio by its content, whatever the name: take.wav is a BVH.
+    let r = cli(["inspect", s(&bvh)]);
+    assert!(ok(&r).stdout.contains(": BVH"), "{}", r.stdout);
+    fails(&cli(["inspect", s(&text)]), &["notes.wav: unsupported or unrecognised audio", "inspect reads BVH files"]);
+    // Two inputs whose outputs would collide are refused before anything is generated.
+    let other = d.path().join("sub");
+    std::fs::create_dir(&other).unwrap();
+    std::fs::copy(&f.speech, other.join("2_scott_0_1_1.wav")).unwrap();
+    let out = d.path().join("out2");
+    fails(
+        &cli(["generate", "--audio", s(&f.speech), s(&other.join("2_scott_0_1_1.wav")), "--out", s(&out)]),
+        &["would both write", "2_scott_0_1_1.*"],
+    );
+    assert!(files_in(&out).is_empty());
+}
+
+#[test]
+fn an_mp3_named_wav_is_decoded_with_a_warning() {
+    if !unigesture_testkit::tool("lame", &["--version"], "apt-get install lame") {
+        return;
+    }
+    let f = fixture();
+    let d = tmp();
+    let mp3 = d.path().join("talk.wav");
+    let st = Command::new("lame").args(["--quiet", "-b", "64"]).arg(&f.speech).arg(&mp3).status().unwrap();
+    assert!(st.success());
+    let r = cli(["inspect", s(&mp3)]);
+    ok(&r);
+    assert!(r.stdout.contains("container:   mp3"), "{}", r.stdout);
+    let warning = format!("{}: content is MP3 but the file name says .wav; decoded as MP3", mp3.display());
+    assert!(r.stdout.contains(&warning), "{}", r.stdout);
+    let out = d.path().join("out");
+    let r = cli(["generate", "--audio", s(&mp3), "--out", s(&out), "--steps", "1"]);
+    ok(&r);
+    assert!(r.stderr.contains(&format!("warning: {warning}")), "{}", r.stderr);
+    assert_eq!(r.stderr.matches(&*mp3.display().to_string()).count(), 1, "the file is named once:\n{}", r.stderr);
+    assert!(out.join("talk.bvh").is_file() && out.join("talk_face.json").is_file(), "{:?}", files_in(&out));
+    let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("talk_meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["input"]["container"], "mp3");
+}
+
+#[test]
+fn unknown_styles_and_emotions_are_refused() {
+    let f = fixture();
+    let d = tmp();
+    let out = d.path().join("out");
+    let styles = "0=1_wayne, 1=2_scott, 2=3_solomon, 3=4_lawrence";
+    for style in ["nobody", "99", "7"] {
+        fails(&cli(["generate", "--audio", s(&f.speech), "--out", s(&out), "--style", style, "--steps", "1"]), &[&format!("unknown style {style:?}"), styles]);
+    }
+    fails(&cli(["demo", "--out", s(&out), "--seconds", "1", "--steps", "1", "--style", "nobody"]), &["unknown style \"nobody\"", styles]);
+    fails(
+        &cli(["generate", "--audio", s(&f.speech), "--out", s(&out), "--emotion", "happiness", "--steps", "1"]),
+        &["--emotion \"happiness\"", "no emotion-conditioned style table"],
+    );
+    assert!(!files_in(&out).iter().any(|n| n.ends_with(".bvh")), "{:?}", files_in(&out));
+    // A known style by name, id or key picks the same row of the table.
+    for style in ["scott", "2", "2_scott"] {
+        let r = cli(["generate", "--audio", s(&f.speech), "--out", s(&d.path().join(style)), "--style", style, "--steps", "1"]);
+        assert!(ok(&r).stdout.contains("style: 1 = 2_scott (--style"), "{}", r.stdout);
+    }
+}
+
+#[test]
+fn demo_and_generate_write_every_output() {
+    let f = fixture();
+    let d = tmp();
+    let out = d.path().join("demo");
+    let r = cli(["demo", "--out", s(&out), "--seconds", "1", "--steps", "1"]);
+    ok(&r);
+    for ext in [".wav", ".bvh", "_face.json", "_arkit.csv", ".glb", ".npz", ".html", "_preview.png", "_meta.json"] {
+        let p = out.join(format!("demo_speech{ext}"));
+        assert!(p.is_file(), "{} missing; wrote {:?}", p.display(), files_in(&out));
+        assert!(r.stdout.contains(&*p.display().to_string()) || ext == ".wav", "{}", r.stdout);
+    }
+    fails(&cli(["demo", "--out", s(&out), "--seconds", "0.5"]), &["--seconds 0.5 must be between 1 and 600"]);
+    let out = d.path().join("gen");
+    let r = cli(["generate", "--audio", s(&f.speech), "--out", s(&out), "--steps", "1", "--stream", "--fps", "15"]);
+    ok(&r);
+    assert!(r.stdout.contains("time to first chunk"), "{}", r.stdout);
+    let (take, _) = unigesture_motion::Bvh::read(&out.join("2_scott_0_1_1.bvh")).unwrap();
+    assert_eq!((take.fps(), take.frames), (15.0, 45), "3 s at --fps 15");
+    assert!(out.join("2_scott_0_1_1_stream.ndjson").is_file());
+    for (args, msg) in [
+        (vec!["--fps", "0"], "--fps 0 must be a positive number"),
+        (vec!["--sampler", "ddpm", "--steps", "3"], "--steps is for the DDIM sampler"),
+        (vec!["--start", "2", "--end", "1"], "--end 1 s must be after --start 2 s"),
+    ] {
+        let mut a = vec!["generate", "--audio", s(&f.speech), "--out", s(&out)];
+        a.extend(args);
+        fails(&cli(&a), &[msg]);
+    }
+    // --shard keeps every n-th input; an empty shard is not an error.
+    let r = cli(["generate", "--audio", s(&f.speech), "--out", s(&out), "--shard", "1/2"]);
+    assert!(ok(&r).stdout.contains("nothing to do"), "{}", r.stdout);
+}
+
+#[test]
+fn synth_index_inspect_and_features() {
+    let f = fixture();
+    let d = tmp();
+    fails(&cli(["synth", "--out", s(&d.path().join("c")), "--speakers", "0"]), &["--speakers 0 must be 1..=30"]);
+    fails(&cli(["synth", "--out", s(&d.path().join("c")), "--seconds", "1"]), &["--seconds 1 must be in 2..=3600"]);
+    let r = cli(["index", s(&f.corpus)]);
+    assert!(ok(&r).stdout.contains("10 takes (10 complete) from 2 speakers"), "{}", r.stdout);
+    assert!(r.stdout.contains("no problems found"), "{}", r.stdout);
+    let r = cli(["index", s(&f.corpus), "--json", "--split", "paper"]);
+    let j: serde_json::Value = serde_json::from_str(&ok(&r).stdout).unwrap();
+    assert_eq!(j["takes"].as_array().unwrap().len(), 10);
+    assert_eq!(j["scheme"], "paper");
+    for (file, kind) in [("1/1_wayne_0_9_9.bvh", "BVH"), ("1/1_wayne_0_9_9.json", "BEAT face JSON"), ("1/1_wayne_0_9_9.wav", "audio")] {
+        let r = cli(["inspect", s(&f.corpus.join(file))]);
+        assert!(ok(&r).stdout.contains(&format!(": {kind}\n")), "{file}: {}", r.stdout);
+        assert!(r.stdout.contains("problems:   none"), "{file}: {}", r.stdout);
+    }
+    let out = d.path().join("mel.safetensors");
+    let r = cli(["features", s(&f.speech), "--out", s(&out), "--fps", "30"]);
+    assert!(ok(&r).stdout.contains("90 frames x 84 dims at 30.000 fps (mel)"), "{}", r.stdout);
+    assert!(out.is_file());
+    fails(&cli(["features", s(&f.speech), "--out", s(&out), "--fps", "0"]), &["--fps must be a positive number"]);
+    fails(&cli(["features", s(&f.speech), "--out", s(&out), "--encoder", "bogus:dir"]), &["unknown encoder \"bogus\""]);
+    fails(
+        &cli(["features", s(&f.speech), "--out", s(&out), "--encoder", &format!("wav2vec2:{}", d.path().join("none").display())]),
+        &[s(&d.path().join("none"))],
+    );
+}
+
+/// Train a face run into `run` (`config`: tiny, or a file), `steps` steps in all.
+fn train_face(run: &Path, config: &str, steps: u32, extra: &[&str]) -> Run {
+    let steps = steps.to_string();
+    let mut a = vec!["train", "face", "--cache", s(&fixture().cache), "--config", config, "--out", s(run), "--max-steps", &steps, "--quiet"];
+    a.extend_from_slice(extra);
+    cli(&a)
+}
+
+fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v = Vec::new();
+    for name in files_in(dir) {
+        let p = dir.join(&name);
+        if p.is_file() {
+            v.push((name, std::fs::read(p).unwrap()));
+        }
+    }
+    v
+}
+
+#[test]
+fn an_existing_run_needs_resume_and_is_left_untouched() {
+    let d = tmp();
+    let run = d.path().join("face");
+    let r = train_face(&run, "tiny", 1, &[]);
+    assert!(ok(&r).stdout.contains("face: 1 steps (1 now"), "{}", r.stdout);
+    let before = snapshot(&run);
+    assert!(before.iter().any(|(n, _)| n == "args.json") && before.iter().any(|(n, _)| n == "train.json"), "{before:?}");
+    let r = train_face(&run, "tiny", 2, &["--lr", "0.5"]);
+    fails(&r, &[&format!("{}", run.join("checkpoint").display()), "already holds a checkpoint: pass --resume or choose a new run folder"]);
+    assert!(snapshot(&run) == before, "the refused run changed files of the existing one");
+    let r = train_face(&run, "tiny", 2, &["--resume"]);
+    assert!(ok(&r).stdout.contains("face: 2 steps (1 now"), "{}", r.stdout);
+    // Resuming with another network is refused.
+    let r = train_face(&run, s(&face_config(d.path(), 8)), 3, &["--resume"]);
+    fails(&r, &["cannot resume: `model` in train.json differs from the config given now"]);
+}
+
+/// The tiny face config with `channels` TCN channels, fitted to the fixture's cache.
+fn face_config(dir: &Path, channels: usize) -> PathBuf {
+    let r = cli(["train", "config", "face", "--preset", "tiny"]);
+    let mut c: serde_json::Value = serde_json::from_str(&ok(&r).stdout).unwrap();
+    c["model"]["tcn_channels"] = channels.into();
+    c["model"]["audio_dim"] = 84.into();
+    c["model"]["n_styles"] = 2.into();
+    let p = dir.join(format!("face{channels}.json"));
+    std::fs::write(&p, serde_json::to_string(&c).unwrap()).unwrap();
+    p
+}
+
+#[test]
+fn checkpoints_of_the_wrong_shape_are_named() {
+    let f = fixture();
+    let d = tmp();
+    // A training checkpoint of 16 channels resumed into a run of 8.
+    let (a, b) = (d.path().join("a"), d.path().join("b"));
+    ok(&train_face(&a, "tiny", 1, &[]));
+    let face8 = face_config(d.path(), 8);
+    ok(&train_face(&b, s(&face8), 1, &[]));
+    std::fs::remove_dir_all(b.join("checkpoint")).unwrap();
+    copy_dir(&a.join("checkpoint"), &b.join("checkpoint"));
+    let r = train_face(&b, s(&face8), 2, &["--resume"]);
+    fails(&r, &[s(&b.join("checkpoint/step-00000001/model.bpk")), "does not fit the model", "tcn.0.conv1.weight", "[16, 16, 3]"]);
+    // A bundle whose face weights are another network's (2 styles where the bundle has 4).
+    let bundle = d.path().join("bundle");
+    copy_dir(&f.bundle, &bundle);
+    std::fs::copy(a.join("model.safetensors"), bundle.join("face/model.safetensors")).unwrap();
+    let out = d.path().join("out");
+    fails(
+        &cli(["generate", "--audio", s(&f.speech), "--model", s(&bundle), "--out", s(&out)]),
+        &[s(&bundle.join("face/model.safetensors")), "weights do not fit the config", "input.weight"],
+    );
+    fails(&cli(["eval", "--model", s(&bundle), "--data", s(&f.corpus), "--out", s(&out)]), &[s(&bundle.join("face/model.safetensors"))]);
+    assert!(files_in(&out).is_empty());
+    // A bundle without its VQ-VAE weights.
+    copy_dir(&f.bundle.join("face"), &bundle.join("face"));
+    std::fs::remove_file(bundle.join("vqvae/model.safetensors")).unwrap();
+    fails(&cli(["generate", "--audio", s(&f.speech), "--model", s(&bundle), "--out", s(&out)]), &[s(&bundle.join("vqvae/model.safetensors"))]);
+}
+
+#[test]
+fn train_all_bundle_generate_and_eval() {
+    let f = fixture();
+    let d = tmp();
+    let runs = d.path().join("runs");
+    let r = cli(["train", "all", "--cache", s(&f.cache), "--config", "tiny", "--out", s(&runs), "--max-steps", "1", "--quiet"]);
+    ok(&r);
+    for net in ["face", "body", "vqvae", "fgd"] {
+        assert!(r.stdout.contains(&format!("{net}: 1 steps")), "{}", r.stdout);
+        assert!(runs.join(net).join("model.safetensors").is_file(), "{net}");
+    }
+    assert!(r.stdout.contains("2 styles: 1_wayne, 2_scott"), "{}", r.stdout);
+    let bundle = runs.join("bundle");
+    // The bundle generates from speech.
+    let out = d.path().join("gen");
+    let r = cli(["generate", "--audio", s(&f.speech), "--model", s(&bundle), "--out", s(&out), "--steps", "1", "--style", "scott"]);
+    ok(&r);
+    assert!(out.join("2_scott_0_1_1.bvh").is_file());
+    // Assembling from runs of the wrong kind names the run.
+    let rb = |face: &Path| {
+        cli(["train", "bundle", "--face", s(face), "--body", s(&runs.join("body")), "--vqvae", s(&runs.join("vqvae")), "--out", s(&d.path().join("b2"))])
+    };
+    ok(&rb(&runs.join("face")));
+    fails(&rb(&runs.join("body")), &[s(&runs.join("body")), "is a `body` run, expected a `face` run"]);
+    fails(
+        &cli(["train", "body", "--cache", s(&f.cache), "--out", s(&d.path().join("x")), "--encoder", "wav2vec2:dir"]),
+        &["--encoder fine-tunes the face generator's encoder"],
+    );
+    fails(&cli(["train", "config", "nothing"]), &["networks are face, body, vqvae, fgd"]);
+    fails(&cli(["train", "config", "face", "--preset", "huge"]), &["presets are `paper` and `tiny`"]);
+    // eval: the demo bundle on the corpus's test split (2 takes per speaker), one DDIM step.
+    let report = d.path().join("report");
+    let r = cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--steps", "1"]);
+    ok(&r);
+    assert!(r.stderr.contains("4 takes of the test split (0 skipped)"), "{}", r.stderr);
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    assert!(md.contains("UnifiedGesture-F") && md.contains("GT vs GT"), "{md}");
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(report.join("report.json")).unwrap()).unwrap();
+    assert_eq!(j["takes"].as_array().map(Vec::len), Some(4), "{j}");
+    fails(&cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--steps", "0"]), &["--steps must be at least 1"]);
+    let r = cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--split", "bogus"]);
+    assert_eq!(r.code, 2, "{r:?}");
+    assert!(r.stderr.contains("bogus"), "{}", r.stderr);
+}
+
+#[test]
+fn metrics_of_ground_truth_against_itself() {
+    let f = fixture();
+    let d = tmp();
+    let pred = d.path().join("pred");
+    std::fs::create_dir(&pred).unwrap();
+    let mut gt = Vec::new();
+    for take in ["1_wayne_0_1_1", "1_wayne_0_73_73", "2_scott_0_1_1", "2_scott_0_73_73"] {
+        let spk = &take[..1];
+        for ext in ["bvh", "json"] {
+            let src = f.corpus.join(spk).join(format!("{take}.{ext}"));
+            std::fs::copy(&src, pred.join(format!("{take}.{ext}"))).unwrap();
+            gt.push(src);
+        }
+    }
+    let preds: Vec<PathBuf> = files_in(&pred).into_iter().map(|n| pred.join(n)).collect();
+    let json = d.path().join("rows.json");
+    let mut a: Vec<&str> = vec!["metrics", "--json", s(&json), "--gt"];
+    a.extend(gt.iter().map(|p| s(p)));
+    a.push("--pred");
+    a.extend(preds.iter().map(|p| s(p)));
+    let r = cli(&a);
+    ok(&r);
+    assert!(r.stderr.contains("FGD skipped (no --fgd encoder given)"), "{}", r.stderr);
+    let rows: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let row = rows.as_array().and_then(|r| r.first()).unwrap_or(&rows);
+    assert_eq!(row["face_l2"], 0.0, "{row}");
+    assert_eq!(row["lvd"], 0.0, "{row}");
+    assert!((row["cca_global"].as_f64().unwrap() - 1.0).abs() < 1e-9, "{row}");
+    // With the FGD encoder of a bundle.
+    a.extend(["--fgd", s(&f.bundle)]);
+    let r = cli(&a);
+    ok(&r);
+    let rows: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let row = rows.as_array().and_then(|r| r.first()).unwrap_or(&rows);
+    assert!(row["fgd"].as_f64().unwrap().abs() < 1e-6, "{row}");
+    // A prediction without a ground truth of its name.
+    let stray = d.path().join("stray.bvh");
+    std::fs::copy(&gt[0], &stray).unwrap();
+    fails(&cli(["metrics", "--gt", s(&gt[0]), "--pred", s(&stray)]), &[s(&stray), "no ground truth named 'stray'"]);
+}
