@@ -12,15 +12,18 @@
 //! `UNIGESTURE_E2E_UNTRAINED=1` trains face, body and VQ-VAE for a single step (FGD encoder as
 //! usual) and runs the same assertions: they must fail then (recorded below too).
 
+mod common;
+
 use std::time::Instant;
 
 use burn::prelude::*;
 use unigesture_data::synth::{synth_take, write_take, GestureTiming, SynthRules};
-use unigesture_data::{TakeId, SPEAKERS};
+use unigesture_data::{Split, SplitScheme, TakeId, SPEAKERS};
+use unigesture_eval::eval::bundle::BundleFgd;
 use unigesture_eval::eval::run::{run, EvalConfig};
-use unigesture_eval::eval::SystemResult;
+use unigesture_eval::eval::{load_split, EvalSet, SystemResult};
 use unigesture_features::MelFeatures;
-use unigesture_generate::Sampler;
+use unigesture_generate::{Generator, Sampler};
 use unigesture_train::bundle::{assemble, BundleParts};
 use unigesture_train::config::ConfigSource;
 use unigesture_train::prepare::{prepare, PrepareOptions};
@@ -102,8 +105,16 @@ fn e2e_trained_model_beats_the_baselines() {
     let m = &row(&report.systems, "- VQVAE").summary;
     let other = &row(&report.systems, "other take (out of sync)").summary;
     let mean = &row(&report.systems, "mean pose").summary;
-    let gt = &row(&report.systems, "GT vs GT").summary;
-    assert!(v(gt.fgd, "GT FGD").abs() < 1e-6 && v(gt.face_l2, "GT L2") == 0.0, "the ceiling is exact");
+    // The ceiling: the ground truth fed through the model path (with this bundle's FGD encoder)
+    // scores exactly the report's "GT vs GT" row, and that row is FGD 0, CCA 1, L2 / LVD 0.
+    let (takes, _) = load_split(&d("beat"), SplitScheme::Beat, Split::Test, 30.0, None).unwrap();
+    let (train, _) = load_split(&d("beat"), SplitScheme::Beat, Split::Train, 30.0, Some(ec.pca_takes)).unwrap();
+    let train: Vec<_> = train.into_iter().map(|t| t.positions).collect();
+    let bundle = Generator::load(&d("bundle")).unwrap();
+    let fgd = BundleFgd::of(bundle.bundle(), ec.fgd_stride, &Device::flex()).expect("the bundle has an FGD encoder");
+    let set = EvalSet::new(takes, &train, Some(Box::new(fgd))).unwrap();
+    let (oracle, _) = common::oracle_and_gt_rows(&set);
+    common::assert_ceiling(&oracle, row(&report.systems, "GT vs GT"), true);
 
     // Measured on 2026-12-14 (dev profile, 2 cores shared with other builds; the whole test
     // 156-181 s, of which VQ-VAE 88-95 s, eval 33-40 s). Columns: FGD, global CCA on the 225 joint

@@ -186,15 +186,21 @@ fn e2e_bundle_from_all_runs() {
     let wrong = BundleParts { face: d("body"), ..parts.clone() };
     let e = assemble(&wrong, &d("bad"), &dev).unwrap_err().to_string();
     assert!(e.contains("is a `body` run, expected a `face` run"), "{e}");
+    // A face config whose style count disagrees with its weights.
     let cfg_path = d("bundle/face/config.json");
-    let mut cfg: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&cfg_path).unwrap()).unwrap();
+    let good_cfg = std::fs::read(&cfg_path).unwrap();
+    let mut cfg: serde_json::Value = serde_json::from_slice(&good_cfg).unwrap();
     cfg["n_styles"] = 5.into();
     std::fs::write(&cfg_path, serde_json::to_string(&cfg).unwrap()).unwrap();
     let e = Bundle::load(&d("bundle"), &dev).unwrap_err().to_string();
-    assert!(e.contains("face"), "{e}");
+    assert!(e.contains("bundle/face/model.safetensors") && e.contains("do not fit the config"), "{e}");
+    // Restored, the bundle loads again; then only the VQ-VAE weights are missing.
+    std::fs::write(&cfg_path, &good_cfg).unwrap();
+    Bundle::load(&d("bundle"), &dev).unwrap();
     std::fs::remove_file(d("bundle/vqvae/model.safetensors")).unwrap();
-    let e = Bundle::load(&d("bundle"), &dev).unwrap_err().to_string();
-    assert!(e.contains("vqvae") || e.contains("face"), "{e}");
+    let Err(e) = Bundle::load(&d("bundle"), &dev).map(|_| ()) else { panic!("a bundle without vqvae/model.safetensors loaded") };
+    let e = e.to_string();
+    assert!(e.contains("bundle/vqvae/model.safetensors") && !e.contains("bundle/face"), "{e}");
 }
 
 #[test]

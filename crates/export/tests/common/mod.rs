@@ -278,14 +278,15 @@ fn changed_pixels(a: &(u32, u32, Vec<u8>), b: &(u32, u32, Vec<u8>), rect: (u32, 
     n
 }
 
-/// Load the page at two times, screenshot both, and check the figure moved, the page drew
-/// without errors, and nothing was fetched from the network.
+/// Load the page at `t0`, `t1` and `t0` again, screenshot each, and check: the page drew without
+/// errors, the figure moved between `t0` and `t1`, and the two loads at `t0` are the same
+/// picture (what a seek shows depends on the time asked for, not on load timing).
 pub fn check_html_in_chromium(page: &Path, t0: f32, t1: f32, fps: f32) {
     let Some(bin) = chromium() else { return };
     let d = tmp();
     let url = |t: f32| format!("file://{}?t={t}", page.display());
     let mut shots = Vec::new();
-    for (i, t) in [t0, t1].into_iter().enumerate() {
+    for (i, t) in [t0, t1, t0].into_iter().enumerate() {
         let shot = d.path().join(format!("shot{i}.png"));
         let out = chromium_run(&bin, &[format!("--screenshot={}", shot.display())], &url(t));
         let errs = console_errors(&String::from_utf8_lossy(&out.stderr));
@@ -299,8 +300,9 @@ pub fn check_html_in_chromium(page: &Path, t0: f32, t1: f32, fps: f32) {
     // the figure canvas: 560×520 at (8, ~38) under the header
     let fig = changed_pixels(&shots[0], &shots[1], (8, 40, 568, 555));
     assert!(fig > 200, "only {fig} pixels of the figure changed between t={t0} and t={t1}");
-    let same = changed_pixels(&shots[0], &shots[0], (0, 0, 900, 700));
-    assert_eq!(same, 0);
+    assert_eq!((shots[2].0, shots[2].1), (900, 700));
+    let same = changed_pixels(&shots[0], &shots[2], (0, 0, 900, 700));
+    assert_eq!(same, 0, "{same} pixels differ between two loads at t={t0}");
     let (frame, clock) = page_status(&bin, &url(t1));
     assert_eq!(frame, (t1 * fps + 1e-4).floor() as usize, "seek to t={t1} shows frame {frame}");
     assert_eq!(clock, "paused");
