@@ -2,7 +2,8 @@
 //! Debian package's files, a tool on the `PATH`, weights downloaded by `.ci/run`):
 //!
 //! - when it is there, the test runs;
-//! - when it is missing, the test prints `SKIP <test>: <why>` to stderr and returns (passes);
+//! - when it is missing, the test prints `SKIP <test>: <why>` to stderr (past the harness's
+//!   output capture, so it shows in every run) and returns (passes);
 //! - under `CI=true` or `UNIGESTURE_REQUIRE_TOOLS=1` a missing input fails the test instead, so
 //!   a CI run whose install broke cannot pass without testing.
 //!
@@ -38,7 +39,10 @@ pub fn missing(why: impl std::fmt::Display) {
     if strict() {
         panic!("{test}: {why} (CI=true or UNIGESTURE_REQUIRE_TOOLS=1: a missing external input fails the test)");
     }
-    eprintln!("SKIP {test}: {why}");
+    // Straight to the process's stderr, past the test harness's output capture, so the line
+    // shows in a plain `cargo test` run (and `.ci/run` counts it).
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stderr().lock(), "SKIP {test}: {why}");
 }
 
 /// `path` if it exists; otherwise [`missing`] with `"<path> absent (<how>)"` and `None`.
