@@ -1,7 +1,7 @@
 //! Helpers shared by the tests: each output read back by an independent program: the Khronos glTF validator (npm
 //! `gltf-validator` in tests/js, `npm ci` there), the `gltf` crate, assimp (`assimp-utils`),
-//! NumPy, and headless Chromium. A test whose tool is absent prints SKIP and passes, unless
-//! UNIGESTURE_REQUIRE_TOOLS is set (then it fails).
+//! NumPy, and headless Chromium. A test whose tool is absent follows the workspace's skip rule
+//! (crates/testkit: `SKIP <test>: <why>`, a failure under `CI=true` or `UNIGESTURE_REQUIRE_TOOLS=1`).
 
 #![allow(dead_code)]
 
@@ -10,13 +10,10 @@ use std::process::Command;
 
 use unigesture_export::{fixture, Clip};
 
-/// A tool is missing: print SKIP, or fail when UNIGESTURE_REQUIRE_TOOLS is set (for CI, so that
-/// a missing install cannot pass silently).
+/// A tool is missing: the workspace's skip rule ([`unigesture_testkit::missing`]).
+#[track_caller]
 pub fn skip(msg: &str) {
-    if std::env::var_os("UNIGESTURE_REQUIRE_TOOLS").is_some() {
-        panic!("UNIGESTURE_REQUIRE_TOOLS is set but {msg}");
-    }
-    eprintln!("SKIP: {msg}");
+    unigesture_testkit::missing(msg);
 }
 
 pub fn tmp() -> tempfile::TempDir {
@@ -281,14 +278,15 @@ fn changed_pixels(a: &(u32, u32, Vec<u8>), b: &(u32, u32, Vec<u8>), rect: (u32, 
     n
 }
 
-/// Load the page at two times, screenshot both, and check the figure moved, the page drew
-/// without errors, and nothing was fetched from the network.
+/// Load the page at `t0`, `t1` and `t0` again, screenshot each, and check: the page drew without
+/// errors, the figure moved between `t0` and `t1`, and the two loads at `t0` are the same
+/// picture (what a seek shows depends on the time asked for, not on load timing).
 pub fn check_html_in_chromium(page: &Path, t0: f32, t1: f32, fps: f32) {
     let Some(bin) = chromium() else { return };
     let d = tmp();
     let url = |t: f32| format!("file://{}?t={t}", page.display());
     let mut shots = Vec::new();
-    for (i, t) in [t0, t1].into_iter().enumerate() {
+    for (i, t) in [t0, t1, t0].into_iter().enumerate() {
         let shot = d.path().join(format!("shot{i}.png"));
         let out = chromium_run(&bin, &[format!("--screenshot={}", shot.display())], &url(t));
         let errs = console_errors(&String::from_utf8_lossy(&out.stderr));
@@ -302,8 +300,9 @@ pub fn check_html_in_chromium(page: &Path, t0: f32, t1: f32, fps: f32) {
     // the figure canvas: 560×520 at (8, ~38) under the header
     let fig = changed_pixels(&shots[0], &shots[1], (8, 40, 568, 555));
     assert!(fig > 200, "only {fig} pixels of the figure changed between t={t0} and t={t1}");
-    let same = changed_pixels(&shots[0], &shots[0], (0, 0, 900, 700));
-    assert_eq!(same, 0);
+    assert_eq!((shots[2].0, shots[2].1), (900, 700));
+    let same = changed_pixels(&shots[0], &shots[2], (0, 0, 900, 700));
+    assert_eq!(same, 0, "{same} pixels differ between two loads at t={t0}");
     let (frame, clock) = page_status(&bin, &url(t1));
     assert_eq!(frame, (t1 * fps + 1e-4).floor() as usize, "seek to t={t1} shows frame {frame}");
     assert_eq!(clock, "paused");
