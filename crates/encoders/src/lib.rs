@@ -58,7 +58,7 @@ impl From<EncoderError> for FeatureError {
     }
 }
 
-/// The burn device the encoders run on (flex CPU backend).
+/// The default burn device of the encoders (flex CPU backend); [`from_spec_on`] takes any.
 pub fn device() -> burn::prelude::Device {
     burn::prelude::Device::flex()
 }
@@ -73,20 +73,24 @@ pub fn device() -> burn::prelude::Device {
 /// The `@LAYER` suffix is read only when what follows the last `@` is a number, so folders
 /// with `@` in their names still work.
 pub fn from_spec(spec: &str) -> Result<Box<dyn AudioFeatures>, EncoderError> {
+    from_spec_on(spec, &device())
+}
+
+/// [`from_spec`] with the pretrained encoders on `dev` (the `mel` front end is host code).
+pub fn from_spec_on(spec: &str, dev: &burn::prelude::Device) -> Result<Box<dyn AudioFeatures>, EncoderError> {
     let spec_trim = spec.trim();
     if spec_trim == "mel" {
         return Ok(Box::new(unigesture_features::MelFeatures::default()));
     }
     let (kind, path, layer) = split_spec(spec)?;
-    let dev = device();
     match kind {
         "whisper" => {
-            let enc = WhisperEncoder::load(&path, &dev)?;
+            let enc = WhisperEncoder::load(&path, dev)?;
             Ok(Box::new(WhisperFeatures::new(enc, layer, ChunkConfig::whisper_default(), spec_trim)?))
         }
         other => {
             let family = Family::from_name(other).expect("split_spec accepts only known kinds");
-            let enc = SpeechEncoder::load(&path, family, &dev)?;
+            let enc = SpeechEncoder::load(&path, family, dev)?;
             Ok(Box::new(SpeechFeatures::new(enc, layer, ChunkConfig::default(), spec_trim)?))
         }
     }

@@ -102,14 +102,24 @@ fn write_if_needed(path: &std::path::Path, bytes: &[u8]) -> Result<(), GenerateE
     Ok(())
 }
 
-/// The embedded demo bundle, loaded.
+/// The embedded demo bundle, loaded (flex CPU device).
 pub fn demo_bundle() -> Result<Bundle, GenerateError> {
-    Ok(Bundle::load(&demo_bundle_dir()?, &burn::prelude::Device::flex())?)
+    demo_bundle_on(&burn::prelude::Device::flex())
 }
 
-/// A generator on the embedded demo bundle (label "embedded demo bundle <hash>").
+/// The embedded demo bundle, loaded onto `device`.
+pub fn demo_bundle_on(device: &burn::prelude::Device) -> Result<Bundle, GenerateError> {
+    Ok(Bundle::load(&demo_bundle_dir()?, device)?)
+}
+
+/// A generator on the embedded demo bundle (label "embedded demo bundle <hash>"), flex CPU device.
 pub fn demo_generator() -> Result<Generator, GenerateError> {
-    let mut g = Generator::new(demo_bundle()?)?;
+    demo_generator_on(&burn::prelude::Device::flex())
+}
+
+/// [`demo_generator`] on `device`.
+pub fn demo_generator_on(device: &burn::prelude::Device) -> Result<Generator, GenerateError> {
+    let mut g = Generator::new_on(demo_bundle_on(device)?, device)?;
     g.label = format!("embedded demo bundle {}", &digest()[..16]);
     Ok(g)
 }

@@ -17,9 +17,10 @@
 //!  ─► denormalise with the bundle's motion stats; face weights clamped to [0, 1]
 //!  ─► BodyMotion (6D → rotations, Gram-Schmidt) + FaceAnim, at the bundle's fps
 //! ```
-//! Everything runs on the flex CPU backend without autodiff, so dropout is inactive and the only
-//! randomness is the diffusion noise: the same bundle, audio, options and seed give bit-identical
-//! output.
+//! Everything runs without autodiff on the device the bundle was loaded on ([`Generator::load_on`];
+//! the flex CPU backend by default), so dropout is inactive and the only randomness is the
+//! diffusion noise, drawn on the host: the same bundle, audio, options, seed and device give
+//! bit-identical output, and another device the same output up to its floating-point rounding.
 //!
 //! # Streaming ([`Generator::generate_streaming`])
 //! The callback receives each run of body frames as soon as the diffusion sampler has made it
@@ -191,16 +192,22 @@ pub struct Generator {
     pub label: String,
 }
 
-fn front(bundle: &Bundle, spec: &str) -> Result<Box<dyn AudioFeatures>> {
-    unigesture_encoders::from_spec(spec)
+fn front(bundle: &Bundle, spec: &str, device: &Device) -> Result<Box<dyn AudioFeatures>> {
+    unigesture_encoders::from_spec_on(spec, device)
         .map_err(|e| GenerateError::Bundle { dir: bundle.dir.clone(), problem: format!("audio features {spec:?}: {e}") })
 }
 
 impl Generator {
     /// A generator for `bundle` (loaded on the flex CPU device).
     pub fn new(bundle: Bundle) -> Result<Self> {
+        Self::new_on(bundle, &Device::flex())
+    }
+
+    /// A generator for `bundle`, loaded on `device` (`Bundle::load(dir, device)`); pretrained
+    /// feature encoders named by the bundle run there too.
+    pub fn new_on(bundle: Bundle, device: &Device) -> Result<Self> {
         let face_front: Box<dyn AudioFeatures> = match &bundle.face_encoder {
-            None => front(&bundle, &bundle.face_audio.spec)?,
+            None => front(&bundle, &bundle.face_audio.spec, device)?,
             Some(fe) => Box::new(
                 unigesture_encoders::SpeechFeatures::new(
                     fe.encoder.clone(),
@@ -211,7 +218,8 @@ impl Generator {
                 .map_err(|e| GenerateError::Bundle { dir: bundle.dir.clone(), problem: format!("face encoder: {e}") })?,
             ),
         };
-        let body_front = if bundle.body_audio.spec == bundle.face_audio.spec { None } else { Some(front(&bundle, &bundle.body_audio.spec)?) };
+        let body_front =
+            if bundle.body_audio.spec == bundle.face_audio.spec { None } else { Some(front(&bundle, &bundle.body_audio.spec, device)?) };
         for (part, f, want) in [
             ("face", &face_front, bundle.face_config.audio_dim),
             ("body", body_front.as_ref().unwrap_or(&face_front), bundle.body_config.audio_dim),
@@ -225,12 +233,22 @@ impl Generator {
         }
         let diffusion = GaussianDiffusion::cosine(bundle.meta.diffusion_steps);
         let label = bundle.dir.display().to_string();
-        Ok(Self { bundle, face_front, body_front, diffusion, device: Device::flex(), label })
+        Ok(Self { bundle, face_front, body_front, diffusion, device: device.clone(), label })
     }
 
-    /// Load the bundle folder `dir` and build a generator.
+    /// Load the bundle folder `dir` and build a generator (flex CPU device).
     pub fn load(dir: &std::path::Path) -> Result<Self> {
-        Self::new(Bundle::load(dir, &Device::flex())?)
+        Self::load_on(dir, &Device::flex())
+    }
+
+    /// Load the bundle folder `dir` onto `device` and build a generator there.
+    pub fn load_on(dir: &std::path::Path, device: &Device) -> Result<Self> {
+        Self::new_on(Bundle::load(dir, device)?, device)
+    }
+
+    /// The device the networks run on.
+    pub fn device(&self) -> &Device {
+        &self.device
     }
 
     pub fn bundle(&self) -> &Bundle {
@@ -453,23 +471,36 @@ pub fn trim(wav: &Waveform, start: Option<f64>, end: Option<f64>) -> Result<Wave
 /// A bundle with freshly initialised (random) networks of the given configurations, identity
 /// statistics, `n_styles` styles named `"{i}_style{i}"` and the ARKit face names: for speed
 /// benchmarks and shape tests, never for results. Audio widths come from `spec`'s front end.
+/// The networks are on the flex CPU device ([`random_bundle_on`] takes one).
 pub fn random_bundle(
+    spec: &str,
+    face: unigesture_models::face::FaceGeneratorConfig,
+    body: unigesture_models::body::BodyDenoiserConfig,
+    vqvae: unigesture_models::vqvae::VqVaeConfig,
+    n_styles: usize,
+    diffusion_steps: usize,
+) -> Result<Bundle> {
+    random_bundle_on(spec, face, body, vqvae, n_styles, diffusion_steps, &Device::flex())
+}
+
+/// [`random_bundle`] with the networks initialised on `dev`.
+pub fn random_bundle_on(
     spec: &str,
     mut face: unigesture_models::face::FaceGeneratorConfig,
     body: unigesture_models::body::BodyDenoiserConfig,
     vqvae: unigesture_models::vqvae::VqVaeConfig,
     n_styles: usize,
     diffusion_steps: usize,
+    dev: &Device,
 ) -> Result<Bundle> {
     use unigesture_models::stats::NormStats;
     use unigesture_train::bundle::{AudioPart, BundleMeta, PartInfo, BUNDLE_VERSION};
     let dir = PathBuf::from(format!("random:{spec}"));
-    let fe = unigesture_encoders::from_spec(spec).map_err(|e| GenerateError::Bundle { dir: dir.clone(), problem: e.to_string() })?;
+    let fe = unigesture_encoders::from_spec_on(spec, dev).map_err(|e| GenerateError::Bundle { dir: dir.clone(), problem: e.to_string() })?;
     let a = fe.dim();
     face.audio_dim = a;
     face.n_styles = n_styles;
     let body = body.with_audio_dim(a).with_n_styles(n_styles);
-    let dev = Device::flex();
     let dims = unigesture_train::cache::Dims { body: body.pose_dim, face: face.out_dim, audio: a };
     let part = || PartInfo { audio_features: spec.to_string(), dims };
     let meta = BundleMeta {
@@ -489,14 +520,14 @@ pub fn random_bundle(
         meta,
         body_stats: NormStats::identity(body.pose_dim),
         face_stats: NormStats::identity(face.out_dim),
-        face: face.init(&dev),
+        face: face.init(dev),
         face_config: face.clone(),
         face_audio: AudioPart { spec: spec.to_string(), stats: NormStats::identity(a) },
         face_encoder: None,
-        body: body.init(&dev),
+        body: body.init(dev),
         body_config: body.clone(),
         body_audio: AudioPart { spec: spec.to_string(), stats: NormStats::identity(a) },
-        vqvae: vqvae.init(&dev),
+        vqvae: vqvae.init(dev),
         vqvae_config: vqvae,
         fgd: None,
     })

@@ -3,6 +3,7 @@
 
 pub mod attention;
 pub mod body;
+pub mod device;
 pub mod diffusion;
 pub mod face;
 pub mod fgd;

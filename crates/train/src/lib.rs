@@ -3,7 +3,8 @@
 //!
 //! - [`cache`]: the cache layout (`meta.json`, per-take safetensors, stats);
 //! - [`dataset`]: [`dataset::CacheDataset`] and its windows;
-//! - [`trainer`]: the generic loop ([`trainer::Task`], [`trainer::train`]);
+//! - [`trainer`]: the generic loop ([`trainer::Task`], [`trainer::train`]); [`parallel`]: its
+//!   step on one device or data-parallel over several;
 //! - [`tasks`]: face, body (and VQ-VAE, FGD) configs, tasks and `train_*` entry points;
 //! - [`checkpoint`], [`curves`], [`optim`], [`run`]: what the loop writes and uses.
 
@@ -16,6 +17,7 @@ pub mod curves;
 pub mod dataset;
 pub mod error;
 pub mod optim;
+pub mod parallel;
 pub mod prepare;
 pub mod run;
 pub mod tasks;

@@ -8,6 +8,10 @@
 //! `n` therefore repeats exactly the steps `n..` of an uninterrupted run. The backend generator
 //! is process-global, so training runs in one process are serialised by a lock.
 //!
+//! Devices: [`RunOptions::devices`] (the CPU by default). The model is initialised on the CPU
+//! and moved to the first device, so the initial weights do not depend on the device; with
+//! several devices each step is data-parallel ([`crate::parallel`]).
+//!
 //! Validation: at the end of each epoch, the mean loss over (up to `max_valid_batches`) batches
 //! of the validation split in order, with the model in `valid()` mode and fixed seeds.
 
@@ -17,7 +21,6 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::GradientsParams;
 use burn::prelude::*;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::{RngCore, SeedableRng};
@@ -98,6 +101,9 @@ pub struct RunOptions {
     /// Stop (with a checkpoint, as on Ctrl-C) once this many steps are completed in total; the
     /// schedule still plans for the full run, so a later `--resume` continues it exactly.
     pub pause_at_step: Option<u64>,
+    /// The devices to train on (plain or autodiff, at least one); the first holds the model and
+    /// the optimiser, and validation runs there.
+    pub devices: Vec<Device>,
 }
 
 impl RunOptions {
@@ -109,6 +115,7 @@ impl RunOptions {
             stop: Arc::new(AtomicBool::new(false)),
             label: "train".into(),
             pause_at_step: None,
+            devices: vec![Device::flex()],
         }
     }
 }
@@ -214,14 +221,20 @@ pub fn train<T: Task>(
     if n == 0 {
         return Err(TrainError::config("training config", "the train split yields no windows (takes shorter than the window?)"));
     }
-    let base = Device::flex();
-    let ad = base.clone().autodiff();
+    if opts.devices.is_empty() {
+        return Err(TrainError::config("training config", "no device to train on"));
+    }
+    let devices: Vec<Device> = opts.devices.iter().map(|d| d.clone().autodiff()).collect();
+    let ad = devices[0].clone();
+    let base = ad.clone().inner();
+    let host = Device::flex().autodiff();
     let (spe, b) = steps_per_epoch(n, cfg.batch);
     let total = total_steps(n, cfg);
     let ckpt_dir = opts.run_dir.join("checkpoint");
 
-    ad.seed(cfg.seed);
-    let model = init(&ad);
+    host.seed(cfg.seed);
+    let model = init(&host);
+    let model = if host == ad { model } else { model.fork(&ad) };
     let optim = optim_cfg.build();
     let (mut model, mut optim, mut state) = if opts.resume && checkpoint::exists(&ckpt_dir) {
         let loaded = checkpoint::load(&ckpt_dir)?;
@@ -265,17 +278,16 @@ pub fn train<T: Task>(
             perm = Some((epoch, epoch_permutation(cfg.seed, epoch, n)));
         }
         let idx = &perm.as_ref().unwrap().1[k * b..(k + 1) * b];
-        let batch = task.batch(Part::Train, idx);
         let s = mix(cfg.seed, step);
-        ad.seed(s);
+        for (j, d) in devices.iter().enumerate().rev() {
+            d.seed(if j == 0 { s } else { mix(s, j as u64) });
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(s);
-        let loss = task.loss(&model, &batch, &ad, &mut rng);
-        let lv: f32 = loss.clone().into_scalar();
+        let (lv, mut grads) = crate::parallel::loss_and_grads(task, &model, idx, &devices, &mut rng);
         if !lv.is_finite() {
             pb.abandon();
             return Err(TrainError::Diverged { step, loss: lv });
         }
-        let mut grads = GradientsParams::from_grads(loss.backward(), &model);
         let gn = match optim_cfg.grad_clip_norm {
             Some(c) => {
                 let (m, gn) = clip_global_norm(model, &mut grads, c);

@@ -44,7 +44,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     unigesture_audio::write_wav(&wav_path, &take.audio, 16)?;
     println!("speech-like sample: {} ({:.1} s, synthesised)", wav_path.display(), take.audio.duration_s());
 
-    let g = load_generator(None)?;
+    let g = load_generator(None, &args.gen.device)?;
     println!("model: {} (trained on the synthetic corpus only; see assets/demo/README.md)", g.label);
     let opts = args.gen.options(&g, false)?;
     let (wav, _) = unigesture_audio::load_speech(&wav_path)?;

@@ -53,6 +53,8 @@ pub struct Args {
     /// FGD window stride in frames (0: a quarter of the encoder's window).
     #[arg(long, default_value_t = 0)]
     pub fgd_stride: usize,
+    #[command(flatten)]
+    pub device: super::device::DeviceArg,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -76,6 +78,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     cfg.limit = a.limit;
     cfg.pca_takes = a.pca_takes;
     cfg.fgd_stride = a.fgd_stride;
+    cfg.device = a.device.one("eval")?;
     let (report, files) = run_eval(&cfg, &mut |p| match p {
         Progress::Loaded { takes, skipped, pca_takes } => {
             eprintln!("{takes} takes of the {} split ({skipped} skipped); PCA fitted on {pca_takes} takes", cfg.split)

@@ -26,6 +26,8 @@ pub struct Args {
     /// Output file (.safetensors).
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub device: super::device::DeviceArg,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -37,7 +39,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (wav, _decoded) = unigesture_audio::load_speech(&args.audio)
         .with_context(|| format!("reading audio {}", args.audio.display()))?;
     let front: Box<dyn AudioFeatures> =
-        unigesture_encoders::from_spec(&args.encoder).with_context(|| format!("loading encoder {:?}", args.encoder))?;
+        unigesture_encoders::from_spec_on(&args.encoder, &args.device.one("features")?)
+            .with_context(|| format!("loading encoder {:?}", args.encoder))?;
     let t0 = std::time::Instant::now();
     let m = match args.fps {
         Some(fps) => {

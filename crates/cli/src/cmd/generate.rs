@@ -89,6 +89,8 @@ pub struct GenArgs {
     /// The paper's "- VQVAE" ablation: output the face and body generators' results directly.
     #[arg(long)]
     pub no_fusion: bool,
+    #[command(flatten)]
+    pub device: super::device::DeviceArg,
 }
 
 impl GenArgs {
@@ -114,11 +116,12 @@ impl GenArgs {
     }
 }
 
-/// Load the bundle of `--model`, or the embedded demo bundle.
-pub fn load_generator(model: Option<&PathBuf>) -> anyhow::Result<Generator> {
+/// Load the bundle of `--model`, or the embedded demo bundle, onto `--device`.
+pub fn load_generator(model: Option<&PathBuf>, device: &super::device::DeviceArg) -> anyhow::Result<Generator> {
+    let dev = device.one("generation")?;
     match model {
-        Some(dir) => Generator::load(dir).with_context(|| format!("loading model bundle {}", dir.display())),
-        None => unigesture_generate::embedded::demo_generator().context("loading the embedded demo bundle"),
+        Some(dir) => Generator::load_on(dir, &dev).with_context(|| format!("loading model bundle {}", dir.display())),
+        None => unigesture_generate::embedded::demo_generator_on(&dev).context("loading the embedded demo bundle"),
     }
 }
 
@@ -158,7 +161,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             bail!("--fps {fps} must be a positive number");
         }
     }
-    let g = load_generator(args.model.as_ref())?;
+    let g = load_generator(args.model.as_ref(), &args.gen.device)?;
     println!("model: {}", g.label);
     let opts = args.gen.options(&g, false)?;
     let out_opts = OutputOptions { preview: args.preview, ..OutputOptions::default() };

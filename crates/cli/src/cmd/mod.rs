@@ -1,4 +1,5 @@
 pub mod demo;
+pub mod device;
 pub mod generate;
 pub mod index;
 pub mod synth;

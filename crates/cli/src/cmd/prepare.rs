@@ -31,11 +31,13 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    #[command(flatten)]
+    pub device: super::device::DeviceArg,
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let split: SplitScheme = args.split.parse().map_err(anyhow::Error::msg)?;
-    let features = crate::cmd::train::audio_front_end(&args.audio_features)?;
+    let features = crate::cmd::train::audio_front_end(&args.audio_features, &args.device.one("prepare")?)?;
     let mut o = PrepareOptions::new(&args.data, &args.out);
     o.split = split;
     o.fps = args.fps;

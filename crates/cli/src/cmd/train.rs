@@ -88,6 +88,8 @@ struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    #[command(flatten)]
+    device: super::device::DeviceArg,
 }
 
 #[derive(clap::Args)]
@@ -105,9 +107,10 @@ struct BundleArgs {
     out: PathBuf,
 }
 
-/// The audio front end named by `spec` (see `unigesture_encoders::from_spec`).
-pub fn audio_front_end(spec: &str) -> anyhow::Result<Box<dyn AudioFeatures>> {
-    unigesture_encoders::from_spec(spec).with_context(|| format!("loading the audio front end {spec:?}"))
+/// The audio front end named by `spec` (see `unigesture_encoders::from_spec`), its pretrained
+/// encoder (if any) on `device`.
+pub fn audio_front_end(spec: &str, device: &Device) -> anyhow::Result<Box<dyn AudioFeatures>> {
+    unigesture_encoders::from_spec_on(spec, device).with_context(|| format!("loading the audio front end {spec:?}"))
 }
 
 fn stop_flag() -> Arc<AtomicBool> {
@@ -136,13 +139,14 @@ impl TrainArgs {
         }
     }
 
-    fn options(&self, run: &Path, label: &str, stop: &Arc<AtomicBool>) -> RunOptions {
+    fn options(&self, run: &Path, label: &str, stop: &Arc<AtomicBool>) -> anyhow::Result<RunOptions> {
         let mut o = RunOptions::new(run);
+        o.devices = self.device.all()?;
         o.resume = self.resume;
         o.show_progress = !self.quiet;
         o.stop = stop.clone();
         o.label = label.into();
-        o
+        Ok(o)
     }
 }
 
@@ -175,7 +179,7 @@ fn print_report(what: &str, r: &TrainReport) {
 fn train_one(which: &str, a: &TrainArgs, run: &Path, stop: &Arc<AtomicBool>) -> anyhow::Result<TrainReport> {
     let src = ConfigSource::parse(&a.config);
     let ov = a.overrides();
-    let o = a.options(run, which, stop);
+    let o = a.options(run, which, stop)?;
     std::fs::create_dir_all(run).with_context(|| format!("creating {}", run.display()))?;
     write_args(run)?;
     let ctx = || format!("training {which} from {} into {}", a.cache.display(), run.display());

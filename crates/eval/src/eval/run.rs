@@ -38,6 +38,8 @@ pub struct EvalConfig {
     pub pca_takes: usize,
     /// FGD window stride in frames (0: a quarter window).
     pub fgd_stride: usize,
+    /// Where the networks run (generation and the FGD encoder).
+    pub device: Device,
 }
 
 impl EvalConfig {
@@ -56,6 +58,7 @@ impl EvalConfig {
             limit: None,
             pca_takes: 40,
             fgd_stride: 0,
+            device: Device::flex(),
         }
     }
 }
@@ -77,7 +80,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     let bundle_err = |dir: &Path, e: &dyn std::fmt::Display| EvalError::File { path: dir.to_path_buf(), message: e.to_string() };
     let mut generators = Vec::new();
     for dir in &cfg.models {
-        generators.push((dir.clone(), Generator::load(dir).map_err(|e| bundle_err(dir, &e))?));
+        generators.push((dir.clone(), Generator::load_on(dir, &cfg.device).map_err(|e| bundle_err(dir, &e))?));
     }
     let fps = generators[0].1.fps();
     for (dir, g) in &generators[1..] {
@@ -85,7 +88,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             return Err(bundle_err(dir, &format!("runs at {} fps, {} at {fps} fps", g.fps(), cfg.models[0].display())));
         }
     }
-    let device = Device::flex();
+    let device = cfg.device.clone();
     let fgd_from = generators.iter().find(|(_, g)| g.bundle().fgd.is_some());
     let fgd: Option<Box<dyn LatentEncoder>> =
         fgd_from.and_then(|(_, g)| BundleFgd::of(g.bundle(), cfg.fgd_stride, &device)).map(|e| Box::new(e) as Box<dyn LatentEncoder>);
@@ -108,7 +111,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
         let variants: &[bool] = if cfg.ablate_vqvae { &[true, false] } else { &[true] };
         let mut g = Some(g);
         for (k, &fusion) in variants.iter().enumerate() {
-            let gen = if k + 1 == variants.len() { g.take().expect("generator") } else { Generator::load(&dir).map_err(|e| bundle_err(&dir, &e))? };
+            let gen = if k + 1 == variants.len() { g.take().expect("generator") } else { Generator::load_on(&dir, &cfg.device).map_err(|e| bundle_err(&dir, &e))? };
             let sys = GeneratorSystem::new(gen, GenerateOptions { fusion, ..options.clone() });
             let description = format!(
                 "bundle `{}`, {}, guidance {}, {} seed(s) from {}{}",

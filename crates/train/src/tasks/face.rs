@@ -200,7 +200,8 @@ pub fn train_face(cache: &Path, cfg_src: &ConfigSource, adjust: impl FnOnce(&mut
     let out = trainer::train(&task, |d| encoder::EncodedFace { encoder: start, face: cfg.model.init(d) }, &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
     let m = out.model.valid();
     m.face.save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
-    let tuned = unigesture_encoders::SpeechEncoder { model: m.encoder, device: Device::flex(), ..enc };
+    let device = opts.devices.first().cloned().unwrap_or_else(Device::flex).inner();
+    let tuned = unigesture_encoders::SpeechEncoder { model: m.encoder, device, ..enc };
     let edir = opts.run_dir.join(ENCODER_DIR);
     tuned.save(&edir).map_err(|e| TrainError::record(&edir, e))?;
     let e = cfg.encoder.as_ref().expect("encoder config");
