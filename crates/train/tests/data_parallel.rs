@@ -13,9 +13,9 @@ use unigesture_train::config::ConfigSource;
 use unigesture_train::tasks::{face, fgd};
 use unigesture_train::trainer::{LoopConfig, RunOptions};
 
-/// Measured: the largest relative difference over these runs is printed; float summation
-/// order alone gives ~1e-6 here, so 1e-4 leaves room without hiding a wrong scaling
-/// (halving or doubling a shard's gradient moves the second step's loss by percent).
+/// Measured on this machine: largest relative difference 1.9e-7 (loss) over these runs (float
+/// summation order); 1e-4 leaves room for other CPUs without hiding a wrong scaling (a shard's
+/// gradient counted twice or at full weight moves the gradient norm by tens of percent).
 const REL: f32 = 1e-4;
 
 fn short(l: &mut LoopConfig) {

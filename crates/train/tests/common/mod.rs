@@ -40,18 +40,25 @@ pub fn losses(run: &Path) -> Vec<(f32, f32)> {
         .collect()
 }
 
-/// Every step's loss of `got` within `rel` (relative) of `want`'s; returns the largest
-/// relative difference, printed for the record.
+/// Every step's loss and gradient norm (before clipping) of `got` within `rel` (relative) of
+/// `want`'s; returns the largest relative difference, printed for the record. The gradient
+/// norm checks the gradients' scale, which Adam's normalised update would hide from the losses.
 pub fn assert_losses_close(what: &str, got: &[(f32, f32)], want: &[(f32, f32)], rel: f32) -> f32 {
     assert_eq!(got.len(), want.len(), "{what}: step counts");
     assert!(!want.is_empty(), "{what}: no steps");
     let mut worst = 0.0f32;
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        assert!(g.0.is_finite(), "{what}: step {i} loss {}", g.0);
-        let d = (g.0 - w.0).abs() / w.0.abs().max(1e-6);
-        worst = worst.max(d);
-        assert!(d <= rel, "{what}: step {i} loss {} vs {} (relative {d:e} > {rel})", g.0, w.0);
+        for (name, a, b) in [("loss", g.0, w.0), ("gradient norm", g.1, w.1)] {
+            assert!(a.is_finite(), "{what}: step {i} {name} {a}");
+            let d = (a - b).abs() / b.abs().max(1e-6);
+            worst = worst.max(d);
+            assert!(d <= rel, "{what}: step {i} {name} {a} vs {b} (relative {d:e} > {rel})");
+        }
     }
-    println!("{what}: {} steps, losses {:?}, largest relative difference {worst:.3e}", want.len(), want.iter().map(|w| w.0).collect::<Vec<_>>());
+    println!(
+        "{what}: {} steps, losses {:?}, largest relative difference (loss, gradient norm) {worst:.3e}",
+        want.len(),
+        want.iter().map(|w| w.0).collect::<Vec<_>>()
+    );
     worst
 }
