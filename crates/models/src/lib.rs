@@ -7,6 +7,7 @@ pub mod body;
 pub mod bundle;
 pub mod checkpoint;
 pub mod cpu;
+pub mod device;
 pub mod diffusion;
 pub mod face;
 pub mod fgd;

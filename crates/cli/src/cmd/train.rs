@@ -88,6 +88,8 @@ struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    #[command(flatten)]
+    device: super::device::DeviceArg,
 }
 
 #[derive(clap::Args)]
@@ -105,9 +107,10 @@ struct BundleArgs {
     out: PathBuf,
 }
 
-/// The audio front end named by `spec` (see `unigesture_encoders::from_spec`).
-pub fn audio_front_end(spec: &str) -> anyhow::Result<Box<dyn AudioFeatures>> {
-    unigesture_encoders::from_spec(spec).with_context(|| format!("loading the audio front end {spec:?}"))
+/// The audio front end named by `spec` (see `unigesture_encoders::from_spec`), its pretrained
+/// encoder (if any) on `device`.
+pub fn audio_front_end(spec: &str, device: &Device) -> anyhow::Result<Box<dyn AudioFeatures>> {
+    unigesture_encoders::from_spec_on(spec, device).with_context(|| format!("loading the audio front end {spec:?}"))
 }
 
 fn stop_flag() -> Arc<AtomicBool> {
@@ -136,13 +139,14 @@ impl TrainArgs {
         }
     }
 
-    fn options(&self, run: &Path, label: &str, stop: &Arc<AtomicBool>) -> RunOptions {
+    fn options(&self, run: &Path, label: &str, stop: &Arc<AtomicBool>) -> anyhow::Result<RunOptions> {
         let mut o = RunOptions::new(run);
+        o.devices = self.device.all()?;
         o.resume = self.resume;
         o.show_progress = !self.quiet;
         o.stop = stop.clone();
         o.label = label.into();
-        o
+        Ok(o)
     }
 }
 
@@ -183,7 +187,7 @@ fn config_source(config: &str) -> anyhow::Result<ConfigSource> {
 
 fn train_one(which: &str, a: &TrainArgs, run: &Path, stop: &Arc<AtomicBool>) -> anyhow::Result<TrainReport> {
     let src = config_source(&a.config)?;
-    let o = a.options(run, which, stop);
+    let o = a.options(run, which, stop)?;
     let ctx = || format!("training {which} from {} into {}", a.cache.display(), run.display());
     unigesture_train::run::check_new_run(run, a.resume).with_context(ctx)?;
     // The outermost folder this command creates (none when the run folder exists).
