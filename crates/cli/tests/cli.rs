@@ -338,7 +338,7 @@ fn demo_and_generate_write_every_output() {
     let r = cli(["generate", "--audio", s(&f.speech), "--out", s(&out), "--steps", "1", "--stream", "--fps", "15"]);
     ok(&r);
     assert!(r.stdout.contains("time to first chunk"), "{}", r.stdout);
-    let (take, _) = unigesture_motion::Bvh::read(&out.join("2_scott_0_1_1.bvh")).unwrap();
+    let (take, _) = unigesture_motion::Bvh::read(out.join("2_scott_0_1_1.bvh")).unwrap();
     assert_eq!((take.fps(), take.frames), (15.0, 45), "3 s at --fps 15");
     assert!(out.join("2_scott_0_1_1_stream.ndjson").is_file());
     for (args, msg) in [

@@ -13,7 +13,7 @@
 //!   `unigesture_generate::output::StreamWriter` for the layout) and reports the time to the
 //!   first chunk; the other files are written at the end, as without `--stream`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
@@ -210,7 +210,7 @@ fn say(pb: &ProgressBar, line: String) {
     pb.suspend(|| println!("{line}"));
 }
 
-fn one(g: &Generator, file: &PathBuf, args: &Args, opts: &GenerateOptions, out_opts: &OutputOptions, pb: &ProgressBar) -> anyhow::Result<()> {
+fn one(g: &Generator, file: &Path, args: &Args, opts: &GenerateOptions, out_opts: &OutputOptions, pb: &ProgressBar) -> anyhow::Result<()> {
     let stem = file.file_stem().unwrap().to_string_lossy().into_owned();
     let (wav, dec) = unigesture_audio::load_speech(file)?; // its errors name the file
     for w in &dec.warnings {
