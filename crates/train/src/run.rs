@@ -88,3 +88,29 @@ pub fn setup_run_dir(run_dir: &Path, train_json: &serde_json::Value, info: &Data
     stats.write(run_dir)?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use unigesture_models::stats::NormStats;
+
+    #[test]
+    fn a_new_run_in_a_folder_with_a_checkpoint_is_refused_before_writing() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path();
+        std::fs::create_dir_all(run.join("checkpoint")).unwrap();
+        std::fs::write(run.join("checkpoint/latest.json"), b"{}").unwrap();
+        std::fs::write(run.join("train.json"), b"{\"task\": \"face\"}").unwrap();
+        let s = |n: usize| NormStats { mean: vec![0.0; n], std: vec![1.0; n], count: 1 };
+        let stats = CacheStats { body: s(3), face: s(2), audio: s(1) };
+        let info = DataInfo { audio_features: "mel".into(), fps: 30.0, dims: Dims { body: 3, face: 2, audio: 1 }, styles: vec![], face_names: vec![] };
+        let e = setup_run_dir(run, &serde_json::json!({"task": "body"}), &info, &stats, false).unwrap_err().to_string();
+        assert!(e.contains("already holds a checkpoint: pass --resume"), "{e}");
+        assert_eq!(std::fs::read(run.join("train.json")).unwrap(), b"{\"task\": \"face\"}");
+        assert!(!run.join("data.json").exists() && !run.join("stats").exists());
+        // A folder without a checkpoint is set up.
+        std::fs::remove_dir_all(run.join("checkpoint")).unwrap();
+        setup_run_dir(run, &serde_json::json!({"task": "body"}), &info, &stats, false).unwrap();
+        assert!(run.join("data.json").is_file());
+    }
+}
