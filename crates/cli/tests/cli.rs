@@ -22,9 +22,11 @@ struct Run {
 }
 
 /// Shared inputs, made once per test process: a corpus of 2 speakers × 5 takes × 3 s (two test
-/// takes per speaker), its training cache, a copy of the demo bundle, one take's speech.
+/// takes per speaker), its training cache, a copy of the demo bundle, one take's speech. They
+/// live in `CARGO_TARGET_TMPDIR/cli-<pid>` (a static is never dropped, so each process removes
+/// the folders of earlier processes that have exited).
 struct Fixture {
-    dir: tempfile::TempDir,
+    dir: Folder,
     corpus: PathBuf,
     cache: PathBuf,
     bundle: PathBuf,
@@ -34,7 +36,7 @@ struct Fixture {
 fn fixture() -> &'static Fixture {
     static F: OnceLock<Fixture> = OnceLock::new();
     F.get_or_init(|| {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = Folder::for_this_process();
         let corpus = dir.path().join("corpus");
         let cache = dir.path().join("cache");
         ok(&cli_in(dir.path(), ["synth", "--out", s(&corpus), "--speakers", "2", "--takes", "5", "--seconds", "3"]));
@@ -45,6 +47,30 @@ fn fixture() -> &'static Fixture {
         assert!(speech.is_file());
         Fixture { dir, corpus, cache, bundle, speech }
     })
+}
+
+struct Folder(PathBuf);
+
+impl Folder {
+    fn for_this_process() -> Folder {
+        let root = Path::new(env!("CARGO_TARGET_TMPDIR"));
+        if let Ok(entries) = std::fs::read_dir(root) {
+            for e in entries.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                let pid = name.strip_prefix("cli-").and_then(|p| p.parse::<u32>().ok());
+                if pid.is_some_and(|p| p != std::process::id() && Path::new("/proc/self").exists() && !Path::new(&format!("/proc/{p}")).exists()) {
+                    let _ = std::fs::remove_dir_all(e.path());
+                }
+            }
+        }
+        let dir = root.join(format!("cli-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        Folder(dir)
+    }
+    fn path(&self) -> &Path {
+        &self.0
+    }
 }
 
 fn s(p: &Path) -> &str {
