@@ -19,7 +19,7 @@ use std::time::Instant;
 use burn::prelude::*;
 use unigesture_data::synth::{synth_take, write_take, GestureTiming, SynthRules};
 use unigesture_data::{Split, SplitScheme, TakeId, SPEAKERS};
-use unigesture_eval::eval::bundle::BundleFgd;
+use unigesture_eval::fgd_encoder::FgdEncoder;
 use unigesture_eval::eval::run::{run, EvalConfig};
 use unigesture_eval::eval::{load_split, EvalSet, SystemResult};
 use unigesture_features::MelFeatures;
@@ -111,7 +111,7 @@ fn e2e_trained_model_beats_the_baselines() {
     let (train, _) = load_split(&d("beat"), SplitScheme::Beat, Split::Train, 30.0, Some(ec.pca_takes)).unwrap();
     let train: Vec<_> = train.into_iter().map(|t| t.positions).collect();
     let bundle = Generator::load(&d("bundle")).unwrap();
-    let fgd = BundleFgd::of(bundle.bundle(), ec.fgd_stride, &Device::flex()).expect("the bundle has an FGD encoder");
+    let fgd = FgdEncoder::of_bundle(bundle.bundle(), ec.fgd_stride, &Device::flex()).expect("the bundle has an FGD encoder");
     let set = EvalSet::new(takes, &train, Some(Box::new(fgd))).unwrap();
     let (oracle, _) = common::oracle_and_gt_rows(&set);
     common::assert_ceiling(&oracle, row(&report.systems, "GT vs GT"), true);

@@ -9,8 +9,8 @@
 //!   batch: memory pass, q_sample, forward, Huber loss, backward), global-norm clipping and an
 //!   AdamW step, on the autodiff device; batch BATCH (default 8), tiny and paper presets;
 //! - sampling step: one denoiser call on conditions prepared once per chunk
-//!   (`BodyDenoiser::prepare`, as the samplers run it), batch 1, on the plain device (the CPU
-//!   takes this crate's host inference path there).
+//!   (`prepare`, as the samplers run it), batch 1, on the plain device, on the network the
+//!   sampling pipeline runs there (the CPU engine `unigesture_models::cpu::CpuDenoiser` on flex).
 //!
 //! On the CPU the step is also timed as a bare loop (loss, backward, optimiser, nothing else,
 //! the one-device loop before the step moved behind `loss_and_grads`): the ratio shows the
@@ -31,7 +31,9 @@ use rand_chacha::ChaCha8Rng;
 use unigesture_data::synth::{write_corpus, SynthConfig, SynthRules};
 use unigesture_data::Split;
 use unigesture_features::MelFeatures;
-use unigesture_models::body::BodyCond;
+use unigesture_models::body::{BodyCond, BodyNetwork};
+use unigesture_models::cpu::CpuDenoiser;
+use unigesture_models::diffusion::Denoise;
 use unigesture_models::device::{Adapter, Backend, DeviceList, DeviceSpec};
 use unigesture_train::config::ConfigSource;
 use unigesture_train::dataset::CacheDataset;
@@ -151,10 +153,18 @@ fn sampling_step(cfg: &BodyTrainConfig, dev: &Device, iters: usize) -> (f64, f64
     let prev = rnd([1, t, c.pose_dim]);
     let style = unigesture_models::face::style_one_hot(&[0], c.n_styles, dev).unwrap();
     let cond = BodyCond::new(rnd([1, c.n_seed, c.pose_dim]), style, rnd([1, t, c.audio_dim]));
-    let mem = model.memory(prev, &cond);
-    let prepared = model.prepare(&cond.with_memory(mem));
+    // The network the sampling pipeline runs: the CPU engine on flex, burn's ops elsewhere.
+    match CpuDenoiser::new(&model) {
+        Some(engine) => sampling_loop(&engine, x, prev, cond, iters),
+        None => sampling_loop(&model, x, prev, cond, iters),
+    }
+}
+
+fn sampling_loop<N: BodyNetwork>(net: &N, x: Tensor<3>, prev: Tensor<3>, cond: BodyCond, iters: usize) -> (f64, f64) {
+    let mem = net.memory(prev, &cond);
+    let prepared = net.prepare(&cond.with_memory(mem));
     time(iters, || {
-        let _: f32 = model.forward(x.clone(), &[500], &prepared).x0.sum().into_scalar();
+        let _: f32 = net.denoise(x.clone(), &[500], &prepared).sum().into_scalar();
     })
 }
 
