@@ -1,4 +1,4 @@
-//! The baseline comparison sets of issue 6, built from ground truth so every metric can be read
+//! The baseline comparison sets, built from ground truth so every metric can be read
 //! between its floor and its ceiling:
 //!
 //! - [`Baseline::GroundTruth`]: the ground truth against itself (the ceiling: FGD 0, CCA 1, LVD 0);

@@ -1,4 +1,4 @@
-//! Proof that training learns (issue 6): on a small synthetic corpus, train tiny face, body and
+//! Proof that training learns: on a small synthetic corpus, train tiny face, body and
 //! VQ-VAE models and the FGD encoder on CPU, evaluate the test split with `unigesture eval`'s
 //! library path, and check that the trained model beats the baselines where the data makes it
 //! possible.

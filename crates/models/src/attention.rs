@@ -478,7 +478,7 @@ pub(crate) mod tests {
         (a.clone() - b.clone()).abs().max().into_scalar()
     }
 
-    /// The Transformer-XL attention as first written (session 2), kept as the reference of the
+    /// The Transformer-XL attention in its first, plain formulation, kept as the reference of the
     /// faster formulation: one `kv` product sliced, `(q + v)·W_R R` as an `[H, B·Q, e]` batch,
     /// the copying relative shift, the scale applied to the score matrices, and the written-out
     /// softmax product.

@@ -1,4 +1,4 @@
-//! The motion autoencoder behind the FGD metric (SPEC §8, issue 6), GENEA / Yoon et al. style:
+//! The motion autoencoder behind the FGD metric (SPEC §8), GENEA / Yoon et al. style:
 //! a conv encoder on windows of global joint positions → a latent vector; a conv decoder
 //! reconstructs the window so the encoder can be trained without labels (`unigesture train fgd`,
 //! on the train split). The metric (crates/eval) compares latent statistics of real and generated

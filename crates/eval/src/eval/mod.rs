@@ -127,7 +127,7 @@ pub struct EvalSet {
     pub skeleton: Skeleton,
 }
 
-/// Principal components kept for the PCA variant of CCA (issue 6).
+/// Principal components kept for the PCA variant of CCA.
 pub const PCA_DIMS: usize = 8;
 
 /// Audio onset times (s) of a take: the `"mel"` front end's onset-strength column at its native

@@ -22,7 +22,7 @@
 //! `Y = U_y S_y V_yᵀ`, `M = U_xᵀ U_y`), so each round costs `O(r_x r_y + p r_x + q r_y)` instead of
 //! `O(n (p + q))`; the iterates are the same vectors as sklearn's.
 //! When features outnumber frames `X⁺` projects onto all of `X`'s column space and the
-//! correlation tends to 1, as in sklearn (issue 6: on 225 joint coordinates CCA saturates for
+//! correlation tends to 1, as in sklearn (on 225 joint coordinates CCA saturates for
 //! short takes; use the PCA-projected variant, [`Pca`], to tell sync from no sync).
 //!
 //! Velocity variant ([`velocity`], the `cca_pca_vel_*` columns): the same CCA on the first
@@ -220,7 +220,7 @@ pub fn cca_per_sequence(gen: &[Seq], real: &[Seq]) -> Result<CcaSummary, MetricE
 
 /// PCA to `k` dims (sklearn `PCA(n_components=k)` subspace: the top-`k` eigenvectors of the
 /// sample covariance of the fitting frames), used to project both sides before CCA so the
-/// correlation does not saturate (issue 6). CCA is invariant to invertible linear maps of
+/// correlation does not saturate. CCA is invariant to invertible linear maps of
 /// either side, so only the subspace matters (not the components' signs or order).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Pca {
