@@ -106,6 +106,33 @@ fn hubert_base_real_speech_parity() {
     check("hubert_base", Family::Hubert);
 }
 
+/// The face fine-tune's path (`SpeechModel::output` on a batch of windows `[B, L]`, each row
+/// normalised on its own): row 0, the first second, matches transformers; row 1, the next
+/// second, matches a one-pass run on its own (the norm's statistics are per row).
+#[test]
+fn batched_windows_match_one_pass_per_window() {
+    use burn::prelude::{Tensor, TensorData};
+    let x = speech();
+    for (model, family) in [("wav2vec2_base", Family::Wav2Vec2), ("hubert_base", Family::Hubert)] {
+        let enc = SpeechEncoder::load(&fixture(model), family, &device()).unwrap();
+        let dim = enc.config.hidden_size;
+        let rows: Vec<Vec<f32>> = [&x[..16_000], &x[16_000..32_000]]
+            .iter()
+            .map(|w| if enc.normalize { unigesture_encoders::wav2vec2::normalize(w) } else { w.to_vec() })
+            .collect();
+        let wave = Tensor::<2>::from_data(TensorData::new(rows.concat(), [2, 16_000]), &enc.device);
+        for (layer, key) in [(Some(0), "hidden_states.0"), (None, "last_hidden_state")] {
+            let out = enc.model.output(wave.clone(), layer, None).into_data().try_into_vec::<f32>().unwrap();
+            let (r0, r1) = out.split_at(out.len() / 2);
+            let d0 = max_diff_rows(r0, &reference(model, 1, 1, key), dim, 1);
+            let alone = vals(enc.layer_output_prepared(&rows[1], layer, None));
+            let d1 = max_diff_rows(r1, &alone, dim, 1);
+            println!("{model} batch of two 1-s windows, {key}: row 0 vs transformers {d0:.2e}, row 1 vs alone {d1:.2e}");
+            assert!(d0 <= TOL && d1 <= 1e-5, "{model} {key}: {d0} / {d1}");
+        }
+    }
+}
+
 /// The group norm's whole-file statistics gathered in blocks equal the one-block ones (the
 /// merge of block means and centred sums of squares).
 #[test]
