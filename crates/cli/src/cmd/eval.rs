@@ -84,6 +84,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     })
     .with_context(|| format!("evaluating on {}", cfg.data.display()))?;
     print!("{}", unigesture_eval::system::format_table(&report.systems.iter().map(|s| s.summary.clone()).collect::<Vec<_>>()));
+    for n in &report.notes {
+        eprintln!("note: {n}");
+    }
     for f in files {
         println!("wrote {}", f.display());
     }

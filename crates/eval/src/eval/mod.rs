@@ -220,9 +220,19 @@ impl EvalSet {
         Ok(SystemResult { label: c.system.clone(), kind, description: description.into(), summary, takes })
     }
 
-    /// Every baseline of [`Baseline::ALL`] built from this set's ground truth (noise from `seed`).
-    pub fn baselines(&self, seed: u64) -> Result<Vec<Comparison>, EvalError> {
-        Ok(Baseline::ALL.iter().map(|&k| baseline(k, &self.gt, seed)).collect::<Result<Vec<_>, _>>()?)
+    /// The baselines of [`Baseline::ALL`] that can be built from this set's ground truth (noise
+    /// from `seed`), in that order with their kinds, and one note for each that cannot (the
+    /// out-of-sync set of a split where no speaker has two takes): its row is left out of the
+    /// report, which says why (`Report::notes`).
+    pub fn baselines(&self, seed: u64) -> (Vec<(Baseline, Comparison)>, Vec<String>) {
+        let (mut built, mut notes) = (Vec::new(), Vec::new());
+        for k in Baseline::ALL {
+            match baseline(k, &self.gt, seed) {
+                Ok(c) => built.push((k, c)),
+                Err(e) => notes.push(format!("baseline \"{}\" left out: {e}", k.name())),
+            }
+        }
+        (built, notes)
     }
 }
 

@@ -55,6 +55,8 @@ pub struct Report {
     pub speeds: Vec<SpeedSamples>,
     /// Wall-clock seconds of generation per model label.
     pub generation_seconds: Vec<(String, f64)>,
+    /// What the report leaves out and why (a baseline that cannot be built from the split).
+    pub notes: Vec<String>,
 }
 
 fn f(v: Option<f64>, digits: usize) -> String {
@@ -234,9 +236,12 @@ pub fn markdown(r: &Report) -> String {
         edges[HIST_BINS],
         names.join(", ")
     );
-    let notes: usize = r.systems.iter().map(|x| x.summary.notes.len()).sum();
+    let notes: usize = r.notes.len() + r.systems.iter().map(|x| x.summary.notes.len()).sum::<usize>();
     if notes > 0 {
         let _ = writeln!(s, "## Notes\n");
+        for n in &r.notes {
+            let _ = writeln!(s, "- {n}");
+        }
         for x in &r.systems {
             for n in x.summary.notes.iter().take(20) {
                 let _ = writeln!(s, "- {}: {n}", x.label);

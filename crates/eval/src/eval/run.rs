@@ -13,7 +13,6 @@ use unigesture_generate::{sampler_name, GenerateOptions, Generator, Sampler};
 use super::bundle::{BundleFgd, GeneratorSystem};
 use super::report::{write_report, Report};
 use super::{baseline_description, evaluate, load_split, BaselineEntry, EvalError, EvalSet, ModelEntry, RunOptions};
-use crate::baselines::Baseline;
 use crate::system::LatentEncoder;
 
 /// Everything `unigesture eval` takes.
@@ -132,11 +131,10 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     }
     let models: Vec<ModelEntry> =
         models.into_iter().map(|(sys, description)| ModelEntry { system: Box::new(sys), description }).collect();
-    let baselines = set
-        .baselines(cfg.seed)?
+    let (baselines, notes) = set.baselines(cfg.seed);
+    let baselines = baselines
         .into_iter()
-        .zip(Baseline::ALL)
-        .map(|(comparison, b)| BaselineEntry { comparison, description: baseline_description(b).into() })
+        .map(|(b, comparison)| BaselineEntry { comparison, description: baseline_description(b).into() })
         .collect();
     let t0 = Instant::now();
     let ev = evaluate(&set, models, baselines, &RunOptions { seeds: cfg.seeds, seed0: cfg.seed }, &mut |s, i, n| {
@@ -166,6 +164,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
         systems: ev.systems,
         speeds: ev.speeds,
         generation_seconds: ev.generation_seconds,
+        notes,
     };
     let files = write_report(&cfg.out, &report)?;
     Ok((report, files))
