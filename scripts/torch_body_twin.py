@@ -9,9 +9,27 @@ causal window 6 with one window of look-back, dense masked product), Z token, 8 
 nn.TransformerEncoder), output linear. Training step: the memory pass on the previous window
 (no_grad, t = 0), q_sample, forward, smooth-L1 loss, backward, AdamW.
 
-Prints lines `RESULT <name> median_ms=<x> min_ms=<y>`; run with /work/venv-torch/bin/python.
+Prints lines `RESULT <name> median_ms=<x> min_ms=<y>`; run with a Python that has torch
+(`$TORCH_PYTHON` or `python3`, as the bench does).
+
+Weights: `load_unigesture(path)` builds the twin of a saved `BodyDenoiser` (`model.safetensors`
+written by `BodyDenoiser::save`, config from `model.json` beside it) with its weights, and
+`save_unigesture(model, path)` writes the twin's weights and config in that format, so that
+`BodyDenoiser::load` reads them (burn's names; a Linear's weight is stored `[in, out]`, the
+transpose of torch's; LayerNorm `gamma`/`beta`; the rotary kind's attention projections are
+`q`, `kv` = [k; v] and `o`, torch's `in_proj` = [q; k; v] and `out_proj`).
+
+`python3 scripts/torch_body_twin.py parity-fixture DIR` writes the parity fixture of
+crates/models/tests/torch_twin.rs into DIR: for a small config of each global-attention kind,
+random weights (every parameter perturbed, so no norm gain or bias sits at its initial value)
+saved as `{kind}.safetensors` + `{kind}.json`, and `{kind}_io.safetensors` with the inputs
+(noisy motion, timesteps, seed, style, audio, condition masks) and the twin's outputs: the
+forward without memory and, for Transformer-XL, the memory of a previous segment (clean motion
+at t = 0) and the forward with that memory.
 """
+import json
 import math
+import os
 import sys
 import time
 
@@ -93,6 +111,8 @@ class Denoiser(nn.Module):
     def __init__(s, kind, pose=453, audio=1024, styles=30, n_seed=24, c=256, sd=64, ad=64, h=8, e=32,
                  layers=8, ff=1024, p=0.1, window=6, mem_len=144):
         super().__init__()
+        s.kw = dict(pose=pose, audio=audio, styles=styles, n_seed=n_seed, c=c, sd=sd, ad=ad, h=h, e=e, layers=layers,
+                    ff=ff, p=p, window=window, mem_len=mem_len)
         s.kind, s.c, s.h, s.e, s.window, s.mem_len, s.n_seed = kind, c, h, e, window, mem_len, n_seed
         s.t1, s.t2 = nn.Linear(c, c), nn.Linear(c, c)
         s.style = nn.Linear(styles, sd)
@@ -133,7 +153,10 @@ class Denoiser(nn.Module):
                 seq = layer(seq, None if memory is None else memory[i], rel)
             if memory_only:
                 inputs.append(seq)
-                return None, [h[:, 1:][:, -s.mem_len:].detach() for h in inputs]
+                # per layer: [old memory ; this segment's frames] (Z token dropped), last mem_len
+                frames = [h[:, 1:] if memory is None else torch.cat([memory[i], h[:, 1:]], 1)
+                          for i, h in enumerate(inputs)]
+                return None, [f[:, -s.mem_len:].detach() for f in frames]
         else:
             cos, sin = rotary_tables(n + 1, s.e)
             seq = s.enc(merge(rotary(heads(seq, s.h), cos, sin)))
@@ -141,6 +164,157 @@ class Denoiser(nn.Module):
 
     def forward(s, *a, **k):
         return s.trunk(*a, **k)[0]
+
+
+def _linears(model):
+    """(burn name, torch Linear) of every Linear outside the global layers."""
+    names = ["time_mlp1", "time_mlp2", "style", "seed", "pose", "audio", "fuse", "out"]
+    mods = [model.t1, model.t2, model.style, model.seed, model.pose, model.audio, model.fuse, model.out]
+    return list(zip(names, mods))
+
+
+def _layer_tensors(model):
+    """burn name -> (torch tensor, transposed) for every global-layer parameter."""
+    out = {}
+    if model.kind == "xl":
+        for i, l in enumerate(model.layers):
+            p = f"layers.{i}."
+            for n, lin in [("q", l.q), ("kv", l.kv), ("o", l.o), ("r", l.r), ("ff1", l.ff1), ("ff2", l.ff2)]:
+                out[p + n + ".weight"] = (lin.weight, True)
+                if lin.bias is not None:
+                    out[p + n + ".bias"] = (lin.bias, False)
+            out[p + "u"], out[p + "v"] = (l.u, False), (l.v, False)
+            for n, ln in [("norm1", l.norm1), ("norm2", l.norm2)]:
+                out[p + n + ".gamma"], out[p + n + ".beta"] = (ln.weight, False), (ln.bias, False)
+    return out
+
+
+CONFIG_KEYS = dict(pose="pose_dim", audio="audio_dim", styles="n_styles", n_seed="n_seed", c="latent_dim",
+                   sd="style_dim", ad="audio_latent_dim", h="n_heads", e="head_dim", layers="n_layers",
+                   ff="ff_dim", p="dropout", window="local_window", mem_len="mem_len")
+
+
+def save_unigesture(model, path, chunk_len, cond_mask_prob=0.1, diffusion_steps=1000):
+    """Writes `model` as `BodyDenoiser::save` does: weights at `path`, config at path.json."""
+    from safetensors.torch import save_file
+
+    t = {}
+    for name, lin in _linears(model):
+        t[name + ".weight"] = lin.weight.detach().t()
+        t[name + ".bias"] = lin.bias.detach()
+    for name, (p, tr) in _layer_tensors(model).items():
+        t[name] = p.detach().t() if tr else p.detach()
+    if model.kind == "rotary":
+        c = model.c
+        for i, l in enumerate(model.enc.layers):
+            p = f"layers.{i}."
+            w, b = l.self_attn.in_proj_weight.detach(), l.self_attn.in_proj_bias.detach()
+            t[p + "q.weight"], t[p + "q.bias"] = w[:c].t(), b[:c]
+            t[p + "kv.weight"], t[p + "kv.bias"] = w[c:].t(), b[c:]
+            t[p + "o.weight"], t[p + "o.bias"] = l.self_attn.out_proj.weight.detach().t(), l.self_attn.out_proj.bias.detach()
+            for n, lin in [("ff1", l.linear1), ("ff2", l.linear2)]:
+                t[p + n + ".weight"], t[p + n + ".bias"] = lin.weight.detach().t(), lin.bias.detach()
+            for n, ln in [("norm1", l.norm1), ("norm2", l.norm2)]:
+                t[p + n + ".gamma"], t[p + n + ".beta"] = ln.weight.detach(), ln.bias.detach()
+    save_file({k: v.contiguous().float() for k, v in sorted(t.items())}, path)
+    cfg = {v: model.kw[k] for k, v in CONFIG_KEYS.items()}
+    cfg.update(chunk_len=chunk_len, global_attention="TransformerXl" if model.kind == "xl" else "Rotary",
+               cond_mask_prob=cond_mask_prob, diffusion_steps=diffusion_steps)
+    with open(os.path.splitext(path)[0] + ".json", "w") as f:
+        json.dump(cfg, f, indent=2)
+
+
+def load_unigesture(path):
+    """The twin of the `BodyDenoiser` saved at `path` (config from path.json), in eval mode."""
+    from safetensors.torch import load_file
+
+    with open(os.path.splitext(path)[0] + ".json") as f:
+        cfg = json.load(f)
+    kind = {"TransformerXl": "xl", "Rotary": "rotary"}[cfg["global_attention"]]
+    model = Denoiser(kind, **{k: cfg[v] for k, v in CONFIG_KEYS.items()}).eval()
+    t = load_file(path)
+    used = set()
+
+    def put(param, name, transpose=False):
+        v = t[name].t() if transpose else t[name]
+        if tuple(v.shape) != tuple(param.shape):
+            raise ValueError(f"{path}: {name} has shape {tuple(t[name].shape)}, the twin needs {tuple(param.shape)}")
+        param.copy_(v)
+        used.add(name)
+
+    with torch.no_grad():
+        for name, lin in _linears(model):
+            put(lin.weight, name + ".weight", True)
+            put(lin.bias, name + ".bias")
+        for name, (p, tr) in _layer_tensors(model).items():
+            put(p, name, tr)
+        if kind == "rotary":
+            c = model.c
+            for i, l in enumerate(model.enc.layers):
+                p = f"layers.{i}."
+                w = torch.cat([t[p + "q.weight"].t(), t[p + "kv.weight"].t()], 0)
+                b = torch.cat([t[p + "q.bias"], t[p + "kv.bias"]], 0)
+                l.self_attn.in_proj_weight.copy_(w)
+                l.self_attn.in_proj_bias.copy_(b)
+                used.update(p + n for n in ["q.weight", "q.bias", "kv.weight", "kv.bias"])
+                put(l.self_attn.out_proj.weight, p + "o.weight", True)
+                put(l.self_attn.out_proj.bias, p + "o.bias")
+                for n, lin in [("ff1", l.linear1), ("ff2", l.linear2)]:
+                    put(lin.weight, p + n + ".weight", True)
+                    put(lin.bias, p + n + ".bias")
+                for n, ln in [("norm1", l.norm1), ("norm2", l.norm2)]:
+                    put(ln.weight, p + n + ".gamma")
+                    put(ln.bias, p + n + ".beta")
+    unused = sorted(set(t) - used)
+    if unused:
+        raise ValueError(f"{path}: tensors the twin does not read: {unused}")
+    return model
+
+
+def parity_fixture(out_dir):
+    """The fixture of crates/models/tests/torch_twin.rs (module docs)."""
+    from safetensors.torch import save_file
+
+    os.makedirs(out_dir, exist_ok=True)
+    torch.manual_seed(1)
+    pose, aud, sty, n_seed, frames, batch = 12, 6, 3, 4, 12, 2
+    kw = dict(pose=pose, audio=aud, styles=sty, n_seed=n_seed, c=16, sd=4, ad=4, h=2, e=8, layers=2, ff=32,
+              p=0.0, window=5, mem_len=8)  # dropout 0: the Rust test runs the training-device path too
+    for kind in ["xl", "rotary"]:
+        model = Denoiser(kind, **kw).eval()
+        with torch.no_grad():
+            for p in model.parameters():
+                p.add_(0.3 * torch.randn(p.shape))
+        name = {"xl": "transformer_xl", "rotary": "rotary"}[kind]
+        path = os.path.join(out_dir, name + ".safetensors")
+        save_unigesture(model, path, chunk_len=frames)
+        back = load_unigesture(path)
+        for (n, a), (_, b) in zip(model.state_dict().items(), back.state_dict().items()):
+            assert torch.equal(a, b), n
+        io = {
+            "x_t": torch.randn(batch, frames, pose),
+            "t": torch.tensor([0, 537], dtype=torch.int64),
+            "seed": torch.randn(batch, n_seed, pose),
+            "style": torch.eye(sty)[[2, 0]],
+            "audio": torch.randn(batch, frames, aud),
+            # sample 0 drops its seed, sample 1 its style
+            "keep_seed": torch.tensor([[0.0], [1.0]]),
+            "keep_style": torch.tensor([[1.0], [0.0]]),
+        }
+        args = (io["x_t"], io["t"], io["seed"], io["style"], io["audio"], io["keep_seed"], io["keep_style"])
+        with torch.no_grad():
+            io["x0"] = back(*args)
+            if kind == "xl":
+                io["prev_x0"] = torch.randn(batch, frames, pose)
+                io["prev_seed"] = torch.randn(batch, n_seed, pose)
+                io["prev_audio"] = torch.randn(batch, frames, aud)
+                mem = back.trunk(io["prev_x0"], torch.zeros(batch, dtype=torch.int64), io["prev_seed"], io["style"],
+                                 io["prev_audio"], io["keep_seed"], io["keep_style"], memory_only=True)[1]
+                for i, m in enumerate(mem):
+                    io[f"memory.{i}"] = m
+                io["x0_with_memory"] = back(*args, memory=mem)
+        save_file({k: v.contiguous() for k, v in io.items()}, os.path.join(out_dir, name + "_io.safetensors"))
+        print(name, {k: tuple(v.shape) for k, v in io.items()})
 
 
 def cosine_abar(steps=1000):
@@ -189,6 +363,9 @@ def train_step_fn(model, n, ns, b, pose=453, aud=1024, sty=30):
 
 
 def main():
+    if len(sys.argv) == 3 and sys.argv[1] == "parity-fixture":
+        parity_fixture(sys.argv[2])
+        return
     torch.manual_seed(0)
     iters = int(sys.argv[1]) if len(sys.argv) > 1 else 10
     titers = int(sys.argv[2]) if len(sys.argv) > 2 else 3

@@ -6,9 +6,10 @@
 //! run it), the tiny preset's forward, and one training step at batch 32 for both presets
 //! (memory pass on the previous window, q_sample, forward, Huber loss, backward, AdamW).
 //! Baselines:
-//! * the PyTorch twin `scripts/torch_body_twin.py` (same network, same steps) when
-//!   `/work/venv-torch/bin/python` (or `$TORCH_PYTHON`) exists, with torch held to the thread
-//!   count burn's pool uses;
+//! * the PyTorch twin `scripts/torch_body_twin.py` (same network, same steps: its outputs match
+//!   `BodyDenoiser` on the same weights, tests/torch_twin.rs) when the Python of `$TORCH_PYTHON`
+//!   (default: `python3` on `PATH`) imports torch, with torch held to the thread count burn's
+//!   pool uses;
 //! * in this process: burn's own `TransformerEncoder` of the same size, the XL layer in its
 //!   first formulation (kept below as `reference_xl_layer`) beside the current one, and burn's
 //!   `Dropout` beside [`unigesture_models::attention::dropout`].
@@ -333,10 +334,10 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
     println!("burn threads={threads} (rayon pool; torch is set to the same), rounds={rounds}");
-    let python = std::env::var("TORCH_PYTHON").unwrap_or_else(|_| "/work/venv-torch/bin/python".into());
-    let have_torch = std::path::Path::new(&python).exists();
+    let python = std::env::var("TORCH_PYTHON").unwrap_or_else(|_| "python3".into());
+    let have_torch = Command::new(&python).args(["-c", "import torch"]).output().is_ok_and(|o| o.status.success());
     if !have_torch {
-        println!("PyTorch twin skipped: {python} not found (set TORCH_PYTHON)");
+        println!("PyTorch twin skipped: {python} cannot import torch (set TORCH_PYTHON to a Python that can)");
     }
     let (mut burn_rounds, mut torch_rounds) = (Vec::new(), Vec::new());
     for i in 0..rounds {
