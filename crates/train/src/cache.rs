@@ -32,7 +32,11 @@ use crate::error::{Result, TrainError};
 
 /// Bumped when the layout changes.
 /// 2: takes hold their waveform (`wave`); a version-1 cache is prepared again.
-pub const CACHE_VERSION: u32 = 2;
+/// 3: speech-encoder features of "group"-norm (base) checkpoints are those of the whole take
+/// (version 2 left the samples past the last full encoder frame out of the norm's statistics);
+/// every take of an older cache is prepared again (the version is part of each take's source
+/// fingerprint).
+pub const CACHE_VERSION: u32 = 3;
 pub const META_FILE: &str = "meta.json";
 
 /// Feature widths of the cache.

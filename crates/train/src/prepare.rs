@@ -73,24 +73,21 @@ const META_FPS: &str = "fps";
 /// The header key holding the fingerprint of the source files.
 const META_SOURCE: &str = "source";
 
-/// Size and modification time of the take's .bvh, .json and .wav: a changed source file makes
-/// the cached take stale.
+/// The cache version, then size and modification time of the take's .bvh, .json and .wav: a
+/// changed source file (or a cache written by another version) makes the cached take stale.
 fn source_fingerprint(files: &TakeFiles) -> String {
     use unigesture_data::Part;
-    [Part::Bvh, Part::Json, Part::Wav]
-        .iter()
-        .map(|&p| {
-            let m = files.get(p).and_then(|f| std::fs::metadata(f).ok());
-            let (len, mtime) = m
-                .map(|m| {
-                    let t = m.modified().ok().and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map(|d| d.as_nanos());
-                    (m.len(), t.unwrap_or(0))
-                })
-                .unwrap_or((0, 0));
-            format!("{}:{len}:{mtime}", p.ext())
-        })
-        .collect::<Vec<_>>()
-        .join(";")
+    let parts = [Part::Bvh, Part::Json, Part::Wav].iter().map(|&p| {
+        let m = files.get(p).and_then(|f| std::fs::metadata(f).ok());
+        let (len, mtime) = m
+            .map(|m| {
+                let t = m.modified().ok().and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map(|d| d.as_nanos());
+                (m.len(), t.unwrap_or(0))
+            })
+            .unwrap_or((0, 0));
+        format!("{}:{len}:{mtime}", p.ext())
+    });
+    std::iter::once(format!("v{CACHE_VERSION}")).chain(parts).collect::<Vec<_>>().join(";")
 }
 
 fn process(

@@ -90,6 +90,31 @@ fn e2e_prepare_writes_a_complete_resumable_cache() {
     assert!(e.contains("was prepared with audio features \"mel\""), "{e}");
 }
 
+/// A take file written by another cache version (its source fingerprint says so) is prepared
+/// again, the others are reused: a cache whose features an older build computed differently
+/// (version 2: group-norm speech-encoder statistics) is not read as current.
+#[test]
+fn e2e_prepare_redoes_takes_of_another_cache_version() {
+    use unigesture_train::cache::CACHE_VERSION;
+    let c = corpus();
+    let meta = CacheMeta::read(&c.cache).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("cache");
+    copy_dir(&c.cache, &cache);
+    let take = cache.join(&meta.takes[0].file);
+    let bytes = std::fs::read(&take).unwrap();
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
+    let mut md = header.metadata().clone().expect("take header");
+    let source = md.get("source").expect("source fingerprint").clone();
+    let current = format!("v{CACHE_VERSION};");
+    assert!(source.starts_with(&current), "{source}");
+    md.insert("source".into(), source.replacen(&current, "v2;", 1));
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    std::fs::write(&take, safetensors::serialize(st.tensors(), &Some(md)).unwrap()).unwrap();
+    let r = prepare(&PrepareOptions::new(&c.data, &cache), &MelFeatures::default()).unwrap();
+    assert_eq!((r.written, r.reused), (1, 7), "only the take of the other version is prepared again");
+}
+
 fn copy_dir(src: &Path, dst: &Path) {
     std::fs::create_dir_all(dst).unwrap();
     for e in std::fs::read_dir(src).unwrap().flatten() {
