@@ -177,6 +177,8 @@ mod tests {
     /// the device seed.
     #[test]
     fn dropout_rate_scale_and_seed() {
+        // The masks come from the process-global generator, which other tests draw from.
+        let _rng = crate::backend_rng_lock();
         let ad = Device::flex().autodiff();
         let layer = DropoutConfig::new(0.1).init();
         let x = Tensor::<1>::ones([200_000], &ad);
