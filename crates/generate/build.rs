@@ -24,7 +24,8 @@ fn main() {
     let mut files = Vec::new();
     walk(&root, &root, &mut files);
     files.sort();
-    let mut src = String::from("/// (path relative to the bundle folder, bytes), sorted by path.\npub static FILES: &[(&str, &[u8])] = &[\n");
+    let mut src =
+        String::from("/// (path relative to the bundle folder, bytes), sorted by path.\npub static FILES: &[(&str, &[u8])] = &[\n");
     for (rel, p) in &files {
         println!("cargo:rerun-if-changed={}", p.display());
         let abs = p.canonicalize().unwrap();

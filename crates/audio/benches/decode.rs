@@ -68,6 +68,10 @@ fn main() {
                 black_box(resample(&d.waveform, SPEECH_RATE).unwrap());
             }
         }) / 20.0;
-        println!("  {name:<22} decode + resample {:>7.0}x real time ({:.2}x the baseline's time per audio second)", dur / t, (t / dur) / (t_base / secs));
+        println!(
+            "  {name:<22} decode + resample {:>7.0}x real time ({:.2}x the baseline's time per audio second)",
+            dur / t,
+            (t / dur) / (t_base / secs)
+        );
     }
 }

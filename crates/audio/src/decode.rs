@@ -72,15 +72,10 @@ pub fn decode_bytes(bytes: Vec<u8>, source_name: &str) -> Result<Decoded, AudioE
 }
 
 /// [`decode_bytes`] with options.
-pub fn decode_bytes_with(
-    bytes: Vec<u8>,
-    source_name: &str,
-    opts: DecodeOptions,
-) -> Result<Decoded, AudioError> {
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| decode_inner(bytes, source_name, opts)))
-        .unwrap_or_else(|_| {
-            Err(AudioError::Corrupt { name: source_name.to_string(), reason: "the decoder failed on malformed data".into() })
-        })
+pub fn decode_bytes_with(bytes: Vec<u8>, source_name: &str, opts: DecodeOptions) -> Result<Decoded, AudioError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| decode_inner(bytes, source_name, opts))).unwrap_or_else(|_| {
+        Err(AudioError::Corrupt { name: source_name.to_string(), reason: "the decoder failed on malformed data".into() })
+    })
 }
 
 fn decode_inner(bytes: Vec<u8>, source_name: &str, opts: DecodeOptions) -> Result<Decoded, AudioError> {
@@ -108,10 +103,9 @@ fn decode_inner(bytes: Vec<u8>, source_name: &str, opts: DecodeOptions) -> Resul
             SymError::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
                 AudioError::Corrupt { name: name.clone(), reason: "file ends inside its header".into() }
             }
-            SymError::Unsupported(_) if container == "unknown" => AudioError::Unsupported {
-                name: name.clone(),
-                reason: "not WAV, FLAC, MP3, OGG or another known audio format".into(),
-            },
+            SymError::Unsupported(_) if container == "unknown" => {
+                AudioError::Unsupported { name: name.clone(), reason: "not WAV, FLAC, MP3, OGG or another known audio format".into() }
+            }
             other => classify(&name, other),
         })?;
     let mut format = probed.format;
@@ -185,10 +179,7 @@ fn decode_inner(bytes: Vec<u8>, source_name: &str, opts: DecodeOptions) -> Resul
         }
     }
     if skipped > 0 {
-        warnings.push(format!(
-            "{name}: skipped {skipped} undecodable packet(s) (first: {})",
-            first_skip.unwrap_or_default()
-        ));
+        warnings.push(format!("{name}: skipped {skipped} undecodable packet(s) (first: {})", first_skip.unwrap_or_default()));
     }
     if mono.is_empty() {
         if let Some(d) = declared_frames.filter(|&d| d > 0) {
@@ -206,22 +197,13 @@ fn decode_inner(bytes: Vec<u8>, source_name: &str, opts: DecodeOptions) -> Resul
         let exact = bits_per_sample.is_some();
         if exact && got < declared {
             if opts.allow_truncated {
-                warnings.push(format!(
-                    "{name}: truncated: header declares {declared} sample frames, only {got} present"
-                ));
+                warnings.push(format!("{name}: truncated: header declares {declared} sample frames, only {got} present"));
             } else {
                 return Err(AudioError::Truncated { name, declared, got });
             }
         }
     }
-    Ok(Decoded {
-        waveform: Waveform::new(mono, sample_rate),
-        channels: channels.max(1),
-        container,
-        codec,
-        bits_per_sample,
-        warnings,
-    })
+    Ok(Decoded { waveform: Waveform::new(mono, sample_rate), channels: channels.max(1), container, codec, bits_per_sample, warnings })
 }
 
 fn classify(name: &str, e: SymError) -> AudioError {

@@ -18,9 +18,7 @@ mod write;
 
 use std::path::Path;
 
-pub use decode::{
-    decode_bytes, decode_bytes_with, decode_file, decode_file_with, sniff_container, DecodeOptions, Decoded,
-};
+pub use decode::{decode_bytes, decode_bytes_with, decode_file, decode_file_with, sniff_container, DecodeOptions, Decoded};
 pub use error::AudioError;
 pub use resample::resample;
 pub use waveform::{Waveform, SPEECH_RATE};
@@ -37,9 +35,7 @@ pub fn load_speech(path: &Path) -> Result<(Waveform, Decoded), AudioError> {
 pub fn load_speech_with(path: &Path, opts: DecodeOptions) -> Result<(Waveform, Decoded), AudioError> {
     let dec = decode_file_with(path, opts)?;
     let wav = resample(&dec.waveform, SPEECH_RATE).map_err(|e| match e {
-        AudioError::Resample { from, to, reason } => {
-            AudioError::Resample { from, to, reason: format!("{}: {reason}", path.display()) }
-        }
+        AudioError::Resample { from, to, reason } => AudioError::Resample { from, to, reason: format!("{}: {reason}", path.display()) },
         other => other,
     })?;
     Ok((wav, dec))

@@ -60,22 +60,16 @@ pub fn resample(wav: &Waveform, to_rate: u32) -> Result<Waveform, AudioError> {
     let mut pos = 0;
     while pos + rs.input_frames_next() <= n_in {
         let need = rs.input_frames_next();
-        let (_, n) = rs
-            .process_into_buffer(&[&x[pos..pos + need]], &mut buf, None)
-            .map_err(|e| err(e.to_string()))?;
+        let (_, n) = rs.process_into_buffer(&[&x[pos..pos + need]], &mut buf, None).map_err(|e| err(e.to_string()))?;
         out.extend_from_slice(&buf[0][..n]);
         pos += need;
     }
     if pos < n_in {
-        let (_, n) = rs
-            .process_partial_into_buffer(Some(&[&x[pos..]]), &mut buf, None)
-            .map_err(|e| err(e.to_string()))?;
+        let (_, n) = rs.process_partial_into_buffer(Some(&[&x[pos..]]), &mut buf, None).map_err(|e| err(e.to_string()))?;
         out.extend_from_slice(&buf[0][..n]);
     }
     while out.len() < want + delay {
-        let (_, n) = rs
-            .process_partial_into_buffer(None::<&[&[f32]]>, &mut buf, None)
-            .map_err(|e| err(e.to_string()))?;
+        let (_, n) = rs.process_partial_into_buffer(None::<&[&[f32]]>, &mut buf, None).map_err(|e| err(e.to_string()))?;
         if n == 0 {
             return Err(err("resampler produced no output while flushing".into()));
         }

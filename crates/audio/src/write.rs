@@ -17,12 +17,7 @@ pub fn encode_wav(wav: &Waveform, bits: u16) -> Result<Vec<u8>, String> {
     if wav.sample_rate == 0 {
         return Err("sample rate 0".into());
     }
-    let spec = hound::WavSpec {
-        channels: 1,
-        sample_rate: wav.sample_rate,
-        bits_per_sample: bits,
-        sample_format: hound::SampleFormat::Int,
-    };
+    let spec = hound::WavSpec { channels: 1, sample_rate: wav.sample_rate, bits_per_sample: bits, sample_format: hound::SampleFormat::Int };
     let mut cur = Cursor::new(Vec::with_capacity(wav.samples.len() * bits as usize / 8 + 64));
     {
         let mut w = hound::WavWriter::new(&mut cur, spec).map_err(|e| e.to_string())?;

@@ -17,9 +17,7 @@ fn wav_bytes(spec: hound::WavSpec, frames: &[Vec<f64>]) -> Vec<u8> {
             for &s in f {
                 match (spec.sample_format, spec.bits_per_sample) {
                     (hound::SampleFormat::Float, _) => w.write_sample(s as f32).unwrap(),
-                    (hound::SampleFormat::Int, b) => {
-                        w.write_sample((s * (1i64 << (b - 1)) as f64).round() as i32).unwrap()
-                    }
+                    (hound::SampleFormat::Int, b) => w.write_sample((s * (1i64 << (b - 1)) as f64).round() as i32).unwrap(),
                 }
             }
         }
@@ -160,9 +158,7 @@ fn bad_input_gives_errors_naming_the_file() {
     let e = decode_bytes(good[..good.len() / 2].to_vec(), "cut.wav").unwrap_err();
     assert!(matches!(e, AudioError::Truncated { declared: 16000, .. }), "{e}");
     assert!(e.to_string().contains("cut.wav") && e.to_string().contains("truncated"), "{e}");
-    let lenient =
-        decode_bytes_with(good[..good.len() / 2].to_vec(), "cut.wav", DecodeOptions { allow_truncated: true })
-            .unwrap();
+    let lenient = decode_bytes_with(good[..good.len() / 2].to_vec(), "cut.wav", DecodeOptions { allow_truncated: true }).unwrap();
     assert!((7900..=8000).contains(&lenient.waveform.samples.len()), "{}", lenient.waveform.samples.len());
     assert!(lenient.warnings.iter().any(|w| w.contains("truncated")), "{:?}", lenient.warnings);
     // Cut inside the header.
@@ -243,9 +239,7 @@ fn resampling_preserves_frequency_and_amplitude() {
     for from in [8_000u32, 22_050, 24_000, 44_100, 48_000] {
         for f in [440.0, 3000.0_f64.min(from as f64 * 0.45)] {
             let n = from as usize; // 1 s
-            let x: Vec<f32> = (0..n)
-                .map(|i| (0.5 * (2.0 * std::f64::consts::PI * f * i as f64 / from as f64).sin()) as f32)
-                .collect();
+            let x: Vec<f32> = (0..n).map(|i| (0.5 * (2.0 * std::f64::consts::PI * f * i as f64 / from as f64).sin()) as f32).collect();
             let y = resample(&Waveform::new(x, from), SPEECH_RATE).unwrap();
             assert_eq!(y.sample_rate, 16_000);
             assert_eq!(y.samples.len(), 16_000, "{from} Hz: length");
@@ -268,9 +262,8 @@ fn resampling_preserves_frequency_and_amplitude() {
         }
         // A tone above the new Nyquist (10 kHz) must be filtered, not folded to 6 kHz.
         if from > 20_000 {
-            let x: Vec<f32> = (0..from as usize)
-                .map(|i| (0.5 * (2.0 * std::f64::consts::PI * 10_000.0 * i as f64 / from as f64).sin()) as f32)
-                .collect();
+            let x: Vec<f32> =
+                (0..from as usize).map(|i| (0.5 * (2.0 * std::f64::consts::PI * 10_000.0 * i as f64 / from as f64).sin()) as f32).collect();
             let y = resample(&Waveform::new(x, from), SPEECH_RATE).unwrap();
             let rms = (y.samples[1000..15000].iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / 14000.0).sqrt();
             assert!(rms < 0.5 / 2f64.sqrt() * 0.01, "{from} Hz: 10 kHz tone leaks at RMS {rms} (> -40 dB)");
@@ -322,8 +315,8 @@ fn real_speech_from_pocketsphinx_testdata() {
     let up = resample(&w, 44_100).unwrap();
     let back = resample(&up, 16_000).unwrap();
     assert_eq!(back.samples.len(), w.samples.len());
-    let err: f64 = back.samples.iter().zip(&w.samples).skip(800).take(w.samples.len() - 1600)
-        .map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>();
+    let err: f64 =
+        back.samples.iter().zip(&w.samples).skip(800).take(w.samples.len() - 1600).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>();
     let sig: f64 = w.samples.iter().skip(800).take(w.samples.len() - 1600).map(|a| (*a as f64).powi(2)).sum();
     let snr = 10.0 * (sig / err).log10();
     let (c, lag) = best_correlation(&w.samples, 800, w.samples.len() - 800, &back.samples, 400);

@@ -58,7 +58,9 @@ impl Folder {
             for e in entries.flatten() {
                 let name = e.file_name().to_string_lossy().into_owned();
                 let pid = name.strip_prefix("cli-").and_then(|p| p.parse::<u32>().ok());
-                if pid.is_some_and(|p| p != std::process::id() && Path::new("/proc/self").exists() && !Path::new(&format!("/proc/{p}")).exists()) {
+                if pid.is_some_and(|p| {
+                    p != std::process::id() && Path::new("/proc/self").exists() && !Path::new(&format!("/proc/{p}")).exists()
+                }) {
                     let _ = std::fs::remove_dir_all(e.path());
                 }
             }
@@ -197,17 +199,43 @@ fn missing_inputs_are_named() {
             vec![g("cache"), "not a prepared cache".into()],
         ),
         (
-            vec!["train".into(), "body".into(), "--cache".into(), s(&f.cache).into(), "--config".into(), g("body.json"), "--out".into(), g("run")],
+            vec![
+                "train".into(),
+                "body".into(),
+                "--cache".into(),
+                s(&f.cache).into(),
+                "--config".into(),
+                g("body.json"),
+                "--out".into(),
+                g("run"),
+            ],
             vec![g("body.json"), "no such file".into(), "`paper` and `tiny`".into()],
         ),
         (
-            vec!["train".into(), "face".into(), "--cache".into(), s(&f.cache).into(), "--config".into(), "huge".into(), "--out".into(), g("run")],
+            vec![
+                "train".into(),
+                "face".into(),
+                "--cache".into(),
+                s(&f.cache).into(),
+                "--config".into(),
+                "huge".into(),
+                "--out".into(),
+                g("run"),
+            ],
             vec!["--config huge".into(), "not a preset".into()],
         ),
         (
             vec![
-                "train".into(), "bundle".into(), "--face".into(), g("face"), "--body".into(), g("body"), "--vqvae".into(), g("vq"),
-                "--out".into(), g("bundle"),
+                "train".into(),
+                "bundle".into(),
+                "--face".into(),
+                g("face"),
+                "--body".into(),
+                g("body"),
+                "--vqvae".into(),
+                g("vq"),
+                "--out".into(),
+                g("bundle"),
             ],
             vec![g("face"), "not a training run folder".into()],
         ),
@@ -223,7 +251,10 @@ fn missing_inputs_are_named() {
             vec!["generate".into(), "--audio".into(), s(&f.speech).into(), "--model".into(), g("bundle"), "--out".into(), g("out")],
             vec![g("bundle"), "not a model bundle".into()],
         ),
-        (vec!["metrics".into(), "--gt".into(), g("a.bvh"), "--pred".into(), g("a.bvh")], vec![format!("--gt {}: no such file", g("a.bvh"))]),
+        (
+            vec!["metrics".into(), "--gt".into(), g("a.bvh"), "--pred".into(), g("a.bvh")],
+            vec![format!("--gt {}: no such file", g("a.bvh"))],
+        ),
         (
             vec!["metrics".into(), "--gt".into(), s(&f.corpus.join("1/1_wayne_0_1_1.bvh")).into(), "--pred".into(), g("1_wayne_0_1_1.bvh")],
             vec![format!("--pred {}: no such file", g("1_wayne_0_1_1.bvh"))],
@@ -242,7 +273,8 @@ fn a_corrupt_bvh_is_named_with_its_line() {
     let d = tmp();
     let good = std::fs::read_to_string(f.corpus.join("1/1_wayne_0_9_9.bvh")).unwrap();
     // Line 4 of a BEAT BVH is the root's OFFSET.
-    let bad_text: String = good.lines().enumerate().map(|(i, l)| if i == 3 { "  OFFSET 0.0 zz 0.0\n".to_string() } else { format!("{l}\n") }).collect();
+    let bad_text: String =
+        good.lines().enumerate().map(|(i, l)| if i == 3 { "  OFFSET 0.0 zz 0.0\n".to_string() } else { format!("{l}\n") }).collect();
     let bad = d.path().join("1_wayne_0_9_9.bvh");
     std::fs::write(&bad, &bad_text).unwrap();
     fails(&cli(["inspect", s(&bad)]), &[&format!("{}:4", bad.display()), "OFFSET", "'zz'"]);
@@ -254,14 +286,22 @@ fn a_corrupt_bvh_is_named_with_its_line() {
     ok(&r);
     assert!(r.stdout.contains("359 present, 360 declared"), "{}", r.stdout);
     let problem = r.stdout.lines().find(|l| l.contains("last frame row has")).unwrap_or_else(|| panic!("{}", r.stdout));
-    assert!(problem.trim_start().starts_with(&format!("{}:", cut.display())) && problem.ends_with("of 228 values (truncated file?); row dropped"), "{problem}");
+    assert!(
+        problem.trim_start().starts_with(&format!("{}:", cut.display()))
+            && problem.ends_with("of 228 values (truncated file?); row dropped"),
+        "{problem}"
+    );
     // prepare skips the take, naming the file and line, and caches the rest.
     let corpus = d.path().join("corpus");
     copy_dir(&f.corpus, &corpus);
     std::fs::write(corpus.join("1/1_wayne_0_9_9.bvh"), &bad_text).unwrap();
     let r = cli(["prepare", "--data", s(&corpus), "--out", s(&d.path().join("cache")), "--quiet"]);
     ok(&r);
-    assert!(r.stderr.contains(&format!("skipped 1_wayne_0_9_9: {}:4: OFFSET", corpus.join("1/1_wayne_0_9_9.bvh").display())), "{}", r.stderr);
+    assert!(
+        r.stderr.contains(&format!("skipped 1_wayne_0_9_9: {}:4: OFFSET", corpus.join("1/1_wayne_0_9_9.bvh").display())),
+        "{}",
+        r.stderr
+    );
     assert!(r.stdout.contains("9 takes (9 computed, 0 reused, 1 skipped)"), "{}", r.stdout);
 }
 
@@ -275,7 +315,9 @@ fn files_that_are_not_audio_are_refused() {
     std::fs::copy(f.corpus.join("1/1_wayne_0_9_9.bvh"), &bvh).unwrap();
     let empty = d.path().join("empty.wav");
     std::fs::write(&empty, b"").unwrap();
-    for (p, why) in [(&text, "unsupported or unrecognised audio"), (&bvh, "unsupported or unrecognised audio"), (&empty, "empty file (0 bytes)")] {
+    for (p, why) in
+        [(&text, "unsupported or unrecognised audio"), (&bvh, "unsupported or unrecognised audio"), (&empty, "empty file (0 bytes)")]
+    {
         let out = d.path().join("out");
         let gen = cli(["generate", "--audio", s(p), "--out", s(&out), "--steps", "1"]);
         fails(&gen, &[&format!("{}: {why}", p.display())]);
@@ -332,7 +374,10 @@ fn unknown_styles_and_emotions_are_refused() {
     let out = d.path().join("out");
     let styles = "0=1_wayne, 1=2_scott, 2=3_solomon, 3=4_lawrence";
     for style in ["nobody", "99", "7"] {
-        fails(&cli(["generate", "--audio", s(&f.speech), "--out", s(&out), "--style", style, "--steps", "1"]), &[&format!("unknown style {style:?}"), styles]);
+        fails(
+            &cli(["generate", "--audio", s(&f.speech), "--out", s(&out), "--style", style, "--steps", "1"]),
+            &[&format!("unknown style {style:?}"), styles],
+        );
     }
     fails(&cli(["demo", "--out", s(&out), "--seconds", "1", "--steps", "1", "--style", "nobody"]), &["unknown style \"nobody\"", styles]);
     fails(
@@ -414,7 +459,8 @@ fn synth_index_inspect_and_features() {
 /// Train a face run into `run` (`config`: tiny, or a file), `steps` steps in all.
 fn train_face(run: &Path, config: &str, steps: u32, extra: &[&str]) -> Run {
     let steps = steps.to_string();
-    let mut a = vec!["train", "face", "--cache", s(&fixture().cache), "--config", config, "--out", s(run), "--max-steps", &steps, "--quiet"];
+    let mut a =
+        vec!["train", "face", "--cache", s(&fixture().cache), "--config", config, "--out", s(run), "--max-steps", &steps, "--quiet"];
     a.extend_from_slice(extra);
     cli(&a)
 }
@@ -487,7 +533,10 @@ fn checkpoints_of_the_wrong_shape_are_named() {
     // A bundle without its VQ-VAE weights.
     copy_dir(&f.bundle.join("face"), &bundle.join("face"));
     std::fs::remove_file(bundle.join("vqvae/model.safetensors")).unwrap();
-    fails(&cli(["generate", "--audio", s(&f.speech), "--model", s(&bundle), "--out", s(&out)]), &[s(&bundle.join("vqvae/model.safetensors"))]);
+    fails(
+        &cli(["generate", "--audio", s(&f.speech), "--model", s(&bundle), "--out", s(&out)]),
+        &[s(&bundle.join("vqvae/model.safetensors"))],
+    );
 }
 
 #[test]
@@ -510,7 +559,18 @@ fn train_all_bundle_generate_and_eval() {
     assert!(out.join("2_scott_0_1_1.bvh").is_file());
     // Assembling from runs of the wrong kind names the run.
     let rb = |face: &Path| {
-        cli(["train", "bundle", "--face", s(face), "--body", s(&runs.join("body")), "--vqvae", s(&runs.join("vqvae")), "--out", s(&d.path().join("b2"))])
+        cli([
+            "train",
+            "bundle",
+            "--face",
+            s(face),
+            "--body",
+            s(&runs.join("body")),
+            "--vqvae",
+            s(&runs.join("vqvae")),
+            "--out",
+            s(&d.path().join("b2")),
+        ])
     };
     ok(&rb(&runs.join("face")));
     fails(&rb(&runs.join("body")), &[s(&runs.join("body")), "is a `body` run, expected a `face` run"]);
@@ -529,7 +589,10 @@ fn train_all_bundle_generate_and_eval() {
     assert!(md.contains("UnifiedGesture-F") && md.contains("GT vs GT"), "{md}");
     let j: serde_json::Value = serde_json::from_slice(&std::fs::read(report.join("report.json")).unwrap()).unwrap();
     assert_eq!(j["takes"].as_array().map(Vec::len), Some(4), "{j}");
-    fails(&cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--steps", "0"]), &["--steps must be at least 1"]);
+    fails(
+        &cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--steps", "0"]),
+        &["--steps must be at least 1"],
+    );
     let r = cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--split", "bogus"]);
     assert_eq!(r.code, 2, "{r:?}");
     assert!(r.stderr.contains("bogus"), "{}", r.stderr);

@@ -44,12 +44,36 @@ pub const SPEAKERS: [Speaker; 30] = {
         Speaker { id, name }
     }
     [
-        s(1, "wayne"), s(2, "scott"), s(3, "solomon"), s(4, "lawrence"), s(5, "stewart"),
-        s(6, "carla"), s(7, "sophie"), s(8, "catherine"), s(9, "miranda"), s(10, "kieks"),
-        s(11, "nidal"), s(12, "zhao"), s(13, "lu"), s(14, "zhang"), s(15, "carlos"),
-        s(16, "jorge"), s(17, "itoi"), s(18, "daiki"), s(19, "jaime"), s(20, "li"),
-        s(21, "ayana"), s(22, "luqi"), s(23, "hailing"), s(24, "kexin"), s(25, "goto"),
-        s(26, "reamey"), s(27, "yingqing"), s(28, "tiffnay"), s(29, "hanieh"), s(30, "katya"),
+        s(1, "wayne"),
+        s(2, "scott"),
+        s(3, "solomon"),
+        s(4, "lawrence"),
+        s(5, "stewart"),
+        s(6, "carla"),
+        s(7, "sophie"),
+        s(8, "catherine"),
+        s(9, "miranda"),
+        s(10, "kieks"),
+        s(11, "nidal"),
+        s(12, "zhao"),
+        s(13, "lu"),
+        s(14, "zhang"),
+        s(15, "carlos"),
+        s(16, "jorge"),
+        s(17, "itoi"),
+        s(18, "daiki"),
+        s(19, "jaime"),
+        s(20, "li"),
+        s(21, "ayana"),
+        s(22, "luqi"),
+        s(23, "hailing"),
+        s(24, "kexin"),
+        s(25, "goto"),
+        s(26, "reamey"),
+        s(27, "yingqing"),
+        s(28, "tiffnay"),
+        s(29, "hanieh"),
+        s(30, "katya"),
     ]
 };
 
@@ -454,8 +478,7 @@ mod tests {
     #[test]
     fn paper_split_is_deterministic_order_free_and_non_empty() {
         for n in 3..40u32 {
-            let ids: Vec<TakeId> =
-                (0..n).map(|i| TakeId::new(1 + i % 3, "x", 0, 9 + i, 9 + i)).collect();
+            let ids: Vec<TakeId> = (0..n).map(|i| TakeId::new(1 + i % 3, "x", 0, 9 + i, 9 + i)).collect();
             let a = assign_splits(&ids, SplitScheme::Paper);
             for s in Split::ALL {
                 assert!(a.contains(&s), "n={n}: {s} empty");

@@ -150,13 +150,9 @@ impl fmt::Display for Problem {
         match self {
             Problem::Missing { take, part } => write!(f, "{take}: missing .{} ({})", part.ext(), part.what()),
             Problem::Stray { path, reason } => write!(f, "{}: stray file ({reason})", path.display()),
-            Problem::Duplicate { take, part, used, ignored } => write!(
-                f,
-                "{take}: two .{} files; using {}, ignoring {}",
-                part.ext(),
-                used.display(),
-                ignored.display()
-            ),
+            Problem::Duplicate { take, part, used, ignored } => {
+                write!(f, "{take}: two .{} files; using {}, ignoring {}", part.ext(), used.display(), ignored.display())
+            }
             Problem::UnknownSpeaker { take } => write!(f, "{take}: speaker id is not one of BEAT's 30 English speakers"),
             Problem::SpeakerName { take, expected } => {
                 write!(f, "{take}: speaker name disagrees with BEAT's table (expected '{expected}')")
@@ -232,9 +228,7 @@ pub fn index_dir(dir: &Path) -> Result<Index, DataError> {
         let name = t.id.to_string();
         match t.id.speaker_info() {
             None => problems.push(Problem::UnknownSpeaker { take: name.clone() }),
-            Some(s) if s.name != t.id.name => {
-                problems.push(Problem::SpeakerName { take: name.clone(), expected: s.name.to_string() })
-            }
+            Some(s) if s.name != t.id.name => problems.push(Problem::SpeakerName { take: name.clone(), expected: s.name.to_string() }),
             Some(_) => {}
         }
         for part in t.missing() {

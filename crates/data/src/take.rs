@@ -40,16 +40,14 @@ pub fn load_take(files: &TakeFiles, fps: f64) -> Result<Take, DataError> {
     if !(fps > 0.0 && fps.is_finite()) {
         return Err(DataError::Invalid(format!("{}: fps {fps} is not positive", files.id)));
     }
-    let need = |p: Part| {
-        files.get(p).ok_or_else(|| DataError::MissingPart { take: files.id.to_string(), part: p.ext() })
-    };
+    let need = |p: Part| files.get(p).ok_or_else(|| DataError::MissingPart { take: files.id.to_string(), part: p.ext() });
     let (bvh_path, json_path, wav_path) = (need(Part::Bvh)?, need(Part::Json)?, need(Part::Wav)?);
     let mut warnings = Vec::new();
 
     let (bvh, bw) = Bvh::read(bvh_path)?;
     warnings.extend(bw.iter().map(|w| w.to_string()));
-    let mut body = BodyMotion::from_bvh(&bvh, fps)
-        .map_err(|e| DataError::Format { path: bvh_path.to_path_buf(), message: e.to_string() })?;
+    let mut body =
+        BodyMotion::from_bvh(&bvh, fps).map_err(|e| DataError::Format { path: bvh_path.to_path_buf(), message: e.to_string() })?;
 
     let (face_src, fw) = unigesture_face::read_beat_json_checked(json_path)?;
     warnings.extend(fw.iter().map(|w| w.to_string()));
@@ -76,9 +74,7 @@ pub fn load_take(files: &TakeFiles, fps: f64) -> Result<Take, DataError> {
             ),
         });
     }
-    for (what, path, n) in
-        [("body", bvh_path, body.frames()), ("face", json_path, face.frames), ("audio", wav_path, audio_frames)]
-    {
+    for (what, path, n) in [("body", bvh_path, body.frames()), ("face", json_path, face.frames), ("audio", wav_path, audio_frames)] {
         if n as f64 - t as f64 > fps {
             warnings.push(format!(
                 "{}: {what} is {:.2} s longer than the take's common duration {:.2} s; cut",

@@ -32,10 +32,7 @@ struct Reader<'a> {
 
 impl<'a> Reader<'a> {
     fn err(&self, what: &str) -> EncoderError {
-        EncoderError::Checkpoint {
-            path: self.path.to_path_buf(),
-            reason: format!("CTranslate2 model.bin: {what} at byte {}", self.pos),
-        }
+        EncoderError::Checkpoint { path: self.path.to_path_buf(), reason: format!("CTranslate2 model.bin: {what} at byte {}", self.pos) }
     }
     fn take(&mut self, n: usize) -> Result<&'a [u8], EncoderError> {
         if self.pos + n > self.bytes.len() {
@@ -75,10 +72,8 @@ struct Var {
 }
 
 fn read_vars(path: &Path) -> Result<(String, BTreeMap<String, Var>), EncoderError> {
-    let bytes = std::fs::read(path).map_err(|e| EncoderError::Checkpoint {
-        path: path.to_path_buf(),
-        reason: format!("cannot read: {e}"),
-    })?;
+    let bytes =
+        std::fs::read(path).map_err(|e| EncoderError::Checkpoint { path: path.to_path_buf(), reason: format!("cannot read: {e}") })?;
     let mut r = Reader { bytes: &bytes, pos: 0, path };
     let version = r.u32()?;
     if !(3..=6).contains(&version) {
@@ -138,9 +133,7 @@ pub fn read_whisper(path: &Path) -> Result<(WhisperConfig, Checkpoint), EncoderE
     };
     let heads = match vars.get("encoder/num_heads") {
         Some(v) if v.dtype == 2 && v.data.len() == 2 => i16::from_le_bytes([v.data[0], v.data[1]]) as usize,
-        Some(v) if v.dtype == 3 && v.data.len() == 4 => {
-            i32::from_le_bytes([v.data[0], v.data[1], v.data[2], v.data[3]]) as usize
-        }
+        Some(v) if v.dtype == 3 && v.data.len() == 4 => i32::from_le_bytes([v.data[0], v.data[1], v.data[2], v.data[3]]) as usize,
         _ => return Err(bad("missing or malformed encoder/num_heads".into())),
     };
     let conv1 = get("encoder/conv1/weight")?;

@@ -98,8 +98,7 @@ impl AudioFeatures for SpeechFeatures {
             let vals = h.into_data().try_into_vec::<f32>().map_err(|e| FeatureError::Backend(format!("{e:?}")))?;
             debug_assert_eq!(vals.len(), span.window.len() * dim);
             let off = span.keep.start - span.window.start;
-            out.data[span.keep.start * dim..span.keep.end * dim]
-                .copy_from_slice(&vals[off * dim..(off + span.keep.len()) * dim]);
+            out.data[span.keep.start * dim..span.keep.end * dim].copy_from_slice(&vals[off * dim..(off + span.keep.len()) * dim]);
         }
         Ok(out)
     }
@@ -158,8 +157,7 @@ impl AudioFeatures for WhisperFeatures {
             let h = self.encoder.layer_output(&wav.samples[s0..s1], self.layer);
             let vals = h.into_data().try_into_vec::<f32>().map_err(|e| FeatureError::Backend(format!("{e:?}")))?;
             let off = span.keep.start - span.window.start;
-            out.data[span.keep.start * dim..span.keep.end * dim]
-                .copy_from_slice(&vals[off * dim..(off + span.keep.len()) * dim]);
+            out.data[span.keep.start * dim..span.keep.end * dim].copy_from_slice(&vals[off * dim..(off + span.keep.len()) * dim]);
         }
         Ok(out)
     }

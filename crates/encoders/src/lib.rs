@@ -102,10 +102,8 @@ pub fn from_spec_on(spec: &str, dev: &burn::prelude::Device) -> Result<Box<dyn A
 /// error here). `KIND` is one of `wav2vec2`, `hubert`, `wavlm`, `whisper`.
 pub fn split_spec(spec: &str) -> Result<(&str, PathBuf, Option<usize>), EncoderError> {
     let bad = |reason: &str| EncoderError::BadSpec { spec: spec.to_string(), reason: reason.to_string() };
-    let (kind, rest) = spec
-        .trim()
-        .split_once(':')
-        .ok_or_else(|| bad("expected mel, wav2vec2:DIR, hubert:DIR, wavlm:DIR or whisper:DIR|FILE.bin"))?;
+    let (kind, rest) =
+        spec.trim().split_once(':').ok_or_else(|| bad("expected mel, wav2vec2:DIR, hubert:DIR, wavlm:DIR or whisper:DIR|FILE.bin"))?;
     let (path, layer) = match rest.rsplit_once('@') {
         Some((p, l)) if !l.is_empty() && l.chars().all(|c| c.is_ascii_digit()) => {
             (p, Some(l.parse::<usize>().map_err(|_| bad("layer index too large"))?))

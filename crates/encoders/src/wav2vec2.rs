@@ -33,12 +33,9 @@
 
 use std::path::Path;
 
-use burn::nn::conv::{Conv1d, Conv1dConfig};
-use burn::nn::{
-    Embedding, EmbeddingConfig, GroupNorm, GroupNormConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig,
-    PaddingConfig1d,
-};
 use burn::module::Param;
+use burn::nn::conv::{Conv1d, Conv1dConfig};
+use burn::nn::{Embedding, EmbeddingConfig, GroupNorm, GroupNormConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig1d};
 use burn::prelude::*;
 use burn::tensor::activation::{gelu, sigmoid, softmax};
 use serde::{Deserialize, Serialize};
@@ -142,10 +139,7 @@ impl SpeechConfig {
             return Err(bad("conv kernels and strides must be positive".into()));
         }
         if self.num_attention_heads == 0 || !self.hidden_size.is_multiple_of(self.num_attention_heads) {
-            return Err(bad(format!(
-                "hidden_size {} not divisible by num_attention_heads {}",
-                self.hidden_size, self.num_attention_heads
-            )));
+            return Err(bad(format!("hidden_size {} not divisible by num_attention_heads {}", self.hidden_size, self.num_attention_heads)));
         }
         if self.num_conv_pos_embedding_groups == 0 || !self.hidden_size.is_multiple_of(self.num_conv_pos_embedding_groups) {
             return Err(bad("hidden_size not divisible by num_conv_pos_embedding_groups".into()));
@@ -394,10 +388,8 @@ impl SpeechModel {
         let mut cin = 1;
         for i in 0..cfg.conv_dim.len() {
             let cout = cfg.conv_dim[i];
-            let conv = Conv1dConfig::new(cin, cout, cfg.conv_kernel[i])
-                .with_stride(cfg.conv_stride[i])
-                .with_bias(cfg.conv_bias)
-                .init(device);
+            let conv =
+                Conv1dConfig::new(cin, cout, cfg.conv_kernel[i]).with_stride(cfg.conv_stride[i]).with_bias(cfg.conv_bias).init(device);
             let layer_norm = match (cfg.feat_extract_norm.as_str(), i) {
                 ("group", 0) => Some(FeatNorm::Group(GroupNormConfig::new(cout, cout).with_epsilon(1e-5).init(device))),
                 ("layer", _) => Some(FeatNorm::Layer(LayerNormConfig::new(cout).with_epsilon(eps).init(device))),
@@ -433,8 +425,7 @@ impl SpeechModel {
                         out_proj: LinearConfig::new(d, d).init(device),
                         gru_rel_pos_const: wavlm.then(|| Param::from_tensor(Tensor::ones([1, h, 1, 1], device))),
                         gru_rel_pos_linear: wavlm.then(|| LinearConfig::new(d / h, 8).init(device)),
-                        rel_attn_embed: (wavlm && i == 0)
-                            .then(|| EmbeddingConfig::new(cfg.num_buckets, h).init(device)),
+                        rel_attn_embed: (wavlm && i == 0).then(|| EmbeddingConfig::new(cfg.num_buckets, h).init(device)),
                         heads: h,
                         num_buckets: cfg.num_buckets,
                         max_distance: cfg.max_bucket_distance,
@@ -510,10 +501,7 @@ impl SpeechModel {
             count = total;
             a = b;
         }
-        Some(GroupStats {
-            mean: mean.iter().map(|&m| m as f32).collect(),
-            var: m2.iter().map(|&q| (q / count) as f32).collect(),
-        })
+        Some(GroupStats { mean: mean.iter().map(|&m| m as f32).collect(), var: m2.iter().map(|&q| (q / count) as f32).collect() })
     }
 
     /// One selected output `[B, T, hidden]` of a waveform batch `[B, N]`: hidden state `layer`,
@@ -532,12 +520,7 @@ impl SpeechModel {
     /// Hidden states `0..=max_layer` (see the module docs) of a waveform batch `[B, N]`;
     /// layers past `max_layer` are not computed. When `max_layer` is the last layer, the
     /// encoder's `last_hidden_state` comes too (for pre-LN models: the final LN applied).
-    pub fn forward_hidden(
-        &self,
-        wav: Tensor<2>,
-        max_layer: usize,
-        stats: Option<&GroupStats>,
-    ) -> (Vec<Tensor<3>>, Option<Tensor<3>>) {
+    pub fn forward_hidden(&self, wav: Tensor<2>, max_layer: usize, stats: Option<&GroupStats>) -> (Vec<Tensor<3>>, Option<Tensor<3>>) {
         let feats = self.extract_features(wav, stats);
         let feats = match &self.feature_projection.layer_norm {
             Some(ln) => ln.forward(feats),
@@ -565,13 +548,7 @@ impl SpeechModel {
                 h = layer.final_layer_norm.forward(h.clone() + layer.feed_forward.forward(h));
             }
         }
-        let last = (max_layer == n_layers).then(|| {
-            if enc.stable_layer_norm {
-                enc.layer_norm.forward(h.clone())
-            } else {
-                h.clone()
-            }
-        });
+        let last = (max_layer == n_layers).then(|| if enc.stable_layer_norm { enc.layer_norm.forward(h.clone()) } else { h.clone() });
         out.push(h);
         (out, last)
     }
@@ -596,10 +573,8 @@ struct Preprocessor {
 
 /// Read and parse `dir/name` as JSON.
 pub(crate) fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, EncoderError> {
-    let text = std::fs::read_to_string(path).map_err(|e| EncoderError::Config {
-        path: path.to_path_buf(),
-        reason: format!("cannot read: {e}"),
-    })?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| EncoderError::Config { path: path.to_path_buf(), reason: format!("cannot read: {e}") })?;
     serde_json::from_str(&text).map_err(|e| EncoderError::Config { path: path.to_path_buf(), reason: e.to_string() })
 }
 
@@ -611,10 +586,7 @@ pub(crate) fn checkpoint_file(dir: &Path) -> Result<std::path::PathBuf, EncoderE
             return Ok(p);
         }
     }
-    Err(EncoderError::Checkpoint {
-        path: dir.to_path_buf(),
-        reason: "no model.safetensors or pytorch_model.bin in this folder".into(),
-    })
+    Err(EncoderError::Checkpoint { path: dir.to_path_buf(), reason: "no model.safetensors or pytorch_model.bin in this folder".into() })
 }
 
 impl SpeechEncoder {
@@ -634,10 +606,7 @@ impl SpeechEncoder {
                 Family::WavLm => "wavlm",
             };
             if mt != want {
-                return Err(EncoderError::Config {
-                    path: cfg_path,
-                    reason: format!("model_type {mt:?} but asked for {want}"),
-                });
+                return Err(EncoderError::Config { path: cfg_path, reason: format!("model_type {mt:?} but asked for {want}") });
             }
         }
         let pre = dir.join("preprocessor_config.json");
@@ -663,12 +632,7 @@ impl SpeechEncoder {
 
     /// [`Self::hidden_states`] of samples already normalised (when the model asks for it),
     /// with the group norm's statistics optionally given (see [`SpeechModel::group_stats`]).
-    pub fn hidden_states_prepared(
-        &self,
-        x: &[f32],
-        max_layer: usize,
-        stats: Option<&GroupStats>,
-    ) -> (Vec<Tensor<2>>, Option<Tensor<2>>) {
+    pub fn hidden_states_prepared(&self, x: &[f32], max_layer: usize, stats: Option<&GroupStats>) -> (Vec<Tensor<2>>, Option<Tensor<2>>) {
         let n = x.len();
         let x = x.to_vec();
         let wav = Tensor::<2>::from_data(TensorData::new(x, [1, n]), &self.device);
@@ -700,8 +664,7 @@ impl SpeechEncoder {
         use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot, SafetensorsStore};
         let ck_path = dir.join("model.safetensors");
         let ck_err = |reason: String| EncoderError::Checkpoint { path: ck_path.clone(), reason };
-        let mut store =
-            SafetensorsStore::from_bytes(None).with_to_adapter(BurnToPyTorchAdapter).skip_enum_variants(true);
+        let mut store = SafetensorsStore::from_bytes(None).with_to_adapter(BurnToPyTorchAdapter).skip_enum_variants(true);
         self.model.valid().save_into(&mut store).map_err(|e| ck_err(format!("cannot serialise the weights: {e}")))?;
         let weights = store.get_bytes().map_err(|e| ck_err(format!("cannot serialise the weights: {e}")))?;
         // Re-serialised in name order so that equal weights give equal files (the store's

@@ -48,18 +48,9 @@ fn to_f32(path: &Path, name: &str, dtype: DType, bytes: &[u8]) -> Result<Vec<f32
     let bad = |why: String| EncoderError::Checkpoint { path: path.to_path_buf(), reason: why };
     Ok(match dtype {
         DType::F32 => bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
-        DType::F64 => bytes
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32)
-            .collect(),
-        DType::F16 => bytes
-            .chunks_exact(2)
-            .map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32())
-            .collect(),
-        DType::BF16 => bytes
-            .chunks_exact(2)
-            .map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32())
-            .collect(),
+        DType::F64 => bytes.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32).collect(),
+        DType::F16 => bytes.chunks_exact(2).map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32()).collect(),
+        DType::BF16 => bytes.chunks_exact(2).map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32()).collect(),
         other => return Err(bad(format!("tensor {name}: unsupported dtype {other:?} (expected a float type)"))),
     })
 }
@@ -88,10 +79,8 @@ impl Checkpoint {
         for (name, t) in tensors {
             let dtype = t.dtype;
             let shape: Vec<usize> = t.shape.iter().copied().collect();
-            let bytes = t.into_bytes().map_err(|e| EncoderError::Checkpoint {
-                path: path.to_path_buf(),
-                reason: format!("tensor {name}: {e}"),
-            })?;
+            let bytes =
+                t.into_bytes().map_err(|e| EncoderError::Checkpoint { path: path.to_path_buf(), reason: format!("tensor {name}: {e}") })?;
             // Non-float tensors (step counters, masks) are not parameters of these encoders.
             if !dtype.is_float() {
                 continue;
@@ -126,10 +115,7 @@ impl Checkpoint {
             return Ok(());
         }
         let old = std::mem::take(&mut self.tensors);
-        self.tensors = old
-            .into_iter()
-            .filter_map(|(k, v)| k.strip_prefix(&prefix).map(|s| (s.to_string(), v)))
-            .collect();
+        self.tensors = old.into_iter().filter_map(|(k, v)| k.strip_prefix(&prefix).map(|s| (s.to_string(), v))).collect();
         Ok(())
     }
 
@@ -137,18 +123,15 @@ impl Checkpoint {
     pub fn fold_weight_norm(&mut self) -> Result<(), EncoderError> {
         let pairs = [(".weight_g", ".weight_v"), (".parametrizations.weight.original0", ".parametrizations.weight.original1")];
         for (gs, vs) in pairs {
-            let bases: Vec<String> =
-                self.tensors.keys().filter_map(|k| k.strip_suffix(gs).map(str::to_string)).collect();
+            let bases: Vec<String> = self.tensors.keys().filter_map(|k| k.strip_suffix(gs).map(str::to_string)).collect();
             for base in bases {
                 let g = self.tensors.remove(&format!("{base}{gs}")).unwrap();
                 let v = self.tensors.remove(&format!("{base}{vs}")).ok_or_else(|| EncoderError::Checkpoint {
                     path: self.path.clone(),
                     reason: format!("{base}{gs} has no matching {base}{vs}"),
                 })?;
-                let w = weight_norm(&g, &v).map_err(|reason| EncoderError::Checkpoint {
-                    path: self.path.clone(),
-                    reason: format!("{base}: {reason}"),
-                })?;
+                let w = weight_norm(&g, &v)
+                    .map_err(|reason| EncoderError::Checkpoint { path: self.path.clone(), reason: format!("{base}: {reason}") })?;
                 self.tensors.insert(format!("{base}.weight"), w);
             }
         }
@@ -165,11 +148,8 @@ impl Checkpoint {
     /// Consumes the checkpoint so that the weights are moved, not copied (a large model's
     /// weights exist twice at most while loading).
     pub fn apply_to<M: ModuleSnapshot>(self, module: &mut M) -> Result<(), EncoderError> {
-        let tensors: Vec<PackTensor> = self
-            .tensors
-            .into_iter()
-            .map(|(name, t)| PackTensor::new(name, DType::F32, t.shape, None, Bytes::from_elems(t.data)))
-            .collect();
+        let tensors: Vec<PackTensor> =
+            self.tensors.into_iter().map(|(name, t)| PackTensor::new(name, DType::F32, t.shape, None, Bytes::from_elems(t.data))).collect();
         let result = module.apply(tensors, None, Some(Box::new(PyTorchToBurnAdapter)), true);
         if !result.errors.is_empty() || !result.missing.is_empty() {
             let mut reason = String::new();
@@ -257,10 +237,7 @@ mod tests {
         let mut ck = Checkpoint { path: "x.safetensors".into(), tensors: BTreeMap::new() };
         ck.tensors.insert("wav2vec2.feature_extractor.conv_layers.0.conv.weight".into(), t(2));
         ck.tensors.insert("wav2vec2.encoder.pos_conv_embed.conv.weight_g".into(), RawTensor::new(vec![1, 1, 2], vec![2.0, 2.0]));
-        ck.tensors.insert(
-            "wav2vec2.encoder.pos_conv_embed.conv.weight_v".into(),
-            RawTensor::new(vec![1, 1, 2], vec![3.0, -4.0]),
-        );
+        ck.tensors.insert("wav2vec2.encoder.pos_conv_embed.conv.weight_v".into(), RawTensor::new(vec![1, 1, 2], vec![3.0, -4.0]));
         ck.tensors.insert("lm_head.weight".into(), t(3));
         ck.strip_prefix_before("feature_extractor.conv_layers.0.conv.weight", "wav2vec2").unwrap();
         ck.fold_weight_norm().unwrap();

@@ -82,9 +82,7 @@ pub fn mel_filters(sr: f64, n_fft: usize, n_mels: usize) -> Vec<Vec<f64>> {
     let n_bins = n_fft / 2 + 1;
     let fft_freqs: Vec<f64> = (0..n_bins).map(|i| i as f64 * sr / n_fft as f64).collect();
     let (lo, hi) = (hz_to_mel_slaney(0.0), hz_to_mel_slaney(sr / 2.0));
-    let pts: Vec<f64> = (0..n_mels + 2)
-        .map(|i| mel_to_hz_slaney(lo + (hi - lo) * i as f64 / (n_mels + 1) as f64))
-        .collect();
+    let pts: Vec<f64> = (0..n_mels + 2).map(|i| mel_to_hz_slaney(lo + (hi - lo) * i as f64 / (n_mels + 1) as f64)).collect();
     (0..n_mels)
         .map(|m| {
             let enorm = 2.0 / (pts[m + 2] - pts[m]);
@@ -110,9 +108,7 @@ impl LogMel {
                 (first, row[first..=last.max(first)].iter().map(|&v| v as f32).collect())
             })
             .collect();
-        let window = (0..N_FFT)
-            .map(|n| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * n as f64 / N_FFT as f64).cos()) as f32)
-            .collect();
+        let window = (0..N_FFT).map(|n| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * n as f64 / N_FFT as f64).cos()) as f32).collect();
         let fft = RealFftPlanner::<f32>::new().plan_fft_forward(N_FFT);
         Self { n_mels, filters, window, fft }
     }
@@ -145,9 +141,7 @@ impl LogMel {
             for (k, (dst, w)) in input.iter_mut().zip(&self.window).enumerate() {
                 *dst = at(start + k as isize) * w;
             }
-            self.fft
-                .process_with_scratch(&mut input, &mut spec, &mut scratch)
-                .expect("buffers sized by the planner");
+            self.fft.process_with_scratch(&mut input, &mut spec, &mut scratch).expect("buffers sized by the planner");
             for (p, c) in power.iter_mut().zip(&spec) {
                 *p = c.re * c.re + c.im * c.im;
             }
@@ -235,10 +229,7 @@ impl WhisperNet {
         let ln = || LayerNormConfig::new(d).with_epsilon(1e-5).init(device);
         WhisperNet {
             conv1: Conv1dConfig::new(cfg.num_mel_bins, d, 3).with_padding(PaddingConfig1d::Explicit(1, 1)).init(device),
-            conv2: Conv1dConfig::new(d, d, 3)
-                .with_stride(2)
-                .with_padding(PaddingConfig1d::Explicit(1, 1))
-                .init(device),
+            conv2: Conv1dConfig::new(d, d, 3).with_stride(2).with_padding(PaddingConfig1d::Explicit(1, 1)).init(device),
             embed_positions: EmbeddingConfig::new(cfg.max_source_positions, d).init(device),
             layers: (0..cfg.encoder_layers)
                 .map(|_| WhisperLayer {
@@ -384,10 +375,7 @@ mod tests {
         assert_eq!(fb.len(), 80);
         assert!(fb.iter().all(|r| r.len() == 201 && r.iter().all(|&v| v >= 0.0)));
         // every band has support and its peak sits between its neighbours' peaks
-        let peaks: Vec<usize> = fb
-            .iter()
-            .map(|r| r.iter().enumerate().max_by(|a, b| a.1.partial_cmp(b.1).unwrap()).unwrap().0)
-            .collect();
+        let peaks: Vec<usize> = fb.iter().map(|r| r.iter().enumerate().max_by(|a, b| a.1.partial_cmp(b.1).unwrap()).unwrap().0).collect();
         assert!(peaks.windows(2).all(|w| w[0] <= w[1]));
     }
 }

@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 
 use unigesture_audio::Waveform;
 use unigesture_encoders::{
-    device, from_spec, AudioFeatures, ChunkConfig, EncoderError, FeatureError, Family, SpeechEncoder, SpeechFeatures,
-    WhisperEncoder, WhisperFeatures,
+    device, from_spec, AudioFeatures, ChunkConfig, EncoderError, Family, FeatureError, SpeechEncoder, SpeechFeatures, WhisperEncoder,
+    WhisperFeatures,
 };
 
 fn fixture(name: &str) -> PathBuf {

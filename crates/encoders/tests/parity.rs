@@ -19,14 +19,8 @@ fn reference(dir: &Path) -> Vec<(String, Vec<usize>, Vec<f32>)> {
         .into_iter()
         .map(|(name, view)| {
             let vals = match view.dtype() {
-                safetensors::Dtype::F32 => view
-                    .data()
-                    .chunks_exact(4)
-                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                    .collect(),
-                safetensors::Dtype::I16 => {
-                    view.data().chunks_exact(2).map(|c| i16::from_le_bytes([c[0], c[1]]) as f32).collect()
-                }
+                safetensors::Dtype::F32 => view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
+                safetensors::Dtype::I16 => view.data().chunks_exact(2).map(|c| i16::from_le_bytes([c[0], c[1]]) as f32).collect(),
                 d => panic!("unexpected dtype {d:?}"),
             };
             (name, view.shape().to_vec(), vals)

@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 
 use unigesture_face::{read_beat_json, ARKIT_51};
 use unigesture_features::{mel::columns::ONSET, AudioFeatures, MelFeatures};
-use unigesture_motion::{beat_skeleton, Bvh, BodyMotion, Skeleton};
+use unigesture_motion::{beat_skeleton, BodyMotion, Bvh, Skeleton};
 
 use crate::baselines::{speaker_of, TakeData};
 use crate::metrics::{onset_times, Seq};
@@ -164,7 +164,8 @@ pub fn load_face(path: &Path) -> Result<(Seq, Option<String>), AlignError> {
     if f.frames == 0 {
         return Err(file_err(path, "no frames"));
     }
-    let note = (!missing.is_empty()).then(|| format!("{}: {} ARKit shapes missing, taken as 0 ({})", path.display(), missing.len(), missing.join(", ")));
+    let note = (!missing.is_empty())
+        .then(|| format!("{}: {} ARKit shapes missing, taken as 0 ({})", path.display(), missing.len(), missing.join(", ")));
     let seq = Seq::new(EVAL_FPS, 51, f.weights.iter().map(|&w| w as f64).collect()).map_err(|e| file_err(path, e))?;
     Ok((seq, note))
 }

@@ -66,7 +66,10 @@ impl FgdEncoder {
         let (mdir, stats_path) = if dir.join("bundle.json").is_file() || dir.join("fgd/config.json").is_file() {
             let g = dir.join("fgd");
             if !g.join("config.json").is_file() {
-                return Err(err(dir, "this bundle has no FGD encoder (fgd/); train one with `unigesture train fgd` and rebuild the bundle"));
+                return Err(err(
+                    dir,
+                    "this bundle has no FGD encoder (fgd/); train one with `unigesture train fgd` and rebuild the bundle",
+                ));
             }
             let s = g.join(FGD_POSITIONS);
             (g, s)
@@ -75,7 +78,8 @@ impl FgdEncoder {
         } else {
             return Err(err(dir, "neither a model bundle (bundle.json) nor an FGD training run (config.json + model.safetensors)"));
         };
-        let (model, config) = FgdAutoencoder::load(&mdir, device).map_err(|source| FgdLoadError::Checkpoint { path: mdir.clone(), source })?;
+        let (model, config) =
+            FgdAutoencoder::load(&mdir, device).map_err(|source| FgdLoadError::Checkpoint { path: mdir.clone(), source })?;
         let stats = NormStats::load(&stats_path).map_err(|source| FgdLoadError::Stats { path: stats_path.clone(), source })?;
         if stats.dim() != config.input_dim() {
             return Err(err(&stats_path, format!("statistics have width {}, the encoder's input {}", stats.dim(), config.input_dim())));
@@ -106,7 +110,11 @@ impl LatentEncoder for FgdEncoder {
     }
     fn encode(&self, positions: &Seq) -> Result<Vec<f64>, String> {
         if positions.dim != self.model.input_dim() {
-            return Err(format!("the FGD encoder expects {} values per frame, the positions have {}", self.model.input_dim(), positions.dim));
+            return Err(format!(
+                "the FGD encoder expects {} values per frame, the positions have {}",
+                self.model.input_dim(),
+                positions.dim
+            ));
         }
         let mut x: Vec<f32> = positions.data.iter().map(|&v| v as f32).collect();
         for row in x.chunks_exact_mut(positions.dim) {

@@ -84,16 +84,11 @@ fn keep(r: Result<f64, MetricError>, what: &str, notes: &mut Vec<String>) -> Opt
 }
 
 fn concat(seqs: &[&Seq]) -> Result<Seq, MetricError> {
-    let first = seqs
-        .first()
-        .ok_or_else(|| MetricError::TooShort("no sequences".into()))?;
+    let first = seqs.first().ok_or_else(|| MetricError::TooShort("no sequences".into()))?;
     let mut data = Vec::new();
     for s in seqs {
         if s.dim != first.dim {
-            return Err(MetricError::Shape(format!(
-                "widths differ ({} vs {})",
-                s.dim, first.dim
-            )));
+            return Err(MetricError::Shape(format!("widths differ ({} vs {})", s.dim, first.dim)));
         }
         data.extend_from_slice(&s.data);
     }
@@ -115,18 +110,9 @@ fn pooled(vals: Vec<Result<(f64, usize), MetricError>>) -> Result<f64, MetricErr
 }
 
 /// Every metric for `system` (module docs). `gt` and `pred` are paired by index.
-pub fn evaluate_system(
-    system: &str,
-    gt: &[TakeData],
-    pred: &[TakeData],
-    ctx: &EvalContext,
-) -> Result<MetricRow, MetricError> {
+pub fn evaluate_system(system: &str, gt: &[TakeData], pred: &[TakeData], ctx: &EvalContext) -> Result<MetricRow, MetricError> {
     if gt.len() != pred.len() || gt.is_empty() {
-        return Err(MetricError::Shape(format!(
-            "{system}: {} ground-truth vs {} predicted takes",
-            gt.len(),
-            pred.len()
-        )));
+        return Err(MetricError::Shape(format!("{system}: {} ground-truth vs {} predicted takes", gt.len(), pred.len())));
     }
     for (g, p) in gt.iter().zip(pred) {
         if g.frames() != p.frames() {
@@ -139,16 +125,8 @@ pub fn evaluate_system(
         }
     }
     let mut notes = Vec::new();
-    let bodies: Vec<(&Seq, &Seq)> = gt
-        .iter()
-        .zip(pred)
-        .filter_map(|(g, p)| Some((g.body.as_ref()?, p.body.as_ref()?)))
-        .collect();
-    let faces: Vec<(&Seq, &Seq)> = gt
-        .iter()
-        .zip(pred)
-        .filter_map(|(g, p)| Some((g.face.as_ref()?, p.face.as_ref()?)))
-        .collect();
+    let bodies: Vec<(&Seq, &Seq)> = gt.iter().zip(pred).filter_map(|(g, p)| Some((g.body.as_ref()?, p.body.as_ref()?))).collect();
+    let faces: Vec<(&Seq, &Seq)> = gt.iter().zip(pred).filter_map(|(g, p)| Some((g.face.as_ref()?, p.face.as_ref()?))).collect();
     let mut row = MetricRow {
         system: system.to_string(),
         takes: gt.len(),
@@ -188,13 +166,8 @@ pub fn evaluate_system(
                     }
                     Ok(out)
                 };
-                row.fgd = keep(
-                    lat(&real).and_then(|r| {
-                        metrics::frechet_from_latents(&r, &lat(&gen)?, enc.latent_dim())
-                    }),
-                    "FGD",
-                    &mut notes,
-                );
+                row.fgd =
+                    keep(lat(&real).and_then(|r| metrics::frechet_from_latents(&r, &lat(&gen)?, enc.latent_dim())), "FGD", &mut notes);
             }
             None => notes.push("FGD: no encoder given".into()),
         }
@@ -214,15 +187,10 @@ pub fn evaluate_system(
                 Err(e) => notes.push(format!("per-sequence CCA: {e}")),
             }
             if let Some(pca) = ctx.pca {
-                let proj = |s: &[Seq]| {
-                    s.iter()
-                        .map(|q| pca.project(q))
-                        .collect::<Result<Vec<_>, _>>()
-                };
+                let proj = |s: &[Seq]| s.iter().map(|q| pca.project(q)).collect::<Result<Vec<_>, _>>();
                 match (proj(&gen), proj(&real)) {
                     (Ok(g), Ok(r)) => {
-                        row.cca_pca_global =
-                            keep(metrics::cca_global(&g, &r), "global CCA (PCA)", &mut notes);
+                        row.cca_pca_global = keep(metrics::cca_global(&g, &r), "global CCA (PCA)", &mut notes);
                         match metrics::cca_per_sequence(&g, &r) {
                             Ok(s) if s.mean.is_finite() => {
                                 row.cca_pca_seq_mean = Some(s.mean);
@@ -234,8 +202,7 @@ pub fn evaluate_system(
                         let vel = |s: &[Seq]| s.iter().map(metrics::velocity).collect::<Result<Vec<_>, _>>();
                         match (vel(&g), vel(&r)) {
                             (Ok(gv), Ok(rv)) => {
-                                row.cca_pca_vel_global =
-                                    keep(metrics::cca_global(&gv, &rv), "global CCA (PCA velocity)", &mut notes);
+                                row.cca_pca_vel_global = keep(metrics::cca_global(&gv, &rv), "global CCA (PCA velocity)", &mut notes);
                                 match metrics::cca_per_sequence(&gv, &rv) {
                                     Ok(s) if s.mean.is_finite() => {
                                         row.cca_pca_vel_seq_mean = Some(s.mean);
@@ -252,25 +219,11 @@ pub fn evaluate_system(
                 }
             }
         }
-        let jerk_of = |s: &[Seq]| {
-            pooled(
-                s.iter()
-                    .map(|q| metrics::jerk(q).map(|j| (j, q.frames() - 3)))
-                    .collect(),
-            )
-        };
+        let jerk_of = |s: &[Seq]| pooled(s.iter().map(|q| metrics::jerk(q).map(|j| (j, q.frames() - 3))).collect());
         row.jerk = keep(jerk_of(&gen), "jerk", &mut notes);
         row.jerk_gt = keep(jerk_of(&real), "jerk (GT)", &mut notes);
-        row.l1div_pairwise = keep(
-            metrics::l1_div_pairwise(&gen),
-            "L1div (pairwise)",
-            &mut notes,
-        );
-        row.l1div_from_mean = keep(
-            metrics::l1_div_from_mean(&gen),
-            "L1div (from mean)",
-            &mut notes,
-        );
+        row.l1div_pairwise = keep(metrics::l1_div_pairwise(&gen), "L1div (pairwise)", &mut notes);
+        row.l1div_from_mean = keep(metrics::l1_div_from_mean(&gen), "L1div (from mean)", &mut notes);
         // reference speed of the filtered BC: the ground truth's mean joint speed
         let (mut vs, mut vn) = (0.0, 0usize);
         for g in gt.iter().filter_map(|g| g.body.as_ref()) {
@@ -318,12 +271,7 @@ pub fn evaluate_system(
             Err(e) => notes.push(format!("face: {e}")),
         }
         row.lvd_velocity = keep(
-            pooled(
-                faces
-                    .iter()
-                    .map(|(r, g)| metrics::lvd_velocity(g, r).map(|v| (v, g.frames() - 1)))
-                    .collect(),
-            ),
+            pooled(faces.iter().map(|(r, g)| metrics::lvd_velocity(g, r).map(|v| (v, g.frames() - 1))).collect()),
             "velocity LVD",
             &mut notes,
         );
@@ -375,36 +323,16 @@ pub fn format_table(rows: &[MetricRow]) -> String {
         ("L1div", |r| cell(r.l1div_pairwise)),
         ("L1div(mean)", |r| cell(r.l1div_from_mean)),
     ];
-    let used: Vec<&Col> = cols
-        .iter()
-        .filter(|(_, f)| rows.iter().any(|r| f(r) != "-"))
-        .collect();
-    let mut grid: Vec<Vec<String>> = vec![std::iter::once("system".to_string())
-        .chain(used.iter().map(|c| c.0.to_string()))
-        .collect()];
+    let used: Vec<&Col> = cols.iter().filter(|(_, f)| rows.iter().any(|r| f(r) != "-")).collect();
+    let mut grid: Vec<Vec<String>> = vec![std::iter::once("system".to_string()).chain(used.iter().map(|c| c.0.to_string())).collect()];
     for r in rows {
-        grid.push(
-            std::iter::once(r.system.clone())
-                .chain(used.iter().map(|c| (c.1)(r)))
-                .collect(),
-        );
+        grid.push(std::iter::once(r.system.clone()).chain(used.iter().map(|c| (c.1)(r))).collect());
     }
-    let w: Vec<usize> = (0..grid[0].len())
-        .map(|k| grid.iter().map(|g| g[k].chars().count()).max().unwrap_or(0))
-        .collect();
+    let w: Vec<usize> = (0..grid[0].len()).map(|k| grid.iter().map(|g| g[k].chars().count()).max().unwrap_or(0)).collect();
     let mut out = String::new();
     for (i, g) in grid.iter().enumerate() {
-        let line: Vec<String> = g
-            .iter()
-            .enumerate()
-            .map(|(k, c)| {
-                if k == 0 {
-                    format!("{c:<w$}", w = w[k])
-                } else {
-                    format!("{c:>w$}", w = w[k])
-                }
-            })
-            .collect();
+        let line: Vec<String> =
+            g.iter().enumerate().map(|(k, c)| if k == 0 { format!("{c:<w$}", w = w[k]) } else { format!("{c:>w$}", w = w[k]) }).collect();
         out.push_str(line.join("  ").trim_end());
         out.push('\n');
         if i == 0 {

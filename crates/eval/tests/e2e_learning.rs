@@ -19,9 +19,9 @@ use std::time::Instant;
 use burn::prelude::*;
 use unigesture_data::synth::{synth_take, write_take, GestureTiming, SynthRules};
 use unigesture_data::{Split, SplitScheme, TakeId, SPEAKERS};
-use unigesture_eval::fgd_encoder::FgdEncoder;
 use unigesture_eval::eval::run::{run, EvalConfig};
 use unigesture_eval::eval::{load_split, EvalSet, SystemResult};
+use unigesture_eval::fgd_encoder::FgdEncoder;
 use unigesture_features::MelFeatures;
 use unigesture_generate::{Generator, Sampler};
 use unigesture_train::bundle::{assemble, BundleParts};
@@ -69,13 +69,35 @@ fn e2e_trained_model_beats_the_baselines() {
     let steps = |n: u64| Some(if untrained { 1 } else { n });
     let t = Instant::now();
     let fr = face::train_face(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = steps(2500), &RunOptions::new(d("face"))).unwrap();
-    eprintln!("face: {} steps, loss {:?} -> {:?}, valid {:?}, {:.1} s", fr.steps, fr.first_loss, fr.last_loss, fr.last_valid_loss, t.elapsed().as_secs_f64());
+    eprintln!(
+        "face: {} steps, loss {:?} -> {:?}, valid {:?}, {:.1} s",
+        fr.steps,
+        fr.first_loss,
+        fr.last_loss,
+        fr.last_valid_loss,
+        t.elapsed().as_secs_f64()
+    );
     let t = Instant::now();
-    let br = body::train_body(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = steps(BODY_STEPS), &RunOptions::new(d("body"))).unwrap();
-    eprintln!("body: {} steps, loss {:?} -> {:?}, valid {:?}, {:.1} s", br.steps, br.first_loss, br.last_loss, br.last_valid_loss, t.elapsed().as_secs_f64());
+    let br =
+        body::train_body(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = steps(BODY_STEPS), &RunOptions::new(d("body"))).unwrap();
+    eprintln!(
+        "body: {} steps, loss {:?} -> {:?}, valid {:?}, {:.1} s",
+        br.steps,
+        br.first_loss,
+        br.last_loss,
+        br.last_valid_loss,
+        t.elapsed().as_secs_f64()
+    );
     let t = Instant::now();
-    let (vr, books) = vqvae::train_vqvae(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = steps(VQ_STEPS), &RunOptions::new(d("vq"))).unwrap();
-    eprintln!("vqvae: {} steps, loss {:?} -> {:?}, {:.1} s; codebook {books:?}", vr.steps, vr.first_loss, vr.last_loss, t.elapsed().as_secs_f64());
+    let (vr, books) =
+        vqvae::train_vqvae(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = steps(VQ_STEPS), &RunOptions::new(d("vq"))).unwrap();
+    eprintln!(
+        "vqvae: {} steps, loss {:?} -> {:?}, {:.1} s; codebook {books:?}",
+        vr.steps,
+        vr.first_loss,
+        vr.last_loss,
+        t.elapsed().as_secs_f64()
+    );
     let t = Instant::now();
     let gr = fgd::train_fgd(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = Some(300), &RunOptions::new(d("fgd"))).unwrap();
     eprintln!("fgd: {} steps, loss {:?} -> {:?}, {:.1} s", gr.steps, gr.first_loss, gr.last_loss, t.elapsed().as_secs_f64());
@@ -88,10 +110,7 @@ fn e2e_trained_model_beats_the_baselines() {
     ec.ablate_vqvae = true;
     let (report, files) = run(&ec, &mut |_| {}).unwrap();
     eprintln!("eval: {:.1} s; total {:.1} s", t.elapsed().as_secs_f64(), t0.elapsed().as_secs_f64());
-    eprintln!(
-        "{}",
-        unigesture_eval::system::format_table(&report.systems.iter().map(|s| s.summary.clone()).collect::<Vec<_>>())
-    );
+    eprintln!("{}", unigesture_eval::system::format_table(&report.systems.iter().map(|s| s.summary.clone()).collect::<Vec<_>>()));
     for f in ["report.md", "report.json", "velocity_hist.png", "per_take_face_l2.png"] {
         assert!(d("report").join(f).is_file(), "{f} written");
     }
@@ -185,10 +204,22 @@ fn e2e_trained_model_beats_the_baselines() {
     let (lvd_f, lvd_o) = (v(full.lvd, "fused LVD"), v(other.lvd, "other LVD"));
     let (fgd_f, fgd_mean) = (v(full.fgd, "fused FGD"), v(mean.fgd, "mean-pose FGD"));
     let (vcca_f, vcca_o) = (v(full.cca_pca_vel_global, "fused velocity CCA"), v(other.cca_pca_vel_global, "other velocity CCA"));
-    check(l2_f < 0.65 * l2_o, format!("fused face L2 {l2_f:.4} not well below out-of-sync {l2_o:.4} ({:.2}×; measured 0.55×)", ratio(l2_f, l2_o)));
-    check(lvd_f < 0.65 * lvd_o, format!("fused LVD {lvd_f:.4} not well below out-of-sync {lvd_o:.4} ({:.2}×; measured 0.52×)", ratio(lvd_f, lvd_o)));
-    check(fgd_f < 0.5 * fgd_mean, format!("fused FGD {fgd_f:.2} not well below the mean pose {fgd_mean:.2} ({:.2}×; measured 0.29×)", ratio(fgd_f, fgd_mean)));
-    check(vcca_f > vcca_o + 0.1, format!("fused PCA-8 velocity CCA {vcca_f:.3} not above out-of-sync {vcca_o:.3} + 0.1 (measured 0.640 vs 0.431)"));
+    check(
+        l2_f < 0.65 * l2_o,
+        format!("fused face L2 {l2_f:.4} not well below out-of-sync {l2_o:.4} ({:.2}×; measured 0.55×)", ratio(l2_f, l2_o)),
+    );
+    check(
+        lvd_f < 0.65 * lvd_o,
+        format!("fused LVD {lvd_f:.4} not well below out-of-sync {lvd_o:.4} ({:.2}×; measured 0.52×)", ratio(lvd_f, lvd_o)),
+    );
+    check(
+        fgd_f < 0.5 * fgd_mean,
+        format!("fused FGD {fgd_f:.2} not well below the mean pose {fgd_mean:.2} ({:.2}×; measured 0.29×)", ratio(fgd_f, fgd_mean)),
+    );
+    check(
+        vcca_f > vcca_o + 0.1,
+        format!("fused PCA-8 velocity CCA {vcca_f:.3} not above out-of-sync {vcca_o:.3} + 0.1 (measured 0.640 vs 0.431)"),
+    );
     // the networks' own outputs (the "- VQVAE" row: face generator F̂, body diffusion B̂)
     let (l2, lvd) = (v(m.face_l2, "L2"), v(m.lvd, "LVD"));
     let fgd_m = v(m.fgd, "FGD");
@@ -196,10 +227,15 @@ fn e2e_trained_model_beats_the_baselines() {
     let (jerk, jerk_gt) = (v(m.jerk, "jerk"), v(m.jerk_gt, "GT jerk"));
     check(l2 < 0.5 * l2_o, format!("face L2 {l2:.4} not well below out-of-sync {l2_o:.4} ({:.2}×; measured 0.28×)", ratio(l2, l2_o)));
     check(lvd < 0.5 * lvd_o, format!("LVD {lvd:.4} not well below out-of-sync {lvd_o:.4} ({:.2}×; measured 0.20×)", ratio(lvd, lvd_o)));
-    check(fgd_m < 0.5 * fgd_mean, format!("FGD {fgd_m:.2} not well below the mean pose {fgd_mean:.2} ({:.2}×; measured 0.41×)", ratio(fgd_m, fgd_mean)));
+    check(
+        fgd_m < 0.5 * fgd_mean,
+        format!("FGD {fgd_m:.2} not well below the mean pose {fgd_mean:.2} ({:.2}×; measured 0.41×)", ratio(fgd_m, fgd_mean)),
+    );
     check(
         bc_raw > bc_raw_o && jerk < 1.6 * jerk_gt,
-        format!("plain BC {bc_raw:.3} vs out-of-sync {bc_raw_o:.3} with jerk {jerk:.0} vs GT {jerk_gt:.0} (measured 0.863 vs 0.760, 1.27×)"),
+        format!(
+            "plain BC {bc_raw:.3} vs out-of-sync {bc_raw_o:.3} with jerk {jerk:.0} vs GT {jerk_gt:.0} (measured 0.863 vs 0.760, 1.27×)"
+        ),
     );
     for (ok, msg) in &checks {
         eprintln!("{} {msg}", if *ok { "ok  " } else { "FAIL" });
@@ -249,7 +285,9 @@ fn synth_bc(rules: &SynthRules) -> (f64, f64, f64) {
         takes.push(
             chunk
                 .iter()
-                .map(|l| (l.2.clone(), motion_beats_filtered(&l.1, &p, ref_speed).unwrap(), motion_beats(&l.1, p.order).unwrap(), l.3.clone()))
+                .map(|l| {
+                    (l.2.clone(), motion_beats_filtered(&l.1, &p, ref_speed).unwrap(), motion_beats(&l.1, p.order).unwrap(), l.3.clone())
+                })
                 .collect(),
         );
     }
@@ -300,7 +338,11 @@ fn synth_bc(rules: &SynthRules) -> (f64, f64, f64) {
         }
     }
     eprintln!("stressed vowels {} of which isolated (±0.5 s) {iso}", d_beat.len());
-    eprintln!("stressed vowel start → nearest filtered motion beat: median {:.3} s, within 50 ms {:.2}", median(&mut d_beat.clone()), within(&d_beat, 0.05));
+    eprintln!(
+        "stressed vowel start → nearest filtered motion beat: median {:.3} s, within 50 ms {:.2}",
+        median(&mut d_beat.clone()),
+        within(&d_beat, 0.05)
+    );
     let secs = 15.0 * loaded.len() as f64;
     let (n_on, n_b): (usize, usize) = takes.iter().flatten().fold((0, 0), |(a, b), t| (a + t.0.len(), b + t.1.len()));
     eprintln!("onsets {:.2}/s, filtered motion beats {:.2}/s", n_on as f64 / secs, n_b as f64 / secs);
@@ -316,19 +358,33 @@ fn synth_bc(rules: &SynthRules) -> (f64, f64, f64) {
         }
         s / n as f64
     };
-    let gt = |raw: bool| pooled(&|s, k| {
-        let t = &takes[s][k];
-        if raw { (t.0.clone(), t.2.clone(), p.sigma_s) } else { (t.0.clone(), t.1.clone(), p.filtered_sigma_s) }
-    });
-    let other = |raw: bool| pooled(&|s, k| {
-        let (t, o) = (&takes[s][k], &takes[s][(k + 1) % takes[s].len()]);
-        if raw { (t.0.clone(), o.2.clone(), p.sigma_s) } else { (t.0.clone(), o.1.clone(), p.filtered_sigma_s) }
-    });
-    let shifted = |dt: f64, raw: bool| pooled(&|s, k| {
-        let t = &takes[s][k];
-        let b = if raw { &t.2 } else { &t.1 };
-        (t.0.clone(), b.iter().map(|x| x + dt).collect(), if raw { p.sigma_s } else { p.filtered_sigma_s })
-    });
+    let gt = |raw: bool| {
+        pooled(&|s, k| {
+            let t = &takes[s][k];
+            if raw {
+                (t.0.clone(), t.2.clone(), p.sigma_s)
+            } else {
+                (t.0.clone(), t.1.clone(), p.filtered_sigma_s)
+            }
+        })
+    };
+    let other = |raw: bool| {
+        pooled(&|s, k| {
+            let (t, o) = (&takes[s][k], &takes[s][(k + 1) % takes[s].len()]);
+            if raw {
+                (t.0.clone(), o.2.clone(), p.sigma_s)
+            } else {
+                (t.0.clone(), o.1.clone(), p.filtered_sigma_s)
+            }
+        })
+    };
+    let shifted = |dt: f64, raw: bool| {
+        pooled(&|s, k| {
+            let t = &takes[s][k];
+            let b = if raw { &t.2 } else { &t.1 };
+            (t.0.clone(), b.iter().map(|x| x + dt).collect(), if raw { p.sigma_s } else { p.filtered_sigma_s })
+        })
+    };
     let (g, g_raw, o, o_raw) = (gt(false), gt(true), other(false), other(true));
     eprintln!("BC filtered / plain: GT {g:.3} / {g_raw:.3}, other take {o:.3} / {o_raw:.3}");
     let mut best = (0.0, f64::MIN);

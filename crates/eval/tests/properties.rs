@@ -12,7 +12,9 @@ fn random_seq(rng: &mut ChaCha8Rng, frames: usize, dim: usize) -> Seq {
 
 /// Smooth joint motion: each coordinate a sum of two sines with random phases.
 fn smooth_motion(rng: &mut ChaCha8Rng, frames: usize, joints: usize) -> Seq {
-    let params: Vec<[f64; 4]> = (0..3 * joints).map(|_| [rng.random::<f64>() * 2.0 + 0.3, rng.random::<f64>() * 6.0, rng.random::<f64>() * 3.0 + 1.0, rng.random::<f64>() * 6.0]).collect();
+    let params: Vec<[f64; 4]> = (0..3 * joints)
+        .map(|_| [rng.random::<f64>() * 2.0 + 0.3, rng.random::<f64>() * 6.0, rng.random::<f64>() * 3.0 + 1.0, rng.random::<f64>() * 6.0])
+        .collect();
     let mut data = Vec::new();
     for t in 0..frames {
         let s = t as f64 / 30.0;
@@ -150,7 +152,10 @@ fn filtered_bc_does_not_reward_jitter() {
     let noisy = jitter(&clean, 1.5, &mut rng);
     let p = BeatParams::default();
     let raw = |m: &Seq| beat_consistency(&onsets, &motion_beats(m, p.order).unwrap(), p.sigma_s).unwrap();
-    let ref_speed = { let v = joint_speed(&clean).unwrap(); v.iter().sum::<f64>() / v.len() as f64 };
+    let ref_speed = {
+        let v = joint_speed(&clean).unwrap();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
     let filt = |m: &Seq| beat_consistency(&onsets, &motion_beats_filtered(m, &p, ref_speed).unwrap(), p.filtered_sigma_s).unwrap();
     let (rc, rn, fc, fn_) = (raw(&clean), raw(&noisy), filt(&clean), filt(&noisy));
     println!("plain BC clean {rc:.3} jittered {rn:.3}; filtered clean {fc:.3} jittered {fn_:.3}");
@@ -193,8 +198,15 @@ fn gt_takes(rng: &mut ChaCha8Rng) -> Vec<TakeData> {
         .enumerate()
         .map(|(i, n)| {
             let frames = 150 + 10 * i;
-            let face = Seq::new(30.0, 51, smooth_motion(rng, frames, 17).data.iter().map(|v| (v / 26.0 + 0.5).clamp(0.0, 1.0)).collect()).unwrap();
-            TakeData { name: n.to_string(), speaker: speaker_of(n), body: Some(smooth_motion(rng, frames, 6)), face: Some(face), onsets: Some(vec![0.5, 1.5, 2.5, 3.5]) }
+            let face =
+                Seq::new(30.0, 51, smooth_motion(rng, frames, 17).data.iter().map(|v| (v / 26.0 + 0.5).clamp(0.0, 1.0)).collect()).unwrap();
+            TakeData {
+                name: n.to_string(),
+                speaker: speaker_of(n),
+                body: Some(smooth_motion(rng, frames, 6)),
+                face: Some(face),
+                onsets: Some(vec![0.5, 1.5, 2.5, 3.5]),
+            }
         })
         .collect()
 }

@@ -32,7 +32,13 @@ fn main() {
             rotations.push(axis_rotation(j % 3, 0.3 * ((f as f64) * 0.05 + j as f64).sin()));
         }
     }
-    let body = BodyMotion { fps: 30.0, root: (0..frames).map(|f| [0.0, 100.0, f as f64 * 0.01]).collect(), rotations, joints: nj, origin: [0.0; 2] };
+    let body = BodyMotion {
+        fps: 30.0,
+        root: (0..frames).map(|f| [0.0, 100.0, f as f64 * 0.01]).collect(),
+        rotations,
+        joints: nj,
+        origin: [0.0; 2],
+    };
     let mut face = FaceAnim::zeros(&ARKIT_51, frames, 30.0);
     face.weights.iter_mut().enumerate().for_each(|(i, w)| *w = ((i as f32) * 0.01).sin().abs());
     let audio = Waveform::new((0..60 * 16000).map(|i| (i as f32 * 0.01).sin() * 0.2).collect(), 16000);

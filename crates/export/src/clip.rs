@@ -103,11 +103,7 @@ impl Clip {
             return bad("the motion has no frames".into());
         }
         if self.parents.len() != j || self.offsets.len() != j {
-            return bad(format!(
-                "{j} joint names but {} parents and {} offsets",
-                self.parents.len(),
-                self.offsets.len()
-            ));
+            return bad(format!("{j} joint names but {} parents and {} offsets", self.parents.len(), self.offsets.len()));
         }
         for (i, p) in self.parents.iter().enumerate() {
             match (i, p) {
@@ -138,11 +134,7 @@ impl Clip {
         }
         let ne = self.end_site_parents.len();
         if self.end_site_positions.len() != f * ne || self.end_site_parents.iter().any(|&p| p >= j) {
-            return bad(format!(
-                "{ne} end sites (parents < {j}) need {} positions, got {}",
-                f * ne,
-                self.end_site_positions.len()
-            ));
+            return bad(format!("{ne} end sites (parents < {j}) need {} positions, got {}", f * ne, self.end_site_positions.len()));
         }
         if !finite3(&self.end_site_positions) {
             return bad("end site positions contain NaN or infinity".into());

@@ -6,7 +6,6 @@
 
 use crate::clip::{Clip, FaceCurves};
 
-
 /// Quaternion helpers in glTF order `[x, y, z, w]` for this fixture only (the project's rotation
 /// math lives in unigesture_motion::rotation).
 pub mod quat {
@@ -26,11 +25,7 @@ pub mod quat {
         let [x, y, z, w] = q;
         // t = 2 (u × v); v' = v + w t + u × t
         let t = [2.0 * (y * v[2] - z * v[1]), 2.0 * (z * v[0] - x * v[2]), 2.0 * (x * v[1] - y * v[0])];
-        [
-            v[0] + w * t[0] + (y * t[2] - z * t[1]),
-            v[1] + w * t[1] + (z * t[0] - x * t[2]),
-            v[2] + w * t[2] + (x * t[1] - y * t[0]),
-        ]
+        [v[0] + w * t[0] + (y * t[2] - z * t[1]), v[1] + w * t[1] + (z * t[0] - x * t[2]), v[2] + w * t[2] + (x * t[1] - y * t[0])]
     }
 
     pub fn normalize(q: [f32; 4]) -> [f32; 4] {
@@ -135,7 +130,6 @@ pub fn waving(frames: usize, still: bool) -> Clip {
         units_per_meter: 100.0,
     }
 }
-
 
 #[cfg(test)]
 mod tests {

@@ -268,10 +268,8 @@ pub fn glb_bytes(clip: &Clip) -> Result<Vec<u8>, ExportError> {
     let weights4: Vec<f32> = joints.iter().flat_map(|_| [1.0, 0.0, 0.0, 0.0]).collect();
     let a_weights = bin.floats(&weights4, 4, Some(ARRAY_BUFFER));
     let a_idx = bin.indices(&idx);
-    let ibm: Vec<f32> = rest
-        .iter()
-        .flat_map(|r| [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -r[0], -r[1], -r[2], 1.0])
-        .collect();
+    let ibm: Vec<f32> =
+        rest.iter().flat_map(|r| [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -r[0], -r[1], -r[2], 1.0]).collect();
     let a_ibm = bin.floats(&ibm, 16, None);
     let mut meshes = vec![json!({
         "name": "Body",
@@ -403,7 +401,9 @@ mod tests {
 
     #[test]
     fn every_face_target_moves_something() {
-        for (k, n) in ["jawOpen", "eyeBlinkLeft", "eyeBlink_R", "browDownLeft", "mouthSmileRight", "cheekPuff", "tongueOut"].iter().enumerate() {
+        for (k, n) in
+            ["jawOpen", "eyeBlinkLeft", "eyeBlink_R", "browDownLeft", "mouthSmileRight", "cheekPuff", "tongueOut"].iter().enumerate()
+        {
             assert!(face_target(n, k).iter().flatten().any(|x| *x != 0.0), "{n}");
         }
     }

@@ -37,9 +37,10 @@ fn escape_html(s: &str) -> String {
 /// The viewer page for `clip` with optional `audio`, titled `title`.
 pub fn html_bytes(clip: &Clip, audio: Option<&Waveform>, title: &str) -> Result<Vec<u8>, ExportError> {
     clip.validate()?;
-    let face = clip.face.as_ref().map(|f| {
-        json!({"fps": f.fps, "names": f.names, "frames": f.frames(), "weights": b64_f32(f.weights.iter().copied())})
-    });
+    let face = clip
+        .face
+        .as_ref()
+        .map(|f| json!({"fps": f.fps, "names": f.names, "frames": f.frames(), "weights": b64_f32(f.weights.iter().copied())}));
     let data = json!({
         "fps": clip.fps,
         "frames": clip.frames(),

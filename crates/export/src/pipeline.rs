@@ -99,7 +99,10 @@ impl Animation<'_> {
             return Err(ExportError::invalid("animation", format!("the motion has {} joints, the skeleton {nj}", b.joints)));
         }
         if b.rotations.len() != b.frames() * nj {
-            return Err(ExportError::invalid("animation", format!("{} rotations for {} frames × {nj} joints", b.rotations.len(), b.frames())));
+            return Err(ExportError::invalid(
+                "animation",
+                format!("{} rotations for {} frames × {nj} joints", b.rotations.len(), b.frames()),
+            ));
         }
         let o = skel.offsets[0];
         let f32x3 = |p: &[f64; 3]| p.map(|v| v as f32);
@@ -240,13 +243,16 @@ pub fn write_outputs(out_dir: &Path, stem: &str, anim: &Animation<'_>, opts: &Ou
         put(path(".html"), &crate::html::html_bytes(&clip, anim.audio, &title)?, &mut written)?;
     }
     match opts.preview {
-        Some(PreviewKind::Png) => put(path("_preview.png"), &crate::preview::contact_sheet_png(&clip, &opts.preview_options)?, &mut written)?,
+        Some(PreviewKind::Png) => {
+            put(path("_preview.png"), &crate::preview::contact_sheet_png(&clip, &opts.preview_options)?, &mut written)?
+        }
         Some(PreviewKind::Gif) => put(path("_preview.gif"), &crate::preview::animated_gif(&clip, &opts.preview_options)?, &mut written)?,
         None => {}
     }
     if opts.meta {
         let p = path("_meta.json");
-        let files: Vec<String> = written.iter().chain([&p]).filter_map(|f| f.file_name()).map(|n| n.to_string_lossy().into_owned()).collect();
+        let files: Vec<String> =
+            written.iter().chain([&p]).filter_map(|f| f.file_name()).map(|n| n.to_string_lossy().into_owned()).collect();
         let export = json!({
             "version": env!("CARGO_PKG_VERSION"),
             "frames": clip.frames(),

@@ -145,7 +145,10 @@ fn draw_frame(clip: &Clip, proj: &Projection, f: usize, o: &PreviewOptions) -> C
 
 fn check(o: &PreviewOptions) -> Result<(), ExportError> {
     if o.width < 8 || o.height < 8 || o.width > 4096 || o.height > 4096 || o.columns == 0 || o.rows == 0 {
-        return Err(ExportError::invalid("preview options", format!("{}x{} tiles in {}x{} must be 8..4096 px and at least 1x1", o.width, o.height, o.columns, o.rows)));
+        return Err(ExportError::invalid(
+            "preview options",
+            format!("{}x{} tiles in {}x{} must be 8..4096 px and at least 1x1", o.width, o.height, o.columns, o.rows),
+        ));
     }
     if !(o.gif_fps.is_finite() && o.gif_fps > 0.0) {
         return Err(ExportError::invalid("preview options", format!("gif_fps must be positive, got {}", o.gif_fps)));

@@ -50,7 +50,13 @@ fn face() -> FaceAnim {
         for (i, n) in ARKIT_51.iter().enumerate() {
             let v = match *n {
                 "jawOpen" => 0.5 + 0.5 * (6.0 * t).sin(),
-                "eyeBlinkLeft" | "eyeBlinkRight" => if (t * 1.3).fract() < 0.12 { 1.0 } else { 0.0 },
+                "eyeBlinkLeft" | "eyeBlinkRight" => {
+                    if (t * 1.3).fract() < 0.12 {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                }
                 _ => 0.1 * ((i as f32 + t * 3.0).sin() * 0.5 + 0.5),
             };
             f.weights[k * ARKIT_51.len() + i] = v;
@@ -101,7 +107,11 @@ fn writes_every_output_and_each_reads_back() {
         names,
         ["take.bvh", "take_face.json", "take_arkit.csv", "take.glb", "take.npz", "take.html", "take_preview.gif", "take_meta.json"]
     );
-    let leftovers: Vec<_> = std::fs::read_dir(s.dir.path()).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().starts_with('.')).collect();
+    let leftovers: Vec<_> = std::fs::read_dir(s.dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with('.'))
+        .collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
     let p = |n: &str| s.dir.path().join(n);
 
@@ -109,7 +119,12 @@ fn writes_every_output_and_each_reads_back() {
     let (bvh, _) = Bvh::read(&p("take.bvh")).unwrap();
     assert_eq!((bvh.frames, bvh.joints.len()), (FRAMES, 75));
     let back = BodyMotion::from_bvh(&bvh, 30.0).unwrap();
-    let err = back.rotations.iter().zip(&s.body.rotations).flat_map(|(a, b)| a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs())).fold(0.0, f64::max);
+    let err = back
+        .rotations
+        .iter()
+        .zip(&s.body.rotations)
+        .flat_map(|(a, b)| a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()))
+        .fold(0.0, f64::max);
     assert!(err < 1e-4, "BVH rotations round trip within {err}");
     if let Some(info) = assimp_info(&p("take.bvh")) {
         assert_eq!(assimp_count(&info, "Animations"), 1, "{info}");

@@ -136,26 +136,12 @@ pub const LIVE_LINK_52: [&str; 52] = [
 ];
 
 /// The 9 rotation columns after the blendshapes in a Live Link Face CSV.
-pub const LIVE_LINK_ROTATIONS: [&str; 9] = [
-    "HeadYaw",
-    "HeadPitch",
-    "HeadRoll",
-    "LeftEyeYaw",
-    "LeftEyePitch",
-    "LeftEyeRoll",
-    "RightEyeYaw",
-    "RightEyePitch",
-    "RightEyeRoll",
-];
+pub const LIVE_LINK_ROTATIONS: [&str; 9] =
+    ["HeadYaw", "HeadPitch", "HeadRoll", "LeftEyeYaw", "LeftEyePitch", "LeftEyeRoll", "RightEyeYaw", "RightEyePitch", "RightEyeRoll"];
 
 /// Indices of the mouth and jaw shapes of [`ARKIT_51`] (for lip-sync metrics).
 pub fn mouth_indices() -> Vec<usize> {
-    ARKIT_51
-        .iter()
-        .enumerate()
-        .filter(|(_, n)| n.starts_with("mouth") || n.starts_with("jaw"))
-        .map(|(i, _)| i)
-        .collect()
+    ARKIT_51.iter().enumerate().filter(|(_, n)| n.starts_with("mouth") || n.starts_with("jaw")).map(|(i, _)| i).collect()
 }
 
 /// A blendshape animation: `frames × names.len()` weights, row-major.
@@ -197,12 +183,7 @@ impl std::fmt::Display for FaceWarning {
 impl FaceAnim {
     /// An animation of `frames` frames with all weights zero.
     pub fn zeros(names: &[&str], frames: usize, fps: f64) -> FaceAnim {
-        FaceAnim {
-            fps,
-            names: names.iter().map(|s| s.to_string()).collect(),
-            weights: vec![0.0; frames * names.len()],
-            frames,
-        }
+        FaceAnim { fps, names: names.iter().map(|s| s.to_string()).collect(), weights: vec![0.0; frames * names.len()], frames }
     }
 
     pub fn width(&self) -> usize {
@@ -232,12 +213,7 @@ impl FaceAnim {
             return Err("no blendshape names".into());
         }
         if self.weights.len() != self.frames * w {
-            return Err(format!(
-                "{} weights for {} frames × {} names",
-                self.weights.len(),
-                self.frames,
-                w
-            ));
+            return Err(format!("{} weights for {} frames × {} names", self.weights.len(), self.frames, w));
         }
         if !(self.fps > 0.0 && self.fps.is_finite()) {
             return Err(format!("fps {} is not positive", self.fps));
@@ -249,9 +225,7 @@ impl FaceAnim {
         if out.is_empty() {
             return Ok(Vec::new());
         }
-        let (lo, hi) = out.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &i| {
-            (a.min(self.weights[i]), b.max(self.weights[i]))
-        });
+        let (lo, hi) = out.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &i| (a.min(self.weights[i]), b.max(self.weights[i])));
         let first = out[0];
         Ok(vec![format!(
             "{} weights outside [0, 1] (range {lo:.4}..{hi:.4}; first: '{}' in frame {})",
@@ -342,53 +316,37 @@ pub fn read_beat_json_checked(path: impl AsRef<Path>) -> Result<(FaceAnim, Vec<F
 /// Parse BEAT face JSON bytes; `path` names the source in errors.
 pub fn parse_beat_json(bytes: &[u8], path: &Path) -> Result<(FaceAnim, Vec<FaceWarning>), FaceError> {
     use serde_json::Value;
-    let v: Value = serde_json::from_slice(bytes).map_err(|e| {
-        fmt_err(path, format!("not valid JSON at line {}, column {}: {e}", e.line(), e.column()))
-    })?;
+    let v: Value = serde_json::from_slice(bytes)
+        .map_err(|e| fmt_err(path, format!("not valid JSON at line {}, column {}: {e}", e.line(), e.column())))?;
     let obj = v.as_object().ok_or_else(|| fmt_err(path, "expected a JSON object with \"names\" and \"frames\""))?;
-    let names = obj
-        .get("names")
-        .and_then(Value::as_array)
-        .ok_or_else(|| fmt_err(path, "missing \"names\" array"))?;
+    let names = obj.get("names").and_then(Value::as_array).ok_or_else(|| fmt_err(path, "missing \"names\" array"))?;
     let names: Vec<String> = names
         .iter()
         .enumerate()
-        .map(|(i, n)| {
-            n.as_str().map(str::to_string).ok_or_else(|| fmt_err(path, format!("names[{i}] is not a string")))
-        })
+        .map(|(i, n)| n.as_str().map(str::to_string).ok_or_else(|| fmt_err(path, format!("names[{i}] is not a string"))))
         .collect::<Result<_, _>>()?;
     if names.is_empty() {
         return Err(fmt_err(path, "\"names\" is empty"));
     }
-    let frames = obj
-        .get("frames")
-        .and_then(Value::as_array)
-        .ok_or_else(|| fmt_err(path, "missing \"frames\" array"))?;
+    let frames = obj.get("frames").and_then(Value::as_array).ok_or_else(|| fmt_err(path, "missing \"frames\" array"))?;
     let w = names.len();
     let mut weights = Vec::with_capacity(frames.len() * w);
     let mut times = Vec::with_capacity(frames.len());
     for (i, fr) in frames.iter().enumerate() {
-        let ws = fr
-            .get("weights")
-            .and_then(Value::as_array)
-            .ok_or_else(|| fmt_err(path, format!("frames[{i}] has no \"weights\" array")))?;
+        let ws =
+            fr.get("weights").and_then(Value::as_array).ok_or_else(|| fmt_err(path, format!("frames[{i}] has no \"weights\" array")))?;
         if ws.len() != w {
-            return Err(fmt_err(
-                path,
-                format!("frames[{i}] has {} weights but \"names\" lists {w}", ws.len()),
-            ));
+            return Err(fmt_err(path, format!("frames[{i}] has {} weights but \"names\" lists {w}", ws.len())));
         }
         for (k, x) in ws.iter().enumerate() {
-            let x = x.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
-                fmt_err(path, format!("frames[{i}].weights[{k}] ('{}') is not a finite number: {x}", names[k]))
-            })?;
+            let x = x
+                .as_f64()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| fmt_err(path, format!("frames[{i}].weights[{k}] ('{}') is not a finite number: {x}", names[k])))?;
             weights.push(x as f32);
         }
         if let Some(t) = fr.get("time") {
-            let t = t
-                .as_f64()
-                .filter(|t| t.is_finite())
-                .ok_or_else(|| fmt_err(path, format!("frames[{i}].time is not a number")))?;
+            let t = t.as_f64().filter(|t| t.is_finite()).ok_or_else(|| fmt_err(path, format!("frames[{i}].time is not a number")))?;
             times.push(t);
         }
     }
@@ -409,10 +367,7 @@ pub fn parse_beat_json(bytes: &[u8], path: &Path) -> Result<(FaceAnim, Vec<FaceW
     };
     let anim = FaceAnim { fps, names, weights, frames: frames.len() };
     if anim.names.len() != ARKIT_51.len() {
-        warnings.push(FaceWarning {
-            path: path.to_path_buf(),
-            message: format!("{} blendshape names (BEAT has 51)", anim.names.len()),
-        });
+        warnings.push(FaceWarning { path: path.to_path_buf(), message: format!("{} blendshape names (BEAT has 51)", anim.names.len()) });
     }
     match anim.validate() {
         Ok(w) => warnings.extend(w.into_iter().map(|m| FaceWarning { path: path.to_path_buf(), message: m })),
@@ -483,11 +438,7 @@ pub fn arkit_csv_string(anim: &FaceAnim, head: Option<&[HeadRotation]>) -> Resul
     anim.validate().map_err(FaceError::Invalid)?;
     if let Some(h) = head {
         if h.len() != anim.frames {
-            return Err(FaceError::Invalid(format!(
-                "{} head rotations for {} frames",
-                h.len(),
-                anim.frames
-            )));
+            return Err(FaceError::Invalid(format!("{} head rotations for {} frames", h.len(), anim.frames)));
         }
         if h.iter().flatten().any(|v| !v.is_finite()) {
             return Err(FaceError::Invalid("head rotation is not a number".into()));
@@ -516,11 +467,7 @@ pub fn arkit_csv_string(anim: &FaceAnim, head: Option<&[HeadRotation]>) -> Resul
 }
 
 /// Write the Live Link Face CSV atomically; `head` gives yaw, pitch, roll per frame.
-pub fn write_arkit_csv(
-    path: impl AsRef<Path>,
-    anim: &FaceAnim,
-    head: Option<&[HeadRotation]>,
-) -> Result<(), FaceError> {
+pub fn write_arkit_csv(path: impl AsRef<Path>, anim: &FaceAnim, head: Option<&[HeadRotation]>) -> Result<(), FaceError> {
     let path = path.as_ref();
     let s = arkit_csv_string(anim, head).map_err(|e| fmt_err(path, e.to_string()))?;
     unigesture_io::write_atomic(path, s.as_bytes())?;
@@ -555,9 +502,11 @@ pub fn read_arkit_csv(path: impl AsRef<Path>, fps_hint: f64) -> Result<(FaceAnim
             return Err(fmt_err(path, format!("line {}: {} fields, header has {}", no + 1, vals.len(), cols.len())));
         }
         let num = |c: usize| -> Result<f32, FaceError> {
-            vals[c].parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
-                fmt_err(path, format!("line {}: column '{}' is not a number: '{}'", no + 1, cols[c], vals[c]))
-            })
+            vals[c]
+                .parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| fmt_err(path, format!("line {}: column '{}' is not a number: '{}'", no + 1, cols[c], vals[c])))
         };
         for c in &shape_cols {
             weights.push(match c {
@@ -730,7 +679,8 @@ mod tests {
         let mut lines = text.lines();
         let header = lines.next().unwrap();
         assert!(header.starts_with("Timecode,BlendShapeCount,EyeBlinkLeft,EyeLookDownLeft,"));
-        assert!(header.ends_with(",TongueOut,HeadYaw,HeadPitch,HeadRoll,LeftEyeYaw,LeftEyePitch,LeftEyeRoll,RightEyeYaw,RightEyePitch,RightEyeRoll"));
+        assert!(header
+            .ends_with(",TongueOut,HeadYaw,HeadPitch,HeadRoll,LeftEyeYaw,LeftEyePitch,LeftEyeRoll,RightEyeYaw,RightEyePitch,RightEyeRoll"));
         assert_eq!(header.split(',').count(), 2 + 52 + 9);
         let first: Vec<&str> = lines.next().unwrap().split(',').collect();
         assert_eq!(first[0], "00:00:00:00.000");

@@ -52,13 +52,8 @@ pub fn decode_features(bytes: &[u8]) -> Result<(FeatureMatrix, String), String> 
         return Err(format!("\"features\" is {:?} {:?}, expected F32 [frames, dim]", t.dtype(), t.shape()));
     }
     let (frames, dim) = (t.shape()[0], t.shape()[1]);
-    let data: Vec<f32> =
-        t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-    let fps: f64 = meta
-        .get("fps")
-        .ok_or("metadata lacks \"fps\"")?
-        .parse()
-        .map_err(|_| "metadata \"fps\" is not a number".to_string())?;
+    let data: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    let fps: f64 = meta.get("fps").ok_or("metadata lacks \"fps\"")?.parse().map_err(|_| "metadata \"fps\" is not a number".to_string())?;
     let extractor = meta.get("extractor").cloned().unwrap_or_default();
     Ok((FeatureMatrix::new(fps, frames, dim, data), extractor))
 }
@@ -117,12 +112,7 @@ impl FeatureCache {
     }
 
     /// `fx.extract(wav, n_frames)`, from the cache when present, else computed and stored.
-    pub fn get_or_compute(
-        &self,
-        fx: &dyn AudioFeatures,
-        wav: &Waveform,
-        n_frames: usize,
-    ) -> Result<FeatureMatrix, FeatureError> {
+    pub fn get_or_compute(&self, fx: &dyn AudioFeatures, wav: &Waveform, n_frames: usize) -> Result<FeatureMatrix, FeatureError> {
         let name = fx.name();
         let path = self.path_for(&name, wav, n_frames);
         if let Ok(bytes) = std::fs::read(&path) {

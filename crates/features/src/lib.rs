@@ -66,18 +66,11 @@ pub trait AudioFeatures: Send + Sync {
     /// `n_frames / duration` fps (align-corners linear interpolation, see [`align_to`]).
     fn extract(&self, wav: &Waveform, n_frames: usize) -> Result<FeatureMatrix, FeatureError> {
         if n_frames == 0 {
-            return Err(FeatureError::BadFrameCount {
-                n_frames,
-                reason: "at least one output frame is needed".into(),
-            });
+            return Err(FeatureError::BadFrameCount { n_frames, reason: "at least one output frame is needed".into() });
         }
         let native = self.extract_native(wav)?;
         if native.frames == 0 {
-            return Err(FeatureError::TooShort {
-                extractor: self.name(),
-                samples: wav.samples.len(),
-                needed: 1,
-            });
+            return Err(FeatureError::TooShort { extractor: self.name(), samples: wav.samples.len(), needed: 1 });
         }
         let dur = wav.duration_s();
         let fps = if dur > 0.0 { n_frames as f64 / dur } else { native.fps };

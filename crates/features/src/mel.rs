@@ -35,7 +35,7 @@
 
 use std::sync::Arc;
 
-use realfft::{RealFftPlanner, RealToComplex, ComplexToReal};
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use unigesture_audio::{Waveform, SPEECH_RATE};
 
 use crate::{AudioFeatures, FeatureError, FeatureMatrix};
@@ -92,7 +92,7 @@ impl Default for MelConfig {
 /// = 84 dims at 100 fps (with the default config).
 pub struct MelFeatures {
     cfg: MelConfig,
-    window: Vec<f64>,      // n_fft long, Hann(win_length) centred
+    window: Vec<f64>,                // n_fft long, Hann(win_length) centred
     filters: Vec<(usize, Vec<f64>)>, // per mel band: first FFT bin, weights
     fft: Arc<dyn RealToComplex<f64>>,
     yin_fft: Arc<dyn RealToComplex<f64>>,
@@ -126,8 +126,7 @@ impl MelFeatures {
         let mut window = vec![0.0; cfg.n_fft];
         let lpad = (cfg.n_fft - cfg.win_length) / 2;
         for n in 0..cfg.win_length {
-            window[lpad + n] =
-                0.5 - 0.5 * (2.0 * std::f64::consts::PI * n as f64 / cfg.win_length as f64).cos();
+            window[lpad + n] = 0.5 - 0.5 * (2.0 * std::f64::consts::PI * n as f64 / cfg.win_length as f64).cos();
         }
         let filters = slaney_mel_filters(sr, cfg.n_fft, cfg.n_mels, cfg.fmin, cfg.fmax);
         let mut planner = RealFftPlanner::<f64>::new();
@@ -254,7 +253,11 @@ fn yin_pick(c: &[f64], threshold: f64, min_period: usize, sr: f64) -> (f64, f64)
     } else {
         let a = c[idx + 1] + c[idx - 1] - 2.0 * c[idx];
         let b = (c[idx + 1] - c[idx - 1]) / 2.0;
-        if b.abs() >= a.abs() { 0.0 } else { -b / a }
+        if b.abs() >= a.abs() {
+            0.0
+        } else {
+            -b / a
+        }
     };
     let period = (min_period + idx) as f64 + shift;
     (sr / period, 1.0 - c[idx].clamp(0.0, 1.0))
@@ -262,20 +265,32 @@ fn yin_pick(c: &[f64], threshold: f64, min_period: usize, sr: f64) -> (f64, f64)
 
 #[inline]
 fn sample(y: &[f64], i: isize) -> f64 {
-    if i < 0 || i as usize >= y.len() { 0.0 } else { y[i as usize] }
+    if i < 0 || i as usize >= y.len() {
+        0.0
+    } else {
+        y[i as usize]
+    }
 }
 
 fn hz_to_mel(f: f64) -> f64 {
     let f_sp = 200.0 / 3.0;
     let logstep = 6.4f64.ln() / 27.0;
-    if f >= 1000.0 { 1000.0 / f_sp + (f / 1000.0).ln() / logstep } else { f / f_sp }
+    if f >= 1000.0 {
+        1000.0 / f_sp + (f / 1000.0).ln() / logstep
+    } else {
+        f / f_sp
+    }
 }
 
 fn mel_to_hz(m: f64) -> f64 {
     let f_sp = 200.0 / 3.0;
     let min_log_mel = 1000.0 / f_sp;
     let logstep = 6.4f64.ln() / 27.0;
-    if m >= min_log_mel { 1000.0 * (logstep * (m - min_log_mel)).exp() } else { f_sp * m }
+    if m >= min_log_mel {
+        1000.0 * (logstep * (m - min_log_mel)).exp()
+    } else {
+        f_sp * m
+    }
 }
 
 /// librosa.filters.mel(htk=False, norm="slaney"), stored sparsely: (first bin, weights).
@@ -284,9 +299,7 @@ fn slaney_mel_filters(sr: f64, n_fft: usize, n_mels: usize, fmin: f64, fmax: f64
     let fft_f: Vec<f64> = (0..n_bins).map(|k| k as f64 * sr / n_fft as f64).collect();
     let (m0, m1) = (hz_to_mel(fmin), hz_to_mel(fmax));
     let step = (m1 - m0) / (n_mels + 1) as f64;
-    let mel_f: Vec<f64> = (0..n_mels + 2)
-        .map(|i| mel_to_hz(if i == n_mels + 1 { m1 } else { m0 + step * i as f64 }))
-        .collect();
+    let mel_f: Vec<f64> = (0..n_mels + 2).map(|i| mel_to_hz(if i == n_mels + 1 { m1 } else { m0 + step * i as f64 })).collect();
     (0..n_mels)
         .map(|m| {
             let (lo, c, hi) = (mel_f[m], mel_f[m + 1], mel_f[m + 2]);
@@ -308,7 +321,11 @@ fn slaney_mel_filters(sr: f64, n_fft: usize, n_mels: usize, fmin: f64, fmax: f64
 
 impl AudioFeatures for MelFeatures {
     fn name(&self) -> String {
-        if self.cfg == MelConfig::default() { "mel".into() } else { format!("mel{:?}", self.cfg) }
+        if self.cfg == MelConfig::default() {
+            "mel".into()
+        } else {
+            format!("mel{:?}", self.cfg)
+        }
     }
 
     fn dim(&self) -> usize {
@@ -321,11 +338,7 @@ impl AudioFeatures for MelFeatures {
 
     fn extract_native(&self, wav: &Waveform) -> Result<FeatureMatrix, FeatureError> {
         if wav.sample_rate != self.cfg.sample_rate {
-            return Err(FeatureError::WrongSampleRate {
-                extractor: self.name(),
-                expected: self.cfg.sample_rate,
-                got: wav.sample_rate,
-            });
+            return Err(FeatureError::WrongSampleRate { extractor: self.name(), expected: self.cfg.sample_rate, got: wav.sample_rate });
         }
         if wav.samples.is_empty() {
             return Err(FeatureError::TooShort { extractor: self.name(), samples: 0, needed: 1 });

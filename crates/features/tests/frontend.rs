@@ -10,10 +10,7 @@ use unigesture_features::*;
 
 fn sine(f: f64, amp: f64, secs: f64) -> Waveform {
     let n = (secs * 16_000.0) as usize;
-    Waveform::new(
-        (0..n).map(|i| (amp * (2.0 * std::f64::consts::PI * f * i as f64 / 16_000.0).sin()) as f32).collect(),
-        16_000,
-    )
+    Waveform::new((0..n).map(|i| (amp * (2.0 * std::f64::consts::PI * f * i as f64 / 16_000.0).sin()) as f32).collect(), 16_000)
 }
 
 #[test]

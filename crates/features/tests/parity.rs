@@ -13,8 +13,7 @@ fn fixture(name: &str) -> PathBuf {
 }
 
 fn check(name: &str) {
-    let meta: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(fixture(&format!("{name}.json"))).unwrap()).unwrap();
+    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(fixture(&format!("{name}.json"))).unwrap()).unwrap();
     let frames = meta["frames"].as_u64().unwrap() as usize;
     let dim = meta["dim"].as_u64().unwrap() as usize;
     let want: Vec<f32> = std::fs::read(fixture(&format!("{name}.f32")))

@@ -38,7 +38,8 @@ fn speech(seconds: f64) -> Waveform {
 }
 
 fn paper() -> Generator {
-    let b = random_bundle("mel", FaceGeneratorConfig::paper(), BodyDenoiserConfig::paper(), VqVaeConfig::paper(), 30, 1000).expect("paper bundle");
+    let b = random_bundle("mel", FaceGeneratorConfig::paper(), BodyDenoiserConfig::paper(), VqVaeConfig::paper(), 30, 1000)
+        .expect("paper bundle");
     Generator::new(b).expect("generator")
 }
 
@@ -60,7 +61,13 @@ fn vm_hwm_kib() -> Option<u64> {
 
 fn bench_config(name: &str, g: &Generator, wav: &Waveform) {
     let secs = wav.duration_s();
-    println!("\n== {name}: {:.0} s input, {} diffusion steps, chunk {} / seed {}", secs, g.bundle().meta.diffusion_steps, g.bundle().body_config.chunk_len, g.bundle().body_config.n_seed);
+    println!(
+        "\n== {name}: {:.0} s input, {} diffusion steps, chunk {} / seed {}",
+        secs,
+        g.bundle().meta.diffusion_steps,
+        g.bundle().body_config.chunk_len,
+        g.bundle().body_config.n_seed
+    );
     let mut rows = Vec::new();
     for steps in [10usize, 25, 50] {
         let t0 = Instant::now();

@@ -57,18 +57,18 @@ use std::time::Instant;
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
+use long::{sample_long, LongSampleOptions};
 use serde::Serialize;
 use unigesture_audio::Waveform;
+use unigesture_face::FaceAnim;
 use unigesture_features::AudioFeatures;
-pub use unigesture_models::diffusion::Sampler;
+pub use unigesture_models::bundle::Bundle;
 use unigesture_models::cpu::CpuDenoiser;
 use unigesture_models::diffusion::GaussianDiffusion;
-use long::{sample_long, LongSampleOptions};
+pub use unigesture_models::diffusion::Sampler;
 use unigesture_models::face::style_one_hot;
 use unigesture_models::vqvae::split_motion;
 use unigesture_motion::BodyMotion;
-use unigesture_face::FaceAnim;
-pub use unigesture_models::bundle::Bundle;
 
 /// Sample rate every front end reads.
 pub const SPEECH_RATE: u32 = 16_000;
@@ -136,7 +136,15 @@ pub fn sampler_name(s: &Sampler) -> String {
 
 impl Default for GenerateOptions {
     fn default() -> Self {
-        Self { style: 0, seed: 0, sampler: Sampler::Ddim { steps: 50, eta: 0.0 }, guidance: 1.0, fusion: true, face_chunk: 300, face_overlap: 30 }
+        Self {
+            style: 0,
+            seed: 0,
+            sampler: Sampler::Ddim { steps: 50, eta: 0.0 },
+            guidance: 1.0,
+            fusion: true,
+            face_chunk: 300,
+            face_overlap: 30,
+        }
     }
 }
 
@@ -507,10 +515,11 @@ pub fn random_bundle_on(
     diffusion_steps: usize,
     dev: &Device,
 ) -> Result<Bundle> {
-    use unigesture_models::stats::NormStats;
     use unigesture_models::bundle::{AudioPart, BundleMeta, PartInfo, BUNDLE_VERSION};
+    use unigesture_models::stats::NormStats;
     let dir = PathBuf::from(format!("random:{spec}"));
-    let fe = unigesture_encoders::from_spec_on(spec, dev).map_err(|e| GenerateError::Bundle { dir: dir.clone(), problem: e.to_string() })?;
+    let fe =
+        unigesture_encoders::from_spec_on(spec, dev).map_err(|e| GenerateError::Bundle { dir: dir.clone(), problem: e.to_string() })?;
     let a = fe.dim();
     face.audio_dim = a;
     face.n_styles = n_styles;

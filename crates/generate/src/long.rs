@@ -262,7 +262,10 @@ mod tests {
         let mut inner: Vec<f32> = diffs.iter().enumerate().filter(|(i, _)| !borders.contains(i)).map(|(_, v)| *v).collect();
         inner.sort_by(|a, b| a.partial_cmp(b).unwrap());
         let median = inner[inner.len() / 2];
-        eprintln!("chunked: mean |out - train| {err:.4}, median inner step {median:.4}, border steps {:?}", borders.iter().map(|&b| diffs[b]).collect::<Vec<_>>());
+        eprintln!(
+            "chunked: mean |out - train| {err:.4}, median inner step {median:.4}, border steps {:?}",
+            borders.iter().map(|&b| diffs[b]).collect::<Vec<_>>()
+        );
         assert!(err < 0.15, "sampled sequence strays from the learned one ({err})");
         for &bi in &borders {
             assert!(diffs[bi] <= 1.5 * median, "jump {} into border frame {} vs median step {median}", diffs[bi], bi + 1);

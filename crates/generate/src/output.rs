@@ -123,7 +123,9 @@ impl StreamWriter {
 
     /// The closing line.
     pub fn finish(mut self, gen: &Generated) -> Result<PathBuf, GenerateError> {
-        self.line(&json!({"type": "end", "frames": gen.frames, "first_chunk_s": gen.timings.first_chunk_s, "total_s": gen.timings.total_s}))?;
+        self.line(
+            &json!({"type": "end", "frames": gen.frames, "first_chunk_s": gen.timings.first_chunk_s, "total_s": gen.timings.total_s}),
+        )?;
         Ok(self.path)
     }
 }

@@ -256,10 +256,7 @@ pub fn relative_encodings(q_len: usize, k_len: usize, d: usize, device: &Device)
 pub fn rel_shift(full: Tensor<4>, k_len: usize) -> Tensor<4> {
     let [b, h, q, l] = full.dims();
     debug_assert_eq!(l, k_len + q);
-    full.reshape([b, h, q * l])
-        .slice_dim(2, (q - 1)..(q - 1 + q * (l - 1)))
-        .reshape([b, h, q, l - 1])
-        .slice_dim(3, 0..k_len)
+    full.reshape([b, h, q * l]).slice_dim(2, (q - 1)..(q - 1 + q * (l - 1))).reshape([b, h, q, l - 1]).slice_dim(3, 0..k_len)
 }
 
 /// [`rel_shift`] without a copy, for inference: the same elements, read as `Q` overlapping

@@ -59,8 +59,7 @@ use burn::tensor::TensorData;
 use rand::Rng;
 
 use crate::attention::{
-    merge_heads, relative_encodings, rotary, rotary_tables, split_heads, CrossLocalAttention, GlobalLayer, LayerCache,
-    LayerKind,
+    merge_heads, relative_encodings, rotary, rotary_tables, split_heads, CrossLocalAttention, GlobalLayer, LayerCache, LayerKind,
 };
 
 /// Errors of building, saving and loading a body denoiser.
@@ -303,9 +302,7 @@ impl Memory {
 
     /// Samples of `self` followed by those of `other` (batch concat).
     pub fn concat(&self, other: &Self) -> Self {
-        Self {
-            layers: self.layers.iter().zip(&other.layers).map(|(a, b)| Tensor::cat(vec![a.clone(), b.clone()], 0)).collect(),
-        }
+        Self { layers: self.layers.iter().zip(&other.layers).map(|(a, b)| Tensor::cat(vec![a.clone(), b.clone()], 0)).collect() }
     }
 }
 
@@ -685,16 +682,13 @@ pub(crate) mod tests {
 
     /// The tiny preset with small data dimensions, for fast tests.
     pub(crate) fn test_config(kind: GlobalAttention) -> BodyDenoiserConfig {
-        BodyDenoiserConfig::tiny()
-            .with_pose_dim(12)
-            .with_audio_dim(6)
-            .with_n_styles(3)
-            .with_global_attention(kind)
+        BodyDenoiserConfig::tiny().with_pose_dim(12).with_audio_dim(6).with_n_styles(3).with_global_attention(kind)
     }
 
     pub(crate) fn random_cond(cfg: &BodyDenoiserConfig, b: usize, t: usize, device: &Device) -> BodyCond {
         let n = Distribution::Normal(0.0, 1.0);
-        let style_v: Vec<f32> = (0..b * cfg.n_styles).map(|i| if i % cfg.n_styles == (i / cfg.n_styles) % cfg.n_styles { 1.0 } else { 0.0 }).collect();
+        let style_v: Vec<f32> =
+            (0..b * cfg.n_styles).map(|i| if i % cfg.n_styles == (i / cfg.n_styles) % cfg.n_styles { 1.0 } else { 0.0 }).collect();
         BodyCond::new(
             Tensor::<3>::random([b, cfg.n_seed, cfg.pose_dim], n, device),
             Tensor::<2>::from_data(TensorData::new(style_v, [b, cfg.n_styles]), device),

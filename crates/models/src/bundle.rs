@@ -185,7 +185,8 @@ impl Bundle {
         if !mp.is_file() {
             return Err(BundleError::part(dir, "no bundle.json: not a model bundle (see `unigesture train bundle`)"));
         }
-        let meta: BundleMeta = serde_json::from_slice(&unigesture_io::read(&mp)?).map_err(|source| BundleError::Parse { path: mp.clone(), source })?;
+        let meta: BundleMeta =
+            serde_json::from_slice(&unigesture_io::read(&mp)?).map_err(|source| BundleError::Parse { path: mp.clone(), source })?;
         if meta.version != BUNDLE_VERSION {
             return Err(BundleError::part(dir, format!("bundle version {} (this build reads {BUNDLE_VERSION})", meta.version)));
         }
@@ -206,12 +207,17 @@ impl Bundle {
             None => None,
             Some(info) => {
                 let edir = fdir.join(ENCODER_DIR);
-                let family = unigesture_encoders::Family::from_name(&info.family)
-                    .ok_or_else(|| BundleError::part(&mp, format!("face_encoder.family {:?} (expected wav2vec2, hubert or wavlm)", info.family)))?;
-                let encoder = unigesture_encoders::SpeechEncoder::load(&edir, family, device).map_err(|e| BundleError::checkpoint(&edir, e))?;
+                let family = unigesture_encoders::Family::from_name(&info.family).ok_or_else(|| {
+                    BundleError::part(&mp, format!("face_encoder.family {:?} (expected wav2vec2, hubert or wavlm)", info.family))
+                })?;
+                let encoder =
+                    unigesture_encoders::SpeechEncoder::load(&edir, family, device).map_err(|e| BundleError::checkpoint(&edir, e))?;
                 check_dim(&edir, "face encoder width (hidden_size)", encoder.config.hidden_size, face_config.audio_dim)?;
                 if let Some(l) = info.layer.filter(|&l| l > encoder.num_layers()) {
-                    return Err(BundleError::part(&mp, format!("face_encoder.layer {l}: the encoder has hidden states 0..={}", encoder.num_layers())));
+                    return Err(BundleError::part(
+                        &mp,
+                        format!("face_encoder.layer {l}: the encoder has hidden states 0..={}", encoder.num_layers()),
+                    ));
                 }
                 face_audio.spec = encoder_spec(&info.family, &edir, info.layer);
                 Some(FaceEncoderPart { encoder, layer: info.layer })
@@ -280,4 +286,3 @@ pub fn style_index(styles: &[String], speaker: &str) -> Option<usize> {
         k == s || id == s || name == s
     })
 }
-

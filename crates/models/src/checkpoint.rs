@@ -29,16 +29,11 @@ pub enum CheckpointError {
 /// Write `dir/config.json` and `dir/model.safetensors` (atomically, folder created).
 pub fn save<C: Serialize, M: Module>(dir: &Path, config: &C, module: &M) -> Result<(), CheckpointError> {
     let cfg_path = dir.join(CONFIG_FILE);
-    let text = serde_json::to_string_pretty(config)
-        .map_err(|e| CheckpointError::Config { path: cfg_path.clone(), msg: e.to_string() })?;
+    let text = serde_json::to_string_pretty(config).map_err(|e| CheckpointError::Config { path: cfg_path.clone(), msg: e.to_string() })?;
     let w_path = dir.join(WEIGHTS_FILE);
     let mut store = SafetensorsStore::from_bytes(None);
-    module
-        .save_into(&mut store)
-        .map_err(|e| CheckpointError::Weights { path: w_path.clone(), msg: e.to_string() })?;
-    let bytes = store
-        .get_bytes()
-        .map_err(|e| CheckpointError::Weights { path: w_path.clone(), msg: e.to_string() })?;
+    module.save_into(&mut store).map_err(|e| CheckpointError::Weights { path: w_path.clone(), msg: e.to_string() })?;
+    let bytes = store.get_bytes().map_err(|e| CheckpointError::Weights { path: w_path.clone(), msg: e.to_string() })?;
     unigesture_io::write_atomic(&w_path, &bytes)?;
     unigesture_io::write_atomic(&cfg_path, text.as_bytes())?;
     Ok(())
@@ -57,9 +52,7 @@ pub fn load_weights<M: Module>(mut module: M, dir: &Path) -> Result<M, Checkpoin
     let path = dir.join(WEIGHTS_FILE);
     let bytes = unigesture_io::read(&path)?;
     let mut store = SafetensorsStore::from_bytes(Some(bytes));
-    let res = module
-        .load_from(&mut store)
-        .map_err(|e| CheckpointError::Weights { path: path.clone(), msg: e.to_string() })?;
+    let res = module.load_from(&mut store).map_err(|e| CheckpointError::Weights { path: path.clone(), msg: e.to_string() })?;
     if !res.errors.is_empty() || !res.missing.is_empty() || !res.unused.is_empty() {
         let mut msg = String::new();
         for e in &res.errors {

@@ -405,7 +405,9 @@ mod tests {
         let d = DeviceSpec::Cpu.open().unwrap();
         assert_eq!(d, Device::flex());
         assert!(Backend::built().contains(&Backend::Cpu));
-        for spec in [DeviceSpec::Cuda(0), DeviceSpec::Wgpu(Adapter::Best), DeviceSpec::Vulkan(Adapter::Best), DeviceSpec::Metal(Adapter::Best)] {
+        for spec in
+            [DeviceSpec::Cuda(0), DeviceSpec::Wgpu(Adapter::Best), DeviceSpec::Vulkan(Adapter::Best), DeviceSpec::Metal(Adapter::Best)]
+        {
             if spec.backend().is_built() {
                 continue;
             }

@@ -172,10 +172,7 @@ impl TemporalBlock {
     pub fn new(c_in: usize, c_out: usize, kernel: usize, dilation: usize, dropout: f64, device: &Device) -> Self {
         let pad = dilation * (kernel - 1) / 2;
         let conv = |ci| {
-            Conv1dConfig::new(ci, c_out, kernel)
-                .with_dilation(dilation)
-                .with_padding(PaddingConfig1d::Explicit(pad, pad))
-                .init(device)
+            Conv1dConfig::new(ci, c_out, kernel).with_dilation(dilation).with_padding(PaddingConfig1d::Explicit(pad, pad)).init(device)
         };
         Self {
             conv1: conv(c_in),
@@ -215,19 +212,13 @@ impl FaceGenerator {
     pub fn check_inputs(&self, features: [usize; 3], style: [usize; 2]) -> Result<(), ModelError> {
         let [b, t, a] = features;
         if a != self.audio_dim {
-            return Err(ModelError::Shape(format!(
-                "face generator expects {}-d audio features per frame, got {a}",
-                self.audio_dim
-            )));
+            return Err(ModelError::Shape(format!("face generator expects {}-d audio features per frame, got {a}", self.audio_dim)));
         }
         if t == 0 || b == 0 {
             return Err(ModelError::Shape("face generator got an empty batch or sequence".into()));
         }
         if style != [b, self.n_styles] {
-            return Err(ModelError::Shape(format!(
-                "style must be [{b}, {}] (one-hot per sample), got {style:?}",
-                self.n_styles
-            )));
+            return Err(ModelError::Shape(format!("style must be [{b}, {}] (one-hot per sample), got {style:?}", self.n_styles)));
         }
         Ok(())
     }
@@ -306,10 +297,7 @@ impl FaceGenerator {
 
     /// Apply the weights of `dir` to a network built from `config` (error if they do not fit).
     pub fn load_with_config(dir: &Path, config: &FaceGeneratorConfig, device: &Device) -> Result<Self, CheckpointError> {
-        config.validate().map_err(|e| CheckpointError::Config {
-            path: dir.join(checkpoint::CONFIG_FILE),
-            msg: e.to_string(),
-        })?;
+        config.validate().map_err(|e| CheckpointError::Config { path: dir.join(checkpoint::CONFIG_FILE), msg: e.to_string() })?;
         checkpoint::load_weights(config.init(device), dir)
     }
 }

@@ -39,8 +39,8 @@ use burn::prelude::*;
 use burn::tensor::activation::leaky_relu;
 use serde::{Deserialize, Serialize};
 
-use crate::face::ModelError;
 use crate::checkpoint::{self, CheckpointError};
+use crate::face::ModelError;
 
 const SLOPE: f64 = 0.2;
 
@@ -80,10 +80,7 @@ impl FgdConfig {
             return Err(ModelError::Config("FGD autoencoder: sizes must be positive".into()));
         }
         if self.window < 4 {
-            return Err(ModelError::Config(format!(
-                "FGD autoencoder: window must be at least 4 frames, got {}",
-                self.window
-            )));
+            return Err(ModelError::Config(format!("FGD autoencoder: window must be at least 4 frames, got {}", self.window)));
         }
         Ok(())
     }
@@ -96,10 +93,7 @@ impl FgdConfig {
         let d = self.input_dim();
         let conv = |ci, co, k, s| {
             let pad = if s == 1 { (k - 1) / 2 } else { 1 };
-            Conv1dConfig::new(ci, co, k)
-                .with_stride(s)
-                .with_padding(PaddingConfig1d::Explicit(pad, pad))
-                .init(device)
+            Conv1dConfig::new(ci, co, k).with_stride(s).with_padding(PaddingConfig1d::Explicit(pad, pad)).init(device)
         };
         let enc_len = self.window / 2 / 2;
         let dec_len = self.window.div_ceil(4);
@@ -239,10 +233,7 @@ impl FgdAutoencoder {
 
     /// Apply the weights of `dir` to a network built from `config` (error if they do not fit).
     pub fn load_with_config(dir: &Path, config: &FgdConfig, device: &Device) -> Result<Self, CheckpointError> {
-        config.validate().map_err(|e| CheckpointError::Config {
-            path: dir.join(checkpoint::CONFIG_FILE),
-            msg: e.to_string(),
-        })?;
+        config.validate().map_err(|e| CheckpointError::Config { path: dir.join(checkpoint::CONFIG_FILE), msg: e.to_string() })?;
         checkpoint::load_weights(config.init(device), dir)
     }
 }

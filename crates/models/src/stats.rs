@@ -246,11 +246,7 @@ impl NormStats {
     fn validate(self, origin: &Path) -> Result<Self, StatsError> {
         let bad = |msg: String| StatsError::File { path: origin.to_path_buf(), msg };
         if self.mean.len() != self.std.len() {
-            return Err(bad(format!(
-                "mean has {} values but std has {}",
-                self.mean.len(),
-                self.std.len()
-            )));
+            return Err(bad(format!("mean has {} values but std has {}", self.mean.len(), self.std.len())));
         }
         if self.mean.is_empty() {
             return Err(bad("statistics have dimension 0".into()));
@@ -266,19 +262,13 @@ impl NormStats {
 
     /// JSON text `{"dim", "count", "mean", "std"}`.
     pub fn to_json(&self) -> String {
-        let j = StatsJson {
-            dim: self.dim(),
-            count: self.count,
-            mean: self.mean.clone(),
-            std: self.std.clone(),
-        };
+        let j = StatsJson { dim: self.dim(), count: self.count, mean: self.mean.clone(), std: self.std.clone() };
         serde_json::to_string_pretty(&j).expect("stats serialise")
     }
 
     /// Parse [`NormStats::to_json`] text; `origin` names the source in errors.
     pub fn from_json(text: &str, origin: &Path) -> Result<Self, StatsError> {
-        let j: StatsJson = serde_json::from_str(text)
-            .map_err(|e| StatsError::File { path: origin.to_path_buf(), msg: e.to_string() })?;
+        let j: StatsJson = serde_json::from_str(text).map_err(|e| StatsError::File { path: origin.to_path_buf(), msg: e.to_string() })?;
         if j.dim != j.mean.len() {
             return Err(StatsError::File {
                 path: origin.to_path_buf(),
@@ -308,11 +298,7 @@ impl NormStats {
         let read = |name: &str| -> Result<Vec<f32>, StatsError> {
             let t = st.tensor(name).map_err(|_| bad(format!("no tensor named \"{name}\"")))?;
             if t.dtype() != safetensors::Dtype::F32 || t.shape().len() != 1 {
-                return Err(bad(format!(
-                    "tensor \"{name}\" must be 1-D f32, is {:?} {:?}",
-                    t.dtype(),
-                    t.shape()
-                )));
+                return Err(bad(format!("tensor \"{name}\" must be 1-D f32, is {:?} {:?}", t.dtype(), t.shape())));
             }
             Ok(t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
         };
@@ -330,12 +316,7 @@ impl NormStats {
         let bytes = match ext(path) {
             Some("json") => self.to_json().into_bytes(),
             Some("safetensors") => self.to_safetensors(),
-            _ => {
-                return Err(StatsError::File {
-                    path: path.to_path_buf(),
-                    msg: "statistics files end in .json or .safetensors".into(),
-                })
-            }
+            _ => return Err(StatsError::File { path: path.to_path_buf(), msg: "statistics files end in .json or .safetensors".into() }),
         };
         unigesture_io::write_atomic(path, &bytes)?;
         Ok(())
@@ -346,10 +327,7 @@ impl NormStats {
         match ext(path) {
             Some("json") => Self::from_json(&unigesture_io::read_to_string(path)?, path),
             Some("safetensors") => Self::from_safetensors(&unigesture_io::read(path)?, path),
-            _ => Err(StatsError::File {
-                path: path.to_path_buf(),
-                msg: "statistics files end in .json or .safetensors".into(),
-            }),
+            _ => Err(StatsError::File { path: path.to_path_buf(), msg: "statistics files end in .json or .safetensors".into() }),
         }
     }
 }
@@ -364,9 +342,7 @@ mod tests {
 
     fn frames(n: usize, dim: usize) -> Vec<f32> {
         // deterministic, non-trivial values with a large offset (tests cancellation)
-        (0..n * dim)
-            .map(|i| 1000.0 + ((i * 7919 % 1013) as f32) * 0.01 * ((i % dim) as f32 + 1.0))
-            .collect()
+        (0..n * dim).map(|i| 1000.0 + ((i * 7919 % 1013) as f32) * 0.01 * ((i % dim) as f32 + 1.0)).collect()
     }
 
     fn naive(frames: &[f32], dim: usize) -> (Vec<f64>, Vec<f64>) {
@@ -416,10 +392,7 @@ mod tests {
         assert_eq!(s.std[0], STD_FLOOR);
         assert!(matches!(NormStats::from_frames(&x, 4), Err(StatsError::Dim { .. })));
         assert!(matches!(NormStats::from_frames(&[], 2), Err(StatsError::Empty)));
-        assert!(matches!(
-            NormStats::from_frames(&[1.0, f32::NAN], 2),
-            Err(StatsError::NonFinite { dim: 1, .. })
-        ));
+        assert!(matches!(NormStats::from_frames(&[1.0, f32::NAN], 2), Err(StatsError::NonFinite { dim: 1, .. })));
     }
 
     #[test]

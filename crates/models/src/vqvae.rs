@@ -72,8 +72,8 @@ use burn::tensor::{Distribution, TensorData};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::face::ModelError;
 use crate::checkpoint::{self, CheckpointError};
+use crate::face::ModelError;
 
 /// Hyperparameters of the VQ-VAE and its loss.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -349,10 +349,7 @@ impl Decoder {
             conv_in: conv(2 * cfg.code_dim, c, 3, 1, 1, device),
             stages: (0..cfg.stages())
                 .map(|_| UpStage {
-                    blocks: (0..cfg.res_blocks)
-                        .rev()
-                        .map(|i| ResBlock::new(c, 3usize.pow(i as u32), device))
-                        .collect(),
+                    blocks: (0..cfg.res_blocks).rev().map(|i| ResBlock::new(c, 3usize.pow(i as u32), device)).collect(),
                     conv: conv(c, c, 3, 1, 1, device),
                 })
                 .collect(),
@@ -406,8 +403,7 @@ impl Codebook {
         let zd = flat.clone().detach();
         let ud = u.clone().detach();
         // ‖z‖² − 2 z·u + ‖u‖²
-        let dist = zd.clone().square().sum_dim(1) - zd.matmul(ud.clone().transpose()).mul_scalar(2.0)
-            + ud.square().sum_dim(1).transpose();
+        let dist = zd.clone().square().sum_dim(1) - zd.matmul(ud.clone().transpose()).mul_scalar(2.0) + ud.square().sum_dim(1).transpose();
         let idx = dist.argmin(1).reshape([b * l]);
         let zq = u.select(0, idx.clone()).reshape([b, l, c]);
         let terms = VqTerms {
@@ -528,9 +524,7 @@ impl VqVae {
             )));
         }
         if face[..2] != body[..2] || face[0] == 0 || face[1] == 0 {
-            return Err(ModelError::Shape(format!(
-                "face {face:?} and body {body:?} must share a non-empty batch and length"
-            )));
+            return Err(ModelError::Shape(format!("face {face:?} and body {body:?} must share a non-empty batch and length")));
         }
         if need_multiple && !face[1].is_multiple_of(self.downsample) {
             return Err(ModelError::Shape(format!(
@@ -594,7 +588,13 @@ impl VqVae {
     /// `mean_{b,t,c} w_c·|M̂−M|` (and likewise for Δ, Δ²); `None` or all-ones weights give
     /// exactly [`Self::loss`]. The trainer uses them to measure the face in its own units
     /// (module docs of `unigesture_train::tasks::vqvae`).
-    pub fn loss_weighted<R: Rng + ?Sized>(&self, out: &VqVaeOutput, target: Tensor<3>, weights: Option<&Tensor<1>>, rng: &mut R) -> VqVaeLoss {
+    pub fn loss_weighted<R: Rng + ?Sized>(
+        &self,
+        out: &VqVaeOutput,
+        target: Tensor<3>,
+        weights: Option<&Tensor<1>>,
+        rng: &mut R,
+    ) -> VqVaeLoss {
         assert_eq!(out.motion.dims(), target.dims(), "VQ-VAE target shape");
         let device = target.device();
         let zero = || Tensor::<1>::zeros([1], &device);
@@ -622,11 +622,7 @@ impl VqVae {
         let rec_pos = l1w(pred.clone(), target.clone());
         let t = target.dims()[1];
         let rec_vel = if t > 1 { l1w(diff(pred.clone()), diff(target.clone())).mul_scalar(self.alpha_vel) } else { zero() };
-        let rec_acc = if t > 2 {
-            l1w(diff(diff(pred)), diff(diff(target))).mul_scalar(self.alpha_acc)
-        } else {
-            zero()
-        };
+        let rec_acc = if t > 2 { l1w(diff(diff(pred)), diff(diff(target))).mul_scalar(self.alpha_acc) } else { zero() };
         let vq = |terms: &Option<VqTerms>, beta: f64| match terms {
             Some(v) => v.codebook.clone() + v.commitment.clone().mul_scalar(beta),
             None => zero(),
@@ -634,13 +630,8 @@ impl VqVae {
         let vq_face = vq(&out.vq_face, self.beta_face);
         let vq_body = vq(&out.vq_body, self.beta_body);
         let (con_pos, con_neg) = self.contrastive(&out.zq_face, &out.zq_body, rng);
-        let total = rec_pos.clone()
-            + rec_vel.clone()
-            + rec_acc.clone()
-            + vq_face.clone()
-            + vq_body.clone()
-            + con_pos.clone()
-            + con_neg.clone();
+        let total =
+            rec_pos.clone() + rec_vel.clone() + rec_acc.clone() + vq_face.clone() + vq_body.clone() + con_pos.clone() + con_neg.clone();
         VqVaeLoss { total, rec_pos, rec_vel, rec_acc, vq_face, vq_body, con_pos, con_neg }
     }
 
@@ -680,12 +671,7 @@ impl VqVae {
     /// Re-initialise codes unused for `restart_after` observed steps with random encoder outputs
     /// of `out` (see the module docs). Call after [`CodebookMonitor::observe`] on the same `out`.
     /// Returns the model and the number of codes restarted this call.
-    pub fn restart_dead_codes<R: Rng + ?Sized>(
-        mut self,
-        monitor: &mut CodebookMonitor,
-        out: &VqVaeOutput,
-        rng: &mut R,
-    ) -> (Self, usize) {
+    pub fn restart_dead_codes<R: Rng + ?Sized>(mut self, monitor: &mut CodebookMonitor, out: &VqVaeOutput, rng: &mut R) -> (Self, usize) {
         if monitor.restart_after == 0 || self.codebooks.is_empty() {
             return (self, 0);
         }
@@ -743,10 +729,7 @@ impl VqVae {
 
     /// Apply the weights of `dir` to a network built from `config` (error if they do not fit).
     pub fn load_with_config(dir: &Path, config: &VqVaeConfig, device: &Device) -> Result<Self, CheckpointError> {
-        config.validate().map_err(|e| CheckpointError::Config {
-            path: dir.join(checkpoint::CONFIG_FILE),
-            msg: e.to_string(),
-        })?;
+        config.validate().map_err(|e| CheckpointError::Config { path: dir.join(checkpoint::CONFIG_FILE), msg: e.to_string() })?;
         checkpoint::load_weights(config.init(device), dir)
     }
 }
@@ -1020,9 +1003,13 @@ mod tests {
         let p: Vec<f32> = out.motion.clone().into_data().try_to_vec_as::<f32>().unwrap();
         let g: Vec<f32> = target.clone().into_data().try_to_vec_as::<f32>().unwrap();
         let huber = |e: f64| if e.abs() < beta { e * e / (2.0 * beta) } else { e.abs() - beta / 2.0 };
-        let want: f64 = p.iter().zip(&g).enumerate().map(|(i, (a, b))| w[i % d] as f64 * huber((a - b) as f64)).sum::<f64>() / p.len() as f64;
+        let want: f64 =
+            p.iter().zip(&g).enumerate().map(|(i, (a, b))| w[i % d] as f64 * huber((a - b) as f64)).sum::<f64>() / p.len() as f64;
         assert!((l.rec_pos as f64 - want).abs() < 1e-5 * want.max(1.0), "{} vs {want}", l.rec_pos);
-        assert!(p.iter().zip(&g).any(|(a, b)| ((a - b) as f64).abs() < beta) && p.iter().zip(&g).any(|(a, b)| ((a - b) as f64).abs() > beta), "both branches");
+        assert!(
+            p.iter().zip(&g).any(|(a, b)| ((a - b) as f64).abs() < beta) && p.iter().zip(&g).any(|(a, b)| ((a - b) as f64).abs() > beta),
+            "both branches"
+        );
         // unit weights and L1 give exactly the unweighted paper loss
         let ones = Tensor::<1>::ones([d], &device);
         let out2 = plain.forward(split_motion(target.clone(), cfg.body_dim).1, split_motion(target.clone(), cfg.body_dim).0);
@@ -1046,9 +1033,7 @@ mod tests {
         let zf: Vec<f32> = out.zq_face.into_data().try_to_vec_as::<f32>().unwrap();
         let zb: Vec<f32> = out.zq_body.into_data().try_to_vec_as::<f32>().unwrap();
         let (bs, len, c) = (3, 8, cfg.code_dim);
-        let d2 = |i: usize, k: usize| -> f64 {
-            (0..c).map(|j| (zf[i * c + j] as f64 - zb[k * c + j] as f64).powi(2)).sum()
-        };
+        let d2 = |i: usize, k: usize| -> f64 { (0..c).map(|j| (zf[i * c + j] as f64 - zb[k * c + j] as f64).powi(2)).sum() };
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let mut lp = 0.0;
         for _ in 0..cfg.n_pos {

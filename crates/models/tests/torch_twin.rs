@@ -40,9 +40,7 @@ impl Io {
         let v = st.tensor(name).unwrap_or_else(|_| panic!("fixture has no {name}"));
         let vals = match v.dtype() {
             safetensors::Dtype::F32 => v.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
-            safetensors::Dtype::I64 => {
-                v.data().chunks_exact(8).map(|c| i64::from_le_bytes(c.try_into().unwrap()) as f32).collect()
-            }
+            safetensors::Dtype::I64 => v.data().chunks_exact(8).map(|c| i64::from_le_bytes(c.try_into().unwrap()) as f32).collect(),
             d => panic!("{name}: unexpected dtype {d:?}"),
         };
         (v.shape().to_vec(), vals)

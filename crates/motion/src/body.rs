@@ -117,11 +117,7 @@ impl BodyMotion {
     /// (zero if it has none); rotation channels get Euler angles in each joint's own order.
     pub fn to_bvh(&self, template: &Bvh) -> Result<Bvh, MotionError> {
         if template.joints.len() != self.joints {
-            return Err(MotionError::Shape {
-                what: "template joints".into(),
-                expected: self.joints,
-                got: template.joints.len(),
-            });
+            return Err(MotionError::Shape { what: "template joints".into(), expected: self.joints, got: template.joints.len() });
         }
         let nch = template.num_channels();
         let base: Vec<f64> = if template.frames > 0 { template.frame(0).to_vec() } else { vec![0.0; nch] };

@@ -51,14 +51,8 @@ impl Channel {
     }
     /// Case-insensitive parse of a channel name.
     pub fn parse(s: &str) -> Option<Channel> {
-        const ALL: [Channel; 6] = [
-            Channel::Xposition,
-            Channel::Yposition,
-            Channel::Zposition,
-            Channel::Xrotation,
-            Channel::Yrotation,
-            Channel::Zrotation,
-        ];
+        const ALL: [Channel; 6] =
+            [Channel::Xposition, Channel::Yposition, Channel::Zposition, Channel::Xrotation, Channel::Yrotation, Channel::Zrotation];
         ALL.into_iter().find(|c| c.name().eq_ignore_ascii_case(s))
     }
     pub fn is_rotation(self) -> bool {
@@ -93,8 +87,7 @@ impl Joint {
     /// [`EulerOrder::from_rotation_axes`]). `XYZ` when the channels repeat an axis (the
     /// reader refuses such files, so this only concerns hand-built joints).
     pub fn rotation_order(&self) -> EulerOrder {
-        let axes: Vec<Axis> =
-            self.channels.iter().filter(|c| c.is_rotation()).map(|c| c.axis()).collect();
+        let axes: Vec<Axis> = self.channels.iter().filter(|c| c.is_rotation()).map(|c| c.axis()).collect();
         EulerOrder::from_rotation_axes(&axes).unwrap_or(EulerOrder::XYZ)
     }
 }
@@ -131,16 +124,12 @@ pub struct BvhWarning {
 impl std::fmt::Display for BvhWarning {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match &self.kind {
-            BvhWarningKind::FrameCountMismatch { declared, found } => write!(
-                f,
-                "{}:{}: header declares {declared} frames but {found} rows are present; reading {found}",
-                self.source, self.line
-            ),
-            BvhWarningKind::TruncatedLastRow { found, expected } => write!(
-                f,
-                "{}:{}: last frame row has {found} of {expected} values (truncated file?); row dropped",
-                self.source, self.line
-            ),
+            BvhWarningKind::FrameCountMismatch { declared, found } => {
+                write!(f, "{}:{}: header declares {declared} frames but {found} rows are present; reading {found}", self.source, self.line)
+            }
+            BvhWarningKind::TruncatedLastRow { found, expected } => {
+                write!(f, "{}:{}: last frame row has {found} of {expected} values (truncated file?); row dropped", self.source, self.line)
+            }
         }
     }
 }
@@ -185,11 +174,7 @@ impl<'a> Tokens<'a> {
                 self.pos += 1;
                 Ok(t)
             }
-            None => Err(BvhError::at(
-                self.source,
-                self.last_line,
-                format!("unexpected end of file: expected {what}"),
-            )),
+            None => Err(BvhError::at(self.source, self.last_line, format!("unexpected end of file: expected {what}"))),
         }
     }
     fn peek(&self) -> Option<(usize, &'a str)> {
@@ -244,9 +229,8 @@ impl Bvh {
         let last_line = toks.last().map(|t| t.0).unwrap_or(1);
         let mut tk = Tokens { toks, pos: 0, source, last_line };
         let joints = parse_hierarchy(&mut tk)?;
-        let motion_line = motion_line.ok_or_else(|| {
-            BvhError::at(source, last_line, "no MOTION section (file truncated in the hierarchy?)")
-        })?;
+        let motion_line =
+            motion_line.ok_or_else(|| BvhError::at(source, last_line, "no MOTION section (file truncated in the hierarchy?)"))?;
         let nch: usize = joints.iter().map(|j| j.channels.len()).sum();
 
         // Header lines: "Frames: N" and "Frame Time: t".
@@ -261,13 +245,12 @@ impl Bvh {
         let (fl, frames_text) = header("Frames: N")?;
         let declared = strip_key(frames_text, "Frames:")
             .ok_or_else(|| BvhError::at(source, fl, format!("expected 'Frames: N', found '{}'", clip(frames_text))))?;
-        let declared: usize = declared.parse().map_err(|_| {
-            BvhError::at(source, fl, format!("frame count '{}' is not a non-negative integer", clip(declared)))
-        })?;
+        let declared: usize = declared
+            .parse()
+            .map_err(|_| BvhError::at(source, fl, format!("frame count '{}' is not a non-negative integer", clip(declared))))?;
         let (tl, time_text) = header("Frame Time: t")?;
-        let ft = strip_key(time_text, "Frame Time:").ok_or_else(|| {
-            BvhError::at(source, tl, format!("expected 'Frame Time: t', found '{}'", clip(time_text)))
-        })?;
+        let ft = strip_key(time_text, "Frame Time:")
+            .ok_or_else(|| BvhError::at(source, tl, format!("expected 'Frame Time: t', found '{}'", clip(time_text))))?;
         let frame_time = parse_finite(ft)
             .filter(|v| *v > 0.0)
             .ok_or_else(|| BvhError::at(source, tl, format!("frame time '{}' is not a positive number", clip(ft))))?;
@@ -325,11 +308,7 @@ impl Bvh {
         if declared != frames {
             warnings.insert(
                 0,
-                BvhWarning {
-                    source: source.to_string(),
-                    line: fl,
-                    kind: BvhWarningKind::FrameCountMismatch { declared, found: frames },
-                },
+                BvhWarning { source: source.to_string(), line: fl, kind: BvhWarningKind::FrameCountMismatch { declared, found: frames } },
             );
         }
         Ok((Bvh { joints, frame_time, frames, motion }, warnings))
@@ -435,11 +414,7 @@ impl Bvh {
         }
         let nch = self.num_channels();
         if self.motion.len() != self.frames * nch {
-            return Err(format!(
-                "{} motion values for {} frames × {nch} channels",
-                self.motion.len(),
-                self.frames
-            ));
+            return Err(format!("{} motion values for {} frames × {nch} channels", self.motion.len(), self.frames));
         }
         if !(self.frame_time > 0.0 && self.frame_time.is_finite()) {
             return Err(format!("frame time {} is not positive", self.frame_time));
@@ -453,8 +428,7 @@ impl Bvh {
     /// Write atomically (temp file + rename) after [`Bvh::validate`].
     pub fn write(&self, path: impl AsRef<Path>) -> Result<(), BvhError> {
         let path = path.as_ref();
-        self.validate()
-            .map_err(|message| BvhError::Invalid { path: path.display().to_string(), message })?;
+        self.validate().map_err(|message| BvhError::Invalid { path: path.display().to_string(), message })?;
         unigesture_io::write_atomic(path, self.to_bvh_string().as_bytes())?;
         Ok(())
     }
@@ -747,11 +721,7 @@ fn parse_hierarchy(tk: &mut Tokens) -> Result<Vec<Joint>, BvhError> {
                 for _ in 0..n {
                     let (cl, ct) = tk.next("a channel name")?;
                     let c = Channel::parse(ct).ok_or_else(|| {
-                        BvhError::at(
-                            source,
-                            cl,
-                            format!("unknown channel '{}' (CHANNELS {n} declares {n} names)", clip(ct)),
-                        )
+                        BvhError::at(source, cl, format!("unknown channel '{}' (CHANNELS {n} declares {n} names)", clip(ct)))
                     })?;
                     if chans.contains(&c) {
                         return Err(BvhError::at(source, cl, format!("channel {} repeated", c.name())));

@@ -85,13 +85,7 @@ pub fn resample_rotations(rots: &[Mat3], joints: usize, src_fps: f64, dst_fps: f
 }
 
 /// Resample a pose sequence: root positions linearly, rotations by slerp.
-pub fn resample_pose(
-    roots: &[[f64; 3]],
-    rots: &[Mat3],
-    joints: usize,
-    src_fps: f64,
-    dst_fps: f64,
-) -> (Vec<[f64; 3]>, Vec<Mat3>) {
+pub fn resample_pose(roots: &[[f64; 3]], rots: &[Mat3], joints: usize, src_fps: f64, dst_fps: f64) -> (Vec<[f64; 3]>, Vec<Mat3>) {
     (resample_positions(roots, src_fps, dst_fps), resample_rotations(rots, joints, src_fps, dst_fps))
 }
 

@@ -62,14 +62,7 @@ pub enum EulerOrder {
 }
 
 impl EulerOrder {
-    pub const ALL: [EulerOrder; 6] = [
-        EulerOrder::XYZ,
-        EulerOrder::XZY,
-        EulerOrder::YXZ,
-        EulerOrder::YZX,
-        EulerOrder::ZXY,
-        EulerOrder::ZYX,
-    ];
+    pub const ALL: [EulerOrder; 6] = [EulerOrder::XYZ, EulerOrder::XZY, EulerOrder::YXZ, EulerOrder::YZX, EulerOrder::ZXY, EulerOrder::ZYX];
 
     /// Axis indices (0 = X, 1 = Y, 2 = Z) in channel order.
     pub fn axes(self) -> [usize; 3] {
@@ -212,10 +205,7 @@ pub fn mat_to_euler(order: EulerOrder, m: &Mat3) -> [f64; 3] {
     };
     // Residual R_c(γ) = R_b(−β) R_a(−α) M; for a rotation about c with (c, d, e) cyclic,
     // R[d][d] = cosγ and R[e][d] = sinγ.
-    let res = mat_mul(
-        &mat_mul(&axis_rotation(b, -beta), &axis_rotation(a, -alpha)),
-        m,
-    );
+    let res = mat_mul(&mat_mul(&axis_rotation(b, -beta), &axis_rotation(a, -alpha)), m);
     let d = (c + 1) % 3;
     let e = (c + 2) % 3;
     let gamma = res[e][d].atan2(res[d][d]);
@@ -316,23 +306,13 @@ pub fn slerp(a: &Quat, b: &Quat, t: f64) -> Quat {
         b = [-b[0], -b[1], -b[2], -b[3]];
     }
     if d > 1.0 - 1e-12 {
-        return quat_normalize([
-            a[0] + t * (b[0] - a[0]),
-            a[1] + t * (b[1] - a[1]),
-            a[2] + t * (b[2] - a[2]),
-            a[3] + t * (b[3] - a[3]),
-        ]);
+        return quat_normalize([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2]), a[3] + t * (b[3] - a[3])]);
     }
     let theta = d.min(1.0).acos();
     let sin_t = theta.sin();
     let wa = ((1.0 - t) * theta).sin() / sin_t;
     let wb = (t * theta).sin() / sin_t;
-    quat_normalize([
-        wa * a[0] + wb * b[0],
-        wa * a[1] + wb * b[1],
-        wa * a[2] + wb * b[2],
-        wa * a[3] + wb * b[3],
-    ])
+    quat_normalize([wa * a[0] + wb * b[0], wa * a[1] + wb * b[1], wa * a[2] + wb * b[2], wa * a[3] + wb * b[3]])
 }
 
 /// Continuous 6D form: the first two columns, `[M00, M10, M20, M01, M11, M21]`.
@@ -514,8 +494,7 @@ mod tests {
         let m = mat_from_6d(&[2.0, 0.1, 0.0, 0.3, 3.0, 0.2]);
         let mt = mat_mul(&transpose(&m), &m);
         assert!(max_diff(&mt, &IDENTITY) < 1e-12);
-        let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
             + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
         assert!((det - 1.0).abs() < 1e-12);
         // Degenerate input: no NaN.

@@ -189,8 +189,7 @@ impl Skeleton {
 
 /// The embedded BEAT skeleton file (parsed; it is known to be valid).
 pub fn beat_bvh() -> Bvh {
-    let (b, _) = Bvh::parse(BEAT_SKELETON_BVH, "assets/beat_skeleton.bvh")
-        .expect("embedded assets/beat_skeleton.bvh parses");
+    let (b, _) = Bvh::parse(BEAT_SKELETON_BVH, "assets/beat_skeleton.bvh").expect("embedded assets/beat_skeleton.bvh parses");
     b
 }
 
@@ -258,18 +257,9 @@ impl JointSubset {
     /// every frame starts as a copy of `template.frame(base_frame)` (BEAT's reference fills
     /// the joints outside the subset from a base frame the same way) and the subset's
     /// rotation channels come from `data` (`frames × 3·n`).
-    pub fn bvh_from_euler(
-        &self,
-        template: &Bvh,
-        base_frame: usize,
-        data: &[f64],
-        fps: f64,
-    ) -> Result<Bvh, MotionError> {
+    pub fn bvh_from_euler(&self, template: &Bvh, base_frame: usize, data: &[f64], fps: f64) -> Result<Bvh, MotionError> {
         if base_frame >= template.frames {
-            return Err(MotionError::Invalid(format!(
-                "base frame {base_frame} outside the template's {} frames",
-                template.frames
-            )));
+            return Err(MotionError::Invalid(format!("base frame {base_frame} outside the template's {} frames", template.frames)));
         }
         if !(fps > 0.0 && fps.is_finite()) {
             return Err(MotionError::Invalid(format!("fps {fps} is not positive")));
@@ -369,9 +359,8 @@ mod tests {
         let t = s.fk([0.0; 3], &b.local_rotations(0));
         for i in 1..s.num_joints() {
             let par = s.parents[i].unwrap();
-            let d = |q: &Vec<[f64; 3]>| {
-                ((q[i][0] - q[par][0]).powi(2) + (q[i][1] - q[par][1]).powi(2) + (q[i][2] - q[par][2]).powi(2)).sqrt()
-            };
+            let d =
+                |q: &Vec<[f64; 3]>| ((q[i][0] - q[par][0]).powi(2) + (q[i][1] - q[par][1]).powi(2) + (q[i][2] - q[par][2]).powi(2)).sqrt();
             assert!((d(&p) - d(&t)).abs() < 1e-9);
         }
     }

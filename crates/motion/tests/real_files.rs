@@ -41,7 +41,10 @@ fn matches_independent_parser_and_fk() {
         let declared = entry["declared_frames"].as_u64().unwrap() as usize;
         assert_eq!(bvh.frames, rows, "{label}: rows present");
         if rows != declared {
-            assert!(warnings.iter().any(|w| w.kind == BvhWarningKind::FrameCountMismatch { declared, found: rows }), "{label}: {warnings:?}");
+            assert!(
+                warnings.iter().any(|w| w.kind == BvhWarningKind::FrameCountMismatch { declared, found: rows }),
+                "{label}: {warnings:?}"
+            );
             eprintln!("{label}: {}", warnings[0]);
         } else {
             assert!(warnings.is_empty(), "{label}: {warnings:?}");

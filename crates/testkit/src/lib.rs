@@ -20,9 +20,7 @@ use std::process::Command;
 /// Whether a missing external input fails the test: `CI` is `true`/`1`, or
 /// `UNIGESTURE_REQUIRE_TOOLS` is `1`/`true`.
 pub fn strict() -> bool {
-    let on = |var: &str| {
-        std::env::var(var).is_ok_and(|v| matches!(v.trim().to_ascii_lowercase().as_str(), "1" | "true" | "yes"))
-    };
+    let on = |var: &str| std::env::var(var).is_ok_and(|v| matches!(v.trim().to_ascii_lowercase().as_str(), "1" | "true" | "yes"));
     on("CI") || on("UNIGESTURE_REQUIRE_TOOLS")
 }
 

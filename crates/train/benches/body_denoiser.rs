@@ -395,11 +395,8 @@ fn main() {
     ];
     for key in keys {
         let (bv, tv) = (get(&burn, key), get(&torch, key));
-        let per_round: Vec<String> = burn_rounds
-            .iter()
-            .zip(&torch_rounds)
-            .map(|(b, t)| format!("{:.2}", get(b, key) / get(t, key)))
-            .collect();
+        let per_round: Vec<String> =
+            burn_rounds.iter().zip(&torch_rounds).map(|(b, t)| format!("{:.2}", get(b, key) / get(t, key))).collect();
         println!("RATIO burn/torch {key} = {:.2} (burn {bv:.1} ms, torch {tv:.1} ms; per round {})", bv / tv, per_round.join(" "));
     }
     // The samplers run the prepared step; the twin has no step cache, so this compares the
@@ -411,6 +408,9 @@ fn main() {
         ("tiny sampling_step xl bs=2", "tiny forward xl bs=2"),
     ] {
         let (bv, tv) = (get(&burn, key), get(&torch, tkey));
-        println!("RATIO burn {key} (prepared conditions) / torch {tkey} (twin, no step cache) = {:.2} (burn {bv:.1} ms, torch {tv:.1} ms)", bv / tv);
+        println!(
+            "RATIO burn {key} (prepared conditions) / torch {tkey} (twin, no step cache) = {:.2} (burn {bv:.1} ms, torch {tv:.1} ms)",
+            bv / tv
+        );
     }
 }

@@ -52,7 +52,11 @@ fn main() {
         for _ in 0..reps {
             let _: f32 = model.forward(x.clone(), &[500; 8][..b], &cond).sum().into_scalar();
         }
-        println!("{mode}: {:.2} ms/iter wall, {:.2} ms/iter cpu", t0.elapsed().as_secs_f64() * 1e3 / reps as f64, (cpu_ms() - c0) / reps as f64);
+        println!(
+            "{mode}: {:.2} ms/iter wall, {:.2} ms/iter cpu",
+            t0.elapsed().as_secs_f64() * 1e3 / reps as f64,
+            (cpu_ms() - c0) / reps as f64
+        );
     } else if let Some(b) = mode.strip_prefix("gelu") {
         let b: usize = b.parse().unwrap();
         let x = Tensor::<3>::random([b, 145, 1024], n, &device);
@@ -173,6 +177,10 @@ fn main() {
         }
         let k = 1e3 / reps as f64;
         println!("{mode}: forward (incl. memory pass) {:.1} ms, backward {:.1} ms, optimizer {:.1} ms", tf * k, tb * k, to * k);
-        println!("{mode}: {:.1} ms/iter wall, {:.1} ms/iter cpu", t0.elapsed().as_secs_f64() * 1e3 / reps as f64, (cpu_ms() - c0) / reps as f64);
+        println!(
+            "{mode}: {:.1} ms/iter wall, {:.1} ms/iter cpu",
+            t0.elapsed().as_secs_f64() * 1e3 / reps as f64,
+            (cpu_ms() - c0) / reps as f64
+        );
     }
 }

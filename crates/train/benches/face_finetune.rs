@@ -92,7 +92,12 @@ fn main() {
     let m = tiny.model;
     let m = SpeechModel { feature_extractor: m.feature_extractor.no_grad(), ..m };
     let (full, base) = measure(m, &fc, 8, 48, steps * 4);
-    println!("tiny encoder + tiny generator, batch 8 × 48 frames: {:.1} ms/step = {:.1}× the generator alone ({:.1} ms)", full * 1e3, full / base, base * 1e3);
+    println!(
+        "tiny encoder + tiny generator, batch 8 × 48 frames: {:.1} ms/step = {:.1}× the generator alone ({:.1} ms)",
+        full * 1e3,
+        full / base,
+        base * 1e3
+    );
 
     if std::env::var("BASE").map(|v| v != "0").unwrap_or(true) {
         let b: usize = std::env::var("BATCH").ok().and_then(|s| s.parse().ok()).unwrap_or(2);

@@ -53,7 +53,13 @@ fn main() {
     let cache = tmp.path().join("cache");
     let t0 = Instant::now();
     let r = prepare(&PrepareOptions::new(&data, &cache), &MelFeatures::default()).unwrap();
-    println!("prepare: {} takes, {} frames in {:.2} s ({:.0}x real time)", r.meta.takes.len(), r.frames, r.seconds, r.frames as f64 / 30.0 / t0.elapsed().as_secs_f64());
+    println!(
+        "prepare: {} takes, {} frames in {:.2} s ({:.0}x real time)",
+        r.meta.takes.len(),
+        r.frames,
+        r.seconds,
+        r.frames as f64 / 30.0 / t0.elapsed().as_secs_f64()
+    );
     let ds = CacheDataset::open_splits(&cache, &[Split::Train, Split::Val]).unwrap();
     let info = DataInfo::from_meta(&ds.meta);
     let ad = Device::flex().autodiff();
@@ -77,7 +83,12 @@ fn main() {
         let t1 = Instant::now();
         trainer::train(&task, |d| c.model.init(d), &c.optim, &c.schedule, &c.train, &run(&format!("face-{p}"))).unwrap();
         let full = t1.elapsed().as_secs_f64() / s as f64;
-        println!("face  {p:5} batch {batch:3}: bare {:8.2} ms/step, full loop {:8.2} ms/step, ratio {:.3}", base * 1e3, full * 1e3, full / base);
+        println!(
+            "face  {p:5} batch {batch:3}: bare {:8.2} ms/step, full loop {:8.2} ms/step, ratio {:.3}",
+            base * 1e3,
+            full * 1e3,
+            full / base
+        );
 
         let mut c = body::BodyTrainConfig::resolve(&preset, &info).unwrap();
         c.train.max_steps = Some(s as u64);
@@ -88,7 +99,12 @@ fn main() {
         let t1 = Instant::now();
         trainer::train(&task, |d| c.model.init(d), &c.optim, &c.schedule, &c.train, &run(&format!("body-{p}"))).unwrap();
         let full = t1.elapsed().as_secs_f64() / s as f64;
-        println!("body  {p:5} batch {batch:3}: bare {:8.2} ms/step, full loop {:8.2} ms/step, ratio {:.3}", base * 1e3, full * 1e3, full / base);
+        println!(
+            "body  {p:5} batch {batch:3}: bare {:8.2} ms/step, full loop {:8.2} ms/step, ratio {:.3}",
+            base * 1e3,
+            full * 1e3,
+            full / base
+        );
 
         let mut c = vqvae::VqTrainConfig::resolve(&preset, &info).unwrap();
         c.train.max_steps = Some(s as u64);
@@ -99,6 +115,11 @@ fn main() {
         let t1 = Instant::now();
         trainer::train(&task, |d| c.model.init(d), &c.optim, &c.schedule, &c.train, &run(&format!("vq-{p}"))).unwrap();
         let full = t1.elapsed().as_secs_f64() / s as f64;
-        println!("vqvae {p:5} batch {batch:3}: bare {:8.2} ms/step, full loop {:8.2} ms/step, ratio {:.3}", base * 1e3, full * 1e3, full / base);
+        println!(
+            "vqvae {p:5} batch {batch:3}: bare {:8.2} ms/step, full loop {:8.2} ms/step, ratio {:.3}",
+            base * 1e3,
+            full * 1e3,
+            full / base
+        );
     }
 }

@@ -45,12 +45,8 @@ pub fn to_bytes(arrays: &BTreeMap<String, Matrix>, metadata: &BTreeMap<String, S
             (k.clone(), b, [m.rows, m.cols])
         })
         .collect();
-    let views: Vec<(String, TensorView<'_>)> = bytes
-        .iter()
-        .map(|(k, b, s)| {
-            (k.clone(), TensorView::new(Dtype::F32, s.to_vec(), b).expect("shape matches bytes"))
-        })
-        .collect();
+    let views: Vec<(String, TensorView<'_>)> =
+        bytes.iter().map(|(k, b, s)| (k.clone(), TensorView::new(Dtype::F32, s.to_vec(), b).expect("shape matches bytes"))).collect();
     let meta: HashMap<String, String> = metadata.clone().into_iter().collect();
     safetensors::serialize(views, &Some(meta)).expect("serialising f32 matrices cannot fail")
 }
@@ -71,10 +67,10 @@ pub struct ArrayFile {
 impl ArrayFile {
     /// The matrix `name` with `cols` columns, or an error naming the file.
     pub fn take(&mut self, path: &Path, name: &str, cols: usize) -> Result<Matrix> {
-        let m = self.arrays.remove(name).ok_or_else(|| TrainError::Arrays {
-            path: path.into(),
-            reason: format!("no tensor named {name:?}"),
-        })?;
+        let m = self
+            .arrays
+            .remove(name)
+            .ok_or_else(|| TrainError::Arrays { path: path.into(), reason: format!("no tensor named {name:?}") })?;
         if m.cols != cols {
             return Err(TrainError::Arrays {
                 path: path.into(),
@@ -89,8 +85,7 @@ impl ArrayFile {
 pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<ArrayFile> {
     let bad = |reason: String| TrainError::Arrays { path: path.into(), reason };
     let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
-    let metadata: BTreeMap<String, String> =
-        header.metadata().clone().unwrap_or_default().into_iter().collect();
+    let metadata: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
     let st = SafeTensors::deserialize(bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
     let mut arrays = BTreeMap::new();
     for (name, view) in st.tensors() {
@@ -102,11 +97,7 @@ pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<ArrayFile> {
             [r, c] => (*r, *c),
             _ => return Err(bad(format!("tensor {name:?} has shape {shape:?}, expected 2-D"))),
         };
-        let data: Vec<f32> = view
-            .data()
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
+        let data: Vec<f32> = view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
         arrays.insert(name, Matrix::new(rows, cols, data));
     }
     Ok(ArrayFile { arrays, metadata })

@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 pub use unigesture_models::bundle::Bundle;
-use unigesture_models::bundle::{encoder_spec, BundleMeta, Dims, FaceEncoderInfo, PartInfo, BUNDLE_FILE, BUNDLE_VERSION, ENCODER_DIR, FGD_POSITIONS};
+use unigesture_models::bundle::{
+    encoder_spec, BundleMeta, Dims, FaceEncoderInfo, PartInfo, BUNDLE_FILE, BUNDLE_VERSION, ENCODER_DIR, FGD_POSITIONS,
+};
 use unigesture_models::face::FaceGeneratorConfig;
 use unigesture_models::stats::NormStats;
 
@@ -71,7 +73,10 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
             return Err(TrainError::bundle(run, format!("{name} run is at {} fps, the face run at {} fps", info.fps, fi.fps)));
         }
         if info.styles != fi.styles {
-            return Err(TrainError::bundle(run, format!("{name} run's style table {:?} differs from the face run's {:?}", info.styles, fi.styles)));
+            return Err(TrainError::bundle(
+                run,
+                format!("{name} run's style table {:?} differs from the face run's {:?}", info.styles, fi.styles),
+            ));
         }
         if info.dims.body != fi.dims.body || info.dims.face != fi.dims.face {
             return Err(TrainError::bundle(run, format!("{name} run's motion widths differ from the face run's")));
@@ -81,14 +86,15 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
     let face_stats = read_stats_of_run(&parts.face, "face")?;
     let body_stats = read_stats_of_run(&parts.body, "body")?;
     if read_stats_of_run(&parts.vqvae, "face")? != face_stats || read_stats_of_run(&parts.vqvae, "body")? != body_stats {
-        return Err(TrainError::bundle(&parts.vqvae, "its motion statistics differ from the face / body runs': trained on a different cache or split"));
+        return Err(TrainError::bundle(
+            &parts.vqvae,
+            "its motion statistics differ from the face / body runs': trained on a different cache or split",
+        ));
     }
     let steps = {
         let p = parts.body.join("train.json");
         let v: serde_json::Value = serde_json::from_slice(&unigesture_io::read(&p)?).map_err(|e| TrainError::parse(&p, e))?;
-        v["data"]["diffusion_steps"]
-            .as_u64()
-            .ok_or_else(|| TrainError::bundle(&p, "no data.diffusion_steps"))? as usize
+        v["data"]["diffusion_steps"].as_u64().ok_or_else(|| TrainError::bundle(&p, "no data.diffusion_steps"))? as usize
     };
 
     copy(&parts.face.join("config.json"), &out.join("face/config.json"))?;

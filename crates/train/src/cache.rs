@@ -92,10 +92,12 @@ impl CacheMeta {
         if !p.is_file() {
             return Err(TrainError::cache(dir, "no meta.json: not a prepared cache (run `unigesture prepare`)"));
         }
-        let meta: CacheMeta =
-            serde_json::from_slice(&unigesture_io::read(&p)?).map_err(|e| TrainError::parse(&p, e))?;
+        let meta: CacheMeta = serde_json::from_slice(&unigesture_io::read(&p)?).map_err(|e| TrainError::parse(&p, e))?;
         if meta.version != CACHE_VERSION {
-            return Err(TrainError::cache(dir, format!("cache version {} (this build reads {CACHE_VERSION}); prepare it again", meta.version)));
+            return Err(TrainError::cache(
+                dir,
+                format!("cache version {} (this build reads {CACHE_VERSION}); prepare it again", meta.version),
+            ));
         }
         Ok(meta)
     }
@@ -190,12 +192,15 @@ pub fn write_take(path: &Path, a: &TakeArrays, metadata: &std::collections::BTre
     let bytes: Vec<(&str, Vec<u8>, Vec<usize>, safetensors::Dtype)> = mats
         .iter()
         .map(|(k, m)| (*k, f32_bytes(m), vec![m.rows, m.cols], safetensors::Dtype::F32))
-        .chain(std::iter::once((WAVE_KEY, a.wave.iter().flat_map(|v| v.to_le_bytes()).collect(), vec![a.wave.len()], safetensors::Dtype::I16)))
+        .chain(std::iter::once((
+            WAVE_KEY,
+            a.wave.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            vec![a.wave.len()],
+            safetensors::Dtype::I16,
+        )))
         .collect();
-    let views: Vec<(String, TensorView<'_>)> = bytes
-        .iter()
-        .map(|(k, b, s, d)| (k.to_string(), TensorView::new(*d, s.clone(), b).expect("shape matches bytes")))
-        .collect();
+    let views: Vec<(String, TensorView<'_>)> =
+        bytes.iter().map(|(k, b, s, d)| (k.to_string(), TensorView::new(*d, s.clone(), b).expect("shape matches bytes"))).collect();
     let meta: std::collections::HashMap<String, String> = metadata.clone().into_iter().collect();
     let out = safetensors::serialize(views, &Some(meta)).map_err(|e| TrainError::Arrays { path: path.into(), reason: e.to_string() })?;
     unigesture_io::write_atomic(path, &out)?;

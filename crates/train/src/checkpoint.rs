@@ -65,13 +65,7 @@ pub fn save<M: Module>(ckpt_dir: &Path, model: &M, optim: &ModuleOptimizer, stat
 }
 
 #[doc(hidden)]
-pub fn save_with<M: Module>(
-    ckpt_dir: &Path,
-    model: &M,
-    optim: &ModuleOptimizer,
-    state: &TrainState,
-    stop: StopAfter,
-) -> Result<()> {
+pub fn save_with<M: Module>(ckpt_dir: &Path, model: &M, optim: &ModuleOptimizer, state: &TrainState, stop: StopAfter) -> Result<()> {
     let name = format!("step-{:08}", state.step);
     let dir = ckpt_dir.join(&name);
     if dir.exists() {
@@ -126,16 +120,14 @@ pub fn load(ckpt_dir: &Path) -> Result<Loaded> {
     let latest: Latest = serde_json::from_slice(&unigesture_io::read(&lp)?).map_err(|e| TrainError::parse(&lp, e))?;
     let dir = ckpt_dir.join(&latest.dir);
     let state_path = dir.join("state.json");
-    let state: TrainState =
-        serde_json::from_slice(&unigesture_io::read(&state_path)?).map_err(|e| TrainError::parse(&state_path, e))?;
+    let state: TrainState = serde_json::from_slice(&unigesture_io::read(&state_path)?).map_err(|e| TrainError::parse(&state_path, e))?;
     if state.step != latest.step {
         return Err(TrainError::checkpoint(&dir, format!("state.json is at step {}, latest.json says {}", state.step, latest.step)));
     }
     let mp = dir.join("model.bpk");
     let model = ModuleRecord::from_bytes(Bytes::from_bytes_vec(unigesture_io::read(&mp)?)).map_err(|e| TrainError::record(&mp, e))?;
     let op = dir.join("optimizer.bpk");
-    let optim =
-        OptimizerRecord::from_bytes(Bytes::from_bytes_vec(unigesture_io::read(&op)?)).map_err(|e| TrainError::record(&op, e))?;
+    let optim = OptimizerRecord::from_bytes(Bytes::from_bytes_vec(unigesture_io::read(&op)?)).map_err(|e| TrainError::record(&op, e))?;
     Ok(Loaded { state, model, optim, dir })
 }
 

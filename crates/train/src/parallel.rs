@@ -43,7 +43,13 @@ pub fn shards(idx: &[usize], devices: usize) -> Vec<&[usize]> {
 
 /// The batch loss (as a host value) and its gradients on the main device `devices[0]` for
 /// the training samples `idx`; `devices` are autodiff devices and `model` lives on the first.
-pub fn loss_and_grads<T: Task>(task: &T, model: &T::Model, idx: &[usize], devices: &[Device], rng: &mut ChaCha8Rng) -> (f32, GradientsParams) {
+pub fn loss_and_grads<T: Task>(
+    task: &T,
+    model: &T::Model,
+    idx: &[usize],
+    devices: &[Device],
+    rng: &mut ChaCha8Rng,
+) -> (f32, GradientsParams) {
     let main = &devices[0];
     if devices.len() == 1 {
         let batch = task.batch(Part::Train, idx);

@@ -68,8 +68,7 @@ pub fn setup_run_dir(run_dir: &Path, train_json: &serde_json::Value, info: &Data
     check_new_run(run_dir, resume)?;
     let tp = run_dir.join("train.json");
     if resume && tp.is_file() {
-        let old: serde_json::Value =
-            serde_json::from_slice(&unigesture_io::read(&tp)?).map_err(|e| TrainError::parse(&tp, e))?;
+        let old: serde_json::Value = serde_json::from_slice(&unigesture_io::read(&tp)?).map_err(|e| TrainError::parse(&tp, e))?;
         for key in ["task", "model", "data"] {
             if old.get(key) != train_json.get(key) {
                 return Err(TrainError::checkpoint(
@@ -103,7 +102,13 @@ mod tests {
         std::fs::write(run.join("train.json"), b"{\"task\": \"face\"}").unwrap();
         let s = |n: usize| NormStats { mean: vec![0.0; n], std: vec![1.0; n], count: 1 };
         let stats = CacheStats { body: s(3), face: s(2), audio: s(1) };
-        let info = DataInfo { audio_features: "mel".into(), fps: 30.0, dims: Dims { body: 3, face: 2, audio: 1 }, styles: vec![], face_names: vec![] };
+        let info = DataInfo {
+            audio_features: "mel".into(),
+            fps: 30.0,
+            dims: Dims { body: 3, face: 2, audio: 1 },
+            styles: vec![],
+            face_names: vec![],
+        };
         let e = setup_run_dir(run, &serde_json::json!({"task": "body"}), &info, &stats, false).unwrap_err().to_string();
         assert!(e.contains("already holds a checkpoint: pass --resume"), "{e}");
         assert_eq!(std::fs::read(run.join("train.json")).unwrap(), b"{\"task\": \"face\"}");

@@ -427,8 +427,7 @@ mod tests {
         let mut o = RunOptions::new(dir);
         o.resume = resume;
         o.pause_at_step = pause;
-        train(&task(), Toy::new, &OptimConfig::adam(1e-2, 0.9, 0.999), &ScheduleConfig::cosine(3, 0.1), &cfg(max_steps), &o)
-            .unwrap()
+        train(&task(), Toy::new, &OptimConfig::adam(1e-2, 0.9, 0.999), &ScheduleConfig::cosine(3, 0.1), &cfg(max_steps), &o).unwrap()
     }
 
     #[test]
@@ -473,8 +472,7 @@ mod tests {
         let d = tempfile::tempdir().unwrap();
         let o = RunOptions::new(d.path());
         o.stop.store(true, Ordering::SeqCst);
-        let out = train(&task(), Toy::new, &OptimConfig::adam(1e-2, 0.9, 0.999), &ScheduleConfig::constant(), &cfg(20), &o)
-            .unwrap();
+        let out = train(&task(), Toy::new, &OptimConfig::adam(1e-2, 0.9, 0.999), &ScheduleConfig::constant(), &cfg(20), &o).unwrap();
         assert!(out.interrupted);
         assert_eq!(out.step, 1);
         assert!(checkpoint::exists(&d.path().join("checkpoint")));

@@ -62,7 +62,14 @@ fn e2e_face_finetune_lowers_the_loss_and_changes_the_encoder() {
     let (a, b) = (r.first_loss.unwrap(), r.last_loss.unwrap());
     eprintln!("face+encoder: loss {a:.4} -> {b:.4}, valid {:?}, {:.2} steps/s", r.last_valid_loss, r.steps_per_second());
     assert!(b < 0.85 * a, "loss {a} -> {b}");
-    for f in ["config.json", "model.safetensors", "encoder.json", "encoder/config.json", "encoder/model.safetensors", "encoder/preprocessor_config.json"] {
+    for f in [
+        "config.json",
+        "model.safetensors",
+        "encoder.json",
+        "encoder/config.json",
+        "encoder/model.safetensors",
+        "encoder/preprocessor_config.json",
+    ] {
         assert!(run.join(f).is_file(), "{f} in the run folder");
     }
     let dev = Device::flex();
@@ -74,9 +81,7 @@ fn e2e_face_finetune_lowers_the_loss_and_changes_the_encoder() {
     assert!(d > 1e-4, "the projection was fine-tuned (max change {d})");
     let q = |e: &SpeechEncoder| values(e.model.encoder.layers[1].attention.q_proj.weight.val());
     assert_ne!(q(&start), q(&tuned), "the transformer was fine-tuned");
-    let conv = |e: &SpeechEncoder| {
-        e.model.feature_extractor.conv_layers[3].conv.weight.val().into_data().try_into_vec::<f32>().unwrap()
-    };
+    let conv = |e: &SpeechEncoder| e.model.feature_extractor.conv_layers[3].conv.weight.val().into_data().try_into_vec::<f32>().unwrap();
     assert_eq!(conv(&start), conv(&tuned), "the frozen conv feature extractor kept its weights");
     let (_, fc) = unigesture_models::face::FaceGenerator::load(&run, &dev).unwrap();
     assert_eq!(fc.audio_dim, 32, "the generator reads the encoder's width, not the cache's 84 mel features");
@@ -131,7 +136,10 @@ fn e2e_bundle_carries_the_finetuned_encoder() {
     let fe = b.face_encoder.as_ref().expect("encoder loaded");
     assert_eq!(fe.encoder.config.hidden_size, 32);
     assert!(b.face_audio.stats.mean.iter().all(|&m| m == 0.0) && b.face_audio.stats.std.iter().all(|&s| s == 1.0));
-    assert_eq!(std::fs::read(d("bundle/face/encoder/model.safetensors")).unwrap(), std::fs::read(d("face/encoder/model.safetensors")).unwrap());
+    assert_eq!(
+        std::fs::read(d("bundle/face/encoder/model.safetensors")).unwrap(),
+        std::fs::read(d("face/encoder/model.safetensors")).unwrap()
+    );
     let again = Bundle::load(&d("bundle"), &dev).unwrap();
     assert_eq!(again.meta, b.meta);
 
@@ -184,8 +192,7 @@ fn e2e_prepare_stores_the_waveform_and_recomputes_takes_without_it() {
     let bytes = std::fs::read(&p).unwrap();
     let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
-    let keep: Vec<(String, safetensors::tensor::TensorView<'_>)> =
-        st.tensors().into_iter().filter(|(k, _)| k != "wave").collect();
+    let keep: Vec<(String, safetensors::tensor::TensorView<'_>)> = st.tensors().into_iter().filter(|(k, _)| k != "wave").collect();
     let old = safetensors::serialize(keep, header.metadata()).unwrap();
     std::fs::write(&p, old).unwrap();
     let e = unigesture_train::dataset::CacheDataset::open(&cache).unwrap_err().to_string();

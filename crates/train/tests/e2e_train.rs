@@ -146,7 +146,16 @@ fn e2e_face_training_loss_falls() {
     let v = r.last_valid_loss.unwrap();
     eprintln!("face: valid {v:.4} vs mean-prediction {baseline:.4}");
     assert!(v < 0.9 * baseline, "valid loss {v} vs baseline {baseline}");
-    for f in ["train.json", "data.json", "config.json", "model.safetensors", "losses.csv", "loss.png", "stats/face.json", "checkpoint/latest.json"] {
+    for f in [
+        "train.json",
+        "data.json",
+        "config.json",
+        "model.safetensors",
+        "losses.csv",
+        "loss.png",
+        "stats/face.json",
+        "checkpoint/latest.json",
+    ] {
         assert!(run.join(f).is_file(), "{f} in the run folder");
     }
     let (_, cfg) = unigesture_models::face::FaceGenerator::load(&run, &Device::flex()).unwrap();

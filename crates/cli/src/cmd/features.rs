@@ -36,11 +36,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             bail!("--fps must be a positive number, got {fps}");
         }
     }
-    let (wav, _decoded) = unigesture_audio::load_speech(&args.audio)
-        .with_context(|| format!("reading audio {}", args.audio.display()))?;
-    let front: Box<dyn AudioFeatures> =
-        unigesture_encoders::from_spec_on(&args.encoder, &args.device.one("features")?)
-            .with_context(|| format!("loading encoder {:?}", args.encoder))?;
+    let (wav, _decoded) = unigesture_audio::load_speech(&args.audio).with_context(|| format!("reading audio {}", args.audio.display()))?;
+    let front: Box<dyn AudioFeatures> = unigesture_encoders::from_spec_on(&args.encoder, &args.device.one("features")?)
+        .with_context(|| format!("loading encoder {:?}", args.encoder))?;
     let t0 = std::time::Instant::now();
     let m = match args.fps {
         Some(fps) => {

@@ -108,11 +108,20 @@ impl GenArgs {
             println!("style: {style} = {} ({how}; styles: {})", g.styles()[style], g.styles().join(", "));
         }
         let sampler = match (self.sampler.as_str(), self.steps) {
-            ("ddpm", Some(_)) => bail!("--steps is for the DDIM sampler; --sampler ddpm always runs all {} steps", g.bundle().meta.diffusion_steps),
+            ("ddpm", Some(_)) => {
+                bail!("--steps is for the DDIM sampler; --sampler ddpm always runs all {} steps", g.bundle().meta.diffusion_steps)
+            }
             ("ddpm", None) => Sampler::Ddpm,
             (_, steps) => Sampler::Ddim { steps: steps.unwrap_or(50), eta: 0.0 },
         };
-        Ok(GenerateOptions { style, seed: self.seed, sampler, guidance: self.guidance, fusion: !self.no_fusion, ..GenerateOptions::default() })
+        Ok(GenerateOptions {
+            style,
+            seed: self.seed,
+            sampler,
+            guidance: self.guidance,
+            fusion: !self.no_fusion,
+            ..GenerateOptions::default()
+        })
     }
 }
 
@@ -153,7 +162,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let stem = f.file_stem().map(|s| s.to_string_lossy().into_owned()).filter(|s| !s.is_empty());
         let stem = stem.with_context(|| format!("{}: no file name to name the outputs after", f.display()))?;
         if let Some(prev) = stems.insert(stem.clone(), f.clone()) {
-            bail!("{} and {} would both write {}/{stem}.*: rename one or run them separately", prev.display(), f.display(), args.out.display());
+            bail!(
+                "{} and {} would both write {}/{stem}.*: rename one or run them separately",
+                prev.display(),
+                f.display(),
+                args.out.display()
+            );
         }
     }
     if let Some(fps) = args.fps {
@@ -224,7 +238,12 @@ fn one(g: &Generator, file: &Path, args: &Args, opts: &GenerateOptions, out_opts
     let frames = unigesture_features::frames_for(wav.duration_s(), g.fps());
     pb.inc_length(frames as u64);
     let mut writer = if args.stream {
-        Some(StreamWriter::create(&args.out.join(format!("{stem}_stream.ndjson")), g.fps(), g.bundle().body_config.pose_dim, &g.bundle().meta.face_names)?)
+        Some(StreamWriter::create(
+            &args.out.join(format!("{stem}_stream.ndjson")),
+            g.fps(),
+            g.bundle().body_config.pose_dim,
+            &g.bundle().meta.face_names,
+        )?)
     } else {
         None
     };
@@ -232,16 +251,19 @@ fn one(g: &Generator, file: &Path, args: &Args, opts: &GenerateOptions, out_opts
     let gen = g.generate_streaming(&wav, opts, |c| {
         pb.inc((c.end - c.start) as u64);
         if let Some(w) = writer.as_mut() {
-            say(pb, format!(
-                "{stem}: chunk {}/{} frames {}..{} ({:.2}..{:.2} s) at {:.3} s",
-                c.chunk + 1,
-                c.n_chunks,
-                c.start,
-                c.end,
-                c.start as f64 / g.fps(),
-                c.end as f64 / g.fps(),
-                c.elapsed_s
-            ));
+            say(
+                pb,
+                format!(
+                    "{stem}: chunk {}/{} frames {}..{} ({:.2}..{:.2} s) at {:.3} s",
+                    c.chunk + 1,
+                    c.n_chunks,
+                    c.start,
+                    c.end,
+                    c.start as f64 / g.fps(),
+                    c.end as f64 / g.fps(),
+                    c.elapsed_s
+                ),
+            );
             if let Err(e) = w.chunk(c) {
                 werr.get_or_insert(e);
             }

@@ -58,8 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             1 => "conversation".to_string(),
             n => format!("type {n}"),
         };
-        let parts: Vec<&str> =
-            Part::ALL.iter().map(|p| if t.get(*p).is_some() { p.ext() } else { "-" }).collect();
+        let parts: Vec<&str> = Part::ALL.iter().map(|p| if t.get(*p).is_some() { p.ext() } else { "-" }).collect();
         let _ = writeln!(
             o,
             "{:<28} {:>3} {:<10} {:<12} {:<10} {:<6} {}",
@@ -80,7 +79,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     speakers.dedup();
     let complete = index.takes.iter().filter(|t| t.missing().is_empty()).count();
     let _ = writeln!(
-            o,
+        o,
         "\n{} takes ({} complete) from {} speakers under {}; split '{}': train {}, val {}, test {}",
         index.takes.len(),
         complete,

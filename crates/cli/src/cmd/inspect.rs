@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use unigesture_face::ARKIT_51;
-use unigesture_motion::{BvhWarningKind, Bvh};
+use unigesture_motion::{Bvh, BvhWarningKind};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -55,7 +55,13 @@ fn inspect_bvh(path: &Path, o: &mut String) -> anyhow::Result<()> {
     }
     let end_sites = bvh.joints.iter().filter(|j| j.end_site.is_some()).count();
     let _ = writeln!(o, "{}: BVH", path.display());
-    let _ = writeln!(o, "  joints:     {} (root {}, {} End Sites)", bvh.joints.len(), bvh.joints.first().map(|j| j.name.as_str()).unwrap_or("-"), end_sites);
+    let _ = writeln!(
+        o,
+        "  joints:     {} (root {}, {} End Sites)",
+        bvh.joints.len(),
+        bvh.joints.first().map(|j| j.name.as_str()).unwrap_or("-"),
+        end_sites
+    );
     let layout: Vec<String> = layouts.iter().map(|(c, n)| format!("{n} with {c}")).collect();
     let _ = writeln!(o, "  channels:   {} per frame ({})", bvh.num_channels(), layout.join(", "));
     let ord: Vec<String> = orders.iter().map(|(o, n)| format!("{o} x{n}")).collect();
@@ -64,8 +70,8 @@ fn inspect_bvh(path: &Path, o: &mut String) -> anyhow::Result<()> {
     let _ = writeln!(o, "  frame time: {:.6} s ({} fps)", bvh.frame_time, bvh.fps());
     let _ = writeln!(o, "  duration:   {:.3} s", bvh.duration());
     let beat = unigesture_motion::beat_bvh();
-    let same = bvh.joints.len() == beat.joints.len()
-        && bvh.joints.iter().zip(&beat.joints).all(|(a, b)| a.name == b.name && a.parent == b.parent);
+    let same =
+        bvh.joints.len() == beat.joints.len() && bvh.joints.iter().zip(&beat.joints).all(|(a, b)| a.name == b.name && a.parent == b.parent);
     let _ = writeln!(o, "  skeleton:   {}", if same { "BEAT (75 joints, same hierarchy)" } else { "not the BEAT hierarchy" });
     problems(o, warnings.iter().map(|w| w.to_string()).collect())
 }
@@ -78,10 +84,14 @@ fn inspect_face(path: &Path, o: &mut String) -> anyhow::Result<()> {
         hi = hi.max(v);
     }
     let missing: Vec<&str> = ARKIT_51.iter().copied().filter(|n| anim.index_of(n).is_none()).collect();
-    let extra: Vec<&str> =
-        anim.names.iter().map(String::as_str).filter(|n| !ARKIT_51.iter().any(|a| a.eq_ignore_ascii_case(n))).collect();
+    let extra: Vec<&str> = anim.names.iter().map(String::as_str).filter(|n| !ARKIT_51.iter().any(|a| a.eq_ignore_ascii_case(n))).collect();
     let _ = writeln!(o, "{}: BEAT face JSON", path.display());
-    let _ = writeln!(o, "  names:    {} ({})", anim.width(), if missing.is_empty() && extra.is_empty() { "the 51 ARKit names" } else { "not BEAT's 51" });
+    let _ = writeln!(
+        o,
+        "  names:    {} ({})",
+        anim.width(),
+        if missing.is_empty() && extra.is_empty() { "the 51 ARKit names" } else { "not BEAT's 51" }
+    );
     let _ = writeln!(o, "  frames:   {}", anim.frames);
     let _ = writeln!(o, "  fps:      {}", anim.fps);
     let _ = writeln!(o, "  duration: {:.3} s", anim.duration());
@@ -103,9 +113,9 @@ fn inspect_face(path: &Path, o: &mut String) -> anyhow::Result<()> {
 fn inspect_audio(path: &Path, o: &mut String) -> anyhow::Result<()> {
     let d = match unigesture_audio::decode_file(path) {
         Ok(d) => d,
-        Err(e @ unigesture_audio::AudioError::Unsupported { .. }) => anyhow::bail!(
-            "{e}\n(inspect reads BVH files (they start with HIERARCHY), BEAT face JSON (starts with '{{') and audio)"
-        ),
+        Err(e @ unigesture_audio::AudioError::Unsupported { .. }) => {
+            anyhow::bail!("{e}\n(inspect reads BVH files (they start with HIERARCHY), BEAT face JSON (starts with '{{') and audio)")
+        }
         Err(e) => return Err(e.into()),
     };
     let _ = writeln!(o, "{}: audio", path.display());

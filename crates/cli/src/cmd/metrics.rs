@@ -54,7 +54,9 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    for (what, p) in a.gt.iter().map(|p| ("--gt", p)).chain(a.pred.iter().map(|p| ("--pred", p))).chain(a.audio.iter().map(|p| ("--audio", p))) {
+    for (what, p) in
+        a.gt.iter().map(|p| ("--gt", p)).chain(a.pred.iter().map(|p| ("--pred", p))).chain(a.audio.iter().map(|p| ("--audio", p)))
+    {
         if !p.is_file() {
             bail!("{what} {}: {}", p.display(), if p.exists() { "not a file" } else { "no such file" });
         }
@@ -72,7 +74,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     let device = Device::flex();
     let enc = match &a.fgd {
-        Some(dir) => Some(FgdEncoder::load(dir, a.fgd_stride, &device).with_context(|| format!("loading the FGD encoder from {}", dir.display()))?),
+        Some(dir) => {
+            Some(FgdEncoder::load(dir, a.fgd_stride, &device).with_context(|| format!("loading the FGD encoder from {}", dir.display()))?)
+        }
         None => {
             eprintln!("note: FGD skipped (no --fgd encoder given)");
             None

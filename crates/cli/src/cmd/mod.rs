@@ -1,11 +1,11 @@
 pub mod demo;
 pub mod device;
+pub mod eval;
+pub mod features;
 pub mod generate;
 pub mod index;
-pub mod synth;
 pub mod inspect;
-pub mod features;
-pub mod prepare;
-pub mod train;
-pub mod eval;
 pub mod metrics;
+pub mod prepare;
+pub mod synth;
+pub mod train;

@@ -43,8 +43,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     o.fps = args.fps;
     o.jobs = args.jobs;
     o.show_progress = !args.quiet;
-    let r = prepare(&o, features.as_ref())
-        .with_context(|| format!("preparing {} into {}", args.data.display(), args.out.display()))?;
+    let r = prepare(&o, features.as_ref()).with_context(|| format!("preparing {} into {}", args.data.display(), args.out.display()))?;
     for p in &r.index_problems {
         eprintln!("index: {p}");
     }

@@ -43,8 +43,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Timing::Synchronous => GestureTiming::Synchronous,
     };
     let rules = SynthRules { gesture_timing, ..SynthRules::default() };
-    let report = write_corpus(&args.out, &cfg, &rules)
-        .with_context(|| format!("writing the synthetic corpus to {}", args.out.display()))?;
+    let report =
+        write_corpus(&args.out, &cfg, &rules).with_context(|| format!("writing the synthetic corpus to {}", args.out.display()))?;
     println!(
         "wrote {} takes ({} speakers x {} takes x {} s, seed {}) = {} files, {:.1} MB in {:.2} s to {}",
         report.takes.len(),

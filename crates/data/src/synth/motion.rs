@@ -108,14 +108,32 @@ pub fn render_face(plan: &Plan, rules: &SynthRules, rng: &mut Rng) -> FaceAnim {
     let mut anim = FaceAnim::zeros(&ARKIT_51, n, fps);
     let idx = |name: &str| anim.index_of(name).expect("ARKit name");
     let [jaw, close, funnel, pucker, st_l, st_r, sm_l, sm_r, blink_l, blink_r] = [
-        "jawOpen", "mouthClose", "mouthFunnel", "mouthPucker", "mouthStretchLeft", "mouthStretchRight",
-        "mouthSmileLeft", "mouthSmileRight", "eyeBlinkLeft", "eyeBlinkRight",
+        "jawOpen",
+        "mouthClose",
+        "mouthFunnel",
+        "mouthPucker",
+        "mouthStretchLeft",
+        "mouthStretchRight",
+        "mouthSmileLeft",
+        "mouthSmileRight",
+        "eyeBlinkLeft",
+        "eyeBlinkRight",
     ]
     .map(idx);
     let [inner, outer_l, outer_r, down_l, down_r, sneer_l, sneer_r, low_l, low_r, up_l, up_r, cheek_l, cheek_r] = [
-        "browInnerUp", "browOuterUpLeft", "browOuterUpRight", "browDownLeft", "browDownRight", "noseSneerLeft",
-        "noseSneerRight", "mouthLowerDownLeft", "mouthLowerDownRight", "mouthUpperUpLeft", "mouthUpperUpRight",
-        "cheekSquintLeft", "cheekSquintRight",
+        "browInnerUp",
+        "browOuterUpLeft",
+        "browOuterUpRight",
+        "browDownLeft",
+        "browDownRight",
+        "noseSneerLeft",
+        "noseSneerRight",
+        "mouthLowerDownLeft",
+        "mouthLowerDownRight",
+        "mouthUpperUpLeft",
+        "mouthUpperUpRight",
+        "cheekSquintLeft",
+        "cheekSquintRight",
     ]
     .map(idx);
     let w = anim.width();

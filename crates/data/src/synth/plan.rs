@@ -72,17 +72,8 @@ pub enum Consonant {
 }
 
 impl Consonant {
-    pub const ALL: [Consonant; 9] = [
-        Consonant::None,
-        Consonant::P,
-        Consonant::T,
-        Consonant::K,
-        Consonant::S,
-        Consonant::Sh,
-        Consonant::F,
-        Consonant::M,
-        Consonant::N,
-    ];
+    pub const ALL: [Consonant; 9] =
+        [Consonant::None, Consonant::P, Consonant::T, Consonant::K, Consonant::S, Consonant::Sh, Consonant::F, Consonant::M, Consonant::N];
     pub fn letters(self) -> &'static str {
         match self {
             Consonant::None => "",
@@ -159,11 +150,8 @@ pub enum Handedness {
 impl Voice {
     pub fn draw(rng: &mut Rng) -> Voice {
         let female = rng.uniform() < 0.5;
-        let (f0, fs) = if female {
-            (rng.range(175.0, 235.0), rng.range(1.08, 1.18))
-        } else {
-            (rng.range(95.0, 135.0), rng.range(0.92, 1.02))
-        };
+        let (f0, fs) =
+            if female { (rng.range(175.0, 235.0), rng.range(1.08, 1.18)) } else { (rng.range(95.0, 135.0), rng.range(0.92, 1.02)) };
         let h = rng.uniform();
         let hand = if h < 0.5 {
             Handedness::Right
@@ -262,11 +250,7 @@ impl Plan {
                 let len_mul = if stressed { rules.stress_length } else { 1.0 } / rate;
                 let consonant = Consonant::ALL[rng.int(0, Consonant::ALL.len() - 1)];
                 let vowel = Vowel::ALL[rng.int(0, Vowel::ALL.len() - 1)];
-                let c_len = if consonant == Consonant::None {
-                    0.0
-                } else {
-                    rng.range(rules.consonant_s.0, rules.consonant_s.1) * len_mul
-                };
+                let c_len = if consonant == Consonant::None { 0.0 } else { rng.range(rules.consonant_s.0, rules.consonant_s.1) * len_mul };
                 let v_len = rng.range(rules.vowel_s.0, rules.vowel_s.1) * len_mul;
                 if t + c_len + v_len > end_limit {
                     if !phrase_syl.is_empty() {
@@ -282,11 +266,10 @@ impl Plan {
                 let decl = 1.0 - rules.declination * progress;
                 let bump = if stressed { 1.0 + voice.f0_range * style.f0_range } else { 1.0 };
                 let f0a = f0_start * decl * bump;
-                let f0b = f0_start * (1.0 - rules.declination * (k as f32 + 1.0) / n.max(2) as f32)
+                let f0b = f0_start
+                    * (1.0 - rules.declination * (k as f32 + 1.0) / n.max(2) as f32)
                     * if stressed { 1.0 + 0.4 * voice.f0_range * style.f0_range } else { 1.0 };
-                let gain = style.loudness
-                    * if stressed { rules.stress_gain } else { 1.0 }
-                    * rng.range(0.85, 1.15) as f32;
+                let gain = style.loudness * if stressed { rules.stress_gain } else { 1.0 } * rng.range(0.85, 1.15) as f32;
                 if word_len == 0 {
                     word_start = t;
                     word_text.clear();

@@ -147,10 +147,7 @@ fn motion_is_predictable_from_audio_and_not_without_it() {
             _ => "RightHand",
         };
         let j = sk.joint_index(name).unwrap();
-        (0..t.body.frames)
-            .step_by(2)
-            .map(|f| sk.fk(t.body.position_channels(f, 0), &t.body.local_rotations(f))[j][1])
-            .collect()
+        (0..t.body.frames).step_by(2).map(|f| sk.fk(t.body.position_channels(f, 0), &t.body.local_rotations(f))[j][1]).collect()
     };
     let loud = |t: &SynthTake| -> Vec<f64> {
         let r = rms_frames(&t.audio.samples, 16_000.0, 60.0, t.body.frames / 2);
@@ -206,10 +203,8 @@ fn body_curves_are_smooth_and_gestures_scale_with_emotion() {
         assert!(max_jump < 45.0, "{emo}: an Euler channel jumps {max_jump} deg in one frame");
         let sk = unigesture_motion::beat_skeleton();
         let j = sk.joint_index("RightHand").unwrap();
-        let ys: Vec<f64> = (0..t.body.frames)
-            .step_by(4)
-            .map(|f| sk.fk(t.body.position_channels(f, 0), &t.body.local_rotations(f))[j][1])
-            .collect();
+        let ys: Vec<f64> =
+            (0..t.body.frames).step_by(4).map(|f| sk.fk(t.body.position_channels(f, 0), &t.body.local_rotations(f))[j][1]).collect();
         let (lo, hi) = ys.iter().fold((f64::MAX, f64::MIN), |(l, h), y| (l.min(*y), h.max(*y)));
         ranges.push(hi - lo);
     }

@@ -69,9 +69,8 @@ impl System for GeneratorSystem {
     fn generate(&mut self, take: &EvalTake, seed: u64) -> Result<Motion, EvalError> {
         let err = |message: String| EvalError::System { system: self.label.clone(), take: take.name.clone(), message };
         let key = format!("{}_{}", take.take.id.speaker, take.take.id.name);
-        let style = style_index(self.generator.styles(), &key).ok_or_else(|| {
-            err(format!("speaker {key} is not in the bundle's style table ({})", self.generator.styles().join(", ")))
-        })?;
+        let style = style_index(self.generator.styles(), &key)
+            .ok_or_else(|| err(format!("speaker {key} is not in the bundle's style table ({})", self.generator.styles().join(", "))))?;
         let opts = GenerateOptions { style, seed, ..self.options.clone() };
         let g = self.generator.generate(&take.take.audio, &opts).map_err(|e| err(e.to_string()))?;
         Ok(Motion { body: g.body, face: g.face })

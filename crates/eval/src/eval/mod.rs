@@ -263,8 +263,11 @@ pub fn generate_all(
         let mut ps = Vec::with_capacity(opts.seeds.max(1));
         for s in 0..opts.seeds.max(1) as u64 {
             let m = sys.generate(t, opts.seed0 + s)?;
-            let p = Prediction::of_motion(&m, &set.skeleton)
-                .map_err(|e| EvalError::System { system: label.clone(), take: t.name.clone(), message: e.to_string() })?;
+            let p = Prediction::of_motion(&m, &set.skeleton).map_err(|e| EvalError::System {
+                system: label.clone(),
+                take: t.name.clone(),
+                message: e.to_string(),
+            })?;
             ps.push(p);
         }
         out.push(ps);
@@ -281,7 +284,9 @@ pub fn frame_speeds(p: &Seq) -> Vec<f64> {
         .map(|t| {
             let (a, b) = (p.row(t), p.row(t + 1));
             let s: f64 = (0..j)
-                .map(|k| ((b[3 * k] - a[3 * k]).powi(2) + (b[3 * k + 1] - a[3 * k + 1]).powi(2) + (b[3 * k + 2] - a[3 * k + 2]).powi(2)).sqrt())
+                .map(|k| {
+                    ((b[3 * k] - a[3 * k]).powi(2) + (b[3 * k + 1] - a[3 * k + 1]).powi(2) + (b[3 * k + 2] - a[3 * k + 2]).powi(2)).sqrt()
+                })
                 .sum();
             s / j.max(1) as f64 * p.fps
         })

@@ -85,8 +85,7 @@ fn table(out: &mut String, header: &[&str], rows: &[Vec<String>]) {
 }
 
 /// The per-take metrics that get a bar chart: `(key, title)`.
-const PER_TAKE: [(&str, &str); 5] =
-    [("face_l2", "face L2 ↓"), ("lvd", "LVD ↓"), ("cca", "CCA"), ("cca_pca", "CCA (PCA-8)"), ("bc", "BC")];
+const PER_TAKE: [(&str, &str); 5] = [("face_l2", "face L2 ↓"), ("lvd", "LVD ↓"), ("cca", "CCA"), ("cca_pca", "CCA (PCA-8)"), ("bc", "BC")];
 
 fn per_take_values(s: &SystemResult, key: &str) -> Vec<f64> {
     s.takes
@@ -138,34 +137,20 @@ pub fn markdown(r: &Report) -> String {
         .systems
         .iter()
         .map(|x| {
-            vec![
-                x.label.clone(),
-                f(x.summary.cca_global, 3),
-                ms(x.summary.cca_seq_mean, x.summary.cca_seq_std, 2),
-                f(x.summary.fgd, 3),
-            ]
+            vec![x.label.clone(), f(x.summary.cca_global, 3), ms(x.summary.cca_seq_mean, x.summary.cca_seq_std, 2), f(x.summary.fgd, 3)]
         })
         .collect();
     table(&mut s, &["Model", "Global CCA", "Per-sequence CCA", "FGD ↓"], &rows);
 
     let _ = writeln!(s, "## Table 2: face (test set)\n");
-    let rows: Vec<Vec<String>> =
-        r.systems.iter().map(|x| vec![x.label.clone(), f(x.summary.lvd, 5), f(x.summary.face_l2, 5)]).collect();
+    let rows: Vec<Vec<String>> = r.systems.iter().map(|x| vec![x.label.clone(), f(x.summary.lvd, 5), f(x.summary.face_l2, 5)]).collect();
     table(&mut s, &["Model", "LVD ↓", "L2 ↓"], &rows);
 
     if models.len() > 1 {
         let _ = writeln!(s, "## Table 3: ablations\n");
         let rows: Vec<Vec<String>> = models
             .iter()
-            .map(|x| {
-                vec![
-                    x.label.clone(),
-                    f(x.summary.lvd, 5),
-                    f(x.summary.face_l2, 5),
-                    f(x.summary.fgd, 3),
-                    f(x.summary.cca_global, 3),
-                ]
-            })
+            .map(|x| vec![x.label.clone(), f(x.summary.lvd, 5), f(x.summary.face_l2, 5), f(x.summary.fgd, 3), f(x.summary.cca_global, 3)])
             .collect();
         table(&mut s, &["Setting", "LVD ↓", "L2 ↓", "FGD ↓", "Global CCA ↑"], &rows);
     }
@@ -204,7 +189,19 @@ pub fn markdown(r: &Report) -> String {
         .collect();
     table(
         &mut s,
-        &["Model", "Global CCA (PCA-8)", "Per-seq. CCA (PCA-8)", "Global CCA (PCA-8 velocity)", "Per-seq. CCA (PCA-8 velocity)", "Velocity LVD ↓", "BC", "BC (plain)", "L1div (from mean)", "L1div (pairwise)", "Jerk (cm/s³)"],
+        &[
+            "Model",
+            "Global CCA (PCA-8)",
+            "Per-seq. CCA (PCA-8)",
+            "Global CCA (PCA-8 velocity)",
+            "Per-seq. CCA (PCA-8 velocity)",
+            "Velocity LVD ↓",
+            "BC",
+            "BC (plain)",
+            "L1div (from mean)",
+            "L1div (pairwise)",
+            "Jerk (cm/s³)",
+        ],
         &rows,
     );
 
@@ -227,8 +224,7 @@ pub fn markdown(r: &Report) -> String {
         );
     }
     let edges = plot::hist_edges(&r.speeds.iter().map(|x| x.speeds.clone()).collect::<Vec<_>>(), HIST_BINS);
-    let names: Vec<String> =
-        r.speeds.iter().enumerate().map(|(i, x)| format!("{} = {}", x.label, plot::colour_name(i))).collect();
+    let names: Vec<String> = r.speeds.iter().enumerate().map(|(i, x)| format!("{} = {}", x.label, plot::colour_name(i))).collect();
     let _ = writeln!(
         s,
         "![velocity histograms](velocity_hist.png)\n\nMean joint speed per frame (cm/s), fraction of frames in {HIST_BINS} bins from {:.1} to {:.1} (the last bin holds everything above): {}.\n",

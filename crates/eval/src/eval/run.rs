@@ -11,9 +11,9 @@ use unigesture_data::{Split, SplitScheme};
 use unigesture_generate::{sampler_name, GenerateOptions, Generator, Sampler};
 
 use super::bundle::GeneratorSystem;
-use crate::fgd_encoder::FgdEncoder;
 use super::report::{write_report, Report};
 use super::{baseline_description, evaluate, load_split, BaselineEntry, EvalError, EvalSet, ModelEntry, RunOptions};
+use crate::fgd_encoder::FgdEncoder;
 use crate::system::LatentEncoder;
 
 /// Everything `unigesture eval` takes.
@@ -90,8 +90,9 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     }
     let device = cfg.device.clone();
     let fgd_from = generators.iter().find(|(_, g)| g.bundle().fgd.is_some());
-    let fgd: Option<Box<dyn LatentEncoder>> =
-        fgd_from.and_then(|(_, g)| FgdEncoder::of_bundle(g.bundle(), cfg.fgd_stride, &device)).map(|e| Box::new(e) as Box<dyn LatentEncoder>);
+    let fgd: Option<Box<dyn LatentEncoder>> = fgd_from
+        .and_then(|(_, g)| FgdEncoder::of_bundle(g.bundle(), cfg.fgd_stride, &device))
+        .map(|e| Box::new(e) as Box<dyn LatentEncoder>);
     let fgd_source = fgd_from.map(|(d, _)| d.display().to_string());
 
     let (takes, skipped) = load_split(&cfg.data, cfg.scheme, cfg.split, fps, cfg.limit)?;
@@ -111,7 +112,11 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
         let variants: &[bool] = if cfg.ablate_vqvae { &[true, false] } else { &[true] };
         let mut g = Some(g);
         for (k, &fusion) in variants.iter().enumerate() {
-            let gen = if k + 1 == variants.len() { g.take().expect("generator") } else { Generator::load_on(&dir, &cfg.device).map_err(|e| bundle_err(&dir, &e))? };
+            let gen = if k + 1 == variants.len() {
+                g.take().expect("generator")
+            } else {
+                Generator::load_on(&dir, &cfg.device).map_err(|e| bundle_err(&dir, &e))?
+            };
             let sys = GeneratorSystem::new(gen, GenerateOptions { fusion, ..options.clone() });
             let description = format!(
                 "bundle `{}`, {}, guidance {}, {} seed(s) from {}{}",
@@ -133,13 +138,10 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             m.0.label = format!("{} #{n}", labels[i]);
         }
     }
-    let models: Vec<ModelEntry> =
-        models.into_iter().map(|(sys, description)| ModelEntry { system: Box::new(sys), description }).collect();
+    let models: Vec<ModelEntry> = models.into_iter().map(|(sys, description)| ModelEntry { system: Box::new(sys), description }).collect();
     let (baselines, notes) = set.baselines(cfg.seed);
-    let baselines = baselines
-        .into_iter()
-        .map(|(b, comparison)| BaselineEntry { comparison, description: baseline_description(b).into() })
-        .collect();
+    let baselines =
+        baselines.into_iter().map(|(b, comparison)| BaselineEntry { comparison, description: baseline_description(b).into() }).collect();
     let t0 = Instant::now();
     let ev = evaluate(&set, models, baselines, &RunOptions { seeds: cfg.seeds, seed0: cfg.seed }, &mut |s, i, n| {
         progress(Progress::Generated { system: s, done: i, total: n })

@@ -124,7 +124,7 @@ pub fn cca_first(x: &[f64], px: usize, y: &[f64], py: usize) -> Result<f64, Metr
     let (ux, sx, vx) = truncated_svd(&xm);
     let (uy, sy, vy) = truncated_svd(&ym);
     let m = ux.transpose() * &uy; // r_x × r_y
-    // a = U_xᵀ y_score
+                                  // a = U_xᵀ y_score
     let mut a = ux.transpose() * ym.column(j0);
     let mut x_w_old: Option<DVector<f64>> = None;
     let mut x_w = DVector::zeros(px);
@@ -179,7 +179,10 @@ fn concat_pairs(gen: &[Seq], real: &[Seq]) -> Result<(Vec<f64>, usize, Vec<f64>,
         if g.dim != px || r.dim != py || g.frames() != r.frames() {
             return Err(MetricError::Shape(format!(
                 "CCA: pair {i} has {}×{} generated vs {}×{} real (first pair {px} / {py} wide)",
-                g.frames(), g.dim, r.frames(), r.dim
+                g.frames(),
+                g.dim,
+                r.frames(),
+                r.dim
             )));
         }
         x.extend_from_slice(&g.data);
@@ -209,11 +212,7 @@ pub struct CcaSummary {
 /// CCA of each pair `gen[i]` / `real[i]` (module docs), mean ± std over the pairs.
 pub fn cca_per_sequence(gen: &[Seq], real: &[Seq]) -> Result<CcaSummary, MetricError> {
     concat_pairs(gen, real)?;
-    let values = gen
-        .iter()
-        .zip(real)
-        .map(|(g, r)| cca_first(&g.data, g.dim, &r.data, r.dim))
-        .collect::<Result<Vec<_>, _>>()?;
+    let values = gen.iter().zip(real).map(|(g, r)| cca_first(&g.data, g.dim, &r.data, r.dim)).collect::<Result<Vec<_>, _>>()?;
     let (mean, std) = mean_std(&values);
     Ok(CcaSummary { values, mean, std })
 }

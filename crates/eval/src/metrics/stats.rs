@@ -75,7 +75,11 @@ pub fn pearson(a: &[f64], b: &[f64]) -> f64 {
         sbb += dy * dy;
     }
     let r = sab / (saa.sqrt() * sbb.sqrt());
-    if r.is_finite() { r.clamp(-1.0, 1.0) } else { f64::NAN }
+    if r.is_finite() {
+        r.clamp(-1.0, 1.0)
+    } else {
+        f64::NAN
+    }
 }
 
 /// Mean and population standard deviation (`np.mean`, `np.std`, ddof 0).

@@ -45,7 +45,11 @@ pub fn assert_valid_gltf(file: &Path) {
         let msgs = issues["messages"].as_array().unwrap();
         eprintln!(
             "validator {}: {} errors, {} warnings, {} infos, {} hints",
-            file.display(), issues["numErrors"], issues["numWarnings"], issues["numInfos"], issues["numHints"]
+            file.display(),
+            issues["numErrors"],
+            issues["numWarnings"],
+            issues["numInfos"],
+            issues["numHints"]
         );
         for m in msgs {
             eprintln!("validator: {} {} at {}", m["code"], m["message"], m["pointer"]);
@@ -88,12 +92,7 @@ fn gltf_positions_at(doc: &gltf::Document, blob: &[u8], f: usize) -> Vec<(String
             }
         }
     }
-    doc.skins()
-        .next()
-        .unwrap()
-        .joints()
-        .map(|j| (j.name().unwrap().to_string(), global(j.index(), &parent, &t, &r).0))
-        .collect()
+    doc.skins().next().unwrap().joints().map(|j| (j.name().unwrap().to_string(), global(j.index(), &parent, &t, &r).0)).collect()
 }
 
 /// The .glb parsed by the `gltf` crate has the clip's joints, and its animation reproduces the

@@ -112,10 +112,11 @@ pub fn dropout<const D: usize>(layer: &Dropout, x: Tensor<D>) -> Tensor<D> {
     let device = x.device();
     let keep = 1.0 - layer.prob;
     // Three uniforms in [0, 1) from burn's generator: 3 × 24 bits of entropy for the seed.
-    let draws: Vec<f32> = Tensor::<1>::random([3], burn::tensor::Distribution::Default, &device.clone().inner())
-        .try_into_vec_as::<f32>()
-        .unwrap_or_default();
-    let seed = draws.iter().fold(0x9e37_79b9_7f4a_7c15u64, |h, v| (h ^ ((v * 16_777_216.0) as u64)).wrapping_mul(0x0100_0000_01b3).rotate_left(29));
+    let draws: Vec<f32> =
+        Tensor::<1>::random([3], burn::tensor::Distribution::Default, &device.clone().inner()).try_into_vec_as::<f32>().unwrap_or_default();
+    let seed = draws
+        .iter()
+        .fold(0x9e37_79b9_7f4a_7c15u64, |h, v| (h ^ ((v * 16_777_216.0) as u64)).wrapping_mul(0x0100_0000_01b3).rotate_left(29));
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let shape = x.shape();
     let n = shape.num_elements();
@@ -134,7 +135,6 @@ pub fn dropout<const D: usize>(layer: &Dropout, x: Tensor<D>) -> Tensor<D> {
     }
     x * Tensor::<D>::from_data(TensorData::new(mask, shape), &device)
 }
-
 
 #[cfg(test)]
 mod tests {
@@ -204,5 +204,4 @@ mod tests {
         let g: Vec<f32> = xg.grad(&out.sum().backward()).unwrap().try_into_vec_as::<f32>().unwrap();
         assert_eq!(g, mask);
     }
-
 }

@@ -246,7 +246,13 @@ impl HostLayer {
     /// `W_R R`, the memory's keys/values and (given `x`) the segment's queries and keys/values,
     /// all in one parallel region.
     #[allow(clippy::type_complexity)]
-    fn project(&self, x: Option<&[f32]>, memory: Option<&Tensor<3>>, rel: &Tensor<2>, batch: usize) -> Option<(HostLayerCache, (Vec<f32>, Vec<f32>))> {
+    fn project(
+        &self,
+        x: Option<&[f32]>,
+        memory: Option<&Tensor<3>>,
+        rel: &Tensor<2>,
+        batch: usize,
+    ) -> Option<(HostLayerCache, (Vec<f32>, Vec<f32>))> {
         let (c, inner) = (self.d_model(), self.inner());
         let r = &self.xl.as_ref()?.0;
         let rel = HostF32::of(rel.clone())?;
@@ -355,10 +361,36 @@ impl HostLayer {
                     if let Some(mk) = mem_k {
                         gemm_f32(q_len, m_len, e, s.as_mut_ptr(), k_len as isize, false, qu.as_ptr(), e as isize, 1, mk, 1, kv_stride);
                     }
-                    gemm_f32(q_len, q_len, e, s.as_mut_ptr().add(m_len), k_len as isize, false, qu.as_ptr(), e as isize, 1, x_k, 1, kv_stride);
+                    gemm_f32(
+                        q_len,
+                        q_len,
+                        e,
+                        s.as_mut_ptr().add(m_len),
+                        k_len as isize,
+                        false,
+                        qu.as_ptr(),
+                        e as isize,
+                        1,
+                        x_k,
+                        1,
+                        kv_stride,
+                    );
                     // Position scores for every distance: f[i, n] = qv_i · (W_R R)_n.
                     if let Some((rk, _)) = ctx.rk {
-                        gemm_f32(q_len, l_len, e, f.as_mut_ptr(), l_len as isize, false, qv.as_ptr(), e as isize, 1, rk[hi * e..].as_ptr(), 1, inner as isize);
+                        gemm_f32(
+                            q_len,
+                            l_len,
+                            e,
+                            f.as_mut_ptr(),
+                            l_len as isize,
+                            false,
+                            qv.as_ptr(),
+                            e as isize,
+                            1,
+                            rk[hi * e..].as_ptr(),
+                            1,
+                            inner as isize,
+                        );
                     }
                 }
                 softmax_rows(s, k_len, ctx.rk.map(|_| (&f[..], l_len)));
@@ -371,7 +403,20 @@ impl HostLayer {
                     if let Some(mk) = mem_k {
                         gemm_f32(q_len, e, m_len, dst, inner as isize, false, s.as_ptr(), k_len as isize, 1, mk.add(inner), kv_stride, 1);
                     }
-                    gemm_f32(q_len, e, q_len, dst, inner as isize, m_len > 0, s.as_ptr().add(m_len), k_len as isize, 1, x_k.add(inner), kv_stride, 1);
+                    gemm_f32(
+                        q_len,
+                        e,
+                        q_len,
+                        dst,
+                        inner as isize,
+                        m_len > 0,
+                        s.as_ptr().add(m_len),
+                        k_len as isize,
+                        1,
+                        x_k.add(inner),
+                        kv_stride,
+                        1,
+                    );
                 }
             });
         });
@@ -700,7 +745,6 @@ fn lane_sum(v: &[f32]) -> f32 {
     acc.iter().sum::<f32>() + tail.iter().sum::<f32>()
 }
 
-
 /// `row ← softmax(row + add)` as `exp(s − max) · (1/Σ)`, in `LANES`-wide blocks; the last,
 /// partial block goes through a padded copy so that it runs vectorised too (a row of `K = 289`
 /// would otherwise leave 33 elements to a scalar loop: half the time of the row).
@@ -931,7 +975,6 @@ simd_kernel! {
         }
     }
 }
-
 
 simd_kernel! {
     /// Row by row (`c` columns): `y ← GELU(y + bias)` ([`super::elementwise::gelu`]'s

@@ -47,7 +47,6 @@
 //! when a tensor is not an `f32` tensor of the plain flex backend, and [`CpuDenoiser`] then
 //! computes that call with the network's burn ops.
 
-
 pub mod elementwise;
 mod kernels;
 

@@ -40,7 +40,11 @@ impl GaussianDiffusion {
 
     /// `ᾱ_{t−1}` (1 at `t = 0`).
     pub fn abar_prev(&self, t: usize) -> f64 {
-        if t == 0 { 1.0 } else { self.alphas_cumprod[t - 1] }
+        if t == 0 {
+            1.0
+        } else {
+            self.alphas_cumprod[t - 1]
+        }
     }
 
     /// `x_t = √ᾱ_t·x0 + √(1−ᾱ_t)·ε` with one `t` per sample.

@@ -1,4 +1,3 @@
-
 use super::*;
 use crate::body::tests::{random_cond, test_config};
 use crate::body::{CondMask, GlobalAttention};

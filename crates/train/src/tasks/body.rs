@@ -162,7 +162,12 @@ impl Task for BodyTask<'_> {
 }
 
 /// Train the body denoiser on `cache` into `opts.run_dir`.
-pub fn train_body(cache: &Path, cfg_src: &ConfigSource, adjust: impl FnOnce(&mut BodyTrainConfig), opts: &RunOptions) -> Result<TrainReport> {
+pub fn train_body(
+    cache: &Path,
+    cfg_src: &ConfigSource,
+    adjust: impl FnOnce(&mut BodyTrainConfig),
+    opts: &RunOptions,
+) -> Result<TrainReport> {
     let ds = CacheDataset::open_splits(cache, &[Split::Train, Split::Val])?;
     let info = DataInfo::from_meta(&ds.meta);
     let mut cfg = BodyTrainConfig::resolve(cfg_src, &info)?;

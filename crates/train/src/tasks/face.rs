@@ -158,7 +158,12 @@ pub use unigesture_models::bundle::ENCODER_DIR;
 
 /// Train the face generator (with the encoder of `cfg.encoder`, if any) on `cache` into
 /// `opts.run_dir` (module docs).
-pub fn train_face(cache: &Path, cfg_src: &ConfigSource, adjust: impl FnOnce(&mut FaceTrainConfig), opts: &RunOptions) -> Result<TrainReport> {
+pub fn train_face(
+    cache: &Path,
+    cfg_src: &ConfigSource,
+    adjust: impl FnOnce(&mut FaceTrainConfig),
+    opts: &RunOptions,
+) -> Result<TrainReport> {
     let ds = CacheDataset::open_splits(cache, &[Split::Train, Split::Val])?;
     let info = DataInfo::from_meta(&ds.meta);
     let mut cfg = FaceTrainConfig::resolve(cfg_src, &info)?;
@@ -197,7 +202,14 @@ pub fn train_face(cache: &Path, cfg_src: &ConfigSource, adjust: impl FnOnce(&mut
     };
     let task = encoder::EncodedFaceTask::new(&ds, &cfg, &enc, layer)?;
     let start = enc.model.clone();
-    let out = trainer::train(&task, |d| encoder::EncodedFace { encoder: start, face: cfg.model.init(d) }, &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
+    let out = trainer::train(
+        &task,
+        |d| encoder::EncodedFace { encoder: start, face: cfg.model.init(d) },
+        &cfg.optim,
+        &cfg.schedule,
+        &cfg.train,
+        opts,
+    )?;
     let m = out.model.valid();
     m.face.save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
     let device = opts.devices.first().cloned().unwrap_or_else(Device::flex).inner();

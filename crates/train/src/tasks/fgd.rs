@@ -104,7 +104,10 @@ impl<'a> FgdTask<'a> {
     pub fn new(ds: &CacheDataset, cfg: &'a FgdTrainConfig) -> Result<Self> {
         let skel = beat_skeleton();
         if skel.num_joints() != cfg.model.n_joints {
-            return Err(TrainError::config("fgd", format!("the BEAT skeleton has {} joints, the config {}", skel.num_joints(), cfg.model.n_joints)));
+            return Err(TrainError::config(
+                "fgd",
+                format!("the BEAT skeleton has {} joints, the config {}", skel.num_joints(), cfg.model.n_joints),
+            ));
         }
         let dim = cfg.model.input_dim();
         let mut acc = StatsAccumulator::new(dim);

@@ -133,10 +133,7 @@ impl<'a> VqTask<'a> {
             monitor: RefCell::new(CodebookMonitor::new(&cfg.model)),
             last: RefCell::new(None),
             restarted: RefCell::new(0),
-            rec_weights: cfg
-                .data
-                .face_in_own_units
-                .then(|| face_own_unit_weights(cfg.model.body_dim, &ds.stats_of(Stream::Face).std)),
+            rec_weights: cfg.data.face_in_own_units.then(|| face_own_unit_weights(cfg.model.body_dim, &ds.stats_of(Stream::Face).std)),
         }
     }
 
@@ -188,8 +185,7 @@ impl Task for VqTask<'_> {
     }
 
     fn restore(&self, state: &serde_json::Value) -> std::result::Result<(), String> {
-        let monitor: CodebookMonitor =
-            serde_json::from_value(state["monitor"].clone()).map_err(|e| format!("codebook monitor: {e}"))?;
+        let monitor: CodebookMonitor = serde_json::from_value(state["monitor"].clone()).map_err(|e| format!("codebook monitor: {e}"))?;
         let restarted = state["restarted"].as_u64().ok_or("no `restarted` count")?;
         *self.monitor.borrow_mut() = monitor;
         *self.restarted.borrow_mut() = restarted;
@@ -198,7 +194,12 @@ impl Task for VqTask<'_> {
 }
 
 /// Train the VQ-VAE on `cache` into `opts.run_dir`; also writes `codebook.json`.
-pub fn train_vqvae(cache: &Path, cfg_src: &ConfigSource, adjust: impl FnOnce(&mut VqTrainConfig), opts: &RunOptions) -> Result<(TrainReport, Vec<CodebookReport>)> {
+pub fn train_vqvae(
+    cache: &Path,
+    cfg_src: &ConfigSource,
+    adjust: impl FnOnce(&mut VqTrainConfig),
+    opts: &RunOptions,
+) -> Result<(TrainReport, Vec<CodebookReport>)> {
     let ds = CacheDataset::open_splits(cache, &[Split::Train, Split::Val])?;
     let info = DataInfo::from_meta(&ds.meta);
     let mut cfg = VqTrainConfig::resolve(cfg_src, &info)?;

@@ -76,8 +76,7 @@ pub fn body_loss(model: &BodyDenoiser, diffusion: &GaussianDiffusion, batch: &Bo
     let memory = batch.prev.as_ref().and_then(|p| {
         if device.is_autodiff() && model.config().global_attention == GlobalAttention::TransformerXl {
             let plain = model.valid();
-            let c = BodyCond::new(p.seed.clone().inner(), batch.style.clone().inner(), p.audio.clone().inner())
-                .with_mask(mask.clone());
+            let c = BodyCond::new(p.seed.clone().inner(), batch.style.clone().inner(), p.audio.clone().inner()).with_mask(mask.clone());
             let x0 = p.motion.clone().inner();
             let m = match CpuDenoiser::new(&plain) {
                 Some(cpu) => cpu.memory(x0, &c),
@@ -89,14 +88,11 @@ pub fn body_loss(model: &BodyDenoiser, diffusion: &GaussianDiffusion, batch: &Bo
             model.memory(p.motion.clone(), &c)
         }
     });
-    let cond = BodyCond::new(batch.seed.clone(), batch.style.clone(), batch.audio.clone())
-        .with_mask(mask.clone())
-        .with_memory(memory);
+    let cond = BodyCond::new(batch.seed.clone(), batch.style.clone(), batch.audio.clone()).with_mask(mask.clone()).with_memory(memory);
     let x_t = diffusion.q_sample(batch.motion.clone(), &t, noise);
     let x0 = model.forward(x_t, &t, &cond).x0;
     BodyLoss { loss: huber_loss(x0, batch.motion.clone()), t, mask }
 }
-
 
 #[cfg(test)]
 mod tests {
@@ -113,7 +109,8 @@ mod tests {
 
     fn random_cond(cfg: &BodyDenoiserConfig, b: usize, t: usize, device: &Device) -> BodyCond {
         let n = Distribution::Normal(0.0, 1.0);
-        let style_v: Vec<f32> = (0..b * cfg.n_styles).map(|i| if i % cfg.n_styles == (i / cfg.n_styles) % cfg.n_styles { 1.0 } else { 0.0 }).collect();
+        let style_v: Vec<f32> =
+            (0..b * cfg.n_styles).map(|i| if i % cfg.n_styles == (i / cfg.n_styles) % cfg.n_styles { 1.0 } else { 0.0 }).collect();
         BodyCond::new(
             Tensor::<3>::random([b, cfg.n_seed, cfg.pose_dim], n, device),
             Tensor::<2>::from_data(TensorData::new(style_v, [b, cfg.n_styles]), device),
@@ -146,7 +143,11 @@ mod tests {
             seed: c.seed,
             style: c.style,
             audio: c.audio,
-            prev: Some(PrevWindow { motion: Tensor::<3>::random([3, cfg.chunk_len, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device), seed: p.seed, audio: p.audio }),
+            prev: Some(PrevWindow {
+                motion: Tensor::<3>::random([3, cfg.chunk_len, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device),
+                seed: p.seed,
+                audio: p.audio,
+            }),
         };
         let run = |seed: u64| {
             let out = body_loss(&model, &d, &batch, &mut ChaCha8Rng::seed_from_u64(seed));
@@ -162,7 +163,6 @@ mod tests {
         let (c2, _, tc, _) = run(4);
         assert!(c2 != a && tc != ta);
     }
-
 
     /// Smooth training windows: `x[f, k] = sin(0.25 (f + offset) + 0.7 k + phase_b)`.
     fn smooth(b: usize, frames: usize, dim: usize, offset: usize, device: &Device) -> Tensor<3> {
