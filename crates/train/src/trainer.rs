@@ -190,6 +190,29 @@ fn valid_loss<T: Task>(task: &T, model: &T::Model, cfg: &LoopConfig, device: &De
     Some((sum / count as f64) as f32)
 }
 
+/// `model` with every parameter's initial value drawn now. burn initialises parameters lazily,
+/// on first use, and `fork` retargets a parameter that is still uninitialised to the new device:
+/// without this, a model built on the host and forked to a GPU would draw its initial weights
+/// from the GPU's generator, so the run's starting point would depend on the device.
+fn drawn<M: Module>(model: M) -> M {
+    struct Draw;
+    impl burn::module::ModuleMapper for Draw {
+        fn map_float<const D: usize>(&mut self, param: burn::module::Param<Tensor<D>>) -> burn::module::Param<Tensor<D>> {
+            let _ = param.base();
+            param
+        }
+        fn map_int<const D: usize>(&mut self, param: burn::module::Param<Tensor<D, Int>>) -> burn::module::Param<Tensor<D, Int>> {
+            let _ = param.base();
+            param
+        }
+        fn map_bool<const D: usize>(&mut self, param: burn::module::Param<Tensor<D, Bool>>) -> burn::module::Param<Tensor<D, Bool>> {
+            let _ = param.base();
+            param
+        }
+    }
+    model.map(&mut Draw)
+}
+
 /// Run (or resume) the loop; writes `checkpoint/`, `losses.csv` and `loss.png` into the run folder.
 ///
 /// `init` builds the model on the given (autodiff) device; it is called after seeding the
@@ -226,7 +249,7 @@ pub fn train<T: Task>(
     let ckpt_dir = opts.run_dir.join("checkpoint");
 
     host.seed(cfg.seed);
-    let model = init(&host);
+    let model = drawn(init(&host));
     let model = if host == ad { model } else { model.fork(&ad) };
     let optim = optim_cfg.build();
     let (mut model, mut optim, mut state) = if opts.resume && checkpoint::exists(&ckpt_dir) {
@@ -383,6 +406,30 @@ mod tests {
 
     struct ToyTask {
         xs: Vec<f32>,
+    }
+
+    /// Counts the parameters whose value is not drawn yet.
+    struct Lazy(usize);
+    impl burn::module::ModuleVisitor for Lazy {
+        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+            self.0 += usize::from(!param.is_initialized());
+        }
+    }
+
+    /// A freshly built model's parameters are lazy (`fork` would retarget their initialisation
+    /// to the new device); after `drawn` every one holds its value, drawn on the host.
+    #[test]
+    fn initial_weights_are_drawn_before_the_model_moves() {
+        let host = Device::flex().autodiff();
+        let lazy = |m: &Toy| {
+            let mut v = Lazy(0);
+            m.visit(&mut v);
+            v.0
+        };
+        assert_eq!(lazy(&Toy::new(&host)), 4, "burn builds parameters lazily");
+        let m = drawn(Toy::new(&host));
+        assert_eq!(lazy(&m), 0);
+        assert_eq!(lazy(&m.fork(&Device::flex().autodiff())), 0);
     }
 
     impl Task for ToyTask {
