@@ -3,7 +3,7 @@
 //! shards whose scaled gradients burn accumulates, exactly the multi-device step's arithmetic
 //! without a second device's rounding. The face generator and the FGD autoencoder draw no
 //! randomness in their losses, so the two runs see the same data and must agree up to float
-//! summation order. (The wgpu version of this test runs two real devices: tests/wgpu_train.rs.)
+//! summation order. (The wgpu version of this test runs two real devices: crates/gpu-tests/tests/wgpu/train.rs.)
 
 mod common;
 

@@ -1,39 +1,19 @@
 //! Every network's forward pass on burn's wgpu backend against the CPU (flex) result, same
 //! weights, same inputs: max |wgpu − cpu| ≤ 1e-3 · max |cpu| per output. On CI the wgpu device
-//! is Mesa's lavapipe (Vulkan on the CPU), so this runs the real WGSL kernels. On the CPU the
-//! body denoiser takes this crate's host inference path, so its comparison also checks that
-//! path against plain burn operations.
-#![cfg(feature = "wgpu")]
+//! is Mesa's lavapipe (Vulkan on the CPU), so this runs the real WGSL kernels; the CPU side is
+//! burn's own ops on flex.
 
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use unigesture_models::body::{BodyCond, BodyDenoiserConfig, CondMask, GlobalAttention};
-use unigesture_models::device::{Adapter, DeviceSpec};
+use unigesture_models::device::Adapter;
 use unigesture_models::face::{style_one_hot, FaceGeneratorConfig};
 use unigesture_models::fgd::FgdConfig;
 use unigesture_models::vqvae::VqVaeConfig;
 
 const REL: f32 = 1e-3;
-
-/// The wgpu device, with the settings a software adapter needs (see .ci/run): a writable
-/// XDG_RUNTIME_DIR for Mesa, and no autotuning (each candidate kernel takes seconds to compile
-/// there). Set once, before any test thread touches the device.
-fn gpu() -> Device {
-    static ENV: std::sync::Once = std::sync::Once::new();
-    ENV.call_once(|| {
-        if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-            let d = std::env::temp_dir().join("unigesture-xdg");
-            std::fs::create_dir_all(&d).unwrap();
-            std::env::set_var("XDG_RUNTIME_DIR", d);
-        }
-        if std::env::var_os("CUBECL_AUTOTUNE_LEVEL").is_none() {
-            std::env::set_var("CUBECL_AUTOTUNE_LEVEL", "0");
-        }
-    });
-    DeviceSpec::Wgpu(Adapter::Best).open().expect("a wgpu adapter (CI: mesa-vulkan-drivers)")
-}
 
 fn normal(shape: [usize; 3], rng: &mut ChaCha8Rng, device: &Device) -> Tensor<3> {
     let n: usize = shape.iter().product();
@@ -58,7 +38,8 @@ fn close<const D: usize>(what: &str, got: Tensor<D>, want: Tensor<D>) {
 
 #[test]
 fn face_generator_forward_matches_cpu() {
-    let (cpu, gpu) = (Device::flex(), gpu());
+    let Some(gpu) = crate::gpu(Adapter::Best) else { return };
+    let cpu = Device::flex();
     let cfg = FaceGeneratorConfig { audio_dim: 16, n_styles: 3, ..FaceGeneratorConfig::tiny() };
     cpu.seed(1);
     let m = cfg.init(&cpu);
@@ -76,7 +57,8 @@ fn face_generator_forward_matches_cpu() {
 
 #[test]
 fn body_denoiser_forward_matches_cpu_for_both_attention_kinds() {
-    let (cpu, gpu) = (Device::flex(), gpu());
+    let Some(gpu) = crate::gpu(Adapter::Best) else { return };
+    let cpu = Device::flex();
     for kind in [GlobalAttention::TransformerXl, GlobalAttention::Rotary] {
         let cfg = BodyDenoiserConfig::tiny().with_pose_dim(12).with_audio_dim(6).with_n_styles(3).with_global_attention(kind);
         cpu.seed(2);
@@ -112,7 +94,8 @@ fn body_denoiser_forward_matches_cpu_for_both_attention_kinds() {
 
 #[test]
 fn vqvae_forward_matches_cpu() {
-    let (cpu, gpu) = (Device::flex(), gpu());
+    let Some(gpu) = crate::gpu(Adapter::Best) else { return };
+    let cpu = Device::flex();
     let cfg = VqVaeConfig::tiny();
     cpu.seed(3);
     let m = cfg.init(&cpu);
@@ -137,7 +120,8 @@ fn vqvae_forward_matches_cpu() {
 
 #[test]
 fn fgd_autoencoder_forward_matches_cpu() {
-    let (cpu, gpu) = (Device::flex(), gpu());
+    let Some(gpu) = crate::gpu(Adapter::Best) else { return };
+    let cpu = Device::flex();
     let cfg = FgdConfig::tiny();
     cpu.seed(4);
     let m = cfg.init(&cpu);

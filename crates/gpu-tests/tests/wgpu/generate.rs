@@ -2,25 +2,12 @@
 //! CPU: same audio, options and seed (the diffusion noise is drawn on the host), so the outputs
 //! differ only by the devices' floating-point rounding, carried through the DDIM steps, the
 //! VQ-VAE fusion and the denormalisation. On CI the wgpu device is Mesa's lavapipe.
-#![cfg(feature = "wgpu")]
 
 use burn::prelude::Device;
 use unigesture_data::synth::{synth_take, SynthRules};
 use unigesture_data::TakeId;
 use unigesture_generate::{embedded, GenerateOptions, Sampler};
-use unigesture_models::device::{Adapter, DeviceSpec};
-
-fn gpu() -> Device {
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        let d = std::env::temp_dir().join("unigesture-xdg");
-        std::fs::create_dir_all(&d).unwrap();
-        std::env::set_var("XDG_RUNTIME_DIR", d);
-    }
-    if std::env::var_os("CUBECL_AUTOTUNE_LEVEL").is_none() {
-        std::env::set_var("CUBECL_AUTOTUNE_LEVEL", "0");
-    }
-    DeviceSpec::Wgpu(Adapter::Best).open().expect("a wgpu adapter (CI: mesa-vulkan-drivers)")
-}
+use unigesture_models::device::Adapter;
 
 /// max |a − b| relative to max |b|.
 fn rel_diff(a: &[f32], b: &[f32]) -> f32 {
@@ -29,10 +16,9 @@ fn rel_diff(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).fold(0.0f32, |m, (x, y)| m.max((x - y).abs())) / scale
 }
 
-// The only test of this binary: it sets the environment before any thread reads it.
 #[test]
 fn generate_on_wgpu_matches_cpu() {
-    let gpu = gpu();
+    let Some(gpu) = crate::gpu(Adapter::Best) else { return };
     let wav = synth_take(&SynthRules::default(), &TakeId::new(2, "scott", 0, 1, 1), 2.5, 4).audio;
     let opts = GenerateOptions { seed: 3, sampler: Sampler::Ddim { steps: 8, eta: 0.0 }, ..GenerateOptions::default() };
     let cpu_g = embedded::demo_generator_on(&Device::flex()).unwrap();

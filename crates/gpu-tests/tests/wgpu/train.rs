@@ -1,40 +1,24 @@
 //! A few real training steps of each tiny network on burn's wgpu backend against the same steps
 //! on the CPU (the train crate's own loop and tasks: `train_face`, `train_body`, `train_vqvae`,
 //! `train_fgd` with `RunOptions::devices`), and data-parallel training over two wgpu devices
-//! against one. Dropout is off so both runs draw the same randomness (the initial weights are
-//! drawn on the CPU whatever the device; diffusion noise, timesteps and masks come from the
-//! host generator). On CI the wgpu device is Mesa's lavapipe.
-#![cfg(feature = "wgpu")]
-
-mod common;
+//! against one. The two runs draw the same randomness: the initial weights are drawn on the CPU
+//! whatever the device (`trainer::train` draws every lazy parameter before moving the model);
+//! diffusion noise, timesteps and condition masks come from the host generator; dropout, whose
+//! masks come from the device's own generator, is off (only the body's tiny preset has it). On
+//! CI the wgpu device is Mesa's lavapipe.
 
 use std::path::Path;
 
+use crate::common::{assert_losses_close, corpus, losses};
 use burn::prelude::Device;
-use common::{assert_losses_close, corpus, losses};
 use unigesture_models::body::GlobalAttention;
-use unigesture_models::device::{Adapter, DeviceSpec};
+use unigesture_models::device::Adapter;
 use unigesture_train::config::ConfigSource;
 use unigesture_train::tasks::{body, face, fgd, vqvae};
 use unigesture_train::trainer::{LoopConfig, RunOptions};
 
 /// Losses within this relative difference of the CPU run's.
 const REL: f32 = 1e-3;
-
-fn gpu(adapter: Adapter) -> Device {
-    static ENV: std::sync::Once = std::sync::Once::new();
-    ENV.call_once(|| {
-        if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-            let d = std::env::temp_dir().join("unigesture-xdg");
-            std::fs::create_dir_all(&d).unwrap();
-            std::env::set_var("XDG_RUNTIME_DIR", d);
-        }
-        if std::env::var_os("CUBECL_AUTOTUNE_LEVEL").is_none() {
-            std::env::set_var("CUBECL_AUTOTUNE_LEVEL", "0");
-        }
-    });
-    DeviceSpec::Wgpu(adapter).open().expect("a wgpu adapter (CI: mesa-vulkan-drivers)")
-}
 
 fn opts(run: &Path, devices: Vec<Device>) -> RunOptions {
     let mut o = RunOptions::new(run);
@@ -51,10 +35,11 @@ fn short(l: &mut LoopConfig, batch: usize, steps: u64) {
 
 /// Runs `train` into `name/cpu` and `name/gpu` and compares the step losses.
 fn compare(name: &str, train: impl Fn(&Path, Vec<Device>)) {
+    let Some(gpu) = crate::gpu(Adapter::Best) else { return };
     let tmp = tempfile::tempdir().unwrap();
     let (a, b) = (tmp.path().join("cpu"), tmp.path().join("gpu"));
     train(&a, vec![Device::flex()]);
-    train(&b, vec![gpu(Adapter::Best)]);
+    train(&b, vec![gpu]);
     assert_losses_close(&format!("{name}, wgpu vs cpu"), &losses(&b), &losses(&a), REL);
 }
 
@@ -102,9 +87,10 @@ fn fgd_training_steps_match_cpu() {
 /// batch of 6: the face generator and the FGD autoencoder, whose losses draw no randomness.
 #[test]
 fn data_parallel_over_two_wgpu_devices_matches_one() {
+    let (Some(best), Some(software)) = (crate::gpu(Adapter::Best), crate::gpu(Adapter::Software)) else { return };
     let c = corpus();
     let tmp = tempfile::tempdir().unwrap();
-    let two = || vec![gpu(Adapter::Best), gpu(Adapter::Software)];
+    let two = || vec![best.clone(), software.clone()];
     for (name, one_dir, two_dir) in [("face", "f1", "f2"), ("fgd", "g1", "g2")] {
         let run = |dir: &str, devices: Vec<Device>| {
             let o = opts(&tmp.path().join(dir), devices);
@@ -114,7 +100,7 @@ fn data_parallel_over_two_wgpu_devices_matches_one() {
             }
             .unwrap()
         };
-        run(one_dir, vec![gpu(Adapter::Best)]);
+        run(one_dir, vec![best.clone()]);
         run(two_dir, two());
         let (l1, l2) = (losses(&tmp.path().join(one_dir)), losses(&tmp.path().join(two_dir)));
         assert_losses_close(&format!("{name}, 2 wgpu devices vs 1"), &l2, &l1, REL);

@@ -1,0 +1,9 @@
+//! Test-only crate: `tests/wgpu/` runs every network's forward pass, a few training steps of
+//! each tiny network (and data-parallel training over two devices) and `generate` on burn's wgpu
+//! backend, each against the CPU. On a machine without a GPU, Mesa's software Vulkan driver
+//! (Debian `mesa-vulkan-drivers`, lavapipe) runs them for real; where no wgpu adapter opens, the
+//! tests follow the workspace's skip rule (`unigesture-testkit`: SKIP, or fail under `CI=true`).
+//!
+//! Its dev-dependencies turn the `wgpu` feature on for the workspace's whole test build (see
+//! Cargo.toml), so `cargo test --workspace` builds the second backend once, beside the CPU.
+#![forbid(unsafe_code)]
