@@ -4,6 +4,6 @@
 //! (Debian `mesa-vulkan-drivers`, lavapipe) runs them for real; where no wgpu adapter opens, the
 //! tests follow the workspace's skip rule (`unigesture-testkit`: SKIP, or fail under `CI=true`).
 //!
-//! Its dev-dependencies turn the `wgpu` feature on for the workspace's whole test build (see
-//! Cargo.toml), so `cargo test --workspace` builds the second backend once, beside the CPU.
+//! Built with `cargo test -p unigesture-gpu-tests --features wgpu`; without the feature the
+//! tests compile to nothing (see Cargo.toml).
 #![forbid(unsafe_code)]

@@ -1,6 +1,8 @@
 //! burn's wgpu backend against the CPU: [`forward`] (every network), [`train`] (training steps,
 //! data-parallel), [`generate`] (a short clip with the demo bundle). One test binary, so the
 //! kernels the device compiles (seconds each on a software adapter) are shared by the tests.
+//! Built only with the crate's `wgpu` feature.
+#![cfg(feature = "wgpu")]
 
 #[path = "../../../train/tests/common/mod.rs"]
 mod common;
