@@ -193,33 +193,48 @@ pub struct TakeId {
     pub end: u32,
 }
 
+/// Why a string is not a BEAT take name ([`TakeId::parse`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum TakeNameError {
+    #[error("{0} '_'-separated fields, expected 5")]
+    Fields(usize),
+    #[error("{field} '{text}' is not a number")]
+    NotANumber { field: &'static str, text: String },
+    #[error("speaker name '{0}' is empty or not alphanumeric")]
+    SpeakerName(String),
+    #[error("type {0} is not one of 0-7")]
+    Type(u32),
+    #[error("end id {end} < start id {start}")]
+    Order { start: u32, end: u32 },
+}
+
 impl TakeId {
     pub fn new(speaker: u32, name: &str, take_type: u32, start: u32, end: u32) -> Self {
         Self { speaker, name: name.to_string(), take_type, start, end }
     }
 
     /// Parse `{spk}_{name}_{type}_{start}_{end}`; the error says which field is wrong.
-    pub fn parse(s: &str) -> Result<Self, String> {
+    pub fn parse(s: &str) -> Result<Self, TakeNameError> {
         let parts: Vec<&str> = s.split('_').collect();
         if parts.len() != 5 {
-            return Err(format!("{} '_'-separated fields, expected 5", parts.len()));
+            return Err(TakeNameError::Fields(parts.len()));
         }
-        let num = |i: usize, what: &str| -> Result<u32, String> {
-            parts[i].parse::<u32>().map_err(|_| format!("{what} '{}' is not a number", parts[i]))
+        let num = |i: usize, field: &'static str| -> Result<u32, TakeNameError> {
+            parts[i].parse::<u32>().map_err(|_| TakeNameError::NotANumber { field, text: parts[i].to_string() })
         };
         let speaker = num(0, "speaker id")?;
         let name = parts[1];
         if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric()) {
-            return Err(format!("speaker name '{name}' is empty or not alphanumeric"));
+            return Err(TakeNameError::SpeakerName(name.to_string()));
         }
         let take_type = num(2, "type")?;
         if TakeType::from_code(take_type).is_none() {
-            return Err(format!("type {take_type} is not one of 0-7"));
+            return Err(TakeNameError::Type(take_type));
         }
         let start = num(3, "start id")?;
         let end = num(4, "end id")?;
         if end < start {
-            return Err(format!("end id {end} < start id {start}"));
+            return Err(TakeNameError::Order { start, end });
         }
         Ok(Self::new(speaker, name, take_type, start, end))
     }
@@ -277,8 +292,8 @@ impl fmt::Display for TakeId {
 }
 
 impl FromStr for TakeId {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
+    type Err = TakeNameError;
+    fn from_str(s: &str) -> Result<Self, TakeNameError> {
         Self::parse(s)
     }
 }

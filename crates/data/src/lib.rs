@@ -17,7 +17,7 @@ pub mod index;
 pub mod synth;
 pub mod take;
 
-pub use beat::{Emotion, Language, Speaker, Split, SplitScheme, TakeId, TakeType, SPEAKERS};
+pub use beat::{Emotion, Language, Speaker, Split, SplitScheme, TakeId, TakeNameError, TakeType, SPEAKERS};
 pub use index::{index_dir, Index, Part, Problem, TakeFiles};
 pub use take::{load_take, Take};
 
@@ -29,7 +29,7 @@ pub enum DataError {
     #[error(transparent)]
     Io(#[from] unigesture_io::IoError),
     #[error("{path}: not a BEAT take name ({reason}); expected {{spk}}_{{name}}_{{type}}_{{start}}_{{end}}, e.g. 2_scott_0_1_1")]
-    TakeName { path: PathBuf, reason: String },
+    TakeName { path: PathBuf, reason: TakeNameError },
     #[error("{path}: {message}")]
     Format { path: PathBuf, message: String },
     #[error("{take}: no .{part} file")]

@@ -24,7 +24,7 @@ use unigesture_models::fgd::{FgdAutoencoder, FgdConfig};
 use unigesture_models::stats::NormStats;
 
 use crate::metrics::Seq;
-use crate::system::LatentEncoder;
+use crate::system::{EncodeError, LatentEncoder};
 
 /// Train-split std (cm) at or below which a coordinate counts as still (module docs).
 pub const STILL_STD: f32 = 1e-3;
@@ -108,13 +108,14 @@ impl LatentEncoder for FgdEncoder {
     fn latent_dim(&self) -> usize {
         self.model.latent_dim()
     }
-    fn encode(&self, positions: &Seq) -> Result<Vec<f64>, String> {
+    fn encode(&self, positions: &Seq) -> Result<Vec<f64>, EncodeError> {
         if positions.dim != self.model.input_dim() {
             return Err(format!(
                 "the FGD encoder expects {} values per frame, the positions have {}",
                 self.model.input_dim(),
                 positions.dim
-            ));
+            )
+            .into());
         }
         let mut x: Vec<f32> = positions.data.iter().map(|&v| v as f32).collect();
         for row in x.chunks_exact_mut(positions.dim) {
@@ -122,8 +123,8 @@ impl LatentEncoder for FgdEncoder {
                 row[k] = self.stats.mean[k];
             }
         }
-        self.stats.normalise(&mut x).map_err(|e| format!("FGD input statistics: {e}"))?;
-        let z = self.model.encode_frames(&x, self.stride, 64, &self.device).map_err(|e| format!("FGD encoder: {e}"))?;
+        self.stats.normalise(&mut x)?;
+        let z = self.model.encode_frames(&x, self.stride, 64, &self.device)?;
         Ok(z.into_iter().map(f64::from).collect())
     }
 }

@@ -19,11 +19,14 @@ use serde::{Deserialize, Serialize};
 use crate::baselines::{Comparison, TakeData};
 use crate::metrics::{self, BeatParams, MetricError, Pca, Seq};
 
+/// Why a [`LatentEncoder`] could not encode (the implementor's own error inside).
+pub type EncodeError = Box<dyn std::error::Error + Send + Sync>;
+
 /// Something that maps body positions (`frames × 3J`) to latent vectors (`n_windows × dim`,
 /// row-major), e.g. the FGD autoencoder's encoder.
 pub trait LatentEncoder {
     fn latent_dim(&self) -> usize;
-    fn encode(&self, positions: &Seq) -> Result<Vec<f64>, String>;
+    fn encode(&self, positions: &Seq) -> Result<Vec<f64>, EncodeError>;
 }
 
 /// What [`evaluate_system`] needs besides the sequences.
@@ -162,7 +165,7 @@ pub fn evaluate_system(system: &str, gt: &[TakeData], pred: &[TakeData], ctx: &E
                 let lat = |s: &[Seq]| -> Result<Vec<f64>, MetricError> {
                     let mut out = Vec::new();
                     for q in s {
-                        out.extend(enc.encode(q).map_err(MetricError::Invalid)?);
+                        out.extend(enc.encode(q).map_err(|e| MetricError::Encoder(metrics::EncoderFailure(e.into())))?);
                     }
                     Ok(out)
                 };

@@ -17,7 +17,7 @@ impl LatentEncoder for WindowStats {
     fn latent_dim(&self) -> usize {
         8
     }
-    fn encode(&self, p: &Seq) -> Result<Vec<f64>, String> {
+    fn encode(&self, p: &Seq) -> Result<Vec<f64>, unigesture_eval::system::EncodeError> {
         let cols = [0, 1, 3 * 20 + 1, 3 * 40 + 2];
         let mut out = Vec::new();
         let mut s = 0;

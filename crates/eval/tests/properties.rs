@@ -217,7 +217,7 @@ impl LatentEncoder for First4 {
     fn latent_dim(&self) -> usize {
         4
     }
-    fn encode(&self, p: &Seq) -> Result<Vec<f64>, String> {
+    fn encode(&self, p: &Seq) -> Result<Vec<f64>, unigesture_eval::system::EncodeError> {
         Ok((0..p.frames()).flat_map(|t| p.row(t)[..4].to_vec()).collect())
     }
 }

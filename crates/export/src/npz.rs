@@ -14,6 +14,11 @@ use std::path::Path;
 
 use crate::ExportError;
 
+/// Why bytes are not a `.npy` array this module reads ([`NpyArray::from_npy`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct NpyError(pub String);
+
 /// The element data of one array.
 #[derive(Debug, Clone, PartialEq)]
 pub enum NpyData {
@@ -90,7 +95,11 @@ impl NpyArray {
     }
 
     /// Parse `.npy` bytes (the dtypes this module writes; C order only).
-    pub fn from_npy(bytes: &[u8]) -> Result<Self, String> {
+    pub fn from_npy(bytes: &[u8]) -> Result<Self, NpyError> {
+        Self::parse_npy(bytes).map_err(NpyError)
+    }
+
+    fn parse_npy(bytes: &[u8]) -> Result<Self, String> {
         if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
             return Err("not a .npy file (bad magic)".into());
         }

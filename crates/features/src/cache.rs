@@ -24,14 +24,10 @@ use crate::{AudioFeatures, FeatureError, FeatureMatrix};
 
 const FORMAT: &str = "unigesture-features/1";
 
-fn cache_err(path: &Path, reason: impl Into<String>) -> FeatureError {
-    FeatureError::Cache { path: path.to_path_buf(), reason: reason.into() }
-}
-
 /// Serialise `m` (see the module docs for the layout).
-pub fn encode_features(m: &FeatureMatrix, extractor: &str) -> Result<Vec<u8>, String> {
+pub fn encode_features(m: &FeatureMatrix, extractor: &str) -> Result<Vec<u8>, safetensors::SafeTensorError> {
     let bytes: Vec<u8> = m.data.iter().flat_map(|v| v.to_le_bytes()).collect();
-    let view = TensorView::new(Dtype::F32, vec![m.frames, m.dim], &bytes).map_err(|e| e.to_string())?;
+    let view = TensorView::new(Dtype::F32, vec![m.frames, m.dim], &bytes)?;
     let meta: HashMap<String, String> = [
         ("fps".to_string(), format!("{}", m.fps)),
         ("extractor".to_string(), extractor.to_string()),
@@ -39,28 +35,44 @@ pub fn encode_features(m: &FeatureMatrix, extractor: &str) -> Result<Vec<u8>, St
     ]
     .into_iter()
     .collect();
-    safetensors::serialize([("features", view)], &Some(meta)).map_err(|e| e.to_string())
+    safetensors::serialize([("features", view)], &Some(meta))
+}
+
+/// Why bytes are not a feature file ([`decode_features`]).
+#[derive(Debug, thiserror::Error)]
+pub enum FeatureFileError {
+    #[error("not a safetensors file: {0}")]
+    NotSafetensors(#[from] safetensors::SafeTensorError),
+    #[error("no tensor named \"features\"")]
+    NoFeatures,
+    #[error("\"features\" is {dtype:?} {shape:?}, expected F32 [frames, dim]")]
+    Layout { dtype: Dtype, shape: Vec<usize> },
+    #[error("metadata lacks \"fps\"")]
+    NoFps,
+    #[error("metadata \"fps\" is {0:?}, not a number")]
+    BadFps(String),
 }
 
 /// Parse what [`encode_features`] wrote: the matrix and the extractor name.
-pub fn decode_features(bytes: &[u8]) -> Result<(FeatureMatrix, String), String> {
-    let (_, meta) = SafeTensors::read_metadata(bytes).map_err(|e| format!("not a safetensors file: {e}"))?;
+pub fn decode_features(bytes: &[u8]) -> Result<(FeatureMatrix, String), FeatureFileError> {
+    let (_, meta) = SafeTensors::read_metadata(bytes)?;
     let meta = meta.metadata().clone().unwrap_or_default();
-    let st = SafeTensors::deserialize(bytes).map_err(|e| format!("not a safetensors file: {e}"))?;
-    let t = st.tensor("features").map_err(|_| "no tensor named \"features\"".to_string())?;
+    let st = SafeTensors::deserialize(bytes)?;
+    let t = st.tensor("features").map_err(|_| FeatureFileError::NoFeatures)?;
     if t.dtype() != Dtype::F32 || t.shape().len() != 2 {
-        return Err(format!("\"features\" is {:?} {:?}, expected F32 [frames, dim]", t.dtype(), t.shape()));
+        return Err(FeatureFileError::Layout { dtype: t.dtype(), shape: t.shape().to_vec() });
     }
     let (frames, dim) = (t.shape()[0], t.shape()[1]);
     let data: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-    let fps: f64 = meta.get("fps").ok_or("metadata lacks \"fps\"")?.parse().map_err(|_| "metadata \"fps\" is not a number".to_string())?;
+    let fps = meta.get("fps").ok_or(FeatureFileError::NoFps)?;
+    let fps: f64 = fps.parse().map_err(|_| FeatureFileError::BadFps(fps.clone()))?;
     let extractor = meta.get("extractor").cloned().unwrap_or_default();
     Ok((FeatureMatrix::new(fps, frames, dim, data), extractor))
 }
 
 /// Write `m` to `path` as safetensors (atomically).
 pub fn write_features(path: &Path, m: &FeatureMatrix, extractor: &str) -> Result<(), FeatureError> {
-    let bytes = encode_features(m, extractor).map_err(|r| cache_err(path, r))?;
+    let bytes = encode_features(m, extractor).map_err(|source| FeatureError::Encode { path: path.to_path_buf(), source })?;
     unigesture_io::write_atomic(path, &bytes)?;
     Ok(())
 }
@@ -68,7 +80,7 @@ pub fn write_features(path: &Path, m: &FeatureMatrix, extractor: &str) -> Result
 /// Read a file written by [`write_features`]: the matrix and the extractor name.
 pub fn read_features(path: &Path) -> Result<(FeatureMatrix, String), FeatureError> {
     let bytes = unigesture_io::read(path)?;
-    decode_features(&bytes).map_err(|r| cache_err(path, r))
+    decode_features(&bytes).map_err(|source| FeatureError::File { path: path.to_path_buf(), source })
 }
 
 /// Content-addressed on-disk cache of extracted features (see the module docs).

@@ -44,9 +44,12 @@ pub enum FeatureError {
     /// A file could not be read or written.
     #[error(transparent)]
     Io(#[from] unigesture_io::IoError),
-    /// A cache entry exists but is not a valid feature file.
-    #[error("feature cache {path}: {reason}")]
-    Cache { path: std::path::PathBuf, reason: String },
+    /// A feature matrix that safetensors cannot serialise (for `path`).
+    #[error("{path}: {source}")]
+    Encode { path: std::path::PathBuf, source: safetensors::SafeTensorError },
+    /// A feature file that does not parse.
+    #[error("{path}: {source}")]
+    File { path: std::path::PathBuf, source: cache::FeatureFileError },
 }
 
 /// Audio -> features at a frame rate. Implemented by every front end; chosen by name

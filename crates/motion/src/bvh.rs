@@ -146,6 +146,11 @@ pub enum BvhError {
     Invalid { path: String, message: String },
 }
 
+/// Why an in-memory [`Bvh`] cannot be written ([`Bvh::validate`]): the first problem found.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct InvalidBvh(pub String);
+
 impl BvhError {
     fn at(source: &str, line: usize, message: impl Into<String>) -> Self {
         BvhError::Parse { source_name: source.to_string(), line, message: message.into() }
@@ -392,7 +397,11 @@ impl Bvh {
     /// Check that the struct describes a writable file: at least one joint, parents before
     /// children, `motion.len() == frames × num_channels()`, finite values, positive frame
     /// time, names without line breaks.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidBvh> {
+        self.problem().map_err(InvalidBvh)
+    }
+
+    fn problem(&self) -> Result<(), String> {
         if self.joints.is_empty() {
             return Err("no joints".into());
         }
@@ -428,7 +437,7 @@ impl Bvh {
     /// Write atomically (temp file + rename) after [`Bvh::validate`].
     pub fn write(&self, path: impl AsRef<Path>) -> Result<(), BvhError> {
         let path = path.as_ref();
-        self.validate().map_err(|message| BvhError::Invalid { path: path.display().to_string(), message })?;
+        self.validate().map_err(|e| BvhError::Invalid { path: path.display().to_string(), message: e.0 })?;
         unigesture_io::write_atomic(path, self.to_bvh_string().as_bytes())?;
         Ok(())
     }
@@ -883,7 +892,7 @@ mod tests {
         let e = b.write(dir.join("x.bvh")).unwrap_err().to_string();
         assert!(e.contains("x.bvh") && e.contains("23 motion values"), "{e}");
         b.motion.push(f64::NAN);
-        assert!(b.validate().unwrap_err().contains("frame 1, channel 11"));
+        assert!(b.validate().unwrap_err().0.contains("frame 1, channel 11"));
         assert!(!dir.join("x.bvh").exists());
     }
 

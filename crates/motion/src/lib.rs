@@ -17,6 +17,6 @@ pub mod rotation;
 pub mod skeleton;
 
 pub use body::{body_dim, BodyMotion, BEAT_JOINTS, BODY_DIM};
-pub use bvh::{Bvh, BvhError, BvhWarning, BvhWarningKind, Channel, Joint};
+pub use bvh::{Bvh, BvhError, BvhWarning, BvhWarningKind, Channel, InvalidBvh, Joint};
 pub use rotation::{EulerOrder, Mat3, Quat};
 pub use skeleton::{beat_bvh, beat_skeleton, JointSubset, MotionError, Skeleton, BEAT_UPPER_BODY};

@@ -32,6 +32,9 @@ pub enum TrainError {
     /// A checkpoint folder that is missing or inconsistent.
     #[error("checkpoint {path}: {reason}")]
     Checkpoint { path: PathBuf, reason: String },
+    /// A checkpoint whose task state (beyond model and optimiser) does not read back.
+    #[error("checkpoint {path}: task state: {source}")]
+    TaskState { path: PathBuf, source: serde_json::Error },
     /// A model bundle with a missing or mismatched part.
     #[error("bundle {path}: {reason}")]
     Bundle { path: PathBuf, reason: String },

@@ -16,6 +16,8 @@ use burn::optim::{AdamConfig, AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::error::TrainError;
+
 /// Which optimiser (the paper uses Adam for the face generator and the VQ-VAE, AdamW for the body).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -74,18 +76,20 @@ impl OptimConfig {
         }
     }
 
-    pub fn validate(&self, name: &str) -> Result<(), String> {
+    /// Checks the values; the error names `source` (the config's name) and the field `{name}.…`.
+    pub fn validate(&self, source: &str, name: &str) -> Result<(), TrainError> {
+        let bad = |reason: String| Err(TrainError::config(source, reason));
         if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(format!("{name}.lr must be a positive number, got {}", self.lr));
+            return bad(format!("{name}.lr must be a positive number, got {}", self.lr));
         }
         for (k, b) in [("beta1", self.beta1), ("beta2", self.beta2)] {
             if !(0.0..1.0).contains(&b) {
-                return Err(format!("{name}.{k} must be in [0, 1), got {b}"));
+                return bad(format!("{name}.{k} must be in [0, 1), got {b}"));
             }
         }
         if let Some(c) = self.grad_clip_norm {
             if !(c > 0.0) {
-                return Err(format!("{name}.grad_clip_norm must be positive, got {c}"));
+                return bad(format!("{name}.grad_clip_norm must be positive, got {c}"));
             }
         }
         Ok(())

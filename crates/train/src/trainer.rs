@@ -60,7 +60,7 @@ pub trait Task {
         None
     }
     /// Restore what [`Task::state`] saved; `Err` carries the problem, the loop names the checkpoint.
-    fn restore(&self, _state: &serde_json::Value) -> std::result::Result<(), String> {
+    fn restore(&self, _state: &serde_json::Value) -> std::result::Result<(), serde_json::Error> {
         Ok(())
     }
 }
@@ -226,7 +226,7 @@ pub fn train<T: Task>(
     opts: &RunOptions,
 ) -> Result<Outcome<T::Model>> {
     let _guard = backend_rng_lock();
-    optim_cfg.validate("optim").map_err(|r| TrainError::config("training config", r))?;
+    optim_cfg.validate("training config", "optim")?;
     if cfg.batch == 0 {
         return Err(TrainError::config("training config", "batch must be at least 1"));
     }
@@ -262,7 +262,7 @@ pub fn train<T: Task>(
         }
         let (model, optim, state) = loaded.apply(model, optim)?;
         if let Some(task_state) = &state.task {
-            task.restore(task_state).map_err(|e| TrainError::checkpoint(&ckpt_dir, format!("task state: {e}")))?;
+            task.restore(task_state).map_err(|source| TrainError::TaskState { path: ckpt_dir.clone(), source })?;
         }
         (model, optim, state)
     } else {

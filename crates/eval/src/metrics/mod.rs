@@ -67,6 +67,32 @@ pub enum MetricError {
     TooShort(String),
     #[error("{0}")]
     Invalid(String),
+    /// The latent encoder (FGD) failed.
+    #[error("latent encoder: {0}")]
+    Encoder(EncoderFailure),
+}
+
+/// A [`crate::system::LatentEncoder`]'s error, shared so that [`MetricError`] stays `Clone`; two
+/// are equal when they are the same failure.
+#[derive(Debug, Clone)]
+pub struct EncoderFailure(pub std::sync::Arc<dyn std::error::Error + Send + Sync>);
+
+impl std::fmt::Display for EncoderFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for EncoderFailure {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.0.source()
+    }
+}
+
+impl PartialEq for EncoderFailure {
+    fn eq(&self, other: &Self) -> bool {
+        std::sync::Arc::ptr_eq(&self.0, &other.0)
+    }
 }
 
 pub(crate) fn check_pair(what: &str, a: &Seq, b: &Seq) -> Result<(), MetricError> {

@@ -184,11 +184,15 @@ impl Task for VqTask<'_> {
         Some(serde_json::json!({ "monitor": &*self.monitor.borrow(), "restarted": *self.restarted.borrow() }))
     }
 
-    fn restore(&self, state: &serde_json::Value) -> std::result::Result<(), String> {
-        let monitor: CodebookMonitor = serde_json::from_value(state["monitor"].clone()).map_err(|e| format!("codebook monitor: {e}"))?;
-        let restarted = state["restarted"].as_u64().ok_or("no `restarted` count")?;
-        *self.monitor.borrow_mut() = monitor;
-        *self.restarted.borrow_mut() = restarted;
+    fn restore(&self, state: &serde_json::Value) -> std::result::Result<(), serde_json::Error> {
+        #[derive(Deserialize)]
+        struct Saved {
+            monitor: CodebookMonitor,
+            restarted: u64,
+        }
+        let saved = Saved::deserialize(state)?;
+        *self.monitor.borrow_mut() = saved.monitor;
+        *self.restarted.borrow_mut() = saved.restarted;
         Ok(())
     }
 }
