@@ -190,27 +190,21 @@ fn valid_loss<T: Task>(task: &T, model: &T::Model, cfg: &LoopConfig, device: &De
     Some((sum / count as f64) as f32)
 }
 
-/// `model` with every parameter's initial value drawn now. burn initialises parameters lazily,
-/// on first use, and `fork` retargets a parameter that is still uninitialised to the new device:
-/// without this, a model built on the host and forked to a GPU would draw its initial weights
-/// from the GPU's generator, so the run's starting point would depend on the device.
-fn drawn<M: Module>(model: M) -> M {
-    struct Draw;
-    impl burn::module::ModuleMapper for Draw {
-        fn map_float<const D: usize>(&mut self, param: burn::module::Param<Tensor<D>>) -> burn::module::Param<Tensor<D>> {
-            let _ = param.base();
-            param
-        }
-        fn map_int<const D: usize>(&mut self, param: burn::module::Param<Tensor<D, Int>>) -> burn::module::Param<Tensor<D, Int>> {
-            let _ = param.base();
-            param
-        }
-        fn map_bool<const D: usize>(&mut self, param: burn::module::Param<Tensor<D, Bool>>) -> burn::module::Param<Tensor<D, Bool>> {
-            let _ = param.base();
-            param
-        }
-    }
-    model.map(&mut Draw)
+/// A model built on the host, given its initial weights as a run on the host draws them, so that
+/// it can move to another device. burn initialises parameters lazily, at first use (here: in the
+/// first step's forward pass, after the step's seed), and `fork` retargets a parameter that is
+/// still uninitialised to the new device, whose generator would then draw the weights. So the
+/// first step's loss is computed once on the host, under the same seeds and batch as the loop's
+/// step 0, and thrown away: every parameter now holds the value a CPU run starts from.
+fn initialised_on_host<T: Task>(task: &T, model: T::Model, host: &Device, cfg: &LoopConfig, n: usize) -> T::Model {
+    let b = steps_per_epoch(n, cfg.batch).1;
+    let idx = &epoch_permutation(cfg.seed, 0, n)[..b];
+    let s = mix(cfg.seed, 0);
+    host.seed(s);
+    let mut rng = ChaCha8Rng::seed_from_u64(s);
+    let batch = task.batch(Part::Train, idx);
+    let _ = task.loss(&model, &batch, host, &mut rng);
+    model
 }
 
 /// Run (or resume) the loop; writes `checkpoint/`, `losses.csv` and `loss.png` into the run folder.
@@ -249,8 +243,8 @@ pub fn train<T: Task>(
     let ckpt_dir = opts.run_dir.join("checkpoint");
 
     host.seed(cfg.seed);
-    let model = drawn(init(&host));
-    let model = if host == ad { model } else { model.fork(&ad) };
+    let model = init(&host);
+    let model = if host == ad { model } else { initialised_on_host(task, model, &host, cfg, n).fork(&ad) };
     let optim = optim_cfg.build();
     let (mut model, mut optim, mut state) = if opts.resume && checkpoint::exists(&ckpt_dir) {
         let loaded = checkpoint::load(&ckpt_dir)?;
@@ -406,30 +400,6 @@ mod tests {
 
     struct ToyTask {
         xs: Vec<f32>,
-    }
-
-    /// Counts the parameters whose value is not drawn yet.
-    struct Lazy(usize);
-    impl burn::module::ModuleVisitor for Lazy {
-        fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
-            self.0 += usize::from(!param.is_initialized());
-        }
-    }
-
-    /// A freshly built model's parameters are lazy (`fork` would retarget their initialisation
-    /// to the new device); after `drawn` every one holds its value, drawn on the host.
-    #[test]
-    fn initial_weights_are_drawn_before_the_model_moves() {
-        let host = Device::flex().autodiff();
-        let lazy = |m: &Toy| {
-            let mut v = Lazy(0);
-            m.visit(&mut v);
-            v.0
-        };
-        assert_eq!(lazy(&Toy::new(&host)), 4, "burn builds parameters lazily");
-        let m = drawn(Toy::new(&host));
-        assert_eq!(lazy(&m), 0);
-        assert_eq!(lazy(&m.fork(&Device::flex().autodiff())), 0);
     }
 
     impl Task for ToyTask {

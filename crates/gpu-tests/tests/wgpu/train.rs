@@ -2,7 +2,7 @@
 //! on the CPU (the train crate's own loop and tasks: `train_face`, `train_body`, `train_vqvae`,
 //! `train_fgd` with `RunOptions::devices`), and data-parallel training over two wgpu devices
 //! against one. The two runs draw the same randomness: the initial weights are drawn on the CPU
-//! whatever the device (`trainer::train` draws every lazy parameter before moving the model);
+//! whatever the device (`trainer::train` initialises a model bound for another device on the host);
 //! diffusion noise, timesteps and condition masks come from the host generator; dropout, whose
 //! masks come from the device's own generator, is off (only the body's tiny preset has it). On
 //! CI the wgpu device is Mesa's lavapipe.
