@@ -18,7 +18,6 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use unigesture_models::body::{BodyCond, BodyDenoiser, BodyNetwork, CondMask, GlobalAttention};
 use unigesture_models::cpu::CpuDenoiser;
-use unigesture_models::diffusion::Denoise;
 
 const TOL: f32 = 1e-4;
 

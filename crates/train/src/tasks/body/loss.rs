@@ -97,7 +97,7 @@ pub fn body_loss(model: &BodyDenoiser, diffusion: &GaussianDiffusion, batch: &Bo
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::optim::{AdamWConfig, GradientsParams, Optimizer};
+    use burn::optim::{AdamWConfig, GradientsParams};
     use burn::tensor::{Distribution, TensorData};
     use rand::SeedableRng;
     use unigesture_models::body::BodyDenoiserConfig;
