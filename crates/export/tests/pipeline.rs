@@ -116,7 +116,7 @@ fn writes_every_output_and_each_reads_back() {
     let p = |n: &str| s.dir.path().join(n);
 
     // BVH: our reader, then assimp
-    let (bvh, _) = Bvh::read(&p("take.bvh")).unwrap();
+    let (bvh, _) = Bvh::read(p("take.bvh")).unwrap();
     assert_eq!((bvh.frames, bvh.joints.len()), (FRAMES, 75));
     let back = BodyMotion::from_bvh(&bvh, 30.0).unwrap();
     let err = back
@@ -136,10 +136,10 @@ fn writes_every_output_and_each_reads_back() {
     }
 
     // face JSON and Live Link CSV: the face crate's readers
-    let fj = unigesture_face::read_beat_json(&p("take_face.json")).unwrap();
+    let fj = unigesture_face::read_beat_json(p("take_face.json")).unwrap();
     assert_eq!(fj.names, s.face.names);
     assert!(fj.weights.iter().zip(&s.face.weights).all(|(a, b)| (a - b).abs() < 1e-5));
-    let (csv, head) = unigesture_face::read_arkit_csv(&p("take_arkit.csv"), 30.0).unwrap();
+    let (csv, head) = unigesture_face::read_arkit_csv(p("take_arkit.csv"), 30.0).unwrap();
     assert_eq!(csv.frames, FRAMES);
     let jaw = csv.index_of("jawOpen").unwrap();
     assert!((csv.frame(10)[jaw] - s.face.frame(10)[s.face.index_of("jawOpen").unwrap()]).abs() < 1e-5);

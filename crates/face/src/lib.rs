@@ -632,7 +632,7 @@ mod tests {
         // Writing NaN is refused.
         let mut bad = anim(2, 60.0);
         bad.weights[3] = f32::NAN;
-        let e = write_beat_json(&dir.path().join("out.json"), &bad).unwrap_err().to_string();
+        let e = write_beat_json(dir.path().join("out.json"), &bad).unwrap_err().to_string();
         assert!(e.contains("out.json") && e.contains("browOuterUpLeft"), "{e}");
     }
 

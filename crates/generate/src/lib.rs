@@ -475,7 +475,7 @@ pub fn trim(wav: &Waveform, start: Option<f64>, end: Option<f64>) -> Result<Wave
     let dur = wav.duration_s();
     let s = start.unwrap_or(0.0);
     let e = end.unwrap_or(dur);
-    if !(s >= 0.0 && s.is_finite()) || !e.is_finite() {
+    if !(s >= 0.0 && s.is_finite() && e.is_finite()) {
         return Err(GenerateError::Option(format!("--start {s} / --end {e}: must be finite, start ≥ 0")));
     }
     if s >= dur {

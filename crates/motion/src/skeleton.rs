@@ -267,7 +267,7 @@ impl JointSubset {
         let names: Vec<String> = template.joints.iter().map(|j| j.name.clone()).collect();
         let idx = self.indices(&names)?;
         let width = idx.len() * 3;
-        if width == 0 || data.len() % width != 0 {
+        if width == 0 || !data.len().is_multiple_of(width) {
             return Err(MotionError::Shape { what: "Euler subset data (frames × 3·joints)".into(), expected: width, got: data.len() });
         }
         let frames = data.len() / width;

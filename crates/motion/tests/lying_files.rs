@@ -71,6 +71,6 @@ fn corrupt_files_are_errors_with_path_and_line() {
     std::fs::write(&p, [0x49u8, 0x44, 0x33, 0x04, 0x00, 0xff, 0xfb, 0x90]).unwrap();
     let msg = Bvh::read(&p).unwrap_err().to_string();
     assert!(msg.contains("song.bvh") && msg.contains("not UTF-8"), "{msg}");
-    let msg = Bvh::read(&dir.path().join("nope.bvh")).unwrap_err().to_string();
+    let msg = Bvh::read(dir.path().join("nope.bvh")).unwrap_err().to_string();
     assert!(msg.contains("nope.bvh"), "{msg}");
 }

@@ -34,7 +34,6 @@ use unigesture_features::MelFeatures;
 use unigesture_models::body::{BodyCond, BodyNetwork};
 use unigesture_models::cpu::CpuDenoiser;
 use unigesture_models::device::{Adapter, Backend, DeviceList, DeviceSpec};
-use unigesture_models::diffusion::Denoise;
 use unigesture_train::config::ConfigSource;
 use unigesture_train::dataset::CacheDataset;
 use unigesture_train::optim::clip_global_norm;

@@ -90,16 +90,19 @@ fn source_fingerprint(files: &TakeFiles) -> String {
     std::iter::once(format!("v{CACHE_VERSION}")).chain(parts).collect::<Vec<_>>().join(";")
 }
 
-fn process(
-    files: &TakeFiles,
-    split: Split,
-    style: usize,
-    out: &Path,
-    spec: &str,
+/// What every take of one `prepare` run is processed with.
+struct Extraction<'a> {
+    out: &'a Path,
+    spec: &'a str,
     fps: f64,
-    features: &dyn AudioFeatures,
-    dims: &Dims,
-) -> std::result::Result<Done, String> {
+    features: &'a dyn AudioFeatures,
+    dims: &'a Dims,
+}
+
+/// One take: reuse its cache file when the source and settings match, else extract and write it.
+/// An error is the reason the take is skipped (printed and listed in the summary).
+fn process(files: &TakeFiles, split: Split, style: usize, ex: &Extraction) -> std::result::Result<Done, String> {
+    let Extraction { out, spec, fps, features, dims } = *ex;
     let id = files.id.to_string();
     let rel = format!("takes/{id}.safetensors");
     let path = out.join(&rel);
@@ -228,10 +231,11 @@ pub fn prepare(opts: &PrepareOptions, features: &dyn AudioFeatures) -> Result<Pr
         .num_threads(opts.jobs)
         .build()
         .map_err(|e| TrainError::config("prepare", format!("cannot start {} worker threads: {e}", opts.jobs)))?;
+    let ex = Extraction { out: &opts.out, spec: &spec, fps: opts.fps, features, dims: &dims };
     let results: Vec<std::result::Result<Done, String>> = pool.install(|| {
         todo.par_iter()
             .map(|(files, split)| {
-                let r = process(files, *split, style_of(files.id.speaker), &opts.out, &spec, opts.fps, features, &dims);
+                let r = process(files, *split, style_of(files.id.speaker), &ex);
                 pb.inc(1);
                 if let Err(e) = &r {
                     pb.println(format!("skipped {}: {e}", files.id));
