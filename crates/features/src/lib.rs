@@ -12,11 +12,13 @@ mod align;
 pub mod cache;
 mod matrix;
 pub mod mel;
+pub mod stream;
 
 pub use align::{align_taps, align_to, frames_for};
 pub use cache::{read_features, write_features, FeatureCache};
 pub use matrix::FeatureMatrix;
 pub use mel::{MelConfig, MelFeatures};
+pub use stream::FeatureStream;
 
 use unigesture_audio::Waveform;
 
@@ -52,6 +54,16 @@ pub enum FeatureError {
     File { path: std::path::PathBuf, source: cache::FeatureFileError },
 }
 
+/// Samples (at the front end's rate) that a native frame depends on, before and after its
+/// centre. `exact`: no sample outside the field changes the frame, so streaming reproduces the
+/// offline features exactly; otherwise the field is a window chosen to approximate them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReceptiveField {
+    pub before: usize,
+    pub after: usize,
+    pub exact: bool,
+}
+
 /// Audio -> features at a frame rate. Implemented by every front end; chosen by name
 /// (`"mel"`, `"wav2vec2:DIR"`, ...) in configs and on the command line.
 pub trait AudioFeatures: Send + Sync {
@@ -65,6 +77,14 @@ pub trait AudioFeatures: Send + Sync {
     /// Features at the native rate. `wav` is mono; front ends that need 16 kHz return
     /// [`FeatureError::WrongSampleRate`] for anything else.
     fn extract_native(&self, wav: &Waveform) -> Result<FeatureMatrix, FeatureError>;
+    /// How far a native frame's value reaches into the audio around its centre (frame `t` is
+    /// centred on sample `t · rate / native_fps`): what [`FeatureStream`] must have received
+    /// before a frame is final, and how much audio before it must be kept. The default is an
+    /// approximation for sequence-wide encoders (transformers see the whole input): 2 s before,
+    /// 0.25 s after, `exact: false`.
+    fn receptive_field(&self) -> ReceptiveField {
+        ReceptiveField { before: 32_000, after: 4_000, exact: false }
+    }
     /// Features aligned to exactly `n_frames` output frames spanning the audio, at
     /// `n_frames / duration` fps (align-corners linear interpolation, see [`align_to`]).
     fn extract(&self, wav: &Waveform, n_frames: usize) -> Result<FeatureMatrix, FeatureError> {

@@ -336,6 +336,15 @@ impl AudioFeatures for MelFeatures {
         self.cfg.sample_rate as f64 / self.cfg.hop_length as f64
     }
 
+    /// Exact: frame `t`'s log-mel and energy read `n_fft/2` samples either side of `hop·t`,
+    /// YIN `yin_frame_length/2`, and the onset strength reads the log-mel of frames `t−1` and
+    /// `t−2` (so `2·hop + n_fft/2` before).
+    fn receptive_field(&self) -> crate::ReceptiveField {
+        let c = &self.cfg;
+        let half = (c.n_fft / 2).max(c.win_length.div_ceil(2)).max(c.yin_frame_length / 2);
+        crate::ReceptiveField { before: half.max(2 * c.hop_length + c.n_fft / 2), after: half, exact: true }
+    }
+
     fn extract_native(&self, wav: &Waveform) -> Result<FeatureMatrix, FeatureError> {
         if wav.sample_rate != self.cfg.sample_rate {
             return Err(FeatureError::WrongSampleRate { extractor: self.name(), expected: self.cfg.sample_rate, got: wav.sample_rate });

@@ -48,6 +48,7 @@
 #![forbid(unsafe_code)]
 
 pub mod embedded;
+pub mod live;
 pub mod long;
 pub mod output;
 pub mod shard;

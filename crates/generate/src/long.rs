@@ -18,7 +18,7 @@ use burn::tensor::TensorData;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unigesture_models::body::{BodyCond, BodyModelError, BodyNetwork, Memory};
-use unigesture_models::diffusion::{gaussian, sample, GaussianDiffusion, Guidable, Guided, Sampler};
+use unigesture_models::diffusion::{gaussian, sample, GaussianDiffusion, Guidable, Guided, Sampler, Scheduler};
 
 /// Options of [`sample_long`].
 #[derive(Clone, Debug)]
@@ -47,6 +47,132 @@ pub struct ChunkInfo {
     pub start: usize,
 }
 
+/// The state one chunk hands to the next (module docs): the seed frames, the Transformer-XL
+/// memory, the tail to blend and the noise stream. [`sample_long`] drives it over a whole take;
+/// the live pipeline ([`crate::live`]) drives it chunk by chunk as audio arrives, with a chunk
+/// length of its own (the body network takes any length).
+pub struct ChunkSampler<'a, N: BodyNetwork + ?Sized> {
+    model: &'a N,
+    guided: Guided<'a, N>,
+    scheduler: Box<dyn Scheduler + 'a>,
+    rng: ChaCha8Rng,
+    style: Tensor<2>,
+    seed: Tensor<3>,
+    memory: Option<Memory>,
+    /// The last `n_seed` frames of the previous chunk, blended into the next chunk's head.
+    prev_tail: Option<Tensor<3>>,
+    n: usize,
+    chunks: usize,
+}
+
+impl<'a, N: BodyNetwork + ?Sized> ChunkSampler<'a, N> {
+    /// A sampler of chunks of `chunk_len` frames (`> n_seed`). `style: [B, S]`, `seed: [B, n_seed,
+    /// D]` (chunk 0's seed). Errors name the input that does not fit the model.
+    pub fn new(
+        model: &'a N,
+        diffusion: &'a GaussianDiffusion,
+        style: Tensor<2>,
+        seed: Tensor<3>,
+        options: &LongSampleOptions,
+        chunk_len: usize,
+    ) -> Result<Self, BodyModelError> {
+        let cfg = BodyNetwork::config(model);
+        let b = style.dims()[0];
+        let bad = |m: String| Err(BodyModelError::Input(m));
+        if style.dims() != [b, cfg.n_styles] {
+            return bad(format!("style has shape {:?}, expected {:?}", style.dims(), [b, cfg.n_styles]));
+        }
+        if seed.dims() != [b, cfg.n_seed, cfg.pose_dim] {
+            return bad(format!("seed has shape {:?}, expected {:?}", seed.dims(), [b, cfg.n_seed, cfg.pose_dim]));
+        }
+        if chunk_len <= cfg.n_seed {
+            return bad(format!("chunk length {chunk_len} must be larger than the model's {} seed frames", cfg.n_seed));
+        }
+        if let Sampler::Ddim { steps, eta } = options.sampler {
+            if steps == 0 || eta.is_nan() || eta < 0.0 {
+                return bad(format!("DDIM needs steps ≥ 1 and eta ≥ 0 (got {steps}, {eta})"));
+            }
+        }
+        if !options.gamma.is_finite() {
+            return bad("guidance scale is not finite".into());
+        }
+        Ok(Self {
+            model,
+            guided: Guided::new(model, options.gamma),
+            scheduler: options.sampler.scheduler(diffusion),
+            rng: ChaCha8Rng::seed_from_u64(options.seed),
+            style,
+            seed,
+            memory: None,
+            prev_tail: None,
+            n: chunk_len,
+            chunks: 0,
+        })
+    }
+
+    /// Frames per chunk.
+    pub fn chunk_len(&self) -> usize {
+        self.n
+    }
+
+    /// Frames between chunk starts, `N − N_seed`.
+    pub fn stride(&self) -> usize {
+        self.n - self.seed.dims()[1]
+    }
+
+    /// Chunks sampled so far.
+    pub fn chunks(&self) -> usize {
+        self.chunks
+    }
+
+    /// Sample the next chunk from its audio features `[B, N, A]` (normalised). Returns the
+    /// chunk's `N` frames with the head blended into the previous chunk's tail; its first
+    /// `N − N_seed` frames are final, the last `N_seed` are final only when no chunk follows
+    /// (the next call blends them).
+    pub fn next_chunk(&mut self, audio: Tensor<3>) -> Result<Tensor<3>, BodyModelError> {
+        let cfg = BodyNetwork::config(self.model);
+        let [b, frames, a_dim] = audio.dims();
+        let (n, ns, d) = (self.n, cfg.n_seed, cfg.pose_dim);
+        if [b, frames, a_dim] != [self.style.dims()[0], n, cfg.audio_dim] {
+            return Err(BodyModelError::Input(format!(
+                "chunk audio has shape {:?}, expected {:?}",
+                [b, frames, a_dim],
+                [self.style.dims()[0], n, cfg.audio_dim]
+            )));
+        }
+        let device = audio.device();
+        let cond = BodyCond::new(self.seed.clone(), self.style.clone(), audio).with_memory(self.memory.take());
+        let x_t = gaussian([b, n, d], &mut self.rng, &device);
+        let chunk = sample(&self.guided, self.scheduler.as_ref(), &cond, x_t, Some(&mut self.rng));
+
+        // The next chunk's seed and memory come from this chunk as generated (doubled batch
+        // under guidance: the c2 half with seed and style dropped).
+        let tail = chunk.clone().slice_dim(1, n - ns..n);
+        let plain = cond.with_memory(None);
+        self.memory = if self.guided.doubled() {
+            self.model.memory(Tensor::cat(vec![chunk.clone(), chunk.clone()], 0), &plain.with_unconditional())
+        } else {
+            self.model.memory(chunk.clone(), &plain)
+        };
+        self.seed = tail;
+
+        // Blend the overlap with the previous chunk's tail.
+        let body = match self.prev_tail.take() {
+            None => chunk,
+            Some(prev) => {
+                let w_new: Vec<f32> = (0..ns).map(|j| (j + 1) as f32 / (ns + 1) as f32).collect();
+                let w_new = Tensor::<3>::from_data(TensorData::new(w_new, [1, ns, 1]), &device);
+                let head = chunk.clone().slice_dim(1, 0..ns);
+                let blended = prev * (w_new.clone().neg() + 1.0) + head * w_new;
+                Tensor::cat(vec![blended, chunk.slice_dim(1, ns..n)], 1)
+            }
+        };
+        self.prev_tail = Some(body.clone().slice_dim(1, n - ns..n));
+        self.chunks += 1;
+        Ok(body)
+    }
+}
+
 /// Chunked long-sequence sampling (paper §2.2.2; see the module docs for the rules).
 ///
 /// `audio: [B, T_total, A]`, `style: [B, S]`, `seed: [B, n_seed, D]` (chunk 0's seed, e.g. the
@@ -66,30 +192,18 @@ where
     F: FnMut(&ChunkInfo, Tensor<3>),
 {
     let cfg = BodyNetwork::config(model).clone();
-    let device = audio.device();
     let [b, total, a_dim] = audio.dims();
-    let (n, ns, d) = (cfg.chunk_len, cfg.n_seed, cfg.pose_dim);
-    let bad = |m: String| Err(BodyModelError::Input(m));
+    let (n, ns) = (cfg.chunk_len, cfg.n_seed);
     if total == 0 {
-        return bad("audio has no frames".into());
+        return Err(BodyModelError::Input("audio has no frames".into()));
     }
     if a_dim != cfg.audio_dim {
-        return bad(format!("audio has {a_dim} features per frame, the model expects {}", cfg.audio_dim));
+        return Err(BodyModelError::Input(format!("audio has {a_dim} features per frame, the model expects {}", cfg.audio_dim)));
     }
-    if style.dims() != [b, cfg.n_styles] {
-        return bad(format!("style has shape {:?}, expected {:?}", style.dims(), [b, cfg.n_styles]));
+    if style.dims()[0] != b {
+        return Err(BodyModelError::Input(format!("style has shape {:?}, expected {:?}", style.dims(), [b, cfg.n_styles])));
     }
-    if seed.dims() != [b, ns, d] {
-        return bad(format!("seed has shape {:?}, expected {:?}", seed.dims(), [b, ns, d]));
-    }
-    if let Sampler::Ddim { steps, eta } = options.sampler {
-        if steps == 0 || eta.is_nan() || eta < 0.0 {
-            return bad(format!("DDIM needs steps ≥ 1 and eta ≥ 0 (got {steps}, {eta})"));
-        }
-    }
-    if !options.gamma.is_finite() {
-        return bad("guidance scale is not finite".into());
-    }
+    let mut sampler = ChunkSampler::new(model, diffusion, style, seed, options, n)?;
     let stride = n - ns;
     let n_chunks = if total <= n { 1 } else { (total - ns).div_ceil(stride) };
     let padded = (n_chunks - 1) * stride + n;
@@ -100,47 +214,15 @@ where
         audio
     };
 
-    let guided = Guided::new(model, options.gamma);
-    let scheduler = options.sampler.scheduler(diffusion);
-    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-    let mut seed = seed;
-    let mut memory: Option<Memory> = None;
-    let mut prev_tail: Option<Tensor<3>> = None; // last n_seed frames of the previous chunk
     let mut pieces: Vec<Tensor<3>> = Vec::new();
     let mut emitted = 0usize;
     for i in 0..n_chunks {
         let s = i * stride;
-        let a = audio.clone().slice_dim(1, s..s + n);
-        let cond = BodyCond::new(seed.clone(), style.clone(), a).with_memory(memory.take());
-        let x_t = gaussian([b, n, d], &mut rng, &device);
-        let chunk = sample(&guided, scheduler.as_ref(), &cond, x_t, Some(&mut rng));
-
-        // Next chunk's seed and memory come from this chunk as generated (doubled batch under
-        // guidance: the c2 half with seed and style dropped).
-        let tail = chunk.clone().slice_dim(1, n - ns..n);
-        let plain = cond.with_memory(None);
-        memory = if guided.doubled() {
-            model.memory(Tensor::cat(vec![chunk.clone(), chunk.clone()], 0), &plain.with_unconditional())
-        } else {
-            model.memory(chunk.clone(), &plain)
-        };
-        seed = tail.clone();
-
-        // Blend the overlap with the previous chunk's tail.
-        let body = match prev_tail.take() {
-            None => chunk,
-            Some(prev) => {
-                let w_new: Vec<f32> = (0..ns).map(|j| (j + 1) as f32 / (ns + 1) as f32).collect();
-                let w_new = Tensor::<3>::from_data(TensorData::new(w_new, [1, ns, 1]), &device);
-                let head = chunk.clone().slice_dim(1, 0..ns);
-                let blended = prev * (w_new.clone().neg() + 1.0) + head * w_new;
-                Tensor::cat(vec![blended, chunk.slice_dim(1, ns..n)], 1)
-            }
-        };
+        let body = sampler.next_chunk(audio.clone().slice_dim(1, s..s + n))?;
         // Frames final now: all but the tail (which the next chunk blends), or all at the end.
         let last = i + 1 == n_chunks;
         let keep = if last { n } else { n - ns };
-        let mut run = body.clone().slice_dim(1, 0..keep);
+        let mut run = body.slice_dim(1, 0..keep);
         let end = (s + keep).min(total);
         if end <= emitted {
             break;
@@ -151,9 +233,6 @@ where
         on_chunk(&ChunkInfo { chunk: i, n_chunks, start: s }, run.clone());
         emitted = end;
         pieces.push(run);
-        if !last {
-            prev_tail = Some(body.slice_dim(1, n - ns..n));
-        }
     }
     Ok(Tensor::cat(pieces, 1))
 }
