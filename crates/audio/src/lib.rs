@@ -7,11 +7,14 @@
 //!   model reads.
 //! - [`resample`]: band-limited sinc resampling (rubato), filter documented in [`resample`](mod@resample).
 //! - [`write_wav`]: 16/24-bit PCM WAV, atomic.
+//! - [`live`]: audio that arrives over time (a file at real-time pace, raw PCM from a reader, the
+//!   microphone with the `mic` feature), for `unigesture live`.
 
 #![forbid(unsafe_code)]
 
 pub mod decode;
 mod error;
+pub mod live;
 pub mod resample;
 mod waveform;
 mod write;

@@ -31,17 +31,24 @@
 //! Randomness: one noise stream seeded by `seed`, drawn chunk by chunk as offline; the same
 //! audio, cut into any pieces, gives the same frames (tested).
 
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
 use burn::prelude::*;
 use burn::tensor::TensorData;
+use unigesture_audio::live::AudioBlocks;
+use unigesture_face::FaceAnim;
 use unigesture_features::{AudioFeatures, FeatureStream};
 use unigesture_models::body::{BodyDenoiser, BodyModelError};
 use unigesture_models::cpu::CpuDenoiser;
 use unigesture_models::diffusion::Sampler;
 use unigesture_models::face::style_one_hot;
 use unigesture_models::vqvae::split_motion;
+use unigesture_motion::BodyMotion;
 
 use crate::long::{ChunkSampler, LongSampleOptions};
-use crate::{stage, to_vec, GenerateError, Generator, Result, SPEECH_RATE};
+use crate::{stage, to_vec, GenerateError, GenerateOptions, Generated, Generator, Result, Timings, SPEECH_RATE};
 
 /// Options of a live session.
 #[derive(Debug, Clone, PartialEq)]
@@ -173,7 +180,7 @@ pub struct LiveSession<'g> {
     /// B̂ (normalised) of the final body frames.
     body_hat: History,
     /// Ends of the body runs made final and not yet handed out, in order.
-    body_runs: std::collections::VecDeque<usize>,
+    body_runs: VecDeque<usize>,
     /// First body frame not yet handed out (fusion waits for F̂ of its window).
     fused_next: usize,
 }
@@ -411,4 +418,114 @@ impl<'g> LiveSession<'g> {
         }
         Ok(())
     }
+
+    /// The animation of the frames handed out so far (as `generate` would return it, for
+    /// writing files): the frames both parts have, `face` and `body` as collected in order.
+    pub fn assemble(&self, face: &[LiveFace], body: &[LiveBody]) -> Result<Generated> {
+        let b = &self.g.bundle;
+        let frames = face.len().min(body.len());
+        if frames == 0 {
+            return Err(GenerateError::Audio { what: "live input".into(), problem: "no frame was generated".into() });
+        }
+        if face.iter().zip(body).take(frames).enumerate().any(|(i, (f, x))| f.index != i || x.index != i) {
+            return Err(stage("live", "frames are not the session's, in order from 0"));
+        }
+        let fps = self.g.fps();
+        let pd = b.body_config.pose_dim;
+        let body_features: Vec<f32> = body[..frames].iter().flat_map(|x| x.features.iter().copied()).collect();
+        let motion = BodyMotion::from_features(&body_features, frames, (pd - 3) / 6, fps).map_err(|e| stage("body motion", e))?;
+        let weights = face[..frames].iter().flat_map(|f| f.weights.iter().copied()).collect();
+        let face = FaceAnim { fps, names: b.meta.face_names.clone(), weights, frames };
+        let o = &self.opts;
+        let options = GenerateOptions {
+            style: o.style,
+            seed: o.seed,
+            sampler: o.sampler,
+            guidance: o.guidance,
+            fusion: o.fusion,
+            ..Default::default()
+        };
+        let n_chunks = frames.div_ceil(self.n_live - self.n_seed);
+        Ok(Generated { body: motion, face, body_features, frames, fps, n_chunks, options, timings: Timings::default() })
+    }
+}
+
+/// When the received samples arrived, to measure each frame's latency: frame `f` covers the
+/// audio from sample `ceil(f · 16000 / fps)`, and its latency runs from the arrival of that
+/// first sample (the worst case over the samples it covers) to when it is sent.
+#[derive(Debug, Clone)]
+pub struct ArrivalClock {
+    fps: f64,
+    /// (samples received in all after a block, when that block arrived), in order.
+    marks: VecDeque<(usize, Instant)>,
+}
+
+impl ArrivalClock {
+    pub fn new(fps: f64) -> Self {
+        Self { fps, marks: VecDeque::new() }
+    }
+
+    /// A block arrived `at`, bringing the total received to `received`.
+    pub fn record(&mut self, received: usize, at: Instant) {
+        self.marks.push_back((received, at));
+    }
+
+    /// When the first sample of frame `f` arrived (`None`: not yet, or forgotten).
+    pub fn frame_audio_at(&self, f: usize) -> Option<Instant> {
+        let first = (f as f64 * SPEECH_RATE as f64 / self.fps).ceil() as usize;
+        self.marks.iter().find(|(end, _)| *end > first).map(|(_, at)| *at)
+    }
+
+    /// Drop the arrivals older than frame `f`'s audio.
+    pub fn forget_before_frame(&mut self, f: usize) {
+        let first = (f as f64 * SPEECH_RATE as f64 / self.fps).ceil() as usize;
+        while self.marks.len() > 1 && self.marks[0].0 <= first {
+            self.marks.pop_front();
+        }
+    }
+}
+
+/// How a [`drive`] ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LiveEnd {
+    /// The source ended (end of file or stream).
+    Finished,
+    /// `stop` was set (Ctrl-C).
+    Stopped,
+    /// The source failed (a device that disappeared, a reader error): the message.
+    SourceFailed(String),
+}
+
+/// Run `session` over `blocks` until the source ends, fails or `stop` is set; then finish the
+/// session (the remaining frames of what arrived). `emit` gets every batch of final frames with
+/// the arrival clock (for latency) right after they are made; an error from it stops the run.
+pub fn drive(
+    session: &mut LiveSession,
+    blocks: &AudioBlocks,
+    stop: &AtomicBool,
+    mut emit: impl FnMut(LiveFrames, &ArrivalClock) -> Result<()>,
+) -> Result<LiveEnd> {
+    let mut clock = ArrivalClock::new(session.g.fps());
+    let end = loop {
+        if stop.load(Ordering::Relaxed) {
+            break LiveEnd::Stopped;
+        }
+        match blocks.recv_timeout(Duration::from_millis(50)) {
+            Ok(Ok(block)) => {
+                clock.record(session.received() + block.samples.len(), block.available_at);
+                let out = session.push(&block.samples)?;
+                emit(out, &clock)?;
+                // Arrivals the frames still to come may need.
+                clock.forget_before_frame(session.face_next.min(session.fused_next));
+            }
+            Ok(Err(e)) => break LiveEnd::SourceFailed(e.to_string()),
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break LiveEnd::Finished,
+        }
+    };
+    if session.received() > 0 {
+        let out = session.finish()?;
+        emit(out, &clock)?;
+    }
+    Ok(end)
 }

@@ -143,3 +143,34 @@ fn bad_options_are_errors() {
     let e = s.push(&[0.0, f32::NAN]).unwrap_err().to_string();
     assert!(e.contains("non-finite"), "{e}");
 }
+
+#[test]
+fn drive_runs_a_paced_file_to_the_end_and_assembles_the_animation() {
+    use std::sync::atomic::AtomicBool;
+    use unigesture_generate::live::{drive, LiveEnd};
+    let g = generator();
+    let wav = unigesture_audio::Waveform::new(speechy(1.2), 16_000);
+    let blocks = unigesture_audio::live::paced_file(&wav, 8.0).unwrap();
+    let mut s = g.live(opts()).unwrap();
+    let (mut face, mut body, mut lat) = (Vec::new(), Vec::new(), Vec::new());
+    let end = drive(&mut s, &blocks, &AtomicBool::new(false), |f, clock| {
+        let now = std::time::Instant::now();
+        for x in &f.face {
+            lat.push(now.duration_since(clock.frame_audio_at(x.index).expect("arrival of a frame's audio")).as_secs_f64());
+        }
+        face.extend(f.face);
+        body.extend(f.body);
+        Ok(())
+    })
+    .unwrap();
+    assert_eq!(end, LiveEnd::Finished);
+    let frames = unigesture_features::frames_for(1.2, g.fps());
+    assert_eq!((face.len(), body.len()), (frames, frames));
+    assert!(lat.iter().all(|l| *l >= 0.0 && *l < 5.0), "{lat:?}");
+    let gen = s.assemble(&face, &body).unwrap();
+    assert_eq!((gen.frames, gen.body.frames(), gen.face.frames), (frames, frames, frames));
+    // A stop flag already set ends at once, still finishing what arrived (nothing here).
+    let blocks = unigesture_audio::live::paced_file(&wav, 1.0).unwrap();
+    let mut s = g.live(opts()).unwrap();
+    assert_eq!(drive(&mut s, &blocks, &AtomicBool::new(true), |_, _| Ok(())).unwrap(), LiveEnd::Stopped);
+}
