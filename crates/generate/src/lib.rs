@@ -89,6 +89,9 @@ pub enum GenerateError {
     /// A stage failed on valid input (feature extraction, a network, the motion conversion).
     #[error("{stage}: {problem}")]
     Stage { stage: &'static str, problem: String },
+    /// The consumer of live frames failed (`live::drive`'s `emit`, e.g. a sink).
+    #[error("sending frames: {0}")]
+    Emit(#[source] Box<dyn std::error::Error + Send + Sync>),
     #[error(transparent)]
     BundleLoad(#[from] unigesture_models::bundle::BundleError),
     #[error(transparent)]

@@ -496,6 +496,9 @@ pub enum LiveEnd {
     SourceFailed(String),
 }
 
+/// What [`drive`]'s consumer may fail with (kept as the source of [`GenerateError::Emit`]).
+pub type EmitError = Box<dyn std::error::Error + Send + Sync>;
+
 /// Run `session` over `blocks` until the source ends, fails or `stop` is set; then finish the
 /// session (the remaining frames of what arrived). `emit` gets every batch of final frames with
 /// the arrival clock (for latency) right after they are made; an error from it stops the run.
@@ -503,7 +506,7 @@ pub fn drive(
     session: &mut LiveSession,
     blocks: &AudioBlocks,
     stop: &AtomicBool,
-    mut emit: impl FnMut(LiveFrames, &ArrivalClock) -> Result<()>,
+    mut emit: impl FnMut(LiveFrames, &ArrivalClock) -> std::result::Result<(), EmitError>,
 ) -> Result<LiveEnd> {
     let mut clock = ArrivalClock::new(session.g.fps());
     let end = loop {
@@ -514,7 +517,7 @@ pub fn drive(
             Ok(Ok(block)) => {
                 clock.record(session.received() + block.samples.len(), block.available_at);
                 let out = session.push(&block.samples)?;
-                emit(out, &clock)?;
+                emit(out, &clock).map_err(GenerateError::Emit)?;
                 // Arrivals the frames still to come may need.
                 clock.forget_before_frame(session.face_next.min(session.fused_next));
             }
@@ -525,7 +528,7 @@ pub fn drive(
     };
     if session.received() > 0 {
         let out = session.finish()?;
-        emit(out, &clock)?;
+        emit(out, &clock).map_err(GenerateError::Emit)?;
     }
     Ok(end)
 }
