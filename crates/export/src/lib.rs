@@ -26,7 +26,7 @@ use std::path::PathBuf;
 
 pub use clip::{Clip, FaceCurves};
 pub use glb::glb_bytes;
-pub use html::html_bytes;
+pub use html::{html_bytes, live_viewer_html};
 pub use npz::{npz_bytes, read_npz, NpyArray, NpyData, NpyError};
 pub use pipeline::{write_outputs, Animation, OutputOptions, PreviewKind};
 pub use preview::{animated_gif, contact_sheet_png, PreviewOptions};
