@@ -354,6 +354,8 @@ pub struct Browser {
     ws: tungstenite::WebSocket<std::net::TcpStream>,
     session: String,
     next_id: u64,
+    /// The page's load event has fired since the last navigation.
+    loaded: bool,
     /// Script errors the page raised (uncaught exceptions, `console.error`), as Chromium reported them.
     pub errors: Vec<String>,
     // dropped after `ws`, in field order; the profile outlives the process
@@ -396,7 +398,7 @@ impl Browser {
         stream.set_write_timeout(Some(Duration::from_secs(10))).unwrap();
         let (ws, _) = tungstenite::client(format!("ws://127.0.0.1:{port}{path}"), stream).expect("DevTools WebSocket handshake");
         ws.get_ref().set_read_timeout(Some(Duration::from_millis(200))).unwrap();
-        let mut b = Browser { ws, session: String::new(), next_id: 0, errors: Vec::new(), child, _profile: profile };
+        let mut b = Browser { ws, session: String::new(), next_id: 0, loaded: false, errors: Vec::new(), child, _profile: profile };
         let target = b.call("Target.createTarget", serde_json::json!({"url": "about:blank"}));
         let attached = b.call("Target.attachToTarget", serde_json::json!({"targetId": target["targetId"], "flatten": true}));
         b.session = attached["sessionId"].as_str().expect("sessionId").to_string();
@@ -406,8 +408,16 @@ impl Browser {
             "Emulation.setDeviceMetricsOverride",
             serde_json::json!({"width": 900, "height": 700, "deviceScaleFactor": 1, "mobile": false}),
         );
+        b.loaded = false;
         let nav = b.call("Page.navigate", serde_json::json!({"url": url}));
         assert!(nav.get("errorText").is_none(), "navigating to {url}: {nav}");
+        let deadline = Instant::now() + Duration::from_secs(15);
+        while !b.loaded {
+            if let Some(v) = b.read_one("loading the page") {
+                b.event(&v);
+            }
+            assert!(Instant::now() < deadline, "{url} did not load within 15 s");
+        }
         b
     }
 
@@ -423,20 +433,24 @@ impl Browser {
         self.ws.send(tungstenite::Message::text(msg.to_string())).unwrap_or_else(|e| panic!("DevTools {method}: {e}"));
         let deadline = Instant::now() + Duration::from_secs(15);
         loop {
-            match self.ws.read() {
-                Ok(tungstenite::Message::Text(t)) => {
-                    let v: serde_json::Value = serde_json::from_str(&t).unwrap();
-                    if v["id"] == id {
-                        assert!(v.get("error").is_none(), "DevTools {method}: {}", v["error"]);
-                        return v["result"].clone();
-                    }
-                    self.event(&v);
+            if let Some(v) = self.read_one(method) {
+                if v["id"] == id {
+                    assert!(v.get("error").is_none(), "DevTools {method}: {}", v["error"]);
+                    return v["result"].clone();
                 }
-                Ok(_) => {}
-                Err(tungstenite::Error::Io(e)) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
-                Err(e) => panic!("DevTools {method}: {e}"),
+                self.event(&v);
             }
             assert!(Instant::now() < deadline, "DevTools: no answer to {method} within 15 s");
+        }
+    }
+
+    /// The next message from the browser, or None after the read timeout (200 ms).
+    fn read_one(&mut self, doing: &str) -> Option<serde_json::Value> {
+        match self.ws.read() {
+            Ok(tungstenite::Message::Text(t)) => Some(serde_json::from_str(&t).unwrap()),
+            Ok(_) => None,
+            Err(tungstenite::Error::Io(e)) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => None,
+            Err(e) => panic!("DevTools ({doing}): {e}"),
         }
     }
 
@@ -445,6 +459,7 @@ impl Browser {
         match v["method"].as_str() {
             Some("Runtime.exceptionThrown") => self.errors.push(format!("uncaught: {}", p["exceptionDetails"])),
             Some("Runtime.consoleAPICalled") if p["type"] == "error" => self.errors.push(format!("console.error: {}", p["args"])),
+            Some("Page.loadEventFired") => self.loaded = true,
             _ => {}
         }
     }
