@@ -190,10 +190,12 @@ fn live_page_draws_streamed_frames_in_chromium() {
 
     let shot1 = b.screenshot();
     let (ok1, s1) = b.status();
+    let t1 = Instant::now();
     std::thread::sleep(Duration::from_millis(1000));
     let shot2 = b.screenshot();
     let (ok2, s2) = b.status();
-    eprintln!("live viewer: {s1:?} then {s2:?}");
+    let between = t1.elapsed().as_secs_f64();
+    eprintln!("live viewer: {s1:?} then, {between:.2} s later, {s2:?}");
     if let Ok(keep) = std::env::var("UNIGESTURE_KEEP_SHOTS") {
         for (i, shot) in [&shot1, &shot2].into_iter().enumerate() {
             let f = std::fs::File::create(std::path::Path::new(&keep).join(format!("live_{i}.png"))).unwrap();
@@ -211,9 +213,9 @@ fn live_page_draws_streamed_frames_in_chromium() {
     }
     // frames kept arriving, about 30 a second (loose: two cores shared with a build)
     let advanced = num(&s2, "body_frame") - num(&s1, "body_frame");
-    assert!((10..=45).contains(&advanced), "{advanced} body frames arrived in 1 s: {s1} / {s2}");
+    assert!(advanced >= 10 && advanced as f64 <= 30.0 * between + 10.0, "{advanced} body frames arrived in {between:.2} s: {s1} / {s2}");
     let rate: f64 = status_field(&s2, "rate").unwrap().parse().unwrap();
-    assert!((15.0..=45.0).contains(&rate), "arrival rate {rate}: {s2}");
+    assert!((10.0..=60.0).contains(&rate), "arrival rate {rate}: {s2}");
     assert!(num(&s2, "face_frame") >= num(&s2, "body_frame"), "face frames are sent first: {s2}");
     // the figure is drawn (camera from the rest pose keeps it in view) and moved; the face moved
     assert_eq!((shot1.0, shot1.1), (900, 700));
@@ -229,7 +231,7 @@ fn live_page_draws_streamed_frames_in_chromium() {
 }
 
 #[test]
-fn live_page_without_a_server_waits_then_connects_and_ends() {
+fn live_page_without_a_server_waits_then_connects_and_ends_in_chromium() {
     let Some(bin) = chromium() else { return };
     let started = Instant::now();
     // a port with nothing listening (picked free, then let go)
@@ -255,7 +257,33 @@ fn live_page_without_a_server_waits_then_connects_and_ends() {
     let (ok, s2) = b.status();
     assert!(ok && status_field(&s2, "state") == Some("ended"), "{s2}");
     assert_eq!(server.connections.load(Ordering::Relaxed), 1, "the page reconnected after the end");
+    // nothing is played past the last frame received: the picture stands still; zoom still works
+    let fig = b.rect("fig");
+    let still = b.screenshot();
+    std::thread::sleep(Duration::from_millis(300));
+    let later = b.screenshot();
+    assert_eq!(changed_pixels(&still, &later, (0, 0, 900, 700)), 0, "the ended page kept changing");
+    let (cx, cy) = ((fig.0 + fig.2) / 2, (fig.1 + fig.3) / 2);
+    b.call("Input.dispatchMouseEvent", json!({"type": "mouseWheel", "x": cx, "y": cy, "deltaX": 0, "deltaY": -400}));
+    std::thread::sleep(Duration::from_millis(300));
+    let zoomed = b.screenshot();
+    let moved = changed_pixels(&still, &zoomed, fig);
+    assert!(moved > 200, "zooming changed only {moved} pixels of the figure");
     assert!(b.errors.is_empty(), "script errors: {:#?}", b.errors);
     drop(b);
     eprintln!("live viewer (no server) test: {:.1} s", started.elapsed().as_secs_f64());
+}
+
+#[test]
+fn live_page_reports_a_message_that_breaks_the_protocol_in_chromium() {
+    let Some(bin) = chromium() else { return };
+    let good = Stream::beat(1);
+    let bad_body = json!({"type": "body", "frame": 0, "t": 0.0, "positions": [0.0, 1.0, 2.0], "end_positions": []}).to_string();
+    let stream = Stream { hello: good.hello, frames: vec![(good.frames[0].0.clone(), bad_body)] };
+    let server = Server::start(TcpListener::bind("127.0.0.1:0").unwrap(), Arc::new(stream));
+    let dir = tmp();
+    let url = format!("file://{}?ws=ws://127.0.0.1:{}", live_page(&dir).display(), server.port);
+    let mut b = Browser::open(&bin, &url);
+    let (ok, s) = b.wait_for_status(Duration::from_secs(15), "failed", |_, s| s.starts_with("error:"));
+    assert!(!ok && s.contains("'positions' must be an array of 225 values, got 3"), "{s}");
 }
