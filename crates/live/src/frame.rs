@@ -157,6 +157,16 @@ pub fn resolve_addr(sink: &str, spec: Option<&str>, default: &str) -> Result<Soc
     addrs.next().ok_or_else(|| err(&full, "the name resolves to no address".into()))
 }
 
+/// A face weight as sent: clamped to [0, 1] (solvers and generators overshoot slightly),
+/// NaN as 0, so no receiver sees a weight it does not accept.
+pub fn clamp_weight(w: f32) -> f32 {
+    if w.is_nan() {
+        0.0
+    } else {
+        w.clamp(0.0, 1.0)
+    }
+}
+
 /// Rounds to 4 decimals (the WebSocket messages' precision).
 pub(crate) fn round4(x: f64) -> f64 {
     (x * 1e4).round() / 1e4
@@ -187,6 +197,11 @@ mod tests {
         assert_eq!(info.face_names.len(), 51);
         assert!(LiveInfo { fps: 0.0, ..info.clone() }.validate("t").is_err());
         assert!(LiveInfo { fps: f64::NAN, ..info }.validate("t").is_err());
+    }
+
+    #[test]
+    fn weights_are_clamped() {
+        assert_eq!([clamp_weight(-0.01), clamp_weight(0.5), clamp_weight(1.02), clamp_weight(f32::NAN)], [0.0, 0.5, 1.0, 0.0]);
     }
 
     #[test]

@@ -36,7 +36,7 @@ use std::net::{SocketAddr, UdpSocket};
 use unigesture_motion::rotation::mat_to_euler;
 use unigesture_motion::EulerOrder;
 
-use crate::frame::{BodyFrame, FaceFrame, LiveError, LiveInfo, Sink, SinkStats};
+use crate::frame::{clamp_weight, BodyFrame, FaceFrame, LiveError, LiveInfo, Sink, SinkStats};
 use crate::humanoid::HumanoidMap;
 use crate::vmc::{perfect_sync_name, udp_socket_for};
 
@@ -174,10 +174,10 @@ impl LiveLinkSink {
         }
         let mut v = [0f32; 61];
         for (slot, k) in st.slots.iter().enumerate() {
-            v[slot] = k.map_or(0.0, |k| f.weights[k]);
+            v[slot] = k.map_or(0.0, |k| clamp_weight(f.weights[k]));
         }
         v[ROTATIONS_AT..ROTATIONS_AT + 3].copy_from_slice(&self.head);
-        let w = |k: Option<usize>| k.map_or(0.0, |k| f.weights[k] as f64);
+        let w = |k: Option<usize>| k.map_or(0.0, |k| clamp_weight(f.weights[k]) as f64);
         let e = &st.eyes;
         let eye = |yaw: f64, pitch: f64| [(yaw * EYE_MAX_RAD) as f32, (pitch * EYE_MAX_RAD) as f32, 0.0];
         v[ROTATIONS_AT + 3..ROTATIONS_AT + 6].copy_from_slice(&eye(w(e.out_l) - w(e.in_l), w(e.down_l) - w(e.up_l)));
@@ -377,6 +377,20 @@ mod tests {
         let v = s.values(&FaceFrame { index: 1, time_s: 0.0, weights: vec![0.0; 51] }).unwrap();
         for (k, want) in [0.3f32, 0.2, 0.1].into_iter().enumerate() {
             assert!((v[52 + k] - want).abs() < 1e-6, "{:?}", &v[52..55]);
+        }
+    }
+
+    /// The same names as the face crate's Live Link CSV columns, in the packet's own order.
+    #[test]
+    fn names_agree_with_the_csv_tables() {
+        assert_eq!(LIVE_LINK_61[ROTATIONS_AT..], unigesture_face::LIVE_LINK_ROTATIONS);
+        let mut a = LIVE_LINK_61[..ROTATIONS_AT].to_vec();
+        let mut b = unigesture_face::LIVE_LINK_52.to_vec();
+        a.sort();
+        b.sort();
+        assert_eq!(a, b);
+        for n in unigesture_face::ARKIT_51 {
+            assert!(LIVE_LINK_61.contains(&perfect_sync_name(n).as_str()), "{n}");
         }
     }
 

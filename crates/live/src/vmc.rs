@@ -5,7 +5,8 @@
 //! Per face frame: `/VMC/Ext/Blend/Val (s name, f value)` for every one of the 52 ARKit
 //! blendshapes under its "Perfect Sync" name (the VRM BlendShapeClip names of the Perfect
 //! Sync convention: the ARKit name with its first letter upper-cased, `jawOpen` →
-//! `JawOpen`; `TongueOut`, which BEAT lacks, is sent as 0), then `/VMC/Ext/Blend/Apply`.
+//! `JawOpen`; `TongueOut`, which BEAT lacks, is sent as 0; values clamped to [0, 1]), then
+//! `/VMC/Ext/Blend/Apply`.
 //! Per body frame: `/VMC/Ext/Root/Pos ("root", p, q)` (the avatar's root: origin, identity;
 //! the motion goes on the hips) and `/VMC/Ext/Bone/Pos (s bone, f p.x p.y p.z, f q.x q.y q.z
 //! q.w)` for every mapped humanoid bone ([`crate::humanoid`]: Unity coordinates, local
@@ -21,7 +22,7 @@ use std::net::{SocketAddr, UdpSocket};
 
 use rosc::{OscBundle, OscMessage, OscPacket, OscTime, OscType};
 
-use crate::frame::{BodyFrame, FaceFrame, LiveError, LiveInfo, Sink, SinkStats};
+use crate::frame::{clamp_weight, BodyFrame, FaceFrame, LiveError, LiveInfo, Sink, SinkStats};
 use crate::humanoid::HumanoidMap;
 
 pub const VMC_DEFAULT: &str = "127.0.0.1:39539";
@@ -71,7 +72,10 @@ impl VmcSink {
             .blend
             .iter()
             .map(|(name, k)| {
-                msg("/VMC/Ext/Blend/Val", vec![OscType::String(name.clone()), OscType::Float(k.map_or(0.0, |k| f.weights[k]))])
+                msg(
+                    "/VMC/Ext/Blend/Val",
+                    vec![OscType::String(name.clone()), OscType::Float(k.map_or(0.0, |k| clamp_weight(f.weights[k])))],
+                )
             })
             .collect();
         out.push(msg("/VMC/Ext/Blend/Apply", vec![]));

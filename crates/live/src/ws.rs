@@ -13,7 +13,8 @@
 //! - `{"type":"body","frame":i,"t":seconds,"positions":[J×3 global, BVH units],"end_positions":[E×3]}`;
 //! - on finish: `{"type":"end","frames":N}`, N = the highest frame number seen + 1.
 //!
-//! A client connecting mid-stream gets hello, then the live frames from there on.
+//! Weights are clamped to [0, 1] ([`crate::frame::clamp_weight`]). A client connecting
+//! mid-stream gets hello, then the live frames from there on.
 
 use std::collections::VecDeque;
 use std::io::ErrorKind;
@@ -26,7 +27,7 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 use tungstenite::{HandshakeError, Message, Utf8Bytes, WebSocket};
 
-use crate::frame::{round4, BodyFrame, FaceFrame, LiveError, LiveInfo, Sink, SinkStats};
+use crate::frame::{clamp_weight, round4, BodyFrame, FaceFrame, LiveError, LiveInfo, Sink, SinkStats};
 use crate::humanoid::UNITS_PER_METER;
 
 pub const WS_DEFAULT: &str = "127.0.0.1:8765";
@@ -352,8 +353,12 @@ impl Sink for WsSink {
             let why = format!("{} face weights, expected {}", f.weights.len(), st.info.face_names.len());
             return Err(LiveError::Frame { sink: self.name.clone(), index: f.index, why });
         }
-        let m =
-            FaceMsg { kind: "face", frame: f.index, t: round4(f.time_s), weights: f.weights.iter().map(|&w| round4(w as f64)).collect() };
+        let m = FaceMsg {
+            kind: "face",
+            frame: f.index,
+            t: round4(f.time_s),
+            weights: f.weights.iter().map(|&w| round4(clamp_weight(w) as f64)).collect(),
+        };
         self.frames += 1;
         self.end_frame = self.end_frame.max(f.index + 1);
         self.broadcast(to_json(&m));
