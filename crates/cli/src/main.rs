@@ -26,6 +26,8 @@ enum Command {
     Demo(cmd::demo::Args),
     /// Animate speech audio: BVH, face JSON, ARKit CSV, glTF, HTML viewer.
     Generate(cmd::generate::Args),
+    /// Animate speech as it arrives (microphone, file, stdin) and send it to VMC, Live Link, WebSocket.
+    Live(cmd::live::Args),
     /// Index a BEAT folder: takes, missing parts, speakers, emotions, splits.
     Index(cmd::index::Args),
     /// Write a synthetic corpus in BEAT's exact layout and formats.
@@ -50,6 +52,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Demo(a) => cmd::demo::run(a),
         Command::Generate(a) => cmd::generate::run(a),
+        Command::Live(a) => cmd::live::run(a),
         Command::Index(a) => cmd::index::run(a),
         Command::Synth(a) => cmd::synth::run(a),
         Command::Inspect(a) => cmd::inspect::run(a),

@@ -10,7 +10,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-const SUBCOMMANDS: [&str; 10] = ["demo", "generate", "index", "synth", "inspect", "features", "prepare", "train", "eval", "metrics"];
+const SUBCOMMANDS: [&str; 11] =
+    ["demo", "generate", "live", "index", "synth", "inspect", "features", "prepare", "train", "eval", "metrics"];
 const TRAIN_SUBCOMMANDS: [&str; 7] = ["face", "body", "vqvae", "fgd", "all", "bundle", "config"];
 
 /// What one run of the binary did.
@@ -638,4 +639,109 @@ fn metrics_of_ground_truth_against_itself() {
     let stray = d.path().join("stray.bvh");
     std::fs::copy(&gt[0], &stray).unwrap();
     fails(&cli(["metrics", "--gt", s(&gt[0]), "--pred", s(&stray)]), &[s(&stray), "no ground truth named 'stray'"]);
+}
+
+/// UDP datagrams arriving on a loopback port until `quiet` passes without one (bounded).
+fn udp_receiver() -> (u16, std::thread::JoinHandle<Vec<Vec<u8>>>) {
+    let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    sock.set_read_timeout(Some(std::time::Duration::from_secs(20))).unwrap();
+    let port = sock.local_addr().unwrap().port();
+    let h = std::thread::spawn(move || {
+        let mut got = Vec::new();
+        let mut buf = vec![0u8; 65536];
+        while let Ok(n) = sock.recv(&mut buf) {
+            got.push(buf[..n].to_vec());
+            // Once data flows, a 3-s pause means the sender is done.
+            sock.set_read_timeout(Some(std::time::Duration::from_secs(3))).unwrap();
+        }
+        got
+    });
+    (port, h)
+}
+
+#[test]
+fn live_sends_every_frame_to_each_sink_and_writes_what_it_made() {
+    let f = fixture();
+    let d = tmp();
+    let (vmc_port, vmc) = udp_receiver();
+    let (ll_port, ll) = udp_receiver();
+    let out = d.path().join("live");
+    let viewer = d.path().join("live.html");
+    let r = cli([
+        "live",
+        "--input",
+        s(&f.speech),
+        "--speed",
+        "4",
+        "--steps",
+        "2",
+        "--send",
+        &format!("vmc={vmc_port}"),
+        "--send",
+        &format!("livelink=127.0.0.1:{ll_port}"),
+        "--subject",
+        "tester",
+        "--send",
+        "ws=0",
+        "--viewer",
+        s(&viewer),
+        "--out",
+        s(&out),
+    ]);
+    ok(&r);
+    let (vmc, ll) = (vmc.join().unwrap(), ll.join().unwrap());
+    // 3 s at 30 fps: one VMC bundle per face frame and per body frame, one Live Link packet per face frame.
+    assert_eq!((vmc.len(), ll.len()), (180, 90), "{}", r.stdout);
+    assert!(vmc.iter().all(|p| p.starts_with(b"#bundle\0")), "VMC datagrams are OSC bundles");
+    assert!(vmc.iter().any(|p| p.windows(19).any(|w| w == b"/VMC/Ext/Blend/Val\0")));
+    assert!(vmc.iter().any(|p| p.windows(18).any(|w| w == b"/VMC/Ext/Bone/Pos\0")));
+    assert!(ll.iter().all(|p| p.windows(6).any(|w| w == b"tester")), "the Live Link subject is in every packet");
+    assert!(r.stdout.contains("latency: face p50") && r.stdout.contains("body p50"), "{}", r.stdout);
+    let page = std::fs::read_to_string(&viewer).unwrap();
+    let port = r.stdout.split("ws://127.0.0.1:").nth(1).and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next()).unwrap();
+    assert!(port != "0" && page.contains(&format!("ws://127.0.0.1:{port}")), "the page connects to the bound port");
+    let (take, _) = unigesture_motion::Bvh::read(out.join("2_scott_0_1_1.bvh")).unwrap();
+    assert_eq!(take.frames, 90);
+    assert!(out.join("2_scott_0_1_1_face.json").is_file());
+
+    // Raw PCM on stdin (the take's samples at 48 kHz, stereo) gives the same number of frames.
+    let wav = unigesture_audio::load_speech(&f.speech).unwrap().0;
+    let wav48 = unigesture_audio::resample(&wav, 48_000).unwrap();
+    let pcm: Vec<u8> = wav48.samples.iter().flat_map(|&x| ((x * 32767.0) as i16).to_le_bytes().repeat(2)).collect();
+    let out2 = d.path().join("stdin");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_unigesture"))
+        .args(["live", "--stdin", "48000:2", "--steps", "1", "--out", s(&out2)])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    use std::io::Write;
+    child.stdin.take().unwrap().write_all(&pcm).unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (take, _) = unigesture_motion::Bvh::read(out2.join("live.bvh")).unwrap();
+    assert!((take.frames as i64 - 90).abs() <= 1, "{} frames from stdin", take.frames);
+}
+
+#[test]
+fn live_refuses_bad_inputs_and_sinks() {
+    let f = fixture();
+    let d = tmp();
+    let speech = s(&f.speech);
+    fails(&cli(["live", "--input", speech, "--send", "osc=9000"]), &["unknown sink", "osc=9000"]);
+    fails(&cli(["live", "--input", speech, "--viewer", "x.html"]), &["--viewer needs a ws sink"]);
+    fails(&cli(["live", "--stdin", "fast"]), &["--stdin \"fast\"", "RATE[:CHANNELS]"]);
+    fails(&cli(["live", "--input", speech, "--body-chunk", "3"]), &["--body-chunk 3"]);
+    fails(&cli(["live", "--input", speech, "--style", "nobody"]), &["unknown style"]);
+    let not_audio = d.path().join("notes.wav");
+    std::fs::write(&not_audio, "these are notes, not audio").unwrap();
+    fails(&cli(["live", "--input", s(&not_audio)]), &["notes.wav"]);
+    fails(&cli(["live", "--input", s(&d.path().join("missing.wav"))]), &["missing.wav"]);
+    // A port that is taken: the ws sink names it.
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port();
+    fails(&cli(["live", "--input", speech, "--send", &format!("ws={port}")]), &[&format!("127.0.0.1:{port}")]);
+    #[cfg(not(feature = "mic"))]
+    fails(&cli(["live"]), &["--input FILE", "--features mic"]);
 }

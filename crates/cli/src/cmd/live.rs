@@ -126,7 +126,9 @@ fn print_latency(lat: &LatencyRecorder) -> String {
     [Part::Face, Part::Body]
         .iter()
         .map(|&p| match lat.summary(p) {
-            Some(s) => format!("{} p50 {:.0} ms p95 {:.0} ms max {:.0} ms ({} frames)", p.name(), s.p50 * 1e3, s.p95 * 1e3, s.max * 1e3, s.count),
+            Some(s) => {
+                format!("{} p50 {:.0} ms p95 {:.0} ms max {:.0} ms ({} frames)", p.name(), s.p50 * 1e3, s.p95 * 1e3, s.max * 1e3, s.count)
+            }
             None => format!("{}: no frames yet", p.name()),
         })
         .collect::<Vec<_>>()
@@ -161,22 +163,37 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let info = LiveInfo::beat(fps);
     let joints = info.skeleton.num_joints();
     if g.bundle().body_config.pose_dim != unigesture_motion::body_dim(joints) {
-        bail!("the bundle's body has {} values per frame; live sinks need the {joints}-joint BEAT skeleton", g.bundle().body_config.pose_dim);
+        bail!(
+            "the bundle's body has {} values per frame; live sinks need the {joints}-joint BEAT skeleton",
+            g.bundle().body_config.pose_dim
+        );
     }
     let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+    let mut ws_addr = None;
     for spec in &args.send {
-        let mut s = unigesture_live::sink_from_spec(spec, &args.subject)?;
+        // The WebSocket sink is built here to learn the port it bound (`ws=0`: any free one).
+        let mut s: Box<dyn Sink> = match spec.trim().strip_prefix("ws").filter(|r| r.is_empty() || r.starts_with('=')) {
+            Some(rest) => {
+                let addr = unigesture_live::resolve_addr("ws", rest.strip_prefix('='), unigesture_live::WS_DEFAULT)?;
+                let mut ws = unigesture_live::WsSink::new(addr);
+                ws.start(&info)?;
+                let bound = ws.local_addr().unwrap_or(addr);
+                println!("sending: ws://{bound} (WebSocket JSON)");
+                ws_addr.get_or_insert(bound);
+                sinks.push(Box::new(ws));
+                continue;
+            }
+            None => unigesture_live::sink_from_spec(spec, &args.subject)?,
+        };
         s.start(&info)?;
         println!("sending: {}", s.name());
         sinks.push(s);
     }
     if let Some(path) = &args.viewer {
-        let ws = args.send.iter().find_map(|s| s.trim().strip_prefix("ws")).map(|a| a.trim_start_matches('='));
-        let Some(ws) = ws else { bail!("--viewer needs a ws sink (--send ws[=ADDR]) for the page to connect to") };
-        let addr = unigesture_live::resolve_addr("ws", Some(ws).filter(|a| !a.is_empty()), unigesture_live::WS_DEFAULT)?;
-        let page = unigesture_export::html::live_viewer_html(&format!("ws://{addr}"), "unigesture live");
+        let Some(addr) = ws_addr else { bail!("--viewer needs a ws sink (--send ws[=ADDR]) for the page to connect to") };
+        let page = unigesture_export::live_viewer_html(&format!("ws://{addr}"), "unigesture live")?;
         unigesture_io::write_atomic(path, &page)?;
-        println!("viewer: {} (open it in a browser)", path.display());
+        println!("viewer: {} (open it in a browser; it connects to ws://{addr})", path.display());
     }
 
     let (blocks, stem, file_audio, _device) = source(&args)?;
