@@ -9,7 +9,8 @@
 //!         [e − face_context, e + face_lookahead) → frames [face_next, e) final     F̂
 //!   body: whenever N_live frames of features past the chunk start exist, ChunkSampler (seed
 //!         frames and Transformer-XL memory carried, as offline) → N_live − N_seed frames final B̂
-//!   fusion: the VQ-VAE on [b − fusion_context − run, b) of (F̂, B̂) as each body run is final;
+//!   fusion: the VQ-VAE on [b − fusion_context − run, b) of (F̂, B̂) as each body run is final,
+//!         the last `fusion_lookahead` frames held back and cross-faded with the next window;
 //!         its body part is the body sent (its face part is not: the face goes out earlier, F̂)
 //! ```
 //! - **Features** need `ReceptiveField::after` samples past a frame (mel: YIN's half frame,
@@ -26,7 +27,9 @@
 //!   seed frames and memory carry over exactly as offline). `body_chunk = chunk_len` reproduces
 //!   the offline sampler on the streamed features exactly (tested).
 //! - **Fusion**: the VQ-VAE is a non-causal convolution network; live it sees `fusion_context`
-//!   past frames and no future ones (its window ends at the last final body frame).
+//!   past frames and `fusion_lookahead` future ones (default 2): each window's last frames are
+//!   held back and cross-faded with the next window, since fusing each run on its own made the
+//!   output jump at run boundaries (jerk 4.5× offline's on 8 synthetic takes; 1.9× with the fade).
 //!
 //! Randomness: one noise stream seeded by `seed`, drawn chunk by chunk as offline; the same
 //! audio, cut into any pieces, gives the same frames (tested).
@@ -69,6 +72,9 @@ pub struct LiveOptions {
     pub body_chunk: Option<usize>,
     /// Past frames the fusion network sees with each body run.
     pub fusion_context: usize,
+    /// Fused frames held back per run and cross-faded with the next run's window (latency:
+    /// each is 1/fps on the body).
+    pub fusion_lookahead: usize,
 }
 
 impl Default for LiveOptions {
@@ -84,6 +90,7 @@ impl Default for LiveOptions {
             face_hop: 1,
             body_chunk: None,
             fusion_context: 32,
+            fusion_lookahead: 2,
         }
     }
 }
@@ -181,8 +188,12 @@ pub struct LiveSession<'g> {
     body_hat: History,
     /// Ends of the body runs made final and not yet handed out, in order.
     body_runs: VecDeque<usize>,
-    /// First body frame not yet handed out (fusion waits for F̂ of its window).
+    /// First body frame not yet fused (fusion waits for F̂ of its window).
     fused_next: usize,
+    /// First body frame not yet handed out (`fused_next` minus the held-back frames).
+    body_out: usize,
+    /// The held-back frames of the last fusion window: first frame, fused values (normalised).
+    fusion_tail: Option<(usize, Vec<f32>)>,
 }
 
 impl Generator {
@@ -238,6 +249,8 @@ impl Generator {
             body_hat: History::new(b.body_config.pose_dim),
             body_runs: Default::default(),
             fused_next: 0,
+            body_out: 0,
+            fusion_tail: None,
         })
     }
 }
@@ -254,7 +267,8 @@ impl<'g> LiveSession<'g> {
         let feat = |s: &FeatureStream| s.receptive_field().after as f64 / SPEECH_RATE as f64;
         let face_feat = feat(&self.face_stream);
         let body_feat = self.body_stream.as_ref().map_or(face_feat, feat);
-        LookAhead { face_s: face_feat + self.opts.face_lookahead as f64 / fps, body_s: body_feat + self.n_live as f64 / fps }
+        let fusion = if self.opts.fusion { self.opts.fusion_lookahead } else { 0 };
+        LookAhead { face_s: face_feat + self.opts.face_lookahead as f64 / fps, body_s: body_feat + (self.n_live + fusion) as f64 / fps }
     }
 
     /// Samples received so far.
@@ -290,7 +304,7 @@ impl<'g> LiveSession<'g> {
         let mut out = LiveFrames::default();
         self.face_step(finished, &mut out)?;
         self.body_step(finished)?;
-        self.fusion_step(&mut out)?;
+        self.fusion_step(finished, &mut out)?;
         // Features no part will read again.
         let face_keep = self.face_next.saturating_sub(self.opts.face_context);
         if self.body_stream.is_some() {
@@ -383,8 +397,11 @@ impl<'g> LiveSession<'g> {
     }
 
     /// Body runs in the order the sampler made them final, each fused in its own call (window
-    /// `[run start − fusion_context, run end)`) once F̂ covers it: again a fixed schedule.
-    fn fusion_step(&mut self, out: &mut LiveFrames) -> Result<()> {
+    /// `[run start − fusion_context, run end)`) once F̂ covers it: again a fixed schedule. The
+    /// last `fusion_lookahead` frames of a window are held back and cross-faded with the next
+    /// window's values for them (which see further ahead), so the output does not jump where
+    /// one window hands over to the next; the end of the audio releases them.
+    fn fusion_step(&mut self, finished: bool, out: &mut LiveFrames) -> Result<()> {
         let b = &self.g.bundle;
         let (pd, fd) = (b.body_config.pose_dim, b.face_config.out_dim);
         let ds = b.vqvae_config.downsample.max(1);
@@ -393,26 +410,48 @@ impl<'g> LiveSession<'g> {
                 return Ok(());
             }
             self.body_runs.pop_front();
+            let last = finished && self.body_runs.is_empty() && self.body_next >= self.body_stream().ready();
             let from = self.fused_next;
-            let mut body = if self.opts.fusion {
-                let w0 = from.saturating_sub(self.opts.fusion_context);
+            let (body, release) = if self.opts.fusion {
+                let w0 = self.fusion_tail.as_ref().map_or(from, |t| t.0).saturating_sub(self.opts.fusion_context);
                 let w0 = (w0 - w0 % ds).max(self.body_hat.start).max(self.face_hat.start);
                 let t = end - w0;
                 let dev = &self.g.device;
                 let face = Tensor::<3>::from_data(TensorData::new(self.face_hat.range(w0, end).to_vec(), [1, t, fd]), dev);
                 let body = Tensor::<3>::from_data(TensorData::new(self.body_hat.range(w0, end).to_vec(), [1, t, pd]), dev);
                 let (fused, _) = split_motion(b.vqvae.fuse(face, body), pd);
-                to_vec(fused)?[(from - w0) * pd..].to_vec()
+                let fused = to_vec(fused)?;
+                // Frames [start, end) of this window; the held-back ones fade in from the last.
+                let start = self.fusion_tail.as_ref().map_or(from, |t| t.0);
+                let mut v = fused[(start - w0) * pd..].to_vec();
+                if let Some((_, prev)) = self.fusion_tail.take() {
+                    let k = prev.len() / pd;
+                    for j in 0..k {
+                        let w = (j + 1) as f32 / (k + 1) as f32;
+                        for (x, p) in v[j * pd..(j + 1) * pd].iter_mut().zip(&prev[j * pd..(j + 1) * pd]) {
+                            *x = (1.0 - w) * p + w * *x;
+                        }
+                    }
+                }
+                let hold = if last { 0 } else { self.opts.fusion_lookahead.min(end - start) };
+                let release = end - hold;
+                if hold > 0 {
+                    self.fusion_tail = Some((release, v[(release - start) * pd..].to_vec()));
+                }
+                v.truncate((release - start) * pd);
+                (v, (start, release))
             } else {
-                self.body_hat.range(from, end).to_vec()
+                (self.body_hat.range(from, end).to_vec(), (from, end))
             };
+            let mut body = body;
             b.body_stats.denormalise(&mut body).map_err(|e| stage("body", e))?;
             for (k, frame) in body.chunks_exact(pd).enumerate() {
-                out.body.push(LiveBody { index: from + k, features: frame.to_vec() });
+                out.body.push(LiveBody { index: release.0 + k, features: frame.to_vec() });
             }
             self.fused_next = end;
+            self.body_out = release.1;
             // Keep what the next window reads (a multiple of the downsampling below it).
-            let keep = end.saturating_sub(self.opts.fusion_context + ds);
+            let keep = release.1.saturating_sub(self.opts.fusion_context + ds);
             self.face_hat.forget_before(keep);
             self.body_hat.forget_before(keep);
         }
@@ -519,7 +558,7 @@ pub fn drive(
                 let out = session.push(&block.samples)?;
                 emit(out, &clock).map_err(GenerateError::Emit)?;
                 // Arrivals the frames still to come may need.
-                clock.forget_before_frame(session.face_next.min(session.fused_next));
+                clock.forget_before_frame(session.face_next.min(session.body_out));
             }
             Ok(Err(e)) => break LiveEnd::SourceFailed(e.to_string()),
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}

@@ -88,7 +88,7 @@ fn frames_follow_the_audio_within_their_look_ahead() {
             assert!(body_done as f64 / fps >= heard - look.body_s - body_stride - slack, "body at {body_done} after {heard:.3} s");
         }
     }
-    assert!(look.face_s < 0.11 && look.body_s < 0.4, "{look:?}");
+    assert!(look.face_s < 0.11 && look.body_s < 0.45, "{look:?}");
 }
 
 #[test]
