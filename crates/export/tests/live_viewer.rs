@@ -287,3 +287,54 @@ fn live_page_reports_a_message_that_breaks_the_protocol_in_chromium() {
     let (ok, s) = b.wait_for_status(Duration::from_secs(15), "failed", |_, s| s.starts_with("error:"));
     assert!(!ok && s.contains("'positions' must be an array of 225 values, got 3"), "{s}");
 }
+
+/// The real sink of `unigesture live` (`unigesture_live::WsSink`) as the server: what it sends is
+/// what the page draws (the tests above use the test's own encoder of the same protocol).
+#[test]
+fn live_page_draws_what_the_live_sink_sends_in_chromium() {
+    use unigesture_live::{BodyFrame, FaceFrame, LiveInfo, Sink, WsSink};
+    let Some(bin) = chromium() else { return };
+    let info = LiveInfo::beat(30.0);
+    let mut sink = WsSink::new("127.0.0.1:0".parse().unwrap());
+    sink.start(&info).unwrap();
+    let port = sink.local_addr().unwrap().port();
+    let dir = tmp();
+    let url = format!("file://{}?ws=ws://127.0.0.1:{port}", live_page(&dir).display());
+    let mut b = Browser::open(&bin, &url);
+    let fig = b.rect("fig");
+    let stop = Arc::new(AtomicBool::new(false));
+    let pusher = {
+        let (stop, skel) = (stop.clone(), info.skeleton.clone());
+        std::thread::spawn(move || {
+            let (ra, head) = (skel.joint_index("RightArm").unwrap(), skel.joint_index("Head").unwrap());
+            let start = Instant::now();
+            let mut f = 0usize;
+            while !stop.load(Ordering::Relaxed) && f < 900 {
+                let t = f as f64 / 30.0;
+                let mut rotations = vec![IDENTITY; skel.num_joints()];
+                rotations[ra] = axis_rotation(2, 1.2 * (2.5 * t).sin());
+                rotations[head] = axis_rotation(1, 0.4 * (1.5 * t).sin());
+                let weights = ARKIT_51.iter().map(|&n| if n == "jawOpen" { (t as f32).fract() } else { 0.1 }).collect();
+                sink.face(&FaceFrame { index: f, time_s: t, weights }).unwrap();
+                sink.body(&BodyFrame { index: f, time_s: t, root: [0.0, 100.0, 0.0], rotations }).unwrap();
+                f += 1;
+                std::thread::sleep((start + Duration::from_millis(FRAME_MS * f as u64)).saturating_duration_since(Instant::now()));
+            }
+            sink.finish().unwrap();
+            sink.stats()
+        })
+    };
+    b.wait_for_status(Duration::from_secs(15), "live with frames", |_, s| num(s, "body") >= 5 && num(s, "face") >= 5);
+    let shot1 = b.screenshot();
+    std::thread::sleep(Duration::from_millis(800));
+    let shot2 = b.screenshot();
+    let (ok, s) = b.status();
+    stop.store(true, Ordering::Relaxed);
+    let (_, ended) = b.wait_for_status(Duration::from_secs(10), "ended", |ok, s| ok && status_field(s, "state") == Some("ended"));
+    let stats = pusher.join().unwrap();
+    assert!(b.errors.is_empty(), "script errors: {:#?}", b.errors);
+    assert!(ok && status_field(&s, "state") == Some("live"), "{s}");
+    assert!(not_blank(&shot2, fig) > 500, "the figure is not drawn");
+    assert!(changed_pixels(&shot1, &shot2, fig) > 200, "the figure did not move");
+    assert_eq!(num(&ended, "body_frame") + 1, stats.frames as i64 / 2, "the page saw the last frame sent: {ended} / {stats}");
+}
