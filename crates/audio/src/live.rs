@@ -232,13 +232,13 @@ mod mic {
         };
         let stream = match config.sample_format() {
             cpal::SampleFormat::F32 => device.build_input_stream(
-                config.clone().into(),
+                config.into(),
                 move |d: &[f32], _| deliver(d.chunks(channels).map(|f| f.iter().sum::<f32>() / channels as f32).collect()),
                 on_error,
                 None,
             ),
             cpal::SampleFormat::I16 => device.build_input_stream(
-                config.clone().into(),
+                config.into(),
                 move |d: &[i16], _| {
                     deliver(d.chunks(channels).map(|f| f.iter().map(|&s| s as f32 / 32768.0).sum::<f32>() / channels as f32).collect())
                 },

@@ -78,12 +78,23 @@ pub struct Args {
     pub gen: GenArgs,
 }
 
-fn source(args: &Args) -> anyhow::Result<(AudioBlocks, String, Option<unigesture_audio::Waveform>, Option<Box<dyn std::any::Any>>)> {
+/// The audio source of a run.
+struct Input {
+    blocks: AudioBlocks,
+    /// Names the `--out` files.
+    stem: String,
+    /// The whole input when it is a file (for the viewer page of `--out`).
+    audio: Option<unigesture_audio::Waveform>,
+    /// Keeps the microphone recording while alive.
+    _device: Option<Box<dyn std::any::Any>>,
+}
+
+fn source(args: &Args) -> anyhow::Result<Input> {
     if let Some(path) = &args.input {
         let (wav, _) = unigesture_audio::load_speech(path)?;
         let blocks = unigesture_audio::live::paced_file(&wav, args.speed).with_context(|| format!("playing {}", path.display()))?;
         let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "live".into());
-        return Ok((blocks, stem, Some(wav), None));
+        return Ok(Input { blocks, stem, audio: Some(wav), _device: None });
     }
     if let Some(spec) = &args.stdin {
         let (rate, channels) = match spec.split_once(':') {
@@ -96,20 +107,21 @@ fn source(args: &Args) -> anyhow::Result<(AudioBlocks, String, Option<unigesture
         if rate == 0 || channels == 0 {
             bail!("--stdin {spec:?}: the rate and channel count must be positive");
         }
-        return Ok((unigesture_audio::live::pcm_reader(std::io::stdin(), rate, channels, "stdin")?, "live".into(), None, None));
+        let blocks = unigesture_audio::live::pcm_reader(std::io::stdin(), rate, channels, "stdin")?;
+        return Ok(Input { blocks, stem: "live".into(), audio: None, _device: None });
     }
     microphone()
 }
 
 #[cfg(feature = "mic")]
-fn microphone() -> anyhow::Result<(AudioBlocks, String, Option<unigesture_audio::Waveform>, Option<Box<dyn std::any::Any>>)> {
+fn microphone() -> anyhow::Result<Input> {
     let (stream, blocks) = unigesture_audio::live::microphone()?;
     println!("input: the default microphone");
-    Ok((blocks, "live".into(), None, Some(Box::new(stream))))
+    Ok(Input { blocks, stem: "live".into(), audio: None, _device: Some(Box::new(stream)) })
 }
 
 #[cfg(not(feature = "mic"))]
-fn microphone() -> anyhow::Result<(AudioBlocks, String, Option<unigesture_audio::Waveform>, Option<Box<dyn std::any::Any>>)> {
+fn microphone() -> anyhow::Result<Input> {
     bail!(
         "no input: give --input FILE or --stdin RATE[:CHANNELS]; the microphone needs a binary built with \
          `--features mic` (cargo build --release -p unigesture-cli --features mic; on Linux it needs libasound2-dev)"
@@ -196,7 +208,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("viewer: {} (open it in a browser; it connects to ws://{addr})", path.display());
     }
 
-    let (blocks, stem, file_audio, _device) = source(&args)?;
+    let input = source(&args)?;
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
@@ -207,7 +219,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut lat = LatencyRecorder::new();
     let mut last_stats = Instant::now();
     let t0 = Instant::now();
-    let end = drive(&mut session, &blocks, &stop, |frames, clock| {
+    let end = drive(&mut session, &input.blocks, &stop, |frames, clock| {
         for f in &frames.face {
             let frame = FaceFrame { index: f.index, time_s: f.index as f64 / fps, weights: f.weights.clone() };
             for s in sinks.iter_mut() {
@@ -252,9 +264,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!("--out: nothing was generated, nothing written");
         } else {
             let gen = session.assemble(&faces, &bodies)?;
-            let audio = file_audio.as_ref().map(|w| unigesture_audio::resample(w, unigesture_generate::SPEECH_RATE)).transpose()?;
+            let audio = input.audio.as_ref().map(|w| unigesture_audio::resample(w, unigesture_generate::SPEECH_RATE)).transpose()?;
             let meta = json!({"live": {"options": format!("{:?}", session.options()), "stopped": end != LiveEnd::Finished}, "bundle": bundle_meta(&g)});
-            let written = write_result(dir, &stem, &gen, audio.as_ref(), meta, &OutputOptions::default(), None)?;
+            let written = write_result(dir, &input.stem, &gen, audio.as_ref(), meta, &OutputOptions::default(), None)?;
             for p in written {
                 println!("wrote {}", p.display());
             }
