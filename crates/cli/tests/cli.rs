@@ -745,3 +745,27 @@ fn live_refuses_bad_inputs_and_sinks() {
     #[cfg(not(feature = "mic"))]
     fails(&cli(["live"]), &["--input FILE", "--features mic"]);
 }
+
+#[test]
+fn live_stops_on_ctrl_c_and_writes_what_it_made() {
+    let f = fixture();
+    let d = tmp();
+    let out = d.path().join("stopped");
+    let child = Command::new(env!("CARGO_BIN_EXE_unigesture"))
+        .args(["live", "--input", s(&f.speech), "--steps", "1", "--out", s(&out)])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The 3-s take plays in real time: interrupt it half way.
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let killed = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(killed.success());
+    let o = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("stopped (Ctrl-C)"), "{stdout}");
+    let (take, _) = unigesture_motion::Bvh::read(out.join("2_scott_0_1_1.bvh")).unwrap();
+    assert!(take.frames > 10 && take.frames < 90, "{} frames written after the interrupt", take.frames);
+    assert!(out.join("2_scott_0_1_1_face.json").is_file());
+}

@@ -174,3 +174,30 @@ fn drive_runs_a_paced_file_to_the_end_and_assembles_the_animation() {
     let mut s = g.live(opts()).unwrap();
     assert_eq!(drive(&mut s, &blocks, &AtomicBool::new(true), |_, _| Ok(())).unwrap(), LiveEnd::Stopped);
 }
+
+#[test]
+fn a_source_that_fails_ends_the_run_with_its_message_after_the_frames_it_gave() {
+    use std::sync::atomic::AtomicBool;
+    use unigesture_audio::live::AudioBlock;
+    use unigesture_generate::live::{drive, LiveEnd};
+    let g = generator();
+    let (tx, rx) = std::sync::mpsc::sync_channel(16);
+    for c in speechy(1.0).chunks(1600) {
+        tx.send(Ok(AudioBlock { samples: c.to_vec(), available_at: std::time::Instant::now() })).unwrap();
+    }
+    tx.send(Err(unigesture_audio::AudioError::Corrupt { name: "microphone".into(), reason: "device unplugged".into() })).unwrap();
+    let mut s = g.live(opts()).unwrap();
+    let (mut face, mut body) = (0, 0);
+    let end = drive(&mut s, &rx, &AtomicBool::new(false), |f, _| {
+        face += f.face.len();
+        body += f.body.len();
+        Ok(())
+    })
+    .unwrap();
+    match end {
+        LiveEnd::SourceFailed(m) => assert!(m.contains("microphone") && m.contains("device unplugged"), "{m}"),
+        other => panic!("{other:?}"),
+    }
+    // The audio that arrived before the failure is animated to its end.
+    assert_eq!((face, body), (30, 30));
+}
