@@ -145,7 +145,7 @@ impl Animation<'_> {
 
     /// Head yaw, pitch, roll (radians) per frame for the Live Link CSV: the head joint's
     /// rotation relative to the root, `G_root⁻¹ · G_head`, as Y-X-Z Euler angles.
-    fn head_rotations(&self, skel: &Skeleton) -> Option<Vec<[f32; 3]>> {
+    pub fn head_rotations(&self, skel: &Skeleton) -> Option<Vec<[f32; 3]>> {
         let head = skel.joint_index("Head")?;
         let nj = skel.num_joints();
         let b = self.body;

@@ -123,3 +123,18 @@ pub fn demo_generator_on(device: &burn::prelude::Device) -> Result<Generator, Ge
     g.label = format!("embedded demo bundle {}", &digest()[..16]);
     Ok(g)
 }
+
+/// The demo bundle read from memory ([`unigesture_io::memory`]), without writing the cache
+/// folder: for targets without a file system (the WebAssembly build). The same files, the same
+/// [`Bundle::load`].
+pub fn demo_bundle_in_memory(device: &burn::prelude::Device) -> Result<Bundle, GenerateError> {
+    if !available() {
+        return Err(GenerateError::Bundle {
+            dir: PathBuf::from("assets/demo/bundle"),
+            problem: "this build has no embedded demo bundle".into(),
+        });
+    }
+    let root = PathBuf::from(format!("/embedded/demo-bundle-{}", &digest()[..16]));
+    unigesture_io::memory::mount(&root, files());
+    Ok(Bundle::load(&root, device)?)
+}

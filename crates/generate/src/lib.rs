@@ -54,7 +54,8 @@ pub mod output;
 pub mod shard;
 
 use std::path::PathBuf;
-use std::time::Instant;
+// web_time: std::time on native, the browser clock on wasm32 (where std::time::Instant panics).
+use web_time::Instant;
 
 use burn::prelude::*;
 use burn::tensor::TensorData;

@@ -3,7 +3,8 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
+// web_time: std::time on native, the browser clock on wasm32 (where std::time::Instant panics).
+use web_time::Instant;
 
 use serde_json::{json, Value};
 use unigesture_audio::Waveform;

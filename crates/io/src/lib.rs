@@ -8,6 +8,7 @@
 //! never leaves a truncated checkpoint or output behind.
 
 pub mod alloc;
+pub mod memory;
 pub mod raster;
 
 use std::fs::{self, File};
@@ -31,14 +32,25 @@ impl IoError {
     }
 }
 
-/// Read a whole file, naming it in the error.
+/// Read a whole file (or a [`memory`]-mounted one), naming it in the error.
 pub fn read(path: &Path) -> Result<Vec<u8>, IoError> {
+    if let Some(b) = memory::lookup(path) {
+        return Ok(b.to_vec());
+    }
     fs::read(path).map_err(|e| IoError::new(path, e))
 }
 
-/// Read a whole UTF-8 file, naming it in the error.
+/// Read a whole UTF-8 file (or a [`memory`]-mounted one), naming it in the error.
 pub fn read_to_string(path: &Path) -> Result<String, IoError> {
+    if let Some(b) = memory::lookup(path) {
+        return String::from_utf8(b.to_vec()).map_err(|e| IoError::new(path, io::Error::new(io::ErrorKind::InvalidData, e)));
+    }
     fs::read_to_string(path).map_err(|e| IoError::new(path, e))
+}
+
+/// Whether `path` is a file on disk or [`memory`]-mounted.
+pub fn is_file(path: &Path) -> bool {
+    memory::lookup(path).is_some() || path.is_file()
 }
 
 /// Write `bytes` to `path` atomically (temp file + rename). Parent folders are created.

@@ -182,7 +182,7 @@ impl Bundle {
         // Networks are initialised (drawing random weights) before their weights are loaded.
         let _guard = crate::backend_rng_lock();
         let mp = dir.join(BUNDLE_FILE);
-        if !mp.is_file() {
+        if !unigesture_io::is_file(&mp) {
             return Err(BundleError::part(dir, "no bundle.json: not a model bundle (see `unigesture train bundle`)"));
         }
         let meta: BundleMeta =

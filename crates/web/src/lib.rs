@@ -1,0 +1,116 @@
+//! unigesture-web: the inference path for the browser — the embedded demo bundle on burn's CPU
+//! backend (`flex`) compiled to `wasm32-unknown-unknown`, behind a small wasm-bindgen API.
+//!
+//! Status (tracker issue 15): the library builds for wasm32 and is tested natively; the page,
+//! the Web Worker, the site script and the headless-Chromium tests are not written yet.
+//!
+//! - [`Animator::new`]: the demo bundle read from memory (`unigesture_io::memory`: no file
+//!   system in a browser tab), the same `Bundle::load` as everywhere.
+//! - [`Animator::animate`]: mono samples at any rate (the page decodes the file with the
+//!   browser's own decoders) → the same `Generator::generate` as the native binary → the BVH
+//!   text, the BEAT face JSON and the ARKit CSV, as the native files would hold them.
+
+#![forbid(unsafe_code)]
+
+use burn::prelude::Device;
+use unigesture_audio::Waveform;
+use unigesture_generate::{embedded, GenerateOptions, Generated, Generator, Sampler};
+use wasm_bindgen::prelude::*;
+
+/// The generator around the embedded demo bundle.
+#[wasm_bindgen]
+pub struct Animator {
+    g: Generator,
+}
+
+/// What [`Animator::animate`] made: the files' contents.
+#[wasm_bindgen(getter_with_clone)]
+pub struct Animation {
+    pub frames: usize,
+    pub fps: f64,
+    pub bvh: String,
+    pub face_json: String,
+    pub arkit_csv: String,
+}
+
+fn js(e: impl std::fmt::Display) -> JsError {
+    JsError::new(&e.to_string())
+}
+
+/// The files of `gen`, as `unigesture generate` writes them.
+pub fn files(gen: &Generated) -> Result<(String, String, String), String> {
+    let template = unigesture_motion::beat_bvh();
+    let bvh = gen.body.to_bvh(&template).map_err(|e| e.to_string())?.to_bvh_string();
+    let face_json = unigesture_face::beat_json_string(&gen.face).map_err(|e| e.to_string())?;
+    let skel = unigesture_motion::Skeleton::from_bvh(&template);
+    let anim = unigesture_export::Animation {
+        template: &template,
+        body: &gen.body,
+        face: Some(&gen.face),
+        audio: None,
+        meta: serde_json::Value::Null,
+    };
+    let head = anim.head_rotations(&skel).filter(|h| h.len() == gen.face.frames);
+    let arkit_csv = unigesture_face::arkit_csv_string(&gen.face, head.as_deref()).map_err(|e| e.to_string())?;
+    Ok((bvh, face_json, arkit_csv))
+}
+
+#[wasm_bindgen]
+impl Animator {
+    /// Load the embedded demo bundle.
+    #[wasm_bindgen(constructor)]
+    pub fn new() -> Result<Animator, JsError> {
+        let dev = Device::flex();
+        let bundle = embedded::demo_bundle_in_memory(&dev).map_err(js)?;
+        let mut g = Generator::new_on(bundle, &dev).map_err(js)?;
+        g.label = "embedded demo bundle".into();
+        Ok(Animator { g })
+    }
+
+    /// The style table (speaker keys).
+    pub fn styles(&self) -> Vec<String> {
+        self.g.styles().to_vec()
+    }
+
+    /// Animate `samples` (mono, `rate` Hz) with style `style` (an index, id or name), noise
+    /// seed `seed` and `steps` DDIM steps.
+    pub fn animate(&self, samples: Vec<f32>, rate: u32, style: &str, seed: u64, steps: usize) -> Result<Animation, JsError> {
+        if rate == 0 {
+            return Err(js("sample rate 0"));
+        }
+        let style = self.g.resolve_style(style).map_err(js)?;
+        let opts = GenerateOptions { style, seed, sampler: Sampler::Ddim { steps, eta: 0.0 }, ..GenerateOptions::default() };
+        let gen = self.g.generate(&Waveform::new(samples, rate), &opts).map_err(js)?;
+        let (bvh, face_json, arkit_csv) = files(&gen).map_err(js)?;
+        Ok(Animation { frames: gen.frames, fps: gen.fps, bvh, face_json, arkit_csv })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn speechy(seconds: f64, rate: u32) -> Vec<f32> {
+        (0..(seconds * rate as f64) as usize)
+            .map(|i| {
+                let t = i as f32 / rate as f32;
+                ((t * 4.0).sin() * 0.5 + 0.5).powi(3) * (std::f32::consts::TAU * (120.0 + 40.0 * (t * 1.7).sin()) * t).sin()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_in_memory_demo_bundle_animates_as_the_native_generator_does() {
+        let a = Animator::new().map_err(|_| "animator").unwrap();
+        let out = a.animate(speechy(2.0, 44_100), 44_100, "0", 3, 2).map_err(|_| "animate").unwrap();
+        assert_eq!((out.frames, out.fps), (60, 30.0));
+        // The native path: the bundle written to its cache folder and loaded from disk.
+        let native = embedded::demo_generator().unwrap();
+        let opts = GenerateOptions { seed: 3, sampler: Sampler::Ddim { steps: 2, eta: 0.0 }, ..GenerateOptions::default() };
+        let gen = native.generate(&Waveform::new(speechy(2.0, 44_100), 44_100), &opts).unwrap();
+        let (bvh, face_json, csv) = files(&gen).unwrap();
+        assert!(out.bvh == bvh && out.face_json == face_json && out.arkit_csv == csv, "in-memory and on-disk bundles differ");
+        let (parsed, _) = unigesture_motion::Bvh::parse(&out.bvh, "web.bvh").unwrap();
+        assert_eq!(parsed.frames, 60);
+    }
+}
