@@ -80,6 +80,9 @@ pub enum GenerateError {
     /// The bundle cannot be used (missing part, unknown feature spec, inconsistent widths).
     #[error("model bundle {}: {problem}", dir.display())]
     Bundle { dir: PathBuf, problem: String },
+    /// The bundle names an audio front end or encoder that cannot be built.
+    #[error("model bundle {}: {what}: {source}", dir.display())]
+    Encoder { dir: PathBuf, what: String, source: unigesture_encoders::EncoderError },
     /// A user option is invalid (style, emotion, steps, guidance, fps, trim range, shard).
     #[error("{0}")]
     Option(String),
@@ -87,8 +90,11 @@ pub enum GenerateError {
     #[error("{what}: {problem}")]
     Audio { what: String, problem: String },
     /// A stage failed on valid input (feature extraction, a network, the motion conversion).
-    #[error("{stage}: {problem}")]
-    Stage { stage: &'static str, problem: String },
+    #[error("{stage}: {source}")]
+    Stage { stage: &'static str, source: Box<dyn std::error::Error + Send + Sync> },
+    /// The metadata file just written does not parse back.
+    #[error("metadata: {}: {source}", path.display())]
+    Metadata { path: PathBuf, source: serde_json::Error },
     /// The consumer of live frames failed (`live::drive`'s `emit`, e.g. a sink).
     #[error("sending frames: {0}")]
     Emit(#[source] Box<dyn std::error::Error + Send + Sync>),
@@ -102,8 +108,10 @@ pub enum GenerateError {
 
 type Result<T> = std::result::Result<T, GenerateError>;
 
-fn stage(stage: &'static str, e: impl std::fmt::Display) -> GenerateError {
-    GenerateError::Stage { stage, problem: e.to_string() }
+/// A stage's failure, keeping its error as the source (a message the stage composes itself
+/// becomes a plain string error).
+fn stage(stage: &'static str, e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> GenerateError {
+    GenerateError::Stage { stage, source: e.into() }
 }
 
 /// Options of one generation.
@@ -212,8 +220,11 @@ pub struct Generator {
 }
 
 fn front(bundle: &Bundle, spec: &str, device: &Device) -> Result<Box<dyn AudioFeatures>> {
-    unigesture_encoders::from_spec_on(spec, device)
-        .map_err(|e| GenerateError::Bundle { dir: bundle.dir.clone(), problem: format!("audio features {spec:?}: {e}") })
+    unigesture_encoders::from_spec_on(spec, device).map_err(|source| GenerateError::Encoder {
+        dir: bundle.dir.clone(),
+        what: format!("audio features {spec:?}"),
+        source,
+    })
 }
 
 impl Generator {
@@ -234,7 +245,11 @@ impl Generator {
                     unigesture_encoders::ChunkConfig::default(),
                     &bundle.face_audio.spec,
                 )
-                .map_err(|e| GenerateError::Bundle { dir: bundle.dir.clone(), problem: format!("face encoder: {e}") })?,
+                .map_err(|source| GenerateError::Encoder {
+                    dir: bundle.dir.clone(),
+                    what: "face encoder".into(),
+                    source,
+                })?,
             ),
         };
         let body_front =
@@ -467,7 +482,7 @@ impl Generator {
 }
 
 fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
-    t.into_data().try_to_vec::<f32>().map_err(|e| stage("tensor to host", format!("{e:?}")))
+    t.into_data().try_to_vec::<f32>().map_err(|e| stage("tensor to host", e))
 }
 
 fn clamp01(v: &mut [f32]) {
@@ -522,8 +537,11 @@ pub fn random_bundle_on(
     use unigesture_models::bundle::{AudioPart, BundleMeta, PartInfo, BUNDLE_VERSION};
     use unigesture_models::stats::NormStats;
     let dir = PathBuf::from(format!("random:{spec}"));
-    let fe =
-        unigesture_encoders::from_spec_on(spec, dev).map_err(|e| GenerateError::Bundle { dir: dir.clone(), problem: e.to_string() })?;
+    let fe = unigesture_encoders::from_spec_on(spec, dev).map_err(|source| GenerateError::Encoder {
+        dir: dir.clone(),
+        what: format!("audio features {spec:?}"),
+        source,
+    })?;
     let a = fe.dim();
     face.audio_dim = a;
     face.n_styles = n_styles;

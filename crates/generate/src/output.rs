@@ -64,8 +64,8 @@ pub fn write_result(
     timings.export_s = t0.elapsed().as_secs_f64();
     // The export time is known only now: patch it into the metadata file written above.
     if let Some(p) = written.iter().find(|p| p.to_string_lossy().ends_with("_meta.json")) {
-        let mut v: Value = serde_json::from_slice(&unigesture_io::read(p)?)
-            .map_err(|e| GenerateError::Stage { stage: "metadata", problem: format!("{}: {e}", p.display()) })?;
+        let mut v: Value =
+            serde_json::from_slice(&unigesture_io::read(p)?).map_err(|source| GenerateError::Metadata { path: p.clone(), source })?;
         v["generation"] = generation(&timings);
         unigesture_io::write_atomic(p, serde_json::to_string_pretty(&v).expect("json").as_bytes())?;
     }

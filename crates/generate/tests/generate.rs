@@ -237,3 +237,16 @@ fn trimming_start_end() {
     let tiny = Waveform::new(vec![0.0; 100], 16_000);
     assert!(g.generate(&tiny, &fast(0)).unwrap_err().to_string().contains("shorter than one frame"));
 }
+
+#[test]
+fn a_stage_failure_keeps_its_error_as_the_source() {
+    let g = generator();
+    let mut wav = speech(1.0, 0);
+    wav.samples[100] = f32::NAN;
+    let e = g.generate(&wav, &fast(0)).unwrap_err();
+    assert!(matches!(e, unigesture_generate::GenerateError::Stage { stage: "audio features", .. }), "{e}");
+    let source = std::error::Error::source(&e).expect("the stage's error is kept");
+    assert!(source.downcast_ref::<unigesture_features::FeatureError>().is_some(), "{source:?}");
+    assert!(e.to_string().starts_with("audio features: "), "{e}");
+    assert!(e.to_string().contains("non-finite"), "{e}");
+}
