@@ -84,9 +84,17 @@ impl ArrayFile {
 /// Parse safetensors bytes (`path` only names the source in errors).
 pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<ArrayFile> {
     let bad = |reason: String| TrainError::Arrays { path: path.into(), reason };
-    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|source| TrainError::SafeTensors {
+        path: path.into(),
+        what: "not a safetensors file",
+        source,
+    })?;
     let metadata: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
-    let st = SafeTensors::deserialize(bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let st = SafeTensors::deserialize(bytes).map_err(|source| TrainError::SafeTensors {
+        path: path.into(),
+        what: "not a safetensors file",
+        source,
+    })?;
     let mut arrays = BTreeMap::new();
     for (name, view) in st.tensors() {
         if view.dtype() != Dtype::F32 {

@@ -19,7 +19,7 @@ use crate::tasks::face::ENCODER_INFO;
 use crate::tasks::fgd::POSITION_STATS;
 
 fn stats(path: &Path) -> Result<NormStats> {
-    NormStats::load(path).map_err(|e| TrainError::bundle(path, e))
+    NormStats::load(path).map_err(|source| TrainError::Stats { what: "bundle", path: path.into(), source })
 }
 
 /// The runs a bundle is assembled from.
@@ -118,7 +118,11 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
             let cfg_path = parts.face.join("config.json");
             let fc: FaceGeneratorConfig =
                 serde_json::from_slice(&unigesture_io::read(&cfg_path)?).map_err(|e| TrainError::parse(&cfg_path, e))?;
-            NormStats::identity(fc.audio_dim).save(&out.join("face/audio_stats.json")).map_err(|e| TrainError::bundle(out, e))?;
+            NormStats::identity(fc.audio_dim).save(&out.join("face/audio_stats.json")).map_err(|source| TrainError::Stats {
+                what: "bundle",
+                path: out.into(),
+                source,
+            })?;
             let spec = encoder_spec(&info.family, Path::new("face").join(ENCODER_DIR).as_path(), info.layer);
             PartInfo { audio_features: spec, dims: Dims { audio: fc.audio_dim, ..fi.dims } }
         }
@@ -128,8 +132,8 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
     copy(&parts.body.join("stats/audio.json"), &out.join("body/audio_stats.json"))?;
     copy(&parts.vqvae.join("config.json"), &out.join("vqvae/config.json"))?;
     copy(&parts.vqvae.join("model.safetensors"), &out.join("vqvae/model.safetensors"))?;
-    body_stats.save(&out.join("stats/body.json")).map_err(|e| TrainError::bundle(out, e))?;
-    face_stats.save(&out.join("stats/face.json")).map_err(|e| TrainError::bundle(out, e))?;
+    body_stats.save(&out.join("stats/body.json")).map_err(|source| TrainError::Stats { what: "bundle", path: out.into(), source })?;
+    face_stats.save(&out.join("stats/face.json")).map_err(|source| TrainError::Stats { what: "bundle", path: out.into(), source })?;
     let part = |i: &DataInfo| PartInfo { audio_features: i.audio_features.clone(), dims: i.dims };
     let fgd = match &parts.fgd {
         Some(run) => {

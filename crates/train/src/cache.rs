@@ -133,14 +133,14 @@ impl CacheStats {
 
     pub fn read(dir: &Path) -> Result<CacheStats> {
         let [b, f, a] = Self::paths(dir);
-        let load = |p: &Path| NormStats::load(p).map_err(|e| TrainError::cache(p, e));
+        let load = |p: &Path| NormStats::load(p).map_err(|source| TrainError::Stats { what: "cache", path: p.into(), source });
         Ok(CacheStats { body: load(&b)?, face: load(&f)?, audio: load(&a)? })
     }
 
     pub fn write(&self, dir: &Path) -> Result<()> {
         let [b, f, a] = Self::paths(dir);
         for (p, s) in [(b, &self.body), (f, &self.face), (a, &self.audio)] {
-            s.save(&p).map_err(|e| TrainError::cache(&p, e))?;
+            s.save(&p).map_err(|source| TrainError::Stats { what: "cache", path: p.clone(), source })?;
         }
         Ok(())
     }
@@ -202,7 +202,11 @@ pub fn write_take(path: &Path, a: &TakeArrays, metadata: &std::collections::BTre
     let views: Vec<(String, TensorView<'_>)> =
         bytes.iter().map(|(k, b, s, d)| (k.to_string(), TensorView::new(*d, s.clone(), b).expect("shape matches bytes"))).collect();
     let meta: std::collections::HashMap<String, String> = metadata.clone().into_iter().collect();
-    let out = safetensors::serialize(views, &Some(meta)).map_err(|e| TrainError::Arrays { path: path.into(), reason: e.to_string() })?;
+    let out = safetensors::serialize(views, &Some(meta)).map_err(|source| TrainError::SafeTensors {
+        path: path.into(),
+        what: "cannot serialise",
+        source,
+    })?;
     unigesture_io::write_atomic(path, &out)?;
     Ok(())
 }
@@ -213,7 +217,11 @@ pub fn write_take(path: &Path, a: &TakeArrays, metadata: &std::collections::BTre
 pub fn read_take(path: &Path, take_id: &str, spec: &str, dims: &Dims) -> Result<(TakeArrays, BTreeMap<String, String>)> {
     let bytes = unigesture_io::read(path)?;
     let bad = |reason: String| TrainError::Arrays { path: path.into(), reason };
-    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|source| TrainError::SafeTensors {
+        path: path.into(),
+        what: "not a safetensors file",
+        source,
+    })?;
     let md: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
     match md.get(META_SPEC) {
         Some(s) if s == spec => {}
@@ -223,7 +231,11 @@ pub fn read_take(path: &Path, take_id: &str, spec: &str, dims: &Dims) -> Result<
     if md.get(META_TAKE).map(String::as_str) != Some(take_id) {
         return Err(bad(format!("holds take {:?}, expected {take_id:?}", md.get(META_TAKE))));
     }
-    let st = SafeTensors::deserialize(&bytes).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let st = SafeTensors::deserialize(&bytes).map_err(|source| TrainError::SafeTensors {
+        path: path.into(),
+        what: "not a safetensors file",
+        source,
+    })?;
     let matrix = |name: &str, cols: usize| -> Result<Matrix> {
         let v = st.tensor(name).map_err(|_| bad(format!("no tensor named {name:?}")))?;
         match (v.dtype(), v.shape()) {
@@ -246,4 +258,21 @@ pub fn read_take(path: &Path, take_id: &str, spec: &str, dims: &Dims) -> Result<
     }
     let wave = w.data().chunks_exact(2).map(|c| i16::from_le_bytes([c[0], c[1]])).collect();
     Ok((TakeArrays { body, face, audio, wave }, md))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_corrupt_take_file_keeps_the_safetensors_error_as_the_source() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("take.safetensors");
+        std::fs::write(&p, b"not a safetensors file at all").unwrap();
+        let e = read_take(&p, "take", "mel", &Dims { body: 3, face: 2, audio: 1 }).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("take.safetensors") && msg.contains("not a safetensors file"), "{msg}");
+        let source = std::error::Error::source(&e).expect("the safetensors error is kept");
+        assert!(source.downcast_ref::<safetensors::SafeTensorError>().is_some(), "{source:?}");
+    }
 }

@@ -135,7 +135,7 @@ impl Loaded {
     /// Load the weights into `model` (built from the same config) and the moments into `optim`.
     pub fn apply<M: Module>(self, model: M, optim: ModuleOptimizer) -> Result<(M, ModuleOptimizer, TrainState)> {
         let path = self.dir.join("model.bpk");
-        let model = model.try_load_record(self.model).map_err(|e| TrainError::record(&path, format!("does not fit the model: {e}")))?;
+        let model = model.try_load_record(self.model).map_err(|e| TrainError::fit(&path, e))?;
         let optim = optim.load_record(self.optim);
         Ok((model, optim, self.state))
     }

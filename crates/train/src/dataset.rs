@@ -134,7 +134,11 @@ fn map_take(path: &Path, id: &str, spec: &str, frames: usize, samples: usize, di
     // SAFETY: cache files are only ever replaced by rename (unigesture_io::write_atomic), never
     // written in place, so the mapped bytes do not change under us.
     let map = unsafe { Mmap::map(&file) }.map_err(|e| unigesture_io::IoError::new(path, e))?;
-    let (_, header) = SafeTensors::read_metadata(&map).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let (_, header) = SafeTensors::read_metadata(&map).map_err(|source| TrainError::SafeTensors {
+        path: path.into(),
+        what: "not a safetensors file",
+        source,
+    })?;
     let md = header.metadata().clone().unwrap_or_default();
     if md.get(META_SPEC).map(String::as_str) != Some(spec) {
         return Err(bad(format!("prepared with audio features {:?}, the cache says {spec:?}", md.get(META_SPEC))));
@@ -142,7 +146,11 @@ fn map_take(path: &Path, id: &str, spec: &str, frames: usize, samples: usize, di
     if md.get(META_TAKE).map(String::as_str) != Some(id) {
         return Err(bad(format!("holds take {:?}, expected {id:?}", md.get(META_TAKE))));
     }
-    let st = SafeTensors::deserialize(&map).map_err(|e| bad(format!("not a safetensors file: {e}")))?;
+    let st = SafeTensors::deserialize(&map).map_err(|source| TrainError::SafeTensors {
+        path: path.into(),
+        what: "not a safetensors file",
+        source,
+    })?;
     let mut streams = [(0, 0); 3];
     for s in Stream::ALL {
         let v = st.tensor(s.name()).map_err(|_| bad(format!("no tensor named {:?}", s.name())))?;

@@ -3,32 +3,57 @@
 
 use std::path::PathBuf;
 
+use unigesture_models::stats::StatsError;
+
+/// The typed error a variant keeps as its source when its type would make the enum name every
+/// format and model crate (serde_json, toml, burn's records, a model's config check).
+pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
 /// Everything that can go wrong while preparing a cache, training or assembling a bundle.
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
     #[error(transparent)]
     Io(#[from] unigesture_io::IoError),
     /// A JSON or TOML file that does not parse or does not have the expected fields.
-    #[error("{path}: {reason}")]
-    Parse { path: PathBuf, reason: String },
-    /// A safetensors array file that is unreadable or lacks / misshapes a tensor.
+    #[error("{path}: {source}")]
+    Parse { path: PathBuf, source: BoxError },
+    /// A safetensors array file that lacks / misshapes a tensor.
     #[error("{path}: {reason}")]
     Arrays { path: PathBuf, reason: String },
+    /// A safetensors array file that does not parse (`what`: "not a safetensors file") or
+    /// arrays that do not serialise.
+    #[error("{path}: {what}: {source}")]
+    SafeTensors { path: PathBuf, what: &'static str, source: safetensors::SafeTensorError },
     /// A prepared cache that is missing parts or disagrees with what is asked of it.
     #[error("cache {path}: {reason}")]
     Cache { path: PathBuf, reason: String },
     /// A training configuration that is invalid (unknown preset, impossible window, ...).
     #[error("config {source_name}: {reason}")]
     Config { source_name: String, reason: String },
-    /// Loading the dataset (index or a take) failed.
+    /// A model configuration or encoder spec that its own check rejects.
+    #[error("config {source_name}: {source}")]
+    ConfigCheck { source_name: String, source: BoxError },
+    /// The worker threads of `prepare` could not be started.
+    #[error("config prepare: cannot start {jobs} worker threads: {source}")]
+    Threads { jobs: usize, source: rayon::ThreadPoolBuildError },
+    /// The dataset as a whole is unusable (no take, no train split).
     #[error("data: {0}")]
     Data(String),
-    /// Audio features could not be computed.
-    #[error("features: {0}")]
-    Features(String),
+    /// The dataset index could not be built.
+    #[error("data: {0}")]
+    Index(#[from] unigesture_data::DataError),
+    /// Statistics or positions of the dataset could not be computed (`what`: which).
+    #[error("data: {what}: {source}")]
+    Dataset { what: String, source: BoxError },
+    /// Normalisation statistics of a cache or bundle (`what`) that do not load or save.
+    #[error("{what} {path}: {source}")]
+    Stats { what: &'static str, path: PathBuf, source: StatsError },
     /// A model, optimizer or checkpoint record failed to save or load.
-    #[error("{path}: {reason}")]
-    Record { path: PathBuf, reason: String },
+    #[error("{path}: {source}")]
+    Record { path: PathBuf, source: BoxError },
+    /// A record that loads but does not fit the model.
+    #[error("{path}: does not fit the model: {source}")]
+    Fit { path: PathBuf, source: BoxError },
     /// A checkpoint folder that is missing or inconsistent.
     #[error("checkpoint {path}: {reason}")]
     Checkpoint { path: PathBuf, reason: String },
@@ -47,8 +72,8 @@ pub enum TrainError {
 }
 
 impl TrainError {
-    pub(crate) fn parse(path: impl Into<PathBuf>, reason: impl ToString) -> Self {
-        Self::Parse { path: path.into(), reason: reason.to_string() }
+    pub(crate) fn parse(path: impl Into<PathBuf>, source: impl Into<BoxError>) -> Self {
+        Self::Parse { path: path.into(), source: source.into() }
     }
     pub(crate) fn cache(path: impl Into<PathBuf>, reason: impl ToString) -> Self {
         Self::Cache { path: path.into(), reason: reason.to_string() }
@@ -56,8 +81,17 @@ impl TrainError {
     pub(crate) fn config(source_name: impl ToString, reason: impl ToString) -> Self {
         Self::Config { source_name: source_name.to_string(), reason: reason.to_string() }
     }
-    pub(crate) fn record(path: impl Into<PathBuf>, reason: impl ToString) -> Self {
-        Self::Record { path: path.into(), reason: reason.to_string() }
+    pub(crate) fn config_check(source_name: impl ToString, source: impl Into<BoxError>) -> Self {
+        Self::ConfigCheck { source_name: source_name.to_string(), source: source.into() }
+    }
+    pub(crate) fn record(path: impl Into<PathBuf>, source: impl Into<BoxError>) -> Self {
+        Self::Record { path: path.into(), source: source.into() }
+    }
+    pub(crate) fn fit(path: impl Into<PathBuf>, source: impl Into<BoxError>) -> Self {
+        Self::Fit { path: path.into(), source: source.into() }
+    }
+    pub(crate) fn dataset(what: impl ToString, source: impl Into<BoxError>) -> Self {
+        Self::Dataset { what: what.to_string(), source: source.into() }
     }
     pub(crate) fn checkpoint(path: impl Into<PathBuf>, reason: impl ToString) -> Self {
         Self::Checkpoint { path: path.into(), reason: reason.to_string() }

@@ -200,7 +200,7 @@ pub fn prepare(opts: &PrepareOptions, features: &dyn AudioFeatures) -> Result<Pr
             ));
         }
     }
-    let index = index_dir(&opts.data).map_err(|e| TrainError::Data(e.to_string()))?;
+    let index = index_dir(&opts.data)?;
     let splits = index.splits(opts.split);
     let mut skipped = Vec::new();
     let mut todo: Vec<(&TakeFiles, Split)> = Vec::new();
@@ -227,10 +227,8 @@ pub fn prepare(opts: &PrepareOptions, features: &dyn AudioFeatures) -> Result<Pr
         ProgressStyle::with_template("prepare [{elapsed_precise}] {wide_bar} {pos}/{len} takes {per_sec} eta {eta} {msg}")
             .expect("template"),
     );
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(opts.jobs)
-        .build()
-        .map_err(|e| TrainError::config("prepare", format!("cannot start {} worker threads: {e}", opts.jobs)))?;
+    let pool =
+        rayon::ThreadPoolBuilder::new().num_threads(opts.jobs).build().map_err(|source| TrainError::Threads { jobs: opts.jobs, source })?;
     let ex = Extraction { out: &opts.out, spec: &spec, fps: opts.fps, features, dims: &dims };
     let results: Vec<std::result::Result<Done, String>> = pool.install(|| {
         todo.par_iter()
@@ -252,7 +250,7 @@ pub fn prepare(opts: &PrepareOptions, features: &dyn AudioFeatures) -> Result<Pr
         match r {
             Ok(d) => {
                 for (a, b) in acc.iter_mut().zip(&d.acc) {
-                    a.merge(b).map_err(|e| TrainError::Data(e.to_string()))?;
+                    a.merge(b).map_err(|e| TrainError::dataset("merging statistics", e))?;
                 }
                 if d.reused {
                     reused += 1
@@ -275,7 +273,7 @@ pub fn prepare(opts: &PrepareOptions, features: &dyn AudioFeatures) -> Result<Pr
         )));
     }
     let [b, f, a] = acc;
-    let fin = |acc: StatsAccumulator, what: &str| acc.finish().map_err(|e| TrainError::Data(format!("{what} statistics: {e}")));
+    let fin = |acc: StatsAccumulator, what: &str| acc.finish().map_err(|e| TrainError::dataset(format!("{what} statistics"), e));
     let stats = CacheStats { body: fin(b, "body")?, face: fin(f, "face")?, audio: fin(a, "audio")? };
     stats.write(&opts.out)?;
     let meta = CacheMeta {

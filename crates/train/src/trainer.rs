@@ -367,7 +367,7 @@ pub fn load_safetensors<M: Module>(model: M, path: &Path) -> Result<M> {
     let bytes = unigesture_io::read(path)?;
     let mut model = model;
     let mut store = SafetensorsStore::from_bytes(Some(bytes));
-    model.load_from(&mut store).map_err(|e| TrainError::record(path, format!("does not fit the model: {e}")))?;
+    model.load_from(&mut store).map_err(|e| TrainError::fit(path, e))?;
     Ok(model)
 }
 

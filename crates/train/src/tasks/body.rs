@@ -76,7 +76,7 @@ impl BodyTrainConfig {
         fit_dim(&mut c.model.pose_dim, info.dims.body, "model.pose_dim", src)?;
         fit_dim(&mut c.model.audio_dim, info.dims.audio, "model.audio_dim", src)?;
         fit_dim(&mut c.model.n_styles, info.styles.len(), "model.n_styles", src)?;
-        c.model.validate().map_err(|e| TrainError::config(src.name(), e))?;
+        c.model.validate().map_err(|e| TrainError::config_check(src.name(), e))?;
         if c.data.stride == 0 || c.data.diffusion_steps == 0 {
             return Err(TrainError::config(src.name(), "data.stride and data.diffusion_steps must be positive"));
         }

@@ -93,7 +93,7 @@ impl FaceTrainConfig {
         }
         fit_dim(&mut c.model.n_styles, info.styles.len(), "model.n_styles", src)?;
         fit_dim(&mut c.model.out_dim, info.dims.face, "model.out_dim", src)?;
-        c.model.validate().map_err(|e| TrainError::config(src.name(), e))?;
+        c.model.validate().map_err(|e| TrainError::config_check(src.name(), e))?;
         if c.data.window == 0 || c.data.stride == 0 {
             return Err(TrainError::config(src.name(), "data.window and data.stride must be positive"));
         }

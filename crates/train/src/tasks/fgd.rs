@@ -29,7 +29,7 @@ use crate::trainer::{self, LoopConfig, Part, RunOptions, Task};
 
 /// The FGD input of raw body features `[frames, 3 + 6J]` (module docs): `[frames, 3J]`.
 pub fn fgd_positions(body: &[f32], frames: usize, fps: f64, skel: &Skeleton) -> Result<Vec<f32>> {
-    let m = BodyMotion::from_features(body, frames, skel.num_joints(), fps).map_err(|e| TrainError::Data(format!("FGD positions: {e}")))?;
+    let m = BodyMotion::from_features(body, frames, skel.num_joints(), fps).map_err(|e| TrainError::dataset("FGD positions", e))?;
     Ok(m.root_relative_positions(skel).into_iter().map(|v| v as f32).collect())
 }
 
@@ -81,7 +81,7 @@ impl FgdTrainConfig {
         };
         let joints = info.dims.body.saturating_sub(3) / 6;
         fit_dim(&mut c.model.n_joints, joints, "model.n_joints", src)?;
-        c.model.validate().map_err(|e| TrainError::config(src.name(), e))?;
+        c.model.validate().map_err(|e| TrainError::config_check(src.name(), e))?;
         if c.data.stride == 0 {
             return Err(TrainError::config(src.name(), "data.stride must be positive"));
         }
@@ -116,13 +116,13 @@ impl<'a> FgdTask<'a> {
             let raw = t.raw(Stream::Body);
             let p = fgd_positions(&raw, t.frames(), ds.meta.fps, &skel)?;
             if t.split == Split::Train {
-                acc.push_frames(&p).map_err(|e| TrainError::Data(format!("{}: {e}", t.id)))?;
+                acc.push_frames(&p).map_err(|e| TrainError::dataset(&t.id, e))?;
             }
             positions.push(Matrix::new(t.frames(), dim, p));
         }
-        let stats = acc.finish().map_err(|e| TrainError::Data(format!("FGD position statistics: {e}")))?;
+        let stats = acc.finish().map_err(|e| TrainError::dataset("FGD position statistics", e))?;
         for m in &mut positions {
-            stats.normalise(&mut m.data).map_err(|e| TrainError::Data(e.to_string()))?;
+            stats.normalise(&mut m.data).map_err(|e| TrainError::dataset("normalising FGD positions", e))?;
         }
         let w = cfg.model.window;
         let windows = |split: Split, stride: usize| {

@@ -84,7 +84,7 @@ impl VqTrainConfig {
         };
         fit_dim(&mut c.model.body_dim, info.dims.body, "model.body_dim", src)?;
         fit_dim(&mut c.model.face_dim, info.dims.face, "model.face_dim", src)?;
-        c.model.validate().map_err(|e| TrainError::config(src.name(), e))?;
+        c.model.validate().map_err(|e| TrainError::config_check(src.name(), e))?;
         if c.data.window == 0 || c.data.stride == 0 || c.data.window % c.model.downsample != 0 {
             return Err(TrainError::config(
                 src.name(),

@@ -82,7 +82,7 @@ pub use unigesture_models::bundle::FaceEncoderInfo;
 /// the effective layer.
 pub fn load_pretrained(cfg: &FaceEncoderConfig, device: &Device) -> Result<(SpeechEncoder, Option<usize>)> {
     let src = format!("encoder {}", cfg.spec);
-    let (kind, path, spec_layer) = unigesture_encoders::split_spec(&cfg.spec).map_err(|e| TrainError::config(&src, e))?;
+    let (kind, path, spec_layer) = unigesture_encoders::split_spec(&cfg.spec).map_err(|e| TrainError::config_check(&src, e))?;
     let family = Family::from_name(kind)
         .ok_or_else(|| TrainError::config(&src, format!("{kind} cannot be fine-tuned here (wav2vec2, hubert or wavlm)")))?;
     let layer = match (cfg.layer, spec_layer) {
@@ -94,7 +94,7 @@ pub fn load_pretrained(cfg: &FaceEncoderConfig, device: &Device) -> Result<(Spee
     let mut enc = {
         // Networks are initialised (drawing random weights) before their weights are loaded.
         let _guard = crate::trainer::backend_rng_lock();
-        SpeechEncoder::load(&path, family, device).map_err(|e| TrainError::config(&src, e))?
+        SpeechEncoder::load(&path, family, device).map_err(|e| TrainError::config_check(&src, e))?
     };
     let n = enc.num_layers();
     if let Some(l) = layer {
