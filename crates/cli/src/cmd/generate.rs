@@ -202,7 +202,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 let file = &files[i];
                 if let Err(e) = one(&g, file, &args, &opts, &out_opts, &pb) {
                     // Name the input once: most errors (the decoder's) start with it already.
-                    let (name, msg) = (file.display().to_string(), format!("{e:#}"));
+                    let (name, msg) = (file.display().to_string(), super::report(&e));
                     let line = if msg.starts_with(&name) { msg } else { format!("{name}: {msg}") };
                     if n_files > 1 {
                         pb.suspend(|| eprintln!("error: {line}"));
