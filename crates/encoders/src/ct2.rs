@@ -32,7 +32,11 @@ struct Reader<'a> {
 
 impl<'a> Reader<'a> {
     fn err(&self, what: &str) -> EncoderError {
-        EncoderError::Checkpoint { path: self.path.to_path_buf(), reason: format!("CTranslate2 model.bin: {what} at byte {}", self.pos) }
+        EncoderError::Checkpoint {
+            path: self.path.to_path_buf(),
+            reason: format!("CTranslate2 model.bin: {what} at byte {}", self.pos),
+            source: None,
+        }
     }
     fn take(&mut self, n: usize) -> Result<&'a [u8], EncoderError> {
         if self.pos + n > self.bytes.len() {
@@ -72,8 +76,11 @@ struct Var {
 }
 
 fn read_vars(path: &Path) -> Result<(String, BTreeMap<String, Var>), EncoderError> {
-    let bytes =
-        std::fs::read(path).map_err(|e| EncoderError::Checkpoint { path: path.to_path_buf(), reason: format!("cannot read: {e}") })?;
+    let bytes = std::fs::read(path).map_err(|e| EncoderError::Checkpoint {
+        path: path.to_path_buf(),
+        reason: "cannot read".into(),
+        source: Some(e.into()),
+    })?;
     let mut r = Reader { bytes: &bytes, pos: 0, path };
     let version = r.u32()?;
     if !(3..=6).contains(&version) {
@@ -99,7 +106,7 @@ fn read_vars(path: &Path) -> Result<(String, BTreeMap<String, Var>), EncoderErro
 }
 
 fn to_f32(path: &Path, name: &str, v: &Var) -> Result<RawTensor, EncoderError> {
-    let bad = |reason: String| EncoderError::Checkpoint { path: path.to_path_buf(), reason };
+    let bad = |reason: String| EncoderError::Checkpoint { path: path.to_path_buf(), reason, source: None };
     let n: usize = v.dims.iter().product();
     let data: Vec<f32> = match v.dtype {
         0 => v.data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
@@ -123,7 +130,7 @@ fn to_f32(path: &Path, name: &str, v: &Var) -> Result<RawTensor, EncoderError> {
 /// and `encoder/num_heads`) and its tensors under Hugging Face names.
 pub fn read_whisper(path: &Path) -> Result<(WhisperConfig, Checkpoint), EncoderError> {
     let (spec, vars) = read_vars(path)?;
-    let bad = |reason: String| EncoderError::Checkpoint { path: path.to_path_buf(), reason };
+    let bad = |reason: String| EncoderError::Checkpoint { path: path.to_path_buf(), reason, source: None };
     if spec != "WhisperSpec" {
         return Err(bad(format!("CTranslate2 model of type {spec:?}, expected WhisperSpec")));
     }

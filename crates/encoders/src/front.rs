@@ -95,7 +95,7 @@ impl AudioFeatures for SpeechFeatures {
             // exactly the input of one pass).
             let s1 = if span.window.end == n { x.len() } else { hop * (span.window.end - 1) + rf };
             let h = self.encoder.layer_output_prepared(&x[s0..s1], self.layer, stats.as_ref());
-            let vals = h.into_data().try_into_vec::<f32>().map_err(|e| FeatureError::Backend(format!("{e:?}")))?;
+            let vals = h.into_data().try_into_vec::<f32>().map_err(|e| FeatureError::Backend(Box::new(e)))?;
             debug_assert_eq!(vals.len(), span.window.len() * dim);
             let off = span.keep.start - span.window.start;
             out.data[span.keep.start * dim..span.keep.end * dim].copy_from_slice(&vals[off * dim..(off + span.keep.len()) * dim]);
@@ -155,7 +155,7 @@ impl AudioFeatures for WhisperFeatures {
             let s0 = WHISPER_HOP * span.window.start;
             let s1 = (s0 + WINDOW_SAMPLES).min(len);
             let h = self.encoder.layer_output(&wav.samples[s0..s1], self.layer);
-            let vals = h.into_data().try_into_vec::<f32>().map_err(|e| FeatureError::Backend(format!("{e:?}")))?;
+            let vals = h.into_data().try_into_vec::<f32>().map_err(|e| FeatureError::Backend(Box::new(e)))?;
             let off = span.keep.start - span.window.start;
             out.data[span.keep.start * dim..span.keep.end * dim].copy_from_slice(&vals[off * dim..(off + span.keep.len()) * dim]);
         }

@@ -36,12 +36,13 @@ pub use whisper::WhisperEncoder;
 /// Everything that can go wrong loading or running an encoder.
 #[derive(Debug, thiserror::Error)]
 pub enum EncoderError {
-    /// A config file is missing, unreadable or describes something unsupported.
-    #[error("{path}: {reason}")]
-    Config { path: PathBuf, reason: String },
-    /// A weight file is missing, unreadable, or does not fit the network.
-    #[error("{path}: {reason}")]
-    Checkpoint { path: PathBuf, reason: String },
+    /// A config file is missing, unreadable or describes something unsupported; `source`: the
+    /// reader's or parser's error when one failed (named after `reason` in the message).
+    #[error("{path}: {reason}{}", colon(source))]
+    Config { path: PathBuf, reason: String, source: Option<BoxError> },
+    /// A weight file is missing, unreadable, or does not fit the network; `source` as for `Config`.
+    #[error("{path}: {reason}{}", colon(source))]
+    Checkpoint { path: PathBuf, reason: String, source: Option<BoxError> },
     /// The spec string is malformed.
     #[error("invalid encoder spec {spec:?}: {reason}")]
     BadSpec { spec: String, reason: String },
@@ -50,12 +51,19 @@ pub enum EncoderError {
     Features(#[from] FeatureError),
 }
 
+/// The error a `Config` or `Checkpoint` error keeps as its source.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+fn colon(source: &Option<BoxError>) -> String {
+    source.as_ref().map(|s| format!(": {s}")).unwrap_or_default()
+}
+
 impl From<EncoderError> for FeatureError {
     fn from(e: EncoderError) -> Self {
         match e {
             EncoderError::Features(f) => f,
             EncoderError::BadSpec { spec, reason } => FeatureError::BadSpec { spec, reason },
-            other => FeatureError::Backend(other.to_string()),
+            other => FeatureError::Backend(Box::new(other)),
         }
     }
 }

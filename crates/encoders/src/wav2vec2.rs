@@ -125,7 +125,7 @@ pub struct SpeechConfig {
 
 impl SpeechConfig {
     pub fn validate(&self, path: &Path) -> Result<(), EncoderError> {
-        let bad = |reason: String| EncoderError::Config { path: path.to_path_buf(), reason };
+        let bad = |reason: String| EncoderError::Config { path: path.to_path_buf(), reason, source: None };
         let n = self.conv_dim.len();
         if n == 0 || self.conv_kernel.len() != n || self.conv_stride.len() != n {
             return Err(bad(format!(
@@ -573,9 +573,16 @@ struct Preprocessor {
 
 /// Read and parse `dir/name` as JSON.
 pub(crate) fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T, EncoderError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| EncoderError::Config { path: path.to_path_buf(), reason: format!("cannot read: {e}") })?;
-    serde_json::from_str(&text).map_err(|e| EncoderError::Config { path: path.to_path_buf(), reason: e.to_string() })
+    let text = std::fs::read_to_string(path).map_err(|e| EncoderError::Config {
+        path: path.to_path_buf(),
+        reason: "cannot read".into(),
+        source: Some(e.into()),
+    })?;
+    serde_json::from_str(&text).map_err(|e| EncoderError::Config {
+        path: path.to_path_buf(),
+        reason: "not a valid config".into(),
+        source: Some(e.into()),
+    })
 }
 
 /// `model.safetensors`, else `pytorch_model.bin`, in `dir`.
@@ -586,7 +593,11 @@ pub(crate) fn checkpoint_file(dir: &Path) -> Result<std::path::PathBuf, EncoderE
             return Ok(p);
         }
     }
-    Err(EncoderError::Checkpoint { path: dir.to_path_buf(), reason: "no model.safetensors or pytorch_model.bin in this folder".into() })
+    Err(EncoderError::Checkpoint {
+        path: dir.to_path_buf(),
+        reason: "no model.safetensors or pytorch_model.bin in this folder".into(),
+        source: None,
+    })
 }
 
 impl SpeechEncoder {
@@ -594,7 +605,7 @@ impl SpeechEncoder {
     /// (+ optional `preprocessor_config.json`).
     pub fn load(dir: &Path, family: Family, device: &Device) -> Result<Self, EncoderError> {
         if !dir.is_dir() {
-            return Err(EncoderError::Config { path: dir.to_path_buf(), reason: "not a folder".into() });
+            return Err(EncoderError::Config { path: dir.to_path_buf(), reason: "not a folder".into(), source: None });
         }
         let cfg_path = dir.join("config.json");
         let config: SpeechConfig = read_json(&cfg_path)?;
@@ -606,7 +617,11 @@ impl SpeechEncoder {
                 Family::WavLm => "wavlm",
             };
             if mt != want {
-                return Err(EncoderError::Config { path: cfg_path, reason: format!("model_type {mt:?} but asked for {want}") });
+                return Err(EncoderError::Config {
+                    path: cfg_path,
+                    reason: format!("model_type {mt:?} but asked for {want}"),
+                    source: None,
+                });
             }
         }
         let pre = dir.join("preprocessor_config.json");
@@ -663,17 +678,18 @@ impl SpeechEncoder {
     pub fn save(&self, dir: &Path) -> Result<(), EncoderError> {
         use burn::store::{BurnToPyTorchAdapter, ModuleSnapshot, SafetensorsStore};
         let ck_path = dir.join("model.safetensors");
-        let ck_err = |reason: String| EncoderError::Checkpoint { path: ck_path.clone(), reason };
+        let ck_err =
+            |reason: &str, e: crate::BoxError| EncoderError::Checkpoint { path: ck_path.clone(), reason: reason.into(), source: Some(e) };
         let mut store = SafetensorsStore::from_bytes(None).with_to_adapter(BurnToPyTorchAdapter).skip_enum_variants(true);
-        self.model.valid().save_into(&mut store).map_err(|e| ck_err(format!("cannot serialise the weights: {e}")))?;
-        let weights = store.get_bytes().map_err(|e| ck_err(format!("cannot serialise the weights: {e}")))?;
+        self.model.valid().save_into(&mut store).map_err(|e| ck_err("cannot serialise the weights", e.into()))?;
+        let weights = store.get_bytes().map_err(|e| ck_err("cannot serialise the weights", e.into()))?;
         // Re-serialised in name order so that equal weights give equal files (the store's
         // header order is not fixed).
         let weights = {
-            let st = safetensors::SafeTensors::deserialize(&weights).map_err(|e| ck_err(e.to_string()))?;
+            let st = safetensors::SafeTensors::deserialize(&weights).map_err(|e| ck_err("cannot re-read the weights", e.into()))?;
             let mut views = st.tensors();
             views.sort_by(|a, b| a.0.cmp(&b.0));
-            safetensors::serialize(views, &None).map_err(|e| ck_err(e.to_string()))?
+            safetensors::serialize(views, &None).map_err(|e| ck_err("cannot serialise the weights", e.into()))?
         };
         let mut config = self.config.clone();
         config.model_type = Some(self.family.name().to_string());
@@ -687,8 +703,11 @@ impl SpeechEncoder {
         });
         let write = |name: &str, bytes: &[u8]| {
             let p = dir.join(name);
-            unigesture_io::write_atomic(&p, bytes)
-                .map_err(|e| EncoderError::Checkpoint { path: p.clone(), reason: format!("cannot write: {e}") })
+            unigesture_io::write_atomic(&p, bytes).map_err(|e| EncoderError::Checkpoint {
+                path: p.clone(),
+                reason: "cannot write".into(),
+                source: Some(e.into()),
+            })
         };
         write("config.json", &serde_json::to_vec_pretty(&config).expect("config serialises"))?;
         write("preprocessor_config.json", &serde_json::to_vec_pretty(&pre).expect("json"))?;

@@ -45,7 +45,7 @@ pub struct Checkpoint {
 }
 
 fn to_f32(path: &Path, name: &str, dtype: DType, bytes: &[u8]) -> Result<Vec<f32>, EncoderError> {
-    let bad = |why: String| EncoderError::Checkpoint { path: path.to_path_buf(), reason: why };
+    let bad = |why: String| EncoderError::Checkpoint { path: path.to_path_buf(), reason: why, source: None };
     Ok(match dtype {
         DType::F32 => bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
         DType::F64 => bytes.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap()) as f32).collect(),
@@ -59,28 +59,33 @@ impl Checkpoint {
     /// Read `model.safetensors` or `pytorch_model.bin` (PyTorch pickle, via burn-store's reader).
     pub fn read(path: &Path) -> Result<Self, EncoderError> {
         if !path.is_file() {
-            return Err(EncoderError::Checkpoint { path: path.to_path_buf(), reason: "file not found".into() });
+            return Err(EncoderError::Checkpoint { path: path.to_path_buf(), reason: "file not found".into(), source: None });
         }
         let is_pickle = path.extension().is_some_and(|e| e == "bin" || e == "pt" || e == "pth");
         let tensors: BTreeMap<String, PackTensor> = if is_pickle {
             let mut store = PytorchStore::from_file(path);
             store.get_all_tensors().cloned().map_err(|e| EncoderError::Checkpoint {
                 path: path.to_path_buf(),
-                reason: format!("not a readable PyTorch checkpoint: {e}"),
+                reason: "not a readable PyTorch checkpoint".into(),
+                source: Some(e.into()),
             })?
         } else {
             let mut store = SafetensorsStore::from_file(path);
             store.get_all_tensors().cloned().map_err(|e| EncoderError::Checkpoint {
                 path: path.to_path_buf(),
-                reason: format!("not a readable safetensors file: {e}"),
+                reason: "not a readable safetensors file".into(),
+                source: Some(e.into()),
             })?
         };
         let mut out = BTreeMap::new();
         for (name, t) in tensors {
             let dtype = t.dtype;
             let shape: Vec<usize> = t.shape.iter().copied().collect();
-            let bytes =
-                t.into_bytes().map_err(|e| EncoderError::Checkpoint { path: path.to_path_buf(), reason: format!("tensor {name}: {e}") })?;
+            let bytes = t.into_bytes().map_err(|e| EncoderError::Checkpoint {
+                path: path.to_path_buf(),
+                reason: format!("tensor {name}"),
+                source: Some(e.into()),
+            })?;
             // Non-float tensors (step counters, masks) are not parameters of these encoders.
             if !dtype.is_float() {
                 continue;
@@ -90,6 +95,7 @@ impl Checkpoint {
                 return Err(EncoderError::Checkpoint {
                     path: path.to_path_buf(),
                     reason: format!("tensor {name}: {} values for shape {shape:?}", data.len()),
+                    source: None,
                 });
             }
             out.insert(name, RawTensor::new(shape, data));
@@ -110,6 +116,7 @@ impl Checkpoint {
             .ok_or_else(|| EncoderError::Checkpoint {
                 path: self.path.clone(),
                 reason: format!("no tensor named *{marker}: not a {what} checkpoint"),
+                source: None,
             })?;
         if prefix.is_empty() {
             return Ok(());
@@ -129,9 +136,13 @@ impl Checkpoint {
                 let v = self.tensors.remove(&format!("{base}{vs}")).ok_or_else(|| EncoderError::Checkpoint {
                     path: self.path.clone(),
                     reason: format!("{base}{gs} has no matching {base}{vs}"),
+                    source: None,
                 })?;
-                let w = weight_norm(&g, &v)
-                    .map_err(|reason| EncoderError::Checkpoint { path: self.path.clone(), reason: format!("{base}: {reason}") })?;
+                let w = weight_norm(&g, &v).map_err(|reason| EncoderError::Checkpoint {
+                    path: self.path.clone(),
+                    reason: format!("{base}: {reason}"),
+                    source: None,
+                })?;
                 self.tensors.insert(format!("{base}.weight"), w);
             }
         }
@@ -159,7 +170,7 @@ impl Checkpoint {
             for e in result.errors.iter().take(8) {
                 reason.push_str(&format!("{e}; "));
             }
-            return Err(EncoderError::Checkpoint { path: self.path.clone(), reason });
+            return Err(EncoderError::Checkpoint { path: self.path.clone(), reason, source: None });
         }
         Ok(())
     }

@@ -300,6 +300,7 @@ impl WhisperEncoder {
                     return Err(EncoderError::Config {
                         path: cfg_path,
                         reason: format!("activation_function {a:?} not supported (only \"gelu\")"),
+                        source: None,
                     });
                 }
             }
@@ -315,18 +316,21 @@ impl WhisperEncoder {
             return Err(EncoderError::Config {
                 path: path.to_path_buf(),
                 reason: "not found (expected a Hugging Face Whisper folder or a CTranslate2 model.bin)".into(),
+                source: None,
             });
         };
         if config.encoder_attention_heads == 0 || config.d_model % config.encoder_attention_heads != 0 {
             return Err(EncoderError::Config {
                 path: path.to_path_buf(),
                 reason: format!("d_model {} not divisible by {} heads", config.d_model, config.encoder_attention_heads),
+                source: None,
             });
         }
         if config.max_source_positions * 2 != MEL_FRAMES {
             return Err(EncoderError::Config {
                 path: path.to_path_buf(),
                 reason: format!("max_source_positions {} (expected 1500: 30-s windows)", config.max_source_positions),
+                source: None,
             });
         }
         let mut net = WhisperNet::init(&config, device);

@@ -40,9 +40,13 @@ pub enum FeatureError {
     /// Unknown or malformed front-end spec string (e.g. `"wavlm"` without a folder).
     #[error("invalid audio feature spec {spec:?}: {reason}")]
     BadSpec { spec: String, reason: String },
-    /// A model backend failed (checkpoint loading, shape mismatch, ...).
+    /// A model backend failed (checkpoint loading, a tensor that does not read back, ...); the
+    /// backend's own error, boxed because its crate (an encoder) depends on this one.
     #[error("{0}")]
-    Backend(String),
+    Backend(#[source] Box<dyn std::error::Error + Send + Sync>),
+    /// A front end gave frames of another width than it announced.
+    #[error("{extractor} gave {got} values per frame, expected {expected}")]
+    BadWidth { extractor: String, got: usize, expected: usize },
     /// A file could not be read or written.
     #[error(transparent)]
     Io(#[from] unigesture_io::IoError),

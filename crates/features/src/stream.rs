@@ -163,7 +163,7 @@ impl FeatureStream {
         let window = &self.audio[w0 - self.audio_start..];
         let native = front.extract_native(&Waveform::new(window.to_vec(), self.rate))?;
         if native.dim != self.dim {
-            return Err(FeatureError::Backend(format!("{} gave {} values per frame, expected {}", front.name(), native.dim, self.dim)));
+            return Err(FeatureError::BadWidth { extractor: front.name(), got: native.dim, expected: self.dim });
         }
         let g0 = w0 / self.hop;
         let have = (g0 + native.frames).min(final_native);
