@@ -90,7 +90,7 @@ pub fn html_bytes(clip: &Clip, audio: Option<&Waveform>, title: &str) -> Result<
     let audio_tag = match audio {
         Some(a) => format!(
             "<audio id=\"ug-audio\" preload=\"auto\" src=\"data:audio/wav;base64,{}\"></audio>",
-            base64::engine::general_purpose::STANDARD.encode(encode_wav(a, 16).map_err(|e| ExportError::invalid("audio", e))?)
+            base64::engine::general_purpose::STANDARD.encode(encode_wav(a, 16).map_err(|e| ExportError::encode("audio", e))?)
         ),
         None => String::new(),
     };

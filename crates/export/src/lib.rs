@@ -39,9 +39,28 @@ pub enum ExportError {
     /// The input (animation, options) is inconsistent; `what` names the input.
     #[error("{what}: {problem}")]
     Invalid { what: String, problem: String },
+    /// An output that its encoder (zip, png, gif, WAV) refuses; `what` names the output.
+    #[error("{what}: {source}")]
+    Encode {
+        what: &'static str,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// The face animation to write is inconsistent.
+    #[error("face animation: {0}")]
+    Face(#[source] unigesture_face::FaceError),
     /// A file read back (e.g. an `.npz`) is not what it should be.
     #[error("{}: {problem}", path.display())]
     Format { path: PathBuf, problem: String },
+    /// A file read back whose container or one of its members does not read (`what`: which
+    /// part, e.g. "not a zip archive" or a member's name).
+    #[error("{}: {what}: {source}", path.display())]
+    Archive {
+        path: PathBuf,
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
     /// Writing one output failed (the motion/face writers' own error inside).
     #[error("{}: {source}", path.display())]
     Output {
@@ -54,5 +73,8 @@ pub enum ExportError {
 impl ExportError {
     pub fn invalid(what: impl Into<String>, problem: impl Into<String>) -> Self {
         Self::Invalid { what: what.into(), problem: problem.into() }
+    }
+    pub fn encode(what: &'static str, source: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        Self::Encode { what, source: source.into() }
     }
 }

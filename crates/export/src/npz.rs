@@ -163,28 +163,30 @@ pub fn npz_bytes(arrays: &[(String, NpyArray)]) -> Result<Vec<u8>, ExportError> 
         .compression_method(zip::CompressionMethod::Stored)
         .last_modified_time(zip::DateTime::default())
         .large_file(arrays.iter().any(|(_, a)| a.len() * 4 > u32::MAX as usize / 2));
-    let zerr = |e: String| ExportError::invalid("npz", e);
+    let zerr = |e: zip::result::ZipError| ExportError::encode("npz", e);
     for (name, a) in arrays {
         let npy = a.to_npy(name)?;
-        zip.start_file(format!("{name}.npy"), opts).map_err(|e| zerr(e.to_string()))?;
-        zip.write_all(&npy).map_err(|e| zerr(e.to_string()))?;
+        zip.start_file(format!("{name}.npy"), opts).map_err(zerr)?;
+        zip.write_all(&npy).map_err(|e| ExportError::encode("npz", e))?;
     }
-    Ok(zip.finish().map_err(|e| zerr(e.to_string()))?.into_inner())
+    Ok(zip.finish().map_err(zerr)?.into_inner())
 }
 
 /// Read an `.npz` file into its arrays (keys without `.npy`).
 pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, ExportError> {
     let bytes = unigesture_io::read(path)?;
     let ferr = |problem: String| ExportError::Format { path: path.to_path_buf(), problem };
-    let mut zip = zip::ZipArchive::new(Cursor::new(bytes)).map_err(|e| ferr(format!("not a zip archive: {e}")))?;
+    let archive =
+        |what: String, e: Box<dyn std::error::Error + Send + Sync>| ExportError::Archive { path: path.to_path_buf(), what, source: e };
+    let mut zip = zip::ZipArchive::new(Cursor::new(bytes)).map_err(|e| archive("not a zip archive".into(), e.into()))?;
     let mut out = BTreeMap::new();
     for i in 0..zip.len() {
-        let mut f = zip.by_index(i).map_err(|e| ferr(e.to_string()))?;
+        let mut f = zip.by_index(i).map_err(|e| archive(format!("member {i}"), e.into()))?;
         let name = f.name().to_string();
         let key = name.strip_suffix(".npy").ok_or_else(|| ferr(format!("member '{name}' is not a .npy file")))?.to_string();
         let mut buf = Vec::new();
-        f.read_to_end(&mut buf).map_err(|e| ferr(format!("{name}: {e}")))?;
-        let a = NpyArray::from_npy(&buf).map_err(|e| ferr(format!("{name}: {e}")))?;
+        f.read_to_end(&mut buf).map_err(|e| archive(name.clone(), e.into()))?;
+        let a = NpyArray::from_npy(&buf).map_err(|e| archive(name.clone(), e.into()))?;
         out.insert(key, a);
     }
     Ok(out)
@@ -228,7 +230,10 @@ mod tests {
         assert_eq!(npz_bytes(&arrays).unwrap(), npz_bytes(&arrays).unwrap(), "deterministic");
         let bad = dir.path().join("bad.npz");
         std::fs::write(&bad, b"hello").unwrap();
-        let e = read_npz(&bad).unwrap_err().to_string();
-        assert!(e.contains("bad.npz") && e.contains("zip"), "{e}");
+        let e = read_npz(&bad).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("bad.npz") && msg.contains("not a zip archive"), "{msg}");
+        let source = std::error::Error::source(&e).expect("the zip error is kept");
+        assert!(source.downcast_ref::<zip::result::ZipError>().is_some(), "{source:?}");
     }
 }

@@ -109,7 +109,7 @@ impl Animation<'_> {
         let face = match self.face {
             None => None,
             Some(f) => {
-                f.validate().map_err(|e| ExportError::invalid("face animation", e))?;
+                f.validate().map_err(ExportError::Face)?;
                 Some(FaceCurves { fps: f.fps as f32, names: f.names.clone(), weights: f.weights.clone() })
             }
         };

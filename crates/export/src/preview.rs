@@ -192,7 +192,7 @@ pub fn contact_sheet_png(clip: &Clip, o: &PreviewOptions) -> Result<Vec<u8>, Exp
         enc.set_color(png::ColorType::Indexed);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_palette(PALETTE.concat());
-        let perr = |e: png::EncodingError| ExportError::invalid("png preview", e.to_string());
+        let perr = |e: png::EncodingError| ExportError::encode("png preview", e);
         let mut w = enc.write_header().map_err(perr)?;
         w.write_image_data(&sheet).map_err(perr)?;
         w.finish().map_err(perr)?;
@@ -214,7 +214,7 @@ pub fn animated_gif(clip: &Clip, o: &PreviewOptions) -> Result<Vec<u8>, ExportEr
     let proj = Projection::fit(clip, o);
     let frames = gif_frames(clip, o.gif_fps);
     let step = (clip.fps / o.gif_fps).max(1.0);
-    let gerr = |e: gif::EncodingError| ExportError::invalid("gif preview", e.to_string());
+    let gerr = |e: gif::EncodingError| ExportError::encode("gif preview", e);
     let mut out = Vec::new();
     {
         let mut enc = gif::Encoder::new(&mut out, o.width as u16, o.height as u16, &PALETTE.concat()).map_err(gerr)?;

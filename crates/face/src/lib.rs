@@ -159,12 +159,24 @@ pub enum FaceError {
     Io(#[from] unigesture_io::IoError),
     #[error("{}: {message}", path.display())]
     Format { path: PathBuf, message: String },
+    /// A face JSON file that does not parse as JSON.
+    #[error("{}: not valid JSON at line {}, column {}: {source}", path.display(), source.line(), source.column())]
+    Json { path: PathBuf, source: serde_json::Error },
+    /// An animation that is inconsistent ([`FaceAnim::validate`]).
     #[error("{0}")]
     Invalid(String),
 }
 
 fn fmt_err(path: &Path, message: impl Into<String>) -> FaceError {
     FaceError::Format { path: path.to_path_buf(), message: message.into() }
+}
+
+/// `e` about the file at `path`: an invalid animation becomes a format error naming it.
+fn at(path: &Path, e: FaceError) -> FaceError {
+    match e {
+        FaceError::Invalid(m) => fmt_err(path, m),
+        other => other,
+    }
 }
 
 /// A tolerated problem in a face file.
@@ -205,9 +217,13 @@ impl FaceAnim {
         self.names.iter().position(|n| n.eq_ignore_ascii_case(name))
     }
 
-    /// Check sizes and values: `Err` for a size mismatch or a non-finite weight, otherwise
-    /// the list of weights outside [0, 1] summarised as warnings.
-    pub fn validate(&self) -> Result<Vec<String>, String> {
+    /// Check sizes and values: [`FaceError::Invalid`] for a size mismatch or a non-finite
+    /// weight, otherwise the list of weights outside [0, 1] summarised as warnings.
+    pub fn validate(&self) -> Result<Vec<String>, FaceError> {
+        self.check().map_err(FaceError::Invalid)
+    }
+
+    fn check(&self) -> Result<Vec<String>, String> {
         let w = self.width();
         if w == 0 {
             return Err("no blendshape names".into());
@@ -316,8 +332,7 @@ pub fn read_beat_json_checked(path: impl AsRef<Path>) -> Result<(FaceAnim, Vec<F
 /// Parse BEAT face JSON bytes; `path` names the source in errors.
 pub fn parse_beat_json(bytes: &[u8], path: &Path) -> Result<(FaceAnim, Vec<FaceWarning>), FaceError> {
     use serde_json::Value;
-    let v: Value = serde_json::from_slice(bytes)
-        .map_err(|e| fmt_err(path, format!("not valid JSON at line {}, column {}: {e}", e.line(), e.column())))?;
+    let v: Value = serde_json::from_slice(bytes).map_err(|source| FaceError::Json { path: path.to_path_buf(), source })?;
     let obj = v.as_object().ok_or_else(|| fmt_err(path, "expected a JSON object with \"names\" and \"frames\""))?;
     let names = obj.get("names").and_then(Value::as_array).ok_or_else(|| fmt_err(path, "missing \"names\" array"))?;
     let names: Vec<String> = names
@@ -371,14 +386,14 @@ pub fn parse_beat_json(bytes: &[u8], path: &Path) -> Result<(FaceAnim, Vec<FaceW
     }
     match anim.validate() {
         Ok(w) => warnings.extend(w.into_iter().map(|m| FaceWarning { path: path.to_path_buf(), message: m })),
-        Err(m) => return Err(fmt_err(path, m)),
+        Err(e) => return Err(at(path, e)),
     }
     Ok((anim, warnings))
 }
 
 /// Serialise in BEAT's JSON layout (`time = k / fps`, empty `rotation`).
 pub fn beat_json_string(anim: &FaceAnim) -> Result<String, FaceError> {
-    anim.validate().map_err(FaceError::Invalid)?;
+    anim.validate()?;
     let mut s = String::with_capacity(anim.weights.len() * 12 + 1024);
     s.push_str("{\"names\": [");
     for (i, n) in anim.names.iter().enumerate() {
@@ -409,7 +424,7 @@ pub fn beat_json_string(anim: &FaceAnim) -> Result<String, FaceError> {
 /// Write a BEAT face JSON atomically.
 pub fn write_beat_json(path: impl AsRef<Path>, anim: &FaceAnim) -> Result<(), FaceError> {
     let path = path.as_ref();
-    let s = beat_json_string(anim).map_err(|e| fmt_err(path, e.to_string()))?;
+    let s = beat_json_string(anim).map_err(|e| at(path, e))?;
     unigesture_io::write_atomic(path, s.as_bytes())?;
     Ok(())
 }
@@ -435,7 +450,7 @@ pub type HeadRotation = [f32; 3];
 
 /// CSV text in the Live Link Face layout.
 pub fn arkit_csv_string(anim: &FaceAnim, head: Option<&[HeadRotation]>) -> Result<String, FaceError> {
-    anim.validate().map_err(FaceError::Invalid)?;
+    anim.validate()?;
     if let Some(h) = head {
         if h.len() != anim.frames {
             return Err(FaceError::Invalid(format!("{} head rotations for {} frames", h.len(), anim.frames)));
@@ -469,7 +484,7 @@ pub fn arkit_csv_string(anim: &FaceAnim, head: Option<&[HeadRotation]>) -> Resul
 /// Write the Live Link Face CSV atomically; `head` gives yaw, pitch, roll per frame.
 pub fn write_arkit_csv(path: impl AsRef<Path>, anim: &FaceAnim, head: Option<&[HeadRotation]>) -> Result<(), FaceError> {
     let path = path.as_ref();
-    let s = arkit_csv_string(anim, head).map_err(|e| fmt_err(path, e.to_string()))?;
+    let s = arkit_csv_string(anim, head).map_err(|e| at(path, e))?;
     unigesture_io::write_atomic(path, s.as_bytes())?;
     Ok(())
 }
