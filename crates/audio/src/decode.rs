@@ -210,7 +210,7 @@ fn classify(name: &str, e: SymError) -> AudioError {
     let name = name.to_string();
     match e {
         SymError::Unsupported(what) => AudioError::Unsupported { name, reason: what.to_string() },
-        SymError::IoError(io) => AudioError::Corrupt { name, reason: format!("read error: {io}") },
+        SymError::IoError(io) => AudioError::Stream { name, what: "corrupt audio: read error".into(), source: io.into() },
         SymError::DecodeError(msg) => AudioError::Corrupt { name, reason: msg.to_string() },
         SymError::LimitError(msg) => AudioError::Corrupt { name, reason: format!("limit reached: {msg}") },
         SymError::SeekError(_) => AudioError::Corrupt { name, reason: "seek failed".into() },

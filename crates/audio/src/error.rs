@@ -29,7 +29,13 @@ pub enum AudioError {
     /// The resampler refused its parameters or failed.
     #[error("resampling {from} Hz -> {to} Hz: {reason}")]
     Resample { from: u32, to: u32, reason: String },
+    /// The resampler library failed (`path`: the file, when known).
+    #[error("resampling {from} Hz -> {to} Hz: {}{source}", path.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default())]
+    Resampler { from: u32, to: u32, path: Option<PathBuf>, source: Box<dyn std::error::Error + Send + Sync> },
+    /// A stream that fails underneath (a read, a codec, a thread): `what` says which step.
+    #[error("{name}: {what}: {source}")]
+    Stream { name: String, what: String, source: Box<dyn std::error::Error + Send + Sync> },
     /// WAV writing failed or was asked for an unsupported format.
-    #[error("{path}: cannot write WAV: {reason}")]
-    Write { path: PathBuf, reason: String },
+    #[error("{path}: cannot write WAV: {source}")]
+    Write { path: PathBuf, source: crate::write::EncodeWavError },
 }

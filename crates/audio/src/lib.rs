@@ -25,7 +25,7 @@ pub use decode::{decode_bytes, decode_bytes_with, decode_file, decode_file_with,
 pub use error::AudioError;
 pub use resample::resample;
 pub use waveform::{Waveform, SPEECH_RATE};
-pub use write::{encode_wav, write_wav};
+pub use write::{encode_wav, write_wav, EncodeWavError};
 
 /// Decode `path` (any supported format, sniffed by content), mix to mono and resample to
 /// 16 kHz. The [`Decoded`] keeps the file's facts (native rate in `waveform.sample_rate`,
@@ -39,6 +39,9 @@ pub fn load_speech_with(path: &Path, opts: DecodeOptions) -> Result<(Waveform, D
     let dec = decode_file_with(path, opts)?;
     let wav = resample(&dec.waveform, SPEECH_RATE).map_err(|e| match e {
         AudioError::Resample { from, to, reason } => AudioError::Resample { from, to, reason: format!("{}: {reason}", path.display()) },
+        AudioError::Resampler { from, to, path: None, source } => {
+            AudioError::Resampler { from, to, path: Some(path.to_path_buf()), source }
+        }
         other => other,
     })?;
     Ok((wav, dec))

@@ -66,7 +66,7 @@ pub fn paced_file(wav: &Waveform, speed: f64) -> Result<AudioBlocks, AudioError>
                 }
             }
         })
-        .map_err(|e| AudioError::Resample { from: SPEECH_RATE, to: SPEECH_RATE, reason: format!("cannot start the file thread: {e}") })?;
+        .map_err(|e| AudioError::Stream { name: "paced file".into(), what: "cannot start the file thread".into(), source: e.into() })?;
     Ok(rx)
 }
 
@@ -91,7 +91,11 @@ pub fn pcm_reader(mut reader: impl Read + Send + 'static, rate: u32, channels: u
                     Ok(n) => n,
                     Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
                     Err(e) => {
-                        let _ = tx.send(Err(AudioError::Corrupt { name: name.clone(), reason: format!("read failed: {e}") }));
+                        let _ = tx.send(Err(AudioError::Stream {
+                            name: name.clone(),
+                            what: "corrupt audio: read failed".into(),
+                            source: e.into(),
+                        }));
                         return;
                     }
                 };
@@ -117,7 +121,11 @@ pub fn pcm_reader(mut reader: impl Read + Send + 'static, rate: u32, channels: u
                 let _ = tx.send(Ok(AudioBlock { samples: out, available_at: Instant::now() }));
             }
         })
-        .map_err(|e| AudioError::Corrupt { name: "stdin".into(), reason: format!("cannot start the reader thread: {e}") })?;
+        .map_err(|e| AudioError::Stream {
+            name: "stdin".into(),
+            what: "corrupt audio: cannot start the reader thread".into(),
+            source: e.into(),
+        })?;
     Ok(rx)
 }
 
@@ -153,7 +161,12 @@ impl StreamResampler {
                 window: WindowFunction::BlackmanHarris2,
             };
             let chunk = (from as f64 * BLOCK.as_secs_f64()).ceil() as usize;
-            Some(SincFixedIn::<f32>::new(to as f64 / from as f64, 1.0, params, chunk, 1).map_err(|e| err(e.to_string()))?)
+            Some(SincFixedIn::<f32>::new(to as f64 / from as f64, 1.0, params, chunk, 1).map_err(|e| AudioError::Resampler {
+                from,
+                to,
+                path: None,
+                source: e.into(),
+            })?)
         };
         Ok(Self { inner, pending: Vec::new(), from, to })
     }
@@ -166,10 +179,11 @@ impl StreamResampler {
         let mut pos = 0;
         while self.pending.len() - pos >= rs.input_frames_next() {
             let need = rs.input_frames_next();
-            let y = rs.process(&[&self.pending[pos..pos + need]], None).map_err(|e| AudioError::Resample {
+            let y = rs.process(&[&self.pending[pos..pos + need]], None).map_err(|e| AudioError::Resampler {
                 from: self.from,
                 to: self.to,
-                reason: e.to_string(),
+                path: None,
+                source: e.into(),
             })?;
             out.extend_from_slice(&y[0]);
             pos += need;
@@ -182,10 +196,11 @@ impl StreamResampler {
     pub fn flush(&mut self) -> Result<Vec<f32>, AudioError> {
         let Some(rs) = self.inner.as_mut() else { return Ok(Vec::new()) };
         let rest = std::mem::take(&mut self.pending);
-        let y = rs.process_partial(Some(&[&rest[..]]), None).map_err(|e| AudioError::Resample {
+        let y = rs.process_partial(Some(&[&rest[..]]), None).map_err(|e| AudioError::Resampler {
             from: self.from,
             to: self.to,
-            reason: e.to_string(),
+            path: None,
+            source: e.into(),
         })?;
         Ok(y.into_iter().next().unwrap_or_default())
     }

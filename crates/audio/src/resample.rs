@@ -27,6 +27,7 @@ const CHUNK: usize = 4096;
 pub fn resample(wav: &Waveform, to_rate: u32) -> Result<Waveform, AudioError> {
     let from = wav.sample_rate;
     let err = |reason: String| AudioError::Resample { from, to: to_rate, reason };
+    let lib = |e: Box<dyn std::error::Error + Send + Sync>| AudioError::Resampler { from, to: to_rate, path: None, source: e };
     if from == 0 || to_rate == 0 {
         return Err(err("sample rates must be positive".into()));
     }
@@ -46,7 +47,7 @@ pub fn resample(wav: &Waveform, to_rate: u32) -> Result<Waveform, AudioError> {
         interpolation: SincInterpolationType::Cubic,
         window: WindowFunction::BlackmanHarris2,
     };
-    let mut rs = SincFixedIn::<f32>::new(ratio, 1.0, params, CHUNK, 1).map_err(|e| err(e.to_string()))?;
+    let mut rs = SincFixedIn::<f32>::new(ratio, 1.0, params, CHUNK, 1).map_err(|e| lib(e.into()))?;
     let g = gcd(from as u64, to_rate as u64);
     let (p, q) = ((from as u64 / g) as usize, (to_rate as u64 / g) as usize);
     let (pad, delay) = (p - 1, q - 1);
@@ -60,16 +61,16 @@ pub fn resample(wav: &Waveform, to_rate: u32) -> Result<Waveform, AudioError> {
     let mut pos = 0;
     while pos + rs.input_frames_next() <= n_in {
         let need = rs.input_frames_next();
-        let (_, n) = rs.process_into_buffer(&[&x[pos..pos + need]], &mut buf, None).map_err(|e| err(e.to_string()))?;
+        let (_, n) = rs.process_into_buffer(&[&x[pos..pos + need]], &mut buf, None).map_err(|e| lib(e.into()))?;
         out.extend_from_slice(&buf[0][..n]);
         pos += need;
     }
     if pos < n_in {
-        let (_, n) = rs.process_partial_into_buffer(Some(&[&x[pos..]]), &mut buf, None).map_err(|e| err(e.to_string()))?;
+        let (_, n) = rs.process_partial_into_buffer(Some(&[&x[pos..]]), &mut buf, None).map_err(|e| lib(e.into()))?;
         out.extend_from_slice(&buf[0][..n]);
     }
     while out.len() < want + delay {
-        let (_, n) = rs.process_partial_into_buffer(None::<&[&[f32]]>, &mut buf, None).map_err(|e| err(e.to_string()))?;
+        let (_, n) = rs.process_partial_into_buffer(None::<&[&[f32]]>, &mut buf, None).map_err(|e| lib(e.into()))?;
         if n == 0 {
             return Err(err("resampler produced no output while flushing".into()));
         }

@@ -32,6 +32,12 @@ pub enum DataError {
     TakeName { path: PathBuf, reason: TakeNameError },
     #[error("{path}: {message}")]
     Format { path: PathBuf, message: String },
+    /// A take's motion that does not convert (for `path`, its BVH).
+    #[error("{path}: {source}")]
+    Motion { path: PathBuf, source: unigesture_motion::MotionError },
+    /// A generated file that cannot be encoded (for `path`).
+    #[error("{path}: {source}")]
+    Encode { path: PathBuf, source: Box<dyn std::error::Error + Send + Sync> },
     #[error("{take}: no .{part} file")]
     MissingPart { take: String, part: &'static str },
     #[error(transparent)]

@@ -46,8 +46,7 @@ pub fn load_take(files: &TakeFiles, fps: f64) -> Result<Take, DataError> {
 
     let (bvh, bw) = Bvh::read(bvh_path)?;
     warnings.extend(bw.iter().map(|w| w.to_string()));
-    let mut body =
-        BodyMotion::from_bvh(&bvh, fps).map_err(|e| DataError::Format { path: bvh_path.to_path_buf(), message: e.to_string() })?;
+    let mut body = BodyMotion::from_bvh(&bvh, fps).map_err(|source| DataError::Motion { path: bvh_path.to_path_buf(), source })?;
 
     let (face_src, fw) = unigesture_face::read_beat_json_checked(json_path)?;
     warnings.extend(fw.iter().map(|w| w.to_string()));

@@ -412,10 +412,10 @@ pub struct SynthReport {
 pub fn write_take(dir: &Path, take: &SynthTake, rules: &SynthRules) -> Result<u64, DataError> {
     let name = take.id.to_string();
     let p = |ext: &str| dir.join(format!("{name}.{ext}"));
-    let fmt = |path: PathBuf, e: String| DataError::Format { path, message: e };
+    let fmt = |path: PathBuf, e: Box<dyn std::error::Error + Send + Sync>| DataError::Encode { path, source: e };
     let bvh = take.body.to_bvh_string();
-    let json = unigesture_face::beat_json_string(&take.face).map_err(|e| fmt(p("json"), e.to_string()))?;
-    let wav = unigesture_audio::encode_wav(&take.audio, 16).map_err(|e| fmt(p("wav"), e))?;
+    let json = unigesture_face::beat_json_string(&take.face).map_err(|e| fmt(p("json"), e.into()))?;
+    let wav = unigesture_audio::encode_wav(&take.audio, 16).map_err(|e| fmt(p("wav"), e.into()))?;
     let texts = [
         ("bvh", bvh.into_bytes()),
         ("json", json.into_bytes()),
