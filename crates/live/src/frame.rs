@@ -110,16 +110,22 @@ impl std::fmt::Display for SinkStats {
 pub enum LiveError {
     #[error("{sink}: cannot use address '{addr}': {why}")]
     Address { sink: String, addr: String, why: String },
+    /// The address does not resolve.
+    #[error("{sink}: cannot use address '{addr}': {source}")]
+    Resolve { sink: String, addr: String, source: std::io::Error },
     #[error("{sink}: cannot bind {addr}: {source}")]
     Bind { sink: String, addr: String, source: std::io::Error },
     #[error("{sink}: {why}")]
     Info { sink: String, why: String },
+    /// The take's skeleton does not map onto the humanoid rig.
+    #[error("{sink}: {source}")]
+    Humanoid { sink: String, source: crate::humanoid::HumanoidError },
     #[error("{sink}: frame {index}: {why}")]
     Frame { sink: String, index: usize, why: String },
     #[error("{sink}: a frame was sent before start()")]
     NotStarted { sink: String },
-    #[error("{sink}: {why}")]
-    Encode { sink: String, why: String },
+    #[error("{sink}: OSC encoding: {source}")]
+    Encode { sink: String, source: rosc::OscError },
     #[error("unknown sink '{0}' (expected vmc[=ADDR], livelink[=ADDR] or ws[=ADDR])")]
     UnknownSink(String),
 }
@@ -153,7 +159,7 @@ pub fn resolve_addr(sink: &str, spec: Option<&str>, default: &str) -> Result<Soc
         Some(s) if !s.contains(':') => format!("{s}:{dport}"),
         Some(s) => s.to_string(),
     };
-    let mut addrs = full.to_socket_addrs().map_err(|e| err(&full, e.to_string()))?;
+    let mut addrs = full.to_socket_addrs().map_err(|source| LiveError::Resolve { sink: sink.to_string(), addr: full.clone(), source })?;
     addrs.next().ok_or_else(|| err(&full, "the name resolves to no address".into()))
 }
 

@@ -137,28 +137,33 @@ pub struct HumanPose {
     pub rotations: Vec<Quat>,
 }
 
+/// Why a skeleton does not map onto the humanoid rig ([`HumanoidMap::new`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum HumanoidError {
+    #[error("the skeleton has no joint '{0}' (BEAT skeleton expected)")]
+    MissingJoint(&'static str),
+    #[error("humanoid {bone}: joint '{rotation_from}' is not below '{joint}'")]
+    NotBelow { bone: &'static str, rotation_from: &'static str, joint: &'static str },
+    #[error("humanoid {bone}: parent {parent} not listed before it")]
+    ParentOrder { bone: &'static str, parent: &'static str },
+}
+
 impl HumanoidMap {
     /// Resolves [`HUMANOID_BONES`] against `skel`; errors name the missing joint or the row
     /// whose rotation joint does not lie below its joint.
-    pub fn new(skel: &Skeleton) -> Result<HumanoidMap, String> {
-        let find =
-            |name: &str| skel.joint_index(name).ok_or_else(|| format!("the skeleton has no joint '{name}' (BEAT skeleton expected)"));
+    pub fn new(skel: &Skeleton) -> Result<HumanoidMap, HumanoidError> {
+        let find = |name: &'static str| skel.joint_index(name).ok_or(HumanoidError::MissingJoint(name));
         let rest = skel.fk([0.0; 3], &[]);
         let mut bones: Vec<MappedBone> = Vec::with_capacity(HUMANOID_BONES.len());
         for spec in HUMANOID_BONES {
             let joint = find(spec.joint)?;
             let rotation_from = find(spec.rotation_from)?;
             if !is_at_or_below(skel, rotation_from, joint) {
-                return Err(format!("humanoid {}: joint '{}' is not below '{}'", spec.bone, spec.rotation_from, spec.joint));
+                return Err(HumanoidError::NotBelow { bone: spec.bone, rotation_from: spec.rotation_from, joint: spec.joint });
             }
             let parent = match spec.parent {
                 None => None,
-                Some(p) => Some(
-                    bones
-                        .iter()
-                        .position(|b| b.name == p)
-                        .ok_or_else(|| format!("humanoid {}: parent {p} not listed before it", spec.bone))?,
-                ),
+                Some(p) => Some(bones.iter().position(|b| b.name == p).ok_or(HumanoidError::ParentOrder { bone: spec.bone, parent: p })?),
             };
             let from = parent.map_or([0.0; 3], |p| rest[bones[p].joint]);
             let d = rest[joint];

@@ -234,7 +234,7 @@ impl Sink for LiveLinkSink {
         if self.subject.is_empty() || self.subject.len() > 255 {
             return Err(info_err(format!("subject name must be 1 to 255 bytes, got {}", self.subject.len())));
         }
-        let map = HumanoidMap::new(&info.skeleton).map_err(info_err)?;
+        let map = HumanoidMap::new(&info.skeleton).map_err(|source| LiveError::Humanoid { sink: self.name.clone(), source })?;
         let head_bone = map.bone_index("Head").expect("the humanoid table has a Head");
         let find = |ll: &str| info.face_names.iter().position(|n| perfect_sync_name(n) == ll);
         let slots = LIVE_LINK_61[..ROTATIONS_AT].iter().map(|n| find(n)).collect();

@@ -119,7 +119,7 @@ impl VmcSink {
     }
 
     fn send(&mut self, msgs: Vec<OscMessage>) -> Result<(), LiveError> {
-        let datagrams = bundle_datagrams(msgs, MAX_DATAGRAM).map_err(|why| LiveError::Encode { sink: self.name.clone(), why })?;
+        let datagrams = bundle_datagrams(msgs, MAX_DATAGRAM).map_err(|source| LiveError::Encode { sink: self.name.clone(), source })?;
         let socket = self.socket.as_ref().ok_or_else(|| LiveError::NotStarted { sink: self.name.clone() })?;
         for d in datagrams {
             match socket.send_to(&d, self.addr) {
@@ -142,19 +142,16 @@ fn frame_trailer(time_s: f64) -> [OscMessage; 2] {
 
 /// Encodes `msgs` as OSC bundles ("immediately"), as many messages per bundle as fit in
 /// `max` bytes, order kept. A single message larger than `max` still goes, alone.
-pub fn bundle_datagrams(msgs: Vec<OscMessage>, max: usize) -> Result<Vec<Vec<u8>>, String> {
+pub fn bundle_datagrams(msgs: Vec<OscMessage>, max: usize) -> Result<Vec<Vec<u8>>, rosc::OscError> {
     // A bundle is "#bundle\0" + an 8-byte timetag + (i32 size + element) per element.
     const HEADER: usize = 16;
-    let encode = |content: Vec<OscPacket>| {
-        rosc::encoder::encode(&OscPacket::Bundle(OscBundle { timetag: OscTime::from((0, 1)), content }))
-            .map_err(|e| format!("OSC encoding: {e}"))
-    };
+    let encode = |content: Vec<OscPacket>| rosc::encoder::encode(&OscPacket::Bundle(OscBundle { timetag: OscTime::from((0, 1)), content }));
     let mut out = Vec::new();
     let mut group: Vec<OscPacket> = Vec::new();
     let mut size = HEADER;
     for m in msgs {
         let p = OscPacket::Message(m);
-        let len = 4 + rosc::encoder::encode(&p).map_err(|e| format!("OSC encoding: {e}"))?.len();
+        let len = 4 + rosc::encoder::encode(&p)?.len();
         if !group.is_empty() && size + len > max {
             out.push(encode(std::mem::take(&mut group))?);
             size = HEADER;
@@ -184,7 +181,7 @@ impl Sink for VmcSink {
 
     fn start(&mut self, info: &LiveInfo) -> Result<(), LiveError> {
         info.validate(&self.name)?;
-        let map = HumanoidMap::new(&info.skeleton).map_err(|why| LiveError::Info { sink: self.name.clone(), why })?;
+        let map = HumanoidMap::new(&info.skeleton).map_err(|source| LiveError::Humanoid { sink: self.name.clone(), source })?;
         let mut names: Vec<String> = info.face_names.clone();
         if !names.iter().any(|n| n.eq_ignore_ascii_case("tongueOut")) {
             names.push("tongueOut".into());
