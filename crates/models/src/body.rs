@@ -666,7 +666,7 @@ impl BodyDenoiser {
     /// weight (a missing, misshapen or unexpected tensor is an error naming it).
     pub fn load(dir: &Path, device: &Device) -> Result<Self, BodyModelError> {
         let config: BodyDenoiserConfig = checkpoint::load_config(dir)?;
-        config.validate().map_err(|e| CheckpointError::Config { path: dir.join(checkpoint::CONFIG_FILE), msg: e.to_string() })?;
+        config.validate().map_err(|e| CheckpointError::Config { path: dir.join(checkpoint::CONFIG_FILE), source: e.into() })?;
         Ok(checkpoint::load_weights(config.init(device), dir)?)
     }
 }

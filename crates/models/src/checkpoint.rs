@@ -20,20 +20,25 @@ pub const WEIGHTS_FILE: &str = "model.safetensors";
 pub enum CheckpointError {
     #[error(transparent)]
     Io(#[from] unigesture_io::IoError),
-    #[error("{path}: not a valid config: {msg}")]
-    Config { path: PathBuf, msg: String },
+    /// A config that does not (de)serialise or that its own check rejects.
+    #[error("{path}: not a valid config: {source}")]
+    Config { path: PathBuf, source: Box<dyn std::error::Error + Send + Sync> },
+    /// Weights that the tensor store cannot write or read.
+    #[error("{path}: weights do not fit the config: {source}")]
+    Weights { path: PathBuf, source: Box<dyn std::error::Error + Send + Sync> },
+    /// Weights that load but leave tensors missing, unused or misshapen (listed).
     #[error("{path}: weights do not fit the config: {msg}")]
-    Weights { path: PathBuf, msg: String },
+    Mismatch { path: PathBuf, msg: String },
 }
 
 /// Write `dir/config.json` and `dir/model.safetensors` (atomically, folder created).
 pub fn save<C: Serialize, M: Module>(dir: &Path, config: &C, module: &M) -> Result<(), CheckpointError> {
     let cfg_path = dir.join(CONFIG_FILE);
-    let text = serde_json::to_string_pretty(config).map_err(|e| CheckpointError::Config { path: cfg_path.clone(), msg: e.to_string() })?;
+    let text = serde_json::to_string_pretty(config).map_err(|e| CheckpointError::Config { path: cfg_path.clone(), source: e.into() })?;
     let w_path = dir.join(WEIGHTS_FILE);
     let mut store = SafetensorsStore::from_bytes(None);
-    module.save_into(&mut store).map_err(|e| CheckpointError::Weights { path: w_path.clone(), msg: e.to_string() })?;
-    let bytes = store.get_bytes().map_err(|e| CheckpointError::Weights { path: w_path.clone(), msg: e.to_string() })?;
+    module.save_into(&mut store).map_err(|e| CheckpointError::Weights { path: w_path.clone(), source: e.into() })?;
+    let bytes = store.get_bytes().map_err(|e| CheckpointError::Weights { path: w_path.clone(), source: e.into() })?;
     unigesture_io::write_atomic(&w_path, &bytes)?;
     unigesture_io::write_atomic(&cfg_path, text.as_bytes())?;
     Ok(())
@@ -43,7 +48,7 @@ pub fn save<C: Serialize, M: Module>(dir: &Path, config: &C, module: &M) -> Resu
 pub fn load_config<C: DeserializeOwned>(dir: &Path) -> Result<C, CheckpointError> {
     let path = dir.join(CONFIG_FILE);
     let text = unigesture_io::read_to_string(&path)?;
-    serde_json::from_str(&text).map_err(|e| CheckpointError::Config { path, msg: e.to_string() })
+    serde_json::from_str(&text).map_err(|e| CheckpointError::Config { path, source: e.into() })
 }
 
 /// Apply `dir/model.safetensors` to a freshly built `module`. Every tensor of the module must
@@ -52,7 +57,7 @@ pub fn load_weights<M: Module>(mut module: M, dir: &Path) -> Result<M, Checkpoin
     let path = dir.join(WEIGHTS_FILE);
     let bytes = unigesture_io::read(&path)?;
     let mut store = SafetensorsStore::from_bytes(Some(bytes));
-    let res = module.load_from(&mut store).map_err(|e| CheckpointError::Weights { path: path.clone(), msg: e.to_string() })?;
+    let res = module.load_from(&mut store).map_err(|e| CheckpointError::Weights { path: path.clone(), source: e.into() })?;
     if !res.errors.is_empty() || !res.missing.is_empty() || !res.unused.is_empty() {
         let mut msg = String::new();
         for e in &res.errors {
@@ -64,7 +69,7 @@ pub fn load_weights<M: Module>(mut module: M, dir: &Path) -> Result<M, Checkpoin
         for u in &res.unused {
             msg.push_str(&format!("unexpected {u}; "));
         }
-        return Err(CheckpointError::Weights { path, msg });
+        return Err(CheckpointError::Mismatch { path, msg });
     }
     Ok(module)
 }

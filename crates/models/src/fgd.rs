@@ -233,7 +233,7 @@ impl FgdAutoencoder {
 
     /// Apply the weights of `dir` to a network built from `config` (error if they do not fit).
     pub fn load_with_config(dir: &Path, config: &FgdConfig, device: &Device) -> Result<Self, CheckpointError> {
-        config.validate().map_err(|e| CheckpointError::Config { path: dir.join(checkpoint::CONFIG_FILE), msg: e.to_string() })?;
+        config.validate().map_err(|e| CheckpointError::Config { path: dir.join(checkpoint::CONFIG_FILE), source: e.into() })?;
         checkpoint::load_weights(config.init(device), dir)
     }
 }

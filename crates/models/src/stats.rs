@@ -50,6 +50,12 @@ pub enum StatsError {
     Io(#[from] unigesture_io::IoError),
     #[error("{path}: {msg}")]
     File { path: PathBuf, msg: String },
+    /// A JSON statistics file that does not parse.
+    #[error("{path}: {source}")]
+    Json { path: PathBuf, source: serde_json::Error },
+    /// A safetensors statistics file that does not parse.
+    #[error("{path}: {source}")]
+    SafeTensors { path: PathBuf, source: safetensors::SafeTensorError },
     #[error("normalisation statistics have dimension {expected}, data has {got}")]
     Dim { expected: usize, got: usize },
     #[error("no frames were given to compute normalisation statistics from")]
@@ -268,7 +274,7 @@ impl NormStats {
 
     /// Parse [`NormStats::to_json`] text; `origin` names the source in errors.
     pub fn from_json(text: &str, origin: &Path) -> Result<Self, StatsError> {
-        let j: StatsJson = serde_json::from_str(text).map_err(|e| StatsError::File { path: origin.to_path_buf(), msg: e.to_string() })?;
+        let j: StatsJson = serde_json::from_str(text).map_err(|source| StatsError::Json { path: origin.to_path_buf(), source })?;
         if j.dim != j.mean.len() {
             return Err(StatsError::File {
                 path: origin.to_path_buf(),
@@ -294,7 +300,8 @@ impl NormStats {
     /// Parse [`NormStats::to_safetensors`] bytes; `origin` names the source in errors.
     pub fn from_safetensors(bytes: &[u8], origin: &Path) -> Result<Self, StatsError> {
         let bad = |msg: String| StatsError::File { path: origin.to_path_buf(), msg };
-        let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| bad(e.to_string()))?;
+        let st = safetensors::SafeTensors::deserialize(bytes)
+            .map_err(|source| StatsError::SafeTensors { path: origin.to_path_buf(), source })?;
         let read = |name: &str| -> Result<Vec<f32>, StatsError> {
             let t = st.tensor(name).map_err(|_| bad(format!("no tensor named \"{name}\"")))?;
             if t.dtype() != safetensors::Dtype::F32 || t.shape().len() != 1 {
@@ -442,7 +449,14 @@ mod tests {
         assert!(e.contains("bad.json") && e.contains("std[1]"), "{e}");
         let p = dir.path().join("bad.safetensors");
         std::fs::write(&p, b"not a safetensors file").unwrap();
-        assert!(NormStats::load(&p).unwrap_err().to_string().contains("bad.safetensors"));
+        let e = NormStats::load(&p).unwrap_err();
+        assert!(e.to_string().contains("bad.safetensors"), "{e}");
+        let source = std::error::Error::source(&e).expect("the safetensors error is kept");
+        assert!(source.downcast_ref::<safetensors::SafeTensorError>().is_some(), "{source:?}");
+        let p = dir.path().join("bad2.json");
+        std::fs::write(&p, "{ not json").unwrap();
+        let e = NormStats::load(&p).unwrap_err();
+        assert!(matches!(e, StatsError::Json { .. }) && e.to_string().contains("bad2.json"), "{e}");
         assert!(s.save(&dir.path().join("s.txt")).is_err());
         assert_eq!(NormStats::concat(&[&s, &s]).dim(), 6);
     }
