@@ -34,6 +34,9 @@ pub const EVAL_FPS: f64 = 30.0;
 pub enum AlignError {
     #[error("{}: {message}", path.display())]
     File { path: PathBuf, message: String },
+    /// A file that does not read or convert (its reader's error as the source).
+    #[error("{}: {source}", path.display())]
+    Read { path: PathBuf, source: Box<dyn std::error::Error + Send + Sync> },
     #[error("{}: unknown file type (expected .bvh for body or .json for BEAT face)", .0.display())]
     UnknownKind(PathBuf),
     #[error("two {kind} files for take '{take}': {} and {}", a.display(), b.display())]
@@ -48,8 +51,8 @@ pub enum AlignError {
     Joints { take: String, fa: PathBuf, a: usize, fb: PathBuf, b: usize },
 }
 
-fn file_err(path: &Path, e: impl std::fmt::Display) -> AlignError {
-    AlignError::File { path: path.to_path_buf(), message: e.to_string() }
+fn file_err(path: &Path, e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> AlignError {
+    AlignError::Read { path: path.to_path_buf(), source: e.into() }
 }
 
 /// The files of one take on one side.
@@ -162,7 +165,7 @@ pub fn load_face(path: &Path) -> Result<(Seq, Option<String>), AlignError> {
     let missing: Vec<&str> = ARKIT_51.iter().copied().filter(|n| f.index_of(n).is_none()).collect();
     let f = f.resample(EVAL_FPS).with_names(&ARKIT_51);
     if f.frames == 0 {
-        return Err(file_err(path, "no frames"));
+        return Err(AlignError::File { path: path.to_path_buf(), message: "no frames".into() });
     }
     let note = (!missing.is_empty())
         .then(|| format!("{}: {} ARKit shapes missing, taken as 0 ({})", path.display(), missing.len(), missing.join(", ")));

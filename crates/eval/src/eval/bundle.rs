@@ -72,7 +72,11 @@ impl System for GeneratorSystem {
         let style = style_index(self.generator.styles(), &key)
             .ok_or_else(|| err(format!("speaker {key} is not in the bundle's style table ({})", self.generator.styles().join(", "))))?;
         let opts = GenerateOptions { style, seed, ..self.options.clone() };
-        let g = self.generator.generate(&take.take.audio, &opts).map_err(|e| err(e.to_string()))?;
+        let g = self.generator.generate(&take.take.audio, &opts).map_err(|source| EvalError::SystemFailed {
+            system: self.label.clone(),
+            take: take.name.clone(),
+            source: Box::new(source),
+        })?;
         Ok(Motion { body: g.body, face: g.face })
     }
 }

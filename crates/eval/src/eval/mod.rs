@@ -53,6 +53,18 @@ pub enum EvalError {
     Metric(#[from] MetricError),
     #[error("{system} on {take}: {message}")]
     System { system: String, take: String, message: String },
+    /// A system that failed on a take (generating, or its motion in the metric forms).
+    #[error("{system} on {take}: {source}")]
+    SystemFailed { system: String, take: String, source: Box<dyn std::error::Error + Send + Sync> },
+    /// A model bundle that does not load.
+    #[error("{}: {source}", path.display())]
+    Bundle { path: PathBuf, source: unigesture_generate::GenerateError },
+    /// Audio features (`what`: which quantity) that could not be computed.
+    #[error("{what}: {source}")]
+    Features { what: &'static str, source: unigesture_features::FeatureError },
+    /// The report that does not serialise.
+    #[error("report.json: {0}")]
+    Report(#[source] serde_json::Error),
     #[error("{path}: {message}")]
     File { path: PathBuf, message: String },
     #[error("{0}")]
@@ -135,7 +147,7 @@ pub const PCA_DIMS: usize = 8;
 pub fn audio_onsets(audio: &unigesture_audio::Waveform) -> Result<Vec<f64>, EvalError> {
     use unigesture_features::AudioFeatures;
     let mel = unigesture_features::MelFeatures::default();
-    let m = mel.extract_native(audio).map_err(|e| EvalError::Invalid(format!("onset strength: {e}")))?;
+    let m = mel.extract_native(audio).map_err(|source| EvalError::Features { what: "onset strength", source })?;
     // The onset strength is the front end's last column (crates/features `mel` docs).
     let env: Vec<f64> = m.column(m.dim - 1).into_iter().map(f64::from).collect();
     let hop = audio.sample_rate as f64 / m.fps;
@@ -263,10 +275,10 @@ pub fn generate_all(
         let mut ps = Vec::with_capacity(opts.seeds.max(1));
         for s in 0..opts.seeds.max(1) as u64 {
             let m = sys.generate(t, opts.seed0 + s)?;
-            let p = Prediction::of_motion(&m, &set.skeleton).map_err(|e| EvalError::System {
+            let p = Prediction::of_motion(&m, &set.skeleton).map_err(|e| EvalError::SystemFailed {
                 system: label.clone(),
                 take: t.name.clone(),
-                message: e.to_string(),
+                source: Box::new(e),
             })?;
             ps.push(p);
         }

@@ -275,7 +275,7 @@ pub fn write_report(dir: &Path, r: &Report) -> Result<Vec<PathBuf>, EvalError> {
     let speeds: Vec<Vec<f64>> = r.speeds.iter().map(|x| x.speeds.clone()).collect();
     let edges = plot::hist_edges(&speeds, HIST_BINS);
     put("velocity_hist.png", &plot::hist_chart(&speeds, &edges))?;
-    let json = serde_json::to_vec_pretty(r).map_err(|e| EvalError::Invalid(format!("report.json: {e}")))?;
+    let json = serde_json::to_vec_pretty(r).map_err(EvalError::Report)?;
     put("report.json", &json)?;
     put("report.md", markdown(r).as_bytes())?;
     Ok(written)

@@ -80,7 +80,8 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     let bundle_err = |dir: &Path, e: &dyn std::fmt::Display| EvalError::File { path: dir.to_path_buf(), message: e.to_string() };
     let mut generators = Vec::new();
     for dir in &cfg.models {
-        generators.push((dir.clone(), Generator::load_on(dir, &cfg.device).map_err(|e| bundle_err(dir, &e))?));
+        generators
+            .push((dir.clone(), Generator::load_on(dir, &cfg.device).map_err(|source| EvalError::Bundle { path: dir.clone(), source })?));
     }
     let fps = generators[0].1.fps();
     for (dir, g) in &generators[1..] {
