@@ -58,7 +58,7 @@ pub enum EvalError {
     SystemFailed { system: String, take: String, source: Box<dyn std::error::Error + Send + Sync> },
     /// A model bundle that does not load.
     #[error("{}: {source}", path.display())]
-    Bundle { path: PathBuf, source: unigesture_generate::GenerateError },
+    Bundle { path: PathBuf, source: Box<unigesture_generate::GenerateError> },
     /// Audio features (`what`: which quantity) that could not be computed.
     #[error("{what}: {source}")]
     Features { what: &'static str, source: unigesture_features::FeatureError },

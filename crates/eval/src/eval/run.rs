@@ -80,8 +80,10 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     let bundle_err = |dir: &Path, e: &dyn std::fmt::Display| EvalError::File { path: dir.to_path_buf(), message: e.to_string() };
     let mut generators = Vec::new();
     for dir in &cfg.models {
-        generators
-            .push((dir.clone(), Generator::load_on(dir, &cfg.device).map_err(|source| EvalError::Bundle { path: dir.clone(), source })?));
+        generators.push((
+            dir.clone(),
+            Generator::load_on(dir, &cfg.device).map_err(|e| EvalError::Bundle { path: dir.clone(), source: Box::new(e) })?,
+        ));
     }
     let fps = generators[0].1.fps();
     for (dir, g) in &generators[1..] {
