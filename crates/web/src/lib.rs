@@ -1,8 +1,11 @@
 //! unigesture-web: the inference path for the browser — the embedded demo bundle on burn's CPU
 //! backend (`flex`) compiled to `wasm32-unknown-unknown`, behind a small wasm-bindgen API.
 //!
-//! Status (tracker issue 15): the library builds for wasm32 and is tested natively; the page,
-//! the Web Worker, the site script and the headless-Chromium tests are not written yet.
+//! Status (tracker issue 15): the library builds for wasm32 and is tested natively;
+//! `scripts/build_web.sh` writes the site (site/index.html + site/worker.js: decoding in the
+//! page, generation in a Web Worker with per-chunk progress, the HTML viewer of the result in
+//! an iframe with its audio, downloads). Measured by hand in headless Chromium (note of issue
+//! 15): the BVH equals native `generate` to the file's precision. Not yet in CI.
 //!
 //! - [`Animator::new`]: the demo bundle read from memory (`unigesture_io::memory`: no file
 //!   system in a browser tab), the same `Bundle::load` as everywhere.
@@ -31,14 +34,19 @@ pub struct Animation {
     pub bvh: String,
     pub face_json: String,
     pub arkit_csv: String,
+    /// The self-contained viewer page (the audio embedded), as `generate` writes `STEM.html`.
+    pub viewer_html: String,
+    /// glTF 2.0 binary.
+    pub glb: Vec<u8>,
 }
 
 fn js(e: impl std::fmt::Display) -> JsError {
     JsError::new(&e.to_string())
 }
 
-/// The files of `gen`, as `unigesture generate` writes them.
-pub fn files(gen: &Generated) -> Result<(String, String, String), String> {
+/// The files of `gen` (for `audio`), as `unigesture generate` writes them: BVH, face JSON,
+/// ARKit CSV, viewer page, glb.
+pub fn files(gen: &Generated, audio: &Waveform, title: &str) -> Result<[Vec<u8>; 5], String> {
     let template = unigesture_motion::beat_bvh();
     let bvh = gen.body.to_bvh(&template).map_err(|e| e.to_string())?.to_bvh_string();
     let face_json = unigesture_face::beat_json_string(&gen.face).map_err(|e| e.to_string())?;
@@ -47,12 +55,15 @@ pub fn files(gen: &Generated) -> Result<(String, String, String), String> {
         template: &template,
         body: &gen.body,
         face: Some(&gen.face),
-        audio: None,
+        audio: Some(audio),
         meta: serde_json::Value::Null,
     };
     let head = anim.head_rotations(&skel).filter(|h| h.len() == gen.face.frames);
     let arkit_csv = unigesture_face::arkit_csv_string(&gen.face, head.as_deref()).map_err(|e| e.to_string())?;
-    Ok((bvh, face_json, arkit_csv))
+    let clip = anim.to_clip(unigesture_export::OutputOptions::default().units_per_meter).map_err(|e| e.to_string())?;
+    let html = unigesture_export::html_bytes(&clip, Some(audio), title).map_err(|e| e.to_string())?;
+    let glb = unigesture_export::glb_bytes(&clip).map_err(|e| e.to_string())?;
+    Ok([bvh.into_bytes(), face_json.into_bytes(), arkit_csv.into_bytes(), html, glb])
 }
 
 #[wasm_bindgen]
@@ -72,17 +83,68 @@ impl Animator {
         self.g.styles().to_vec()
     }
 
+    /// Animate an audio file's bytes (WAV, FLAC, MP3, OGG/Vorbis: decoded by the same code as
+    /// the native binary, so the result equals `unigesture generate` on that file). A format
+    /// this decoder does not know fails with a message starting `unsupported:`; the page then
+    /// decodes it with the browser's own decoders and calls [`Animator::animate`].
+    pub fn animate_file(
+        &self,
+        bytes: Vec<u8>,
+        name: &str,
+        style: &str,
+        seed: u64,
+        steps: usize,
+        progress: Option<js_sys::Function>,
+    ) -> Result<Animation, JsError> {
+        let d = match unigesture_audio::decode_bytes(bytes, name) {
+            Ok(d) => d,
+            Err(e @ (unigesture_audio::AudioError::Unsupported { .. } | unigesture_audio::AudioError::Empty { .. })) => {
+                return Err(js(format!("unsupported: {e}")))
+            }
+            Err(e) => return Err(js(e)),
+        };
+        self.animate(d.waveform.samples, d.waveform.sample_rate, style, seed, steps, progress)
+    }
+
     /// Animate `samples` (mono, `rate` Hz) with style `style` (an index, id or name), noise
-    /// seed `seed` and `steps` DDIM steps.
-    pub fn animate(&self, samples: Vec<f32>, rate: u32, style: &str, seed: u64, steps: usize) -> Result<Animation, JsError> {
+    /// seed `seed` and `steps` DDIM steps. `progress(done, total)` (optional) is called with the
+    /// body frames made so far after every diffusion chunk.
+    pub fn animate(
+        &self,
+        samples: Vec<f32>,
+        rate: u32,
+        style: &str,
+        seed: u64,
+        steps: usize,
+        progress: Option<js_sys::Function>,
+    ) -> Result<Animation, JsError> {
         if rate == 0 {
             return Err(js("sample rate 0"));
         }
         let style = self.g.resolve_style(style).map_err(js)?;
         let opts = GenerateOptions { style, seed, sampler: Sampler::Ddim { steps, eta: 0.0 }, ..GenerateOptions::default() };
-        let gen = self.g.generate(&Waveform::new(samples, rate), &opts).map_err(js)?;
-        let (bvh, face_json, arkit_csv) = files(&gen).map_err(js)?;
-        Ok(Animation { frames: gen.frames, fps: gen.fps, bvh, face_json, arkit_csv })
+        let wav = Waveform::new(samples, rate);
+        let total = unigesture_features::frames_for(wav.duration_s(), self.g.fps()) as u32;
+        let gen = self
+            .g
+            .generate_streaming(&wav, &opts, |c| {
+                if let Some(f) = &progress {
+                    let _ = f.call2(&JsValue::NULL, &JsValue::from(c.end as u32), &JsValue::from(total));
+                }
+            })
+            .map_err(js)?;
+        let wav16 = unigesture_audio::resample(&wav, unigesture_generate::SPEECH_RATE).map_err(js)?;
+        let [bvh, face_json, arkit_csv, html, glb] = files(&gen, &wav16, "unigesture").map_err(js)?;
+        let text = |b: Vec<u8>| String::from_utf8(b).map_err(js);
+        Ok(Animation {
+            frames: gen.frames,
+            fps: gen.fps,
+            bvh: text(bvh)?,
+            face_json: text(face_json)?,
+            arkit_csv: text(arkit_csv)?,
+            viewer_html: text(html)?,
+            glb,
+        })
     }
 }
 
@@ -102,14 +164,20 @@ mod tests {
     #[test]
     fn the_in_memory_demo_bundle_animates_as_the_native_generator_does() {
         let a = Animator::new().map_err(|_| "animator").unwrap();
-        let out = a.animate(speechy(2.0, 44_100), 44_100, "0", 3, 2).map_err(|_| "animate").unwrap();
+        let out = a.animate(speechy(2.0, 44_100), 44_100, "0", 3, 2, None).map_err(|_| "animate").unwrap();
         assert_eq!((out.frames, out.fps), (60, 30.0));
         // The native path: the bundle written to its cache folder and loaded from disk.
         let native = embedded::demo_generator().unwrap();
         let opts = GenerateOptions { seed: 3, sampler: Sampler::Ddim { steps: 2, eta: 0.0 }, ..GenerateOptions::default() };
         let gen = native.generate(&Waveform::new(speechy(2.0, 44_100), 44_100), &opts).unwrap();
-        let (bvh, face_json, csv) = files(&gen).unwrap();
-        assert!(out.bvh == bvh && out.face_json == face_json && out.arkit_csv == csv, "in-memory and on-disk bundles differ");
+        let wav16 = unigesture_audio::resample(&Waveform::new(speechy(2.0, 44_100), 44_100), 16_000).unwrap();
+        let [bvh, face_json, csv, html, glb] = files(&gen, &wav16, "unigesture").unwrap();
+        assert!(
+            out.bvh.as_bytes() == bvh && out.face_json.as_bytes() == face_json && out.arkit_csv.as_bytes() == csv,
+            "in-memory and on-disk bundles differ"
+        );
+        assert!(out.viewer_html.as_bytes() == html && out.glb == glb);
+        assert!(out.viewer_html.contains("data:audio/wav;base64,") && out.glb.starts_with(b"glTF"));
         let (parsed, _) = unigesture_motion::Bvh::parse(&out.bvh, "web.bvh").unwrap();
         assert_eq!(parsed.frames, 60);
     }

@@ -1,0 +1,30 @@
+// The model runs here, off the page's thread: the page stays responsive while it works.
+// In: {bytes, name, style, seed, steps} (a file, decoded by unigesture's own decoders), or
+// {samples, rate, ...} (audio the page decoded with the browser's decoders).
+// Out: ready / progress / done / undecodable (the page should decode it) / error.
+import init, { Animator } from "./unigesture_web.js";
+
+let animator = null;
+const ready = init()
+  .then(() => { animator = new Animator(); postMessage({ type: "ready", styles: animator.styles() }); })
+  .catch((e) => postMessage({ type: "error", message: "loading the model failed: " + e }));
+
+onmessage = async (ev) => {
+  await ready;
+  if (!animator) return;
+  const m = ev.data;
+  const progress = (done, total) => postMessage({ type: "progress", done, total });
+  const t0 = performance.now();
+  try {
+    const r = m.bytes
+      ? animator.animate_file(new Uint8Array(m.bytes), m.name, m.style, BigInt(m.seed), m.steps, progress)
+      : animator.animate(m.samples, m.rate, m.style, BigInt(m.seed), m.steps, progress);
+    const out = { type: "done", frames: r.frames, fps: r.fps, seconds: (performance.now() - t0) / 1000,
+      bvh: r.bvh, face_json: r.face_json, arkit_csv: r.arkit_csv, viewer_html: r.viewer_html, glb: r.glb };
+    r.free();
+    postMessage(out, [out.glb.buffer]);
+  } catch (e) {
+    const message = String(e.message || e);
+    postMessage(m.bytes && message.startsWith("unsupported:") ? { type: "undecodable", message } : { type: "error", message });
+  }
+};
