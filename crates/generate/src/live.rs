@@ -19,13 +19,14 @@
 //!   TCN that sees ±6 frames for the tiny preset, ±30 for the paper's). Offline it sees all of
 //!   that; live it sees `face_lookahead` future frames (default 2 = 67 ms) and `face_context`
 //!   past ones (default 60). Fewer future frames = lower latency and a face that anticipates the
-//!   sound less; the cost against offline is measured by `unigesture live --compare`.
+//!   sound less; the cost against offline (README, Live) was measured with `unigesture live
+//!   --out` and `unigesture metrics` against the same takes' ground truth.
 //! - **Body**: a chunk is sampled from its own audio, so its first frame waits for the whole
 //!   chunk to be heard: look-ahead `N_live` frames. Offline chunks are the bundle's
 //!   `chunk_len` (24 = 0.8 s for the demo, 144 for the paper's) — too long for a 0.5 s budget,
-//!   so live chunks default to `N_seed + body_hop` frames (the network takes any length; the
-//!   seed frames and memory carry over exactly as offline). `body_chunk = chunk_len` reproduces
-//!   the offline sampler on the streamed features exactly (tested).
+//!   so live chunks default to `N_seed + 6` frames (the network takes any length; the seed
+//!   frames and memory carry over exactly as offline). `body_chunk = chunk_len` reproduces the
+//!   offline sampler on the streamed features (tested: < 1e-3, the CPU engine against burn's ops).
 //! - **Fusion**: the VQ-VAE is a non-causal convolution network; live it sees `fusion_context`
 //!   past frames and `fusion_lookahead` future ones (default 2): each window's last frames are
 //!   held back and cross-faded with the next window, since fusing each run on its own made the
