@@ -759,7 +759,8 @@ fn live_stops_on_ctrl_c_and_writes_what_it_made() {
         .unwrap();
     // The 3-s take plays in real time: interrupt it half way.
     std::thread::sleep(std::time::Duration::from_millis(1500));
-    let killed = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    // The shell's builtin `kill` (no procps needed).
+    let killed = Command::new("sh").args(["-c", &format!("kill -INT {}", child.id())]).status().unwrap();
     assert!(killed.success());
     let o = child.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
