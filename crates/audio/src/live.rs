@@ -18,7 +18,7 @@ use std::io::Read;
 use std::sync::mpsc::{sync_channel, Receiver};
 use std::time::{Duration, Instant};
 
-use rubato::{Resampler, SincFixedIn, SincInterpolationParameters, SincInterpolationType, WindowFunction};
+use rubato::{Resampler, SincFixedIn};
 
 use crate::{AudioError, Waveform, SPEECH_RATE};
 
@@ -153,20 +153,11 @@ impl StreamResampler {
         let inner = if from == to {
             None
         } else {
-            let params = SincInterpolationParameters {
-                sinc_len: 256,
-                f_cutoff: 0.95,
-                oversampling_factor: 256,
-                interpolation: SincInterpolationType::Cubic,
-                window: WindowFunction::BlackmanHarris2,
-            };
             let chunk = (from as f64 * BLOCK.as_secs_f64()).ceil() as usize;
-            Some(SincFixedIn::<f32>::new(to as f64 / from as f64, 1.0, params, chunk, 1).map_err(|e| AudioError::Resampler {
-                from,
-                to,
-                path: None,
-                source: e.into(),
-            })?)
+            Some(
+                SincFixedIn::<f32>::new(to as f64 / from as f64, 1.0, crate::resample::sinc_params(), chunk, 1)
+                    .map_err(|e| AudioError::Resampler { from, to, path: None, source: e.into() })?,
+            )
         };
         Ok(Self { inner, pending: Vec::new(), from, to })
     }

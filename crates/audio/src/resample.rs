@@ -23,6 +23,17 @@ use crate::{AudioError, Waveform};
 
 const CHUNK: usize = 4096;
 
+/// The filter of the module docs (also the streaming resampler's, `crate::live`).
+pub(crate) fn sinc_params() -> SincInterpolationParameters {
+    SincInterpolationParameters {
+        sinc_len: 256,
+        f_cutoff: 0.95,
+        oversampling_factor: 256,
+        interpolation: SincInterpolationType::Cubic,
+        window: WindowFunction::BlackmanHarris2,
+    }
+}
+
 /// Resample `wav` to `to_rate` Hz (a copy when the rates already match).
 pub fn resample(wav: &Waveform, to_rate: u32) -> Result<Waveform, AudioError> {
     let from = wav.sample_rate;
@@ -40,14 +51,7 @@ pub fn resample(wav: &Waveform, to_rate: u32) -> Result<Waveform, AudioError> {
     if n_in == 0 {
         return Ok(Waveform::new(Vec::new(), to_rate));
     }
-    let params = SincInterpolationParameters {
-        sinc_len: 256,
-        f_cutoff: 0.95,
-        oversampling_factor: 256,
-        interpolation: SincInterpolationType::Cubic,
-        window: WindowFunction::BlackmanHarris2,
-    };
-    let mut rs = SincFixedIn::<f32>::new(ratio, 1.0, params, CHUNK, 1).map_err(|e| lib(e.into()))?;
+    let mut rs = SincFixedIn::<f32>::new(ratio, 1.0, sinc_params(), CHUNK, 1).map_err(|e| lib(e.into()))?;
     let g = gcd(from as u64, to_rate as u64);
     let (p, q) = ((from as u64 / g) as usize, (to_rate as u64 / g) as usize);
     let (pad, delay) = (p - 1, q - 1);
