@@ -46,7 +46,6 @@ use unigesture_face::FaceAnim;
 use unigesture_features::{AudioFeatures, FeatureStream};
 use unigesture_models::body::{BodyDenoiser, BodyModelError};
 use unigesture_models::cpu::CpuDenoiser;
-use unigesture_models::diffusion::Sampler;
 use unigesture_models::face::style_one_hot;
 use unigesture_models::vqvae::split_motion;
 use unigesture_motion::BodyMotion;
@@ -57,12 +56,10 @@ use crate::{stage, to_vec, GenerateError, GenerateOptions, Generated, Generator,
 /// Options of a live session.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LiveOptions {
-    pub style: usize,
-    pub seed: u64,
-    pub sampler: Sampler,
-    pub guidance: f64,
-    /// `false`: body frames are B̂ (the "− VQVAE" ablation), available without the fusion step.
-    pub fusion: bool,
+    /// Style, seed, sampler, guidance and fusion as offline (`fusion: false`: body frames are B̂,
+    /// the "− VQVAE" ablation); its face window fields are offline's only (live uses the ones
+    /// below).
+    pub generate: GenerateOptions,
     /// Future feature frames the face generator sees past the last frame it makes final.
     pub face_lookahead: usize,
     /// Past frames in each face window.
@@ -81,11 +78,7 @@ pub struct LiveOptions {
 impl Default for LiveOptions {
     fn default() -> Self {
         Self {
-            style: 0,
-            seed: 0,
-            sampler: Sampler::Ddim { steps: 50, eta: 0.0 },
-            guidance: 1.0,
-            fusion: true,
+            generate: GenerateOptions::default(),
             face_lookahead: 2,
             face_context: 60,
             face_hop: 1,
@@ -201,15 +194,7 @@ impl Generator {
     /// Start a live session (module [`crate::live`]).
     pub fn live(&self, opts: LiveOptions) -> Result<LiveSession<'_>> {
         let b = &self.bundle;
-        let gen_opts = crate::GenerateOptions {
-            style: opts.style,
-            seed: opts.seed,
-            sampler: opts.sampler,
-            guidance: opts.guidance,
-            fusion: opts.fusion,
-            ..Default::default()
-        };
-        self.check(&gen_opts)?;
+        self.check(&opts.generate)?;
         let n_seed = b.body_config.n_seed;
         let n_live = opts.body_chunk.unwrap_or(n_seed + 6);
         if n_live <= n_seed {
@@ -225,10 +210,11 @@ impl Generator {
             Some(f) => Some(stream(f.as_ref())?),
         };
         let dev = &self.device;
-        let style_f = style_one_hot(&[opts.style], b.face_config.n_styles, dev).map_err(|e| stage("face generator", e))?;
-        let style_b = style_one_hot(&[opts.style], b.body_config.n_styles, dev).map_err(|e| stage("body diffusion", e))?;
+        let style_f = style_one_hot(&[opts.generate.style], b.face_config.n_styles, dev).map_err(|e| stage("face generator", e))?;
+        let style_b = style_one_hot(&[opts.generate.style], b.body_config.n_styles, dev).map_err(|e| stage("body diffusion", e))?;
         let seed = Tensor::<3>::zeros([1, n_seed, b.body_config.pose_dim], dev); // normalised mean pose
-        let lopts = LongSampleOptions { sampler: opts.sampler, gamma: opts.guidance, seed: opts.seed };
+        let o = &opts.generate;
+        let lopts = LongSampleOptions { sampler: o.sampler, gamma: o.guidance, seed: o.seed };
         let body = match &self.cpu_body {
             Some(cpu) => ChunkSampler::new(cpu, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Cpu),
             None => ChunkSampler::new(&b.body, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Burn),
@@ -268,7 +254,7 @@ impl<'g> LiveSession<'g> {
         let feat = |s: &FeatureStream| s.receptive_field().after as f64 / SPEECH_RATE as f64;
         let face_feat = feat(&self.face_stream);
         let body_feat = self.body_stream.as_ref().map_or(face_feat, feat);
-        let fusion = if self.opts.fusion { self.opts.fusion_lookahead } else { 0 };
+        let fusion = if self.opts.generate.fusion { self.opts.fusion_lookahead } else { 0 };
         LookAhead { face_s: face_feat + self.opts.face_lookahead as f64 / fps, body_s: body_feat + (self.n_live + fusion) as f64 / fps }
     }
 
@@ -407,13 +393,13 @@ impl<'g> LiveSession<'g> {
         let (pd, fd) = (b.body_config.pose_dim, b.face_config.out_dim);
         let ds = b.vqvae_config.downsample.max(1);
         while let Some(&end) = self.body_runs.front() {
-            if self.opts.fusion && self.face_hat.end() < end {
+            if self.opts.generate.fusion && self.face_hat.end() < end {
                 return Ok(());
             }
             self.body_runs.pop_front();
             let last = finished && self.body_runs.is_empty() && self.body_next >= self.body_stream().ready();
             let from = self.fused_next;
-            let (body, release) = if self.opts.fusion {
+            let (body, release) = if self.opts.generate.fusion {
                 let w0 = self.fusion_tail.as_ref().map_or(from, |t| t.0).saturating_sub(self.opts.fusion_context);
                 let w0 = (w0 - w0 % ds).max(self.body_hat.start).max(self.face_hat.start);
                 let t = end - w0;
@@ -476,15 +462,7 @@ impl<'g> LiveSession<'g> {
         let motion = BodyMotion::from_features(&body_features, frames, (pd - 3) / 6, fps).map_err(|e| stage("body motion", e))?;
         let weights = face[..frames].iter().flat_map(|f| f.weights.iter().copied()).collect();
         let face = FaceAnim { fps, names: b.meta.face_names.clone(), weights, frames };
-        let o = &self.opts;
-        let options = GenerateOptions {
-            style: o.style,
-            seed: o.seed,
-            sampler: o.sampler,
-            guidance: o.guidance,
-            fusion: o.fusion,
-            ..Default::default()
-        };
+        let options = self.opts.generate.clone();
         let n_chunks = frames.div_ceil(self.n_live - self.n_seed);
         Ok(Generated { body: motion, face, body_features, frames, fps, n_chunks, options, timings: Timings::default() })
     }

@@ -7,7 +7,7 @@ use burn::tensor::TensorData;
 use unigesture_features::FeatureStream;
 use unigesture_generate::live::{LiveFrames, LiveOptions};
 use unigesture_generate::long::{sample_long, LongSampleOptions};
-use unigesture_generate::{embedded, Generator, Sampler};
+use unigesture_generate::{embedded, GenerateOptions, Generator, Sampler};
 use unigesture_models::face::style_one_hot;
 
 fn generator() -> Generator {
@@ -28,7 +28,15 @@ fn speechy(seconds: f64) -> Vec<f32> {
 }
 
 fn opts() -> LiveOptions {
-    LiveOptions { sampler: Sampler::Ddim { steps: 4, eta: 0.0 }, ..Default::default() }
+    let generate = GenerateOptions { sampler: Sampler::Ddim { steps: 4, eta: 0.0 }, ..Default::default() };
+    LiveOptions { generate, ..Default::default() }
+}
+
+/// [`opts`] with other generation options.
+fn with(f: impl FnOnce(&mut GenerateOptions)) -> LiveOptions {
+    let mut o = opts();
+    f(&mut o.generate);
+    o
 }
 
 fn run(g: &Generator, o: LiveOptions, wav: &[f32], piece: usize) -> LiveFrames {
@@ -61,7 +69,7 @@ fn every_frame_once_in_order_and_the_same_for_any_cut_of_the_audio() {
         assert!(a.body == b.body, "body differs with pieces of {piece} samples");
     }
     // Another seed moves the body, not the face.
-    let c = run(&g, LiveOptions { seed: 9, ..opts() }, &wav, 1600);
+    let c = run(&g, with(|o| o.seed = 9), &wav, 1600);
     assert!(a.face == c.face, "the seed changed the face");
     assert!(a.body != c.body, "the seed did not change the body");
 }
@@ -97,7 +105,7 @@ fn with_the_offline_chunk_length_the_body_is_the_offline_sampler_on_the_streamed
     let b = g.bundle();
     let wav = speechy(2.9);
     let n = b.body_config.chunk_len;
-    let o = LiveOptions { body_chunk: Some(n), fusion: false, ..opts() };
+    let o = LiveOptions { body_chunk: Some(n), ..with(|o| o.fusion = false) };
     let live = run(&g, o, &wav, 700);
 
     // Offline: the same features (the stream's fixed grid), sample_long over the whole take.
@@ -137,7 +145,7 @@ fn bad_options_are_errors() {
     let g = generator();
     let e = g.live(LiveOptions { body_chunk: Some(4), ..opts() }).err().unwrap().to_string();
     assert!(e.contains("--body-chunk 4"), "{e}");
-    let e = g.live(LiveOptions { style: 99, ..opts() }).err().unwrap().to_string();
+    let e = g.live(with(|o| o.style = 99)).err().unwrap().to_string();
     assert!(e.contains("style 99"), "{e}");
     let mut s = g.live(opts()).unwrap();
     let e = s.push(&[0.0, f32::NAN]).unwrap_err().to_string();

@@ -150,13 +150,8 @@ fn print_latency(lat: &LatencyRecorder) -> String {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let g = load_generator(args.model.as_ref(), &args.gen.device)?;
     println!("model: {}", g.label);
-    let o = args.gen.options(&g, false)?;
     let opts = LiveOptions {
-        style: o.style,
-        seed: o.seed,
-        sampler: o.sampler,
-        guidance: o.guidance,
-        fusion: o.fusion,
+        generate: args.gen.options(&g, false)?,
         face_lookahead: args.face_lookahead,
         face_hop: args.face_hop,
         body_chunk: args.body_chunk,
