@@ -92,3 +92,6 @@ pub fn tool<S: AsRef<OsStr>>(program: &str, probe_args: &[S], how: &str) -> bool
         }
     }
 }
+
+pub mod browser;
+pub mod serve;

@@ -1,12 +1,13 @@
 // The model runs here, off the page's thread: the page stays responsive while it works.
 // In: {bytes, name, style, seed, steps} (a file, decoded by unigesture's own decoders), or
 // {samples, rate, ...} (audio the page decoded with the browser's decoders).
-// Out: ready / progress / done / undecodable (the page should decode it) / error.
+// Out: ready / progress / done (the files, the compute seconds, the module's memory in bytes) /
+// undecodable (the page should decode it) / error.
 import init, { Animator } from "./unigesture_web.js";
 
-let animator = null;
+let animator = null, wasm = null;
 const ready = init()
-  .then(() => { animator = new Animator(); postMessage({ type: "ready", styles: animator.styles() }); })
+  .then((exports) => { wasm = exports; animator = new Animator(); postMessage({ type: "ready", styles: animator.styles() }); })
   .catch((e) => postMessage({ type: "error", message: "loading the model failed: " + e }));
 
 onmessage = async (ev) => {
@@ -20,7 +21,8 @@ onmessage = async (ev) => {
       ? animator.animate_file(new Uint8Array(m.bytes), m.name, m.style, BigInt(m.seed), m.steps, progress)
       : animator.animate(m.samples, m.rate, m.style, BigInt(m.seed), m.steps, progress);
     const out = { type: "done", frames: r.frames, fps: r.fps, seconds: (performance.now() - t0) / 1000,
-      bvh: r.bvh, face_json: r.face_json, arkit_csv: r.arkit_csv, viewer_html: r.viewer_html, glb: r.glb };
+      bvh: r.bvh, face_json: r.face_json, arkit_csv: r.arkit_csv, viewer_html: r.viewer_html, glb: r.glb,
+      memory_bytes: wasm.memory.buffer.byteLength };
     r.free();
     postMessage(out, [out.glb.buffer]);
   } catch (e) {
