@@ -21,6 +21,8 @@ flag=$([ "$profile" = release ] && echo --release || echo "")
 cargo build -p unigesture-web --lib --target wasm32-unknown-unknown $flag
 dir=$([ "$profile" = release ] && echo release || echo debug)
 mkdir -p "$out"
-wasm-bindgen --target web --no-typescript --out-dir "$out" "${CARGO_TARGET_DIR:-target}/wasm32-unknown-unknown/$dir/unigesture_web.wasm"
+# a release site drops the function-name section (1.1 MB of 12.4; a panic's message stays)
+names=$([ "$profile" = release ] && echo --remove-name-section || echo "")
+wasm-bindgen --target web --no-typescript $names --out-dir "$out" "${CARGO_TARGET_DIR:-target}/wasm32-unknown-unknown/$dir/unigesture_web.wasm"
 cp crates/web/site/index.html crates/web/site/worker.js "$out/"
 ls -l "$out"

@@ -11,7 +11,7 @@
 //! worker's compute time and seconds of animation per second of compute, the time from choosing
 //! the file to the first progress and to the viewer showing the result (the page shows the whole
 //! clip once it is made: that is its time to first frame), the module's linear memory and the
-//! browser's resident memory; the native generator's time on the same take with all threads and
+//! browser's memory (PSS over its processes); the native generator's time on the same take with all threads and
 //! with one (the browser's worker runs on one), and the ratios. Figures on a noisy machine: read
 //! the ratios.
 
@@ -27,19 +27,18 @@ fn env_or<T: std::str::FromStr>(var: &str, default: T) -> T {
     std::env::var(var).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
 
-/// Resident memory (bytes) of process `root` and all its descendants (Linux /proc), or None.
-fn tree_rss(root: u32) -> Option<u64> {
+/// Proportional set size (bytes: resident memory, shared pages divided among their users, so
+/// the sum over processes does not count them twice) of process `root` and all its
+/// descendants (Linux /proc), or None.
+fn tree_pss(root: u32) -> Option<u64> {
     let mut parent = std::collections::HashMap::new();
-    let mut rss = std::collections::HashMap::new();
     for e in std::fs::read_dir("/proc").ok()?.flatten() {
         let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
         let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else { continue };
-        // after the command's closing parenthesis: state, ppid, …; field 24 is rss in pages
+        // after the command's closing parenthesis: state, ppid, …
         let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else { continue };
-        let f: Vec<&str> = rest.split_whitespace().collect();
-        if f.len() > 21 {
-            parent.insert(pid, f[1].parse::<u32>().unwrap_or(0));
-            rss.insert(pid, f[21].parse::<u64>().unwrap_or(0) * 4096);
+        if let Some(ppid) = rest.split_whitespace().nth(1).and_then(|p| p.parse::<u32>().ok()) {
+            parent.insert(pid, ppid);
         }
     }
     let descends = |mut p: u32| {
@@ -51,7 +50,12 @@ fn tree_rss(root: u32) -> Option<u64> {
         }
         false
     };
-    Some(rss.iter().filter(|(p, _)| descends(**p)).map(|(_, r)| r).sum())
+    let pss = |pid: u32| -> u64 {
+        let s = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).unwrap_or_default();
+        let kb = s.lines().find_map(|l| l.strip_prefix("Pss:")).and_then(|v| v.split_whitespace().next()?.parse::<u64>().ok());
+        kb.unwrap_or(0) * 1024
+    };
+    Some(parent.keys().filter(|p| descends(**p)).map(|p| pss(*p)).sum())
 }
 
 fn main() {
@@ -103,7 +107,7 @@ fn main() {
     let first_progress_s = (ms("progress") - ms("start")) / 1e3;
     let shown_s = (ms("viewer") - ms("start")) / 1e3;
     let heap = b.eval("performance.memory ? performance.memory.usedJSHeapSize : null").as_f64();
-    let rss = tree_rss(b.pid());
+    let pss = tree_pss(b.pid());
     drop(b);
 
     // native, this process: the same take, options and files
@@ -141,7 +145,7 @@ fn main() {
     if let Some(h) = heap {
         println!("page JS heap                  {:>8.1} MB", h / 1e6);
     }
-    if let Some(r) = rss {
-        println!("Chromium resident (all procs) {:>8.1} MB", r as f64 / 1e6);
+    if let Some(p) = pss {
+        println!("Chromium, all processes (PSS) {:>8.1} MB", p as f64 / 1e6);
     }
 }

@@ -1,11 +1,12 @@
 //! unigesture-web: the inference path for the browser — the embedded demo bundle on burn's CPU
-//! backend (`flex`) compiled to `wasm32-unknown-unknown`, behind a small wasm-bindgen API.
+//! backend (`flex`) compiled to `wasm32-unknown-unknown` with SIMD128 (.cargo/config.toml), behind
+//! a small wasm-bindgen API.
 //!
-//! Status (tracker issue 15): the library builds for wasm32 and is tested natively;
 //! `scripts/build_web.sh` writes the site (site/index.html + site/worker.js: decoding in the
 //! page, generation in a Web Worker with per-chunk progress, the HTML viewer of the result in
-//! an iframe with its audio, downloads). Measured by hand in headless Chromium (note of issue
-//! 15): the BVH equals native `generate` to the file's precision. Not yet in CI.
+//! an iframe with its audio, downloads). `tests/browser.rs` runs it in headless Chromium from a
+//! loopback server (the BVH behind the page's download link equals native `generate` to the
+//! file's precision); `benches/browser.rs` measures it beside the native library.
 //!
 //! - [`Animator::new`]: the demo bundle read from memory (`unigesture_io::memory`: no file
 //!   system in a browser tab), the same `Bundle::load` as everywhere.
