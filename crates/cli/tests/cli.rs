@@ -22,8 +22,8 @@ struct Run {
     stderr: String,
 }
 
-/// Shared inputs, made once per test process: a corpus of 2 speakers × 5 takes × 3 s (two test
-/// takes per speaker), its training cache, a copy of the demo bundle, one take's speech. They
+/// Shared inputs, made once per test process: a corpus of 2 speakers × 6 takes × 3 s (two test
+/// takes per speaker: neutral and anger), its training cache, a copy of the demo bundle, one take's speech. They
 /// live in `CARGO_TARGET_TMPDIR/cli-<pid>` (a static is never dropped, so each process removes
 /// the folders of earlier processes that have exited).
 struct Fixture {
@@ -40,7 +40,7 @@ fn fixture() -> &'static Fixture {
         let dir = Folder::for_this_process();
         let corpus = dir.path().join("corpus");
         let cache = dir.path().join("cache");
-        ok(&cli_in(dir.path(), ["synth", "--out", s(&corpus), "--speakers", "2", "--takes", "5", "--seconds", "3"]));
+        ok(&cli_in(dir.path(), ["synth", "--out", s(&corpus), "--speakers", "2", "--takes", "6", "--seconds", "3"]));
         ok(&cli_in(dir.path(), ["prepare", "--data", s(&corpus), "--out", s(&cache), "--quiet", "--jobs", "2"]));
         let bundle = dir.path().join("demo-bundle");
         copy_dir(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/demo/bundle"), &bundle);
@@ -434,11 +434,11 @@ fn synth_index_inspect_and_features() {
     fails(&cli(["synth", "--out", s(&d.path().join("c")), "--speakers", "0"]), &["--speakers 0 must be 1..=30"]);
     fails(&cli(["synth", "--out", s(&d.path().join("c")), "--seconds", "1"]), &["--seconds 1 must be in 2..=3600"]);
     let r = cli(["index", s(&f.corpus)]);
-    assert!(ok(&r).stdout.contains("10 takes (10 complete) from 2 speakers"), "{}", r.stdout);
+    assert!(ok(&r).stdout.contains("12 takes (12 complete) from 2 speakers"), "{}", r.stdout);
     assert!(r.stdout.contains("no problems found"), "{}", r.stdout);
     let r = cli(["index", s(&f.corpus), "--json", "--split", "paper"]);
     let j: serde_json::Value = serde_json::from_str(&ok(&r).stdout).unwrap();
-    assert_eq!(j["takes"].as_array().unwrap().len(), 10);
+    assert_eq!(j["takes"].as_array().unwrap().len(), 12);
     assert_eq!(j["scheme"], "paper");
     for (file, kind) in [("1/1_wayne_0_9_9.bvh", "BVH"), ("1/1_wayne_0_9_9.json", "BEAT face JSON"), ("1/1_wayne_0_9_9.wav", "audio")] {
         let r = cli(["inspect", s(&f.corpus.join(file))]);

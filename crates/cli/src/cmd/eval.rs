@@ -44,6 +44,11 @@ pub struct Args {
     /// Also evaluate each model without the VQ-VAE fusion (the "- VQVAE" ablation rows).
     #[arg(long)]
     pub ablate_vqvae: bool,
+    /// Also evaluate every model row with each take's audio replaced by the next take of its
+    /// speaker's (the audio-sensitivity check: a model that follows the speech loses its sync
+    /// scores there).
+    #[arg(long)]
+    pub audio_swapped: bool,
     /// Evaluate at most this many takes of the split (evenly spaced).
     #[arg(long)]
     pub limit: Option<usize>,
@@ -75,6 +80,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     cfg.seeds = a.seeds;
     cfg.seed = a.seed;
     cfg.ablate_vqvae = a.ablate_vqvae;
+    cfg.audio_swapped = a.audio_swapped;
     cfg.limit = a.limit;
     cfg.pca_takes = a.pca_takes;
     cfg.fgd_stride = a.fgd_stride;

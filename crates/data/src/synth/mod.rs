@@ -11,8 +11,11 @@
 //! arm stroke (module doc end): score = stroke amplitude, keywords = the word).
 //!
 //! Take ids ([`take_ids`]) cycle through speech ids and conversations chosen so that
-//! every split of both schemes is non-empty from 1 speaker × 3 takes on, and the
-//! emotions are covered from 11 takes per speaker on.
+//! every split of both schemes is non-empty from 1 speaker × 3 takes on, the emotions are
+//! covered from 15 takes per speaker on, and every emotion with a take in BEAT's test or val
+//! split also has one in its train split (BEAT's own split puts each emotion block's first
+//! take in test and its last in val: a corpus of only those would test emotions training never
+//! heard). BEAT data keeps BEAT's split; this is the synthetic corpus' choice of takes.
 //!
 //! # The rules (all constants in [`SynthRules`], all randomness in [`plan::Plan`] and
 //! the per-speaker [`plan::Voice`], ChaCha8 seeded by `(seed, take)`)
@@ -241,22 +244,29 @@ impl Default for SynthConfig {
     }
 }
 
-/// `(type, start id)` of a speaker's k-th take (module doc): the first three cover
-/// BEAT test / val / train, then emotions, then conversations, then more train ids.
+/// `(type, start id)` of a speaker's k-th take (module doc): the first three cover BEAT test /
+/// val / train, then the emotions, each emotion that has a test or val take paired with a train
+/// take of the same emotion, then conversations, then more train ids.
 fn take_slot(k: usize) -> (u32, u32) {
-    const FIRST: [(u32, u32); 13] = [
+    // BEAT's split (crates/data beat.rs) puts the first id of each emotion block in test and
+    // the last in val; a corpus with only those would test emotions that training never heard.
+    const FIRST: [(u32, u32); 17] = [
         (0, 1),   // test
         (0, 57),  // val
         (0, 9),   // train
         (0, 66),  // happiness, train
+        (0, 74),  // anger, train
         (0, 73),  // anger, test
+        (0, 82),  // sadness, train
         (0, 86),  // sadness, val
-        (0, 88),  // contempt, train
+        (0, 96),  // surprise, train
         (0, 95),  // surprise, test
+        (0, 88),  // contempt, train
+        (1, 1),   // conversation, test
+        (0, 104), // fear, train
         (0, 110), // fear, val
         (0, 112), // disgust, train
         (0, 10),  // train
-        (1, 1),   // conversation, test
         (1, 12),  // conversation, val
     ];
     if k < FIRST.len() {

@@ -120,8 +120,25 @@ fn take_ids_make_every_split_non_empty() {
         sorted.dedup();
         assert_eq!(sorted.len(), ids.len(), "duplicate take ids");
     }
-    let emotions: std::collections::HashSet<_> = take_ids(1, 11).iter().filter_map(|t| t.emotion()).collect();
-    assert_eq!(emotions.len(), 8, "11 takes per speaker cover the 8 emotions");
+    let emotions: std::collections::HashSet<_> = take_ids(1, 15).iter().filter_map(|t| t.emotion()).collect();
+    assert_eq!(emotions.len(), 8, "15 takes per speaker cover the 8 emotions");
+}
+
+#[test]
+fn every_emotion_the_beat_split_tests_is_also_in_train() {
+    for k in 1..=20 {
+        let ids = take_ids(2, k);
+        let splits = assign_splits(&ids, SplitScheme::Beat);
+        let in_split = |want: Split| -> std::collections::HashSet<_> {
+            ids.iter().zip(&splits).filter(|(_, s)| **s == want).filter_map(|(t, _)| t.emotion()).collect()
+        };
+        let train = in_split(Split::Train);
+        for held_out in [Split::Test, Split::Val] {
+            let missing: Vec<_> = in_split(held_out).difference(&train).copied().collect();
+            // the 1- and 2-take corpora have only the neutral test / val takes
+            assert!(k < 3 || missing.is_empty(), "{k} takes: {held_out} has emotions {missing:?} that train has not");
+        }
+    }
 }
 
 #[test]

@@ -1,6 +1,9 @@
 //! A model bundle as the evaluation sees it: its generator as a [`System`] and the ablation
 //! label of its configuration (paper table 3). Its FGD encoder is [`crate::fgd_encoder`]'s.
 
+use std::collections::HashMap;
+
+use unigesture_audio::Waveform;
 use unigesture_generate::{GenerateOptions, Generator};
 use unigesture_models::body::GlobalAttention;
 use unigesture_models::bundle::{style_index, Bundle};
@@ -78,5 +81,86 @@ impl System for GeneratorSystem {
             source: Box::new(source),
         })?;
         Ok(Motion { body: g.body, face: g.face })
+    }
+}
+
+/// The audio-sensitivity check: `inner` generates every take from *another* take's audio (the
+/// next take of the same speaker, as the out-of-sync baseline pairs them, its audio repeated or
+/// cut to this take's length) and is scored against this take's ground truth and onsets. A
+/// model that follows the speech loses its sync scores (beat consistency, velocity CCA) here;
+/// one that scores as well as with the right audio ignores the audio.
+pub struct SwappedAudio<S> {
+    pub inner: S,
+    /// Take name → the audio it is generated from.
+    donors: HashMap<String, Waveform>,
+}
+
+impl<S: System> SwappedAudio<S> {
+    /// Pair every take of `takes` with the next take of its speaker; a speaker with one take
+    /// has no donor (that take fails with a message naming it).
+    pub fn new(inner: S, takes: &[EvalTake]) -> SwappedAudio<S> {
+        let mut donors = HashMap::new();
+        for (i, t) in takes.iter().enumerate() {
+            let same: Vec<usize> = (0..takes.len()).filter(|&j| takes[j].speaker() == t.speaker()).collect();
+            if same.len() < 2 {
+                continue;
+            }
+            let k = same.iter().position(|&j| j == i).unwrap_or(0);
+            let donor = &takes[same[(k + 1) % same.len()]].take.audio;
+            donors.insert(t.name.clone(), fitted(donor, &t.take.audio));
+        }
+        SwappedAudio { inner, donors }
+    }
+}
+
+/// `donor`'s samples repeated or cut to the length of `like`, resampled to its rate if needed
+/// (nearest sample: the donor is only a different utterance, not a measurement).
+fn fitted(donor: &Waveform, like: &Waveform) -> Waveform {
+    let n = like.samples.len();
+    let src = &donor.samples;
+    let ratio = donor.sample_rate as f64 / like.sample_rate.max(1) as f64;
+    let m = ((src.len() as f64 / ratio).floor() as usize).max(1);
+    let samples = (0..n)
+        .map(|i| {
+            let j = ((i % m) as f64 * ratio) as usize;
+            src.get(j).copied().unwrap_or(0.0)
+        })
+        .collect();
+    Waveform::new(samples, like.sample_rate)
+}
+
+impl<S: System> System for SwappedAudio<S> {
+    fn label(&self) -> String {
+        format!("{} (audio of another take)", self.inner.label())
+    }
+    fn generate(&mut self, take: &EvalTake, seed: u64) -> Result<Motion, EvalError> {
+        let Some(audio) = self.donors.get(&take.name) else {
+            return Err(EvalError::System {
+                system: self.label(),
+                take: take.name.clone(),
+                message: "its speaker has no other take in the split to take audio from".into(),
+            });
+        };
+        let mut swapped = take.clone();
+        swapped.take.audio = audio.clone();
+        self.inner.generate(&swapped, seed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_donor_is_repeated_or_cut_to_the_length_and_rate_of_the_take() {
+        let donor = Waveform::new((0..10).map(|i| i as f32).collect(), 8_000);
+        let longer = fitted(&donor, &Waveform::new(vec![0.0; 25], 8_000));
+        assert_eq!(longer.samples[..12], [0., 1., 2., 3., 4., 5., 6., 7., 8., 9., 0., 1.]);
+        assert_eq!(longer.samples.len(), 25);
+        let shorter = fitted(&donor, &Waveform::new(vec![0.0; 4], 8_000));
+        assert_eq!(shorter.samples, [0., 1., 2., 3.]);
+        // the donor at twice the take's rate: every other sample
+        let faster = fitted(&donor, &Waveform::new(vec![0.0; 6], 4_000));
+        assert_eq!((faster.samples, faster.sample_rate), (vec![0., 2., 4., 6., 8., 0.], 4_000));
     }
 }

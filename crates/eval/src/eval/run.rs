@@ -10,7 +10,7 @@ use serde_json::json;
 use unigesture_data::{Split, SplitScheme};
 use unigesture_generate::{sampler_name, GenerateOptions, Generator, Sampler};
 
-use super::bundle::GeneratorSystem;
+use super::bundle::{GeneratorSystem, SwappedAudio};
 use super::report::{write_report, Report};
 use super::{baseline_description, evaluate, load_split, BaselineEntry, EvalError, EvalSet, ModelEntry, RunOptions};
 use crate::fgd_encoder::FgdEncoder;
@@ -32,6 +32,9 @@ pub struct EvalConfig {
     pub seed: u64,
     /// Also evaluate every model without the VQ-VAE fusion (the "- VQVAE" rows).
     pub ablate_vqvae: bool,
+    /// Also evaluate every model row with each take's audio replaced by another take's
+    /// ([`SwappedAudio`]: the audio-sensitivity check).
+    pub audio_swapped: bool,
     /// At most this many takes of the split (evenly spaced), all when `None`.
     pub limit: Option<usize>,
     /// Train-split takes the PCA of the PCA-8 CCA is fitted on (evenly spaced).
@@ -55,6 +58,7 @@ impl EvalConfig {
             seeds: 1,
             seed: 0,
             ablate_vqvae: false,
+            audio_swapped: false,
             limit: None,
             pca_takes: 40,
             fgd_stride: 0,
@@ -130,7 +134,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
                 cfg.seed,
                 if fusion { "" } else { ", without the VQ-VAE fusion" }
             );
-            models.push((sys, description));
+            models.push((sys, description, dir.clone()));
         }
     }
     // Two bundles with the same configuration get the same label: number them.
@@ -141,7 +145,22 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             m.0.label = format!("{} #{n}", labels[i]);
         }
     }
-    let models: Vec<ModelEntry> = models.into_iter().map(|(sys, description)| ModelEntry { system: Box::new(sys), description }).collect();
+    let mut entries = Vec::new();
+    let mut swapped = Vec::new();
+    for (sys, description, dir) in models {
+        if cfg.audio_swapped {
+            let gen = Generator::load_on(&dir, &cfg.device).map_err(|e| bundle_err(&dir, &e))?;
+            let inner = GeneratorSystem { generator: gen, options: sys.options.clone(), label: sys.label.clone() };
+            swapped.push(ModelEntry {
+                system: Box::new(SwappedAudio::new(inner, &set.takes)),
+                description: format!(
+                    "{description}; each take generated from the next take of its speaker's audio (audio-sensitivity check)"
+                ),
+            });
+        }
+        entries.push(ModelEntry { system: Box::new(sys), description });
+    }
+    let models: Vec<ModelEntry> = entries.into_iter().chain(swapped).collect();
     let (baselines, notes) = set.baselines(cfg.seed);
     let baselines =
         baselines.into_iter().map(|(b, comparison)| BaselineEntry { comparison, description: baseline_description(b).into() }).collect();
@@ -161,6 +180,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             "seeds": cfg.seeds,
             "seed": cfg.seed,
             "ablate_vqvae": cfg.ablate_vqvae,
+            "audio_swapped": cfg.audio_swapped,
             "limit": cfg.limit,
             "fgd_encoder": fgd_source,
             "fgd_stride": cfg.fgd_stride,
