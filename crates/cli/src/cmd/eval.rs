@@ -7,7 +7,6 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use unigesture_data::{Split, SplitScheme};
 use unigesture_eval::eval::run::{run as run_eval, EvalConfig, Progress};
-use unigesture_generate::Sampler;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -26,9 +25,12 @@ pub struct Args {
     /// Output folder for report.md, report.json and the plots.
     #[arg(long)]
     pub out: PathBuf,
-    /// DDIM steps (respaced, η = 0). Default 50.
+    /// DDIM steps (respaced). Default 50.
     #[arg(long)]
     pub steps: Option<usize>,
+    /// DDIM stochasticity η: 0 deterministic (default), 1 the DDPM posterior variance.
+    #[arg(long)]
+    pub eta: Option<f64>,
     /// Sampler: ddim (fast, --steps) or ddpm (all T steps, the paper).
     #[arg(long, default_value = "ddim", value_parser = ["ddim", "ddpm"])]
     pub sampler: String,
@@ -58,12 +60,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let sampler = match (a.sampler.as_str(), a.steps) {
-        ("ddpm", Some(_)) => bail!("--steps is for the DDIM sampler; --sampler ddpm runs all of the bundle's diffusion steps"),
-        ("ddpm", None) => Sampler::Ddpm,
-        (_, Some(0)) => bail!("--steps must be at least 1"),
-        (_, steps) => Sampler::Ddim { steps: steps.unwrap_or(50), eta: 0.0 },
-    };
+    let sampler = super::generate::sampler_choice(&a.sampler, a.steps, a.eta)?;
     if !a.guidance.is_finite() {
         bail!("--guidance {} is not a number", a.guidance);
     }

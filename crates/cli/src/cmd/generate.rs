@@ -77,9 +77,12 @@ pub struct GenArgs {
     /// Seed of the diffusion noise (same seed, same input, same model: identical output).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// DDIM steps (respaced, deterministic η = 0). Default 50.
+    /// DDIM steps (respaced). Default 50.
     #[arg(long)]
     pub steps: Option<usize>,
+    /// DDIM stochasticity η: 0 deterministic (default), 1 the DDPM posterior variance.
+    #[arg(long)]
+    pub eta: Option<f64>,
     /// Sampler: ddim (fast, --steps) or ddpm (the paper's ancestral sampler over all T steps).
     #[arg(long, default_value = "ddim", value_parser = ["ddim", "ddpm"])]
     pub sampler: String,
@@ -91,6 +94,18 @@ pub struct GenArgs {
     pub no_fusion: bool,
     #[command(flatten)]
     pub device: super::device::DeviceArg,
+}
+
+/// The sampler of `--sampler`, `--steps` and `--eta` (`generate`, `demo`, `live`, `eval`).
+pub fn sampler_choice(sampler: &str, steps: Option<usize>, eta: Option<f64>) -> anyhow::Result<Sampler> {
+    match (sampler, steps, eta) {
+        ("ddpm", Some(_), _) => bail!("--steps is for the DDIM sampler; --sampler ddpm runs all of the bundle's diffusion steps"),
+        ("ddpm", _, Some(_)) => bail!("--eta is for the DDIM sampler; --sampler ddpm is ancestral (the posterior variance)"),
+        ("ddpm", None, None) => Ok(Sampler::Ddpm),
+        (_, Some(0), _) => bail!("--steps must be at least 1"),
+        (_, _, Some(e)) if !(e >= 0.0 && e.is_finite()) => bail!("--eta must be a number ≥ 0 (got {e})"),
+        (_, steps, eta) => Ok(Sampler::Ddim { steps: steps.unwrap_or(50), eta: eta.unwrap_or(0.0) }),
+    }
 }
 
 impl GenArgs {
@@ -107,13 +122,7 @@ impl GenArgs {
             let how = if self.style.is_some() { "--style" } else { "default; choose with --style" };
             println!("style: {style} = {} ({how}; styles: {})", g.styles()[style], g.styles().join(", "));
         }
-        let sampler = match (self.sampler.as_str(), self.steps) {
-            ("ddpm", Some(_)) => {
-                bail!("--steps is for the DDIM sampler; --sampler ddpm always runs all {} steps", g.bundle().meta.diffusion_steps)
-            }
-            ("ddpm", None) => Sampler::Ddpm,
-            (_, steps) => Sampler::Ddim { steps: steps.unwrap_or(50), eta: 0.0 },
-        };
+        let sampler = sampler_choice(&self.sampler, self.steps, self.eta)?;
         Ok(GenerateOptions {
             style,
             seed: self.seed,

@@ -101,3 +101,101 @@ fn guidance_is_eq5() {
     assert_eq!(both.batch(), 4);
     assert_eq!(both.mask, CondMask::keep_all(2).concat(&CondMask::drop_all(2)));
 }
+
+/// The exact `x0`-predictor for data `x0 ~ N(m_k, s_k²)`, independent per feature `k` (the last
+/// axis): `E[x0 | x_t] = m + √ᾱ_t s²/(ᾱ_t s² + 1 − ᾱ_t)·(x_t − √ᾱ_t m)`. With it, a correct
+/// sampler's output must follow the data distribution, so the schedulers are checked without a
+/// trained network.
+struct GaussianOracle<'a> {
+    diffusion: &'a GaussianDiffusion,
+    mean: Vec<f64>,
+    std: Vec<f64>,
+}
+
+impl Denoise for GaussianOracle<'_> {
+    type Cond = ();
+    type Prepared = ();
+    fn prepare(&self, _: &()) {}
+    fn denoise(&self, x_t: Tensor<3>, t: &[usize], _: &()) -> Tensor<3> {
+        let dims = x_t.dims();
+        let [_, frames, d] = dims;
+        let device = x_t.device();
+        let v: Vec<f32> = x_t.try_into_vec_as::<f32>().unwrap();
+        let out: Vec<f32> = v
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| {
+                let (b, k) = (i / (frames * d), i % d);
+                let abar = self.diffusion.alphas_cumprod[t[b]];
+                let (m, s2) = (self.mean[k], self.std[k] * self.std[k]);
+                let gain = abar.sqrt() * s2 / (abar * s2 + 1.0 - abar);
+                (m + gain * (x as f64 - abar.sqrt() * m)) as f32
+            })
+            .collect();
+        Tensor::<3>::from_data(TensorData::new(out, dims), &device)
+    }
+}
+
+/// Per-feature sample mean and standard deviation of `x: [B, N, D]`.
+fn feature_moments(x: &Tensor<3>) -> (Vec<f64>, Vec<f64>) {
+    let d = x.dims()[2];
+    let v: Vec<f32> = x.clone().try_into_vec_as::<f32>().unwrap();
+    let n = (v.len() / d) as f64;
+    let mut mean = vec![0.0; d];
+    for (i, &x) in v.iter().enumerate() {
+        mean[i % d] += x as f64 / n;
+    }
+    let mut var = vec![0.0; d];
+    for (i, &x) in v.iter().enumerate() {
+        var[i % d] += (x as f64 - mean[i % d]).powi(2) / (n - 1.0);
+    }
+    (mean, var.into_iter().map(f64::sqrt).collect())
+}
+
+/// With the exact denoiser of a known Gaussian, ancestral DDPM over all T = 1000 steps and
+/// DDIM with many steps (η = 0) reproduce the data's mean and standard deviation
+/// (8192 draws per feature: the tolerances are about 5 standard errors). DDIM-2 (steps 999 and
+/// 0) cannot: its first step is the network's `x̂0` at `t = 999`, where `x_T` carries no
+/// information, so the output collapses onto the mean (std ≪ s) even with a perfect denoiser.
+/// Few-step DDIM trades sample variance for speed; DDPM is the faithful sampler.
+#[test]
+fn samplers_reproduce_a_gaussian_with_the_exact_denoiser() {
+    let device = Device::flex();
+    let d = GaussianDiffusion::cosine(1000);
+    let oracle = GaussianOracle { diffusion: &d, mean: vec![1.5, -0.5, 0.0], std: vec![0.3, 2.0, 1.0] };
+    let dims = [2, 4096, 3];
+    let run = |s: &dyn Scheduler, seed: u64| {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let x_t = gaussian(dims, &mut rng, &device);
+        feature_moments(&sample(&oracle, s, &(), x_t, Some(&mut rng)))
+    };
+    let faithful: Vec<(&str, Box<dyn Scheduler>)> = vec![
+        ("ddpm", Box::new(Ddpm::new(&d))),
+        ("ddim-1000 eta 0", Box::new(Ddim::new(&d, 1000, 0.0))),
+        ("ddim-50 eta 0", Box::new(Ddim::new(&d, 50, 0.0))),
+    ];
+    for (name, s) in &faithful {
+        let (mean, std) = run(s.as_ref(), 3);
+        eprintln!("{name}: mean {mean:.4?} std {std:.4?}");
+        for k in 0..3 {
+            let (m, sd) = (oracle.mean[k], oracle.std[k]);
+            assert!((mean[k] - m).abs() < 5.0 * sd / 8192f64.sqrt(), "{name}: feature {k} mean {} vs {m}", mean[k]);
+            assert!((std[k] / sd - 1.0).abs() < 0.04, "{name}: feature {k} std {} vs {sd}", std[k]);
+        }
+    }
+    // Ancestral steps on a coarse grid lose variance: the true reverse step from `t` to `s` has
+    // variance `σ² + c_x0²·Var(x0 | x_t)`, the sampler puts `x̂0 = E[x0 | x_t]` and keeps only
+    // `σ²`; the loss is second order in the step size (none at 1000 steps, above), ~5-10 % of
+    // the std at 50 steps.
+    let (_, std) = run(&Ddim::new(&d, 50, 1.0), 3);
+    eprintln!("ddim-50 eta 1: std {std:.4?}");
+    for k in 0..3 {
+        let r = std[k] / oracle.std[k];
+        assert!(r > 0.85 && r < 1.0, "ddim-50 eta 1: feature {k} std ratio {r}");
+    }
+    let (mean, std) = run(&Ddim::new(&d, 2, 0.0), 3);
+    eprintln!("ddim-2 eta 0: mean {mean:.4?} std {std:.4?}");
+    for k in 0..3 {
+        assert!((mean[k] - oracle.mean[k]).abs() < 0.05 && std[k] < 0.1 * oracle.std[k], "ddim-2: feature {k}");
+    }
+}
