@@ -189,8 +189,8 @@ fn samplers_reproduce_a_gaussian_with_the_exact_denoiser() {
     // the std at 50 steps.
     let (_, std) = run(&Ddim::new(&d, 50, 1.0), 3);
     eprintln!("ddim-50 eta 1: std {std:.4?}");
-    for k in 0..3 {
-        let r = std[k] / oracle.std[k];
+    for (k, (s, want)) in std.iter().zip(&oracle.std).enumerate() {
+        let r = s / want;
         assert!(r > 0.85 && r < 1.0, "ddim-50 eta 1: feature {k} std ratio {r}");
     }
     let (mean, std) = run(&Ddim::new(&d, 2, 0.0), 3);
