@@ -1,5 +1,16 @@
 //! Ancestral DDPM (eq. 3 with `Σ = β̃_t`, "fixed small") over all `T` steps:
-//! `x_{t−1} = μ̃(x̂0, x_t) + σ z`, `σ = √β̃_t`, no noise at `t = 0`.
+//! `x_{t−1} = μ̃(x̂0, x_t) + σ z`, `σ = √β̃_t`, no noise at `t = 0` (guided-diffusion's
+//! `FIXED_SMALL`, the variance MDM / DiffuseStyleGesture sample with; no clipping of `x̂0`).
+//! `tests::samplers_reproduce_a_gaussian_with_the_exact_denoiser` checks it against a known
+//! Gaussian's exact denoiser.
+//!
+//! Measured (tracker issue 12): on the embedded demo bundle DDPM scores a worse FGD than DDIM-10
+//! η = 0. Not a sampler bug: the demo's tiny body denoiser (2500 steps) is a lossy denoiser
+//! (its `x̂0` from a nearly clean `x_t` misses by 18 % of the data variance and has 0.64× its
+//! frame-to-frame motion; `cargo run -p unigesture-train --example body_by_t`), and the samplers
+//! that lean on it more — fresh noise at every step (η = 1, DDPM) or many steps — lose more
+//! motion: test split, 4 takes, "- VQVAE" FGD 63.0 for DDIM-10 η = 1 against 29.4 for η = 0
+//! (4 seeds pooled). Trained 4× longer, the same network's DDIM-10 FGD is 4.1.
 
 use burn::prelude::*;
 
