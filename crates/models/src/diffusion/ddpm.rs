@@ -10,7 +10,8 @@
 //! frame-to-frame motion; `cargo run -p unigesture-train --example body_by_t`), and the samplers
 //! that lean on it more — fresh noise at every step (η = 1, DDPM) or many steps — lose more
 //! motion: test split, 4 takes, "- VQVAE" FGD 63.0 for DDIM-10 η = 1 against 29.4 for η = 0
-//! (4 seeds pooled). Trained 4× longer, the same network's DDIM-10 FGD is 4.1.
+//! (4 seeds pooled; DDPM 70.5 and 65.7 with seeds 0 and 1). The same network trained 4× longer
+//! (10k steps): DDIM-10 4.1, DDPM 22.8 (seed 0) — better with both, and still lossy.
 
 use burn::prelude::*;
 
