@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Train the demo model bundle: tiny presets on a synthetic BEAT-format corpus.
-# About 3-4 minutes on 2 cores (dev profile: dependencies are built at opt-level 3).
+# About 12-15 minutes on 2 cores (dev profile: dependencies are built at opt-level 3), most of it
+# the body's 10000 steps (2500 left its denoiser lossy: tracker issue 12, crates/models ddpm.rs).
 #
 #   scripts/train_demo.sh [OUT]        # default OUT = target/demo
 #   SMOKE=1 scripts/train_demo.sh      # a few steps each, to check the pipeline (seconds)
+#   BIN=target/release/unigesture scripts/train_demo.sh   # with a binary already built
 #
 # Writes OUT/beat (corpus), OUT/cache, OUT/runs/{face,body,vqvae,fgd} and the bundle OUT/bundle.
 # Deterministic: the same commit and seeds give the same bundle.
@@ -11,15 +13,15 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-target/demo}"
 SEED="${SEED:-0}"
-cargo build -p unigesture-cli
-BIN=target/debug/unigesture
+[[ -n "${BIN:-}" ]] || cargo build -p unigesture-cli
+BIN="${BIN:-${CARGO_TARGET_DIR:-target}/debug/unigesture}"
 
 if [[ "${SMOKE:-0}" == 1 ]]; then
   SPK=2 TAKES=4 SECS=8
   FACE=20 BODY=20 VQ=20 FGD=20
 else
   SPK=4 TAKES=12 SECS=30
-  FACE=1500 BODY=2500 VQ=1500 FGD=1000
+  FACE=1500 BODY=10000 VQ=1500 FGD=1000
 fi
 
 $BIN synth --out "$OUT/beat" --speakers "$SPK" --takes "$TAKES" --seconds "$SECS" --seed "$SEED"
