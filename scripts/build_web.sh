@@ -4,7 +4,7 @@
 # bundle). Needs the wasm32 target and wasm-bindgen-cli at the version of the wasm-bindgen
 # crate in Cargo.lock:
 #   rustup target add wasm32-unknown-unknown
-#   cargo install --locked wasm-bindgen-cli --version "$(awk '/^name = "wasm-bindgen"$/ {getline; print $3}' Cargo.lock | tr -d '"')"
+#   cargo install wasm-bindgen-cli --version "$(awk '/^name = "wasm-bindgen"$/ {getline; print $3}' Cargo.lock | tr -d '"')"
 # Serve DIR as static files (module scripts do not load from file://), e.g.
 #   python3 -m http.server -d target/web-site 8000
 set -euo pipefail
@@ -14,7 +14,7 @@ profile="${PROFILE:-release}"
 want=$(awk '/^name = "wasm-bindgen"$/ {getline; print $3}' Cargo.lock | tr -d '"')
 have=$(wasm-bindgen --version 2>/dev/null | awk '{print $2}' || true)
 if [ "$have" != "$want" ]; then
-  echo "build_web: wasm-bindgen-cli $want is needed (found: ${have:-none}): cargo install --locked wasm-bindgen-cli --version $want" >&2
+  echo "build_web: wasm-bindgen-cli $want is needed (found: ${have:-none}): cargo install wasm-bindgen-cli --version $want" >&2
   exit 1
 fi
 flag=$([ "$profile" = release ] && echo --release || echo "")
