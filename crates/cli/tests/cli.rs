@@ -303,7 +303,7 @@ fn a_corrupt_bvh_is_named_with_its_line() {
         "{}",
         r.stderr
     );
-    assert!(r.stdout.contains("9 takes (9 computed, 0 reused, 1 skipped)"), "{}", r.stdout);
+    assert!(r.stdout.contains("11 takes (11 computed, 0 reused, 1 skipped)"), "{}", r.stdout);
 }
 
 #[test]
