@@ -4,14 +4,15 @@
 //! `tests::samplers_reproduce_a_gaussian_with_the_exact_denoiser` checks it against a known
 //! Gaussian's exact denoiser.
 //!
-//! Measured (tracker issue 12): on the embedded demo bundle DDPM scores a worse FGD than DDIM-10
-//! η = 0. Not a sampler bug: the demo's tiny body denoiser (2500 steps) is a lossy denoiser
+//! Measured (tracker issue 12): on the embedded demo bundle of the time DDPM scored a worse FGD
+//! than DDIM-10 η = 0. Not a sampler bug: the demo's tiny body denoiser (2500 steps) is lossy
 //! (its `x̂0` from a nearly clean `x_t` misses by 18 % of the data variance and has 0.64× its
 //! frame-to-frame motion; `cargo run -p unigesture-train --example body_by_t`), and the samplers
 //! that lean on it more — fresh noise at every step (η = 1, DDPM) or many steps — lose more
 //! motion: test split, 4 takes, "- VQVAE" FGD 63.0 for DDIM-10 η = 1 against 29.4 for η = 0
 //! (4 seeds pooled; DDPM 70.5 and 65.7 with seeds 0 and 1). The same network trained 4× longer
-//! (10k steps): DDIM-10 4.1, DDPM 22.8 (seed 0) — better with both, and still lossy.
+//! (10k steps, now the demo bundle's): DDIM-10 4.1, DDPM 22.8 (seed 0) — better with both, and
+//! still lossy.
 
 use burn::prelude::*;
 
