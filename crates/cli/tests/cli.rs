@@ -581,15 +581,26 @@ fn train_all_bundle_generate_and_eval() {
     );
     fails(&cli(["train", "config", "nothing"]), &["networks are face, body, vqvae, fgd"]);
     fails(&cli(["train", "config", "face", "--preset", "huge"]), &["presets are `paper` and `tiny`"]);
-    // eval: the demo bundle on the corpus's test split (2 takes per speaker), one DDIM step.
+    // eval: the demo bundle on the corpus's test split (2 takes per speaker), one DDIM step,
+    // with the audio-sensitivity rows.
     let report = d.path().join("report");
-    let r = cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--steps", "1"]);
+    let r = cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--steps", "1", "--audio-swapped"]);
     ok(&r);
     assert!(r.stderr.contains("4 takes of the test split (0 skipped)"), "{}", r.stderr);
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     assert!(md.contains("UnifiedGesture-F") && md.contains("GT vs GT"), "{md}");
     let j: serde_json::Value = serde_json::from_slice(&std::fs::read(report.join("report.json")).unwrap()).unwrap();
     assert_eq!(j["takes"].as_array().map(Vec::len), Some(4), "{j}");
+    let summary = |label: &str| {
+        let row = j["systems"].as_array().unwrap().iter().find(|s| s["label"] == label);
+        row.unwrap_or_else(|| panic!("no row {label}: {j}"))["summary"].clone()
+    };
+    let (own, swapped) = (summary("UnifiedGesture-F"), summary("UnifiedGesture-F (audio of another take)"));
+    // each speaker's two takes swap audio: the same motions in the other order, so the pooled
+    // FGD is the same and the per-take face error is not
+    let fgd = |s: &serde_json::Value| s["fgd"].as_f64().unwrap();
+    assert!((fgd(&own) - fgd(&swapped)).abs() < 1e-6 * fgd(&own).max(1.0), "{own} / {swapped}");
+    assert!(own["face_l2"] != swapped["face_l2"], "the swapped row generated from the take's own audio: {own} / {swapped}");
     fails(
         &cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--steps", "0"]),
         &["--steps must be at least 1"],
