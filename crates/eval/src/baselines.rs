@@ -87,6 +87,18 @@ impl Baseline {
     }
 }
 
+/// The take the out-of-sync pairing gives take `i`: the next take of the same speaker (`speaker`
+/// of each take), wrapping round; `None` when the speaker has no other take.
+pub fn next_of_same_speaker<T, K: PartialEq>(takes: &[T], i: usize, speaker: impl Fn(&T) -> K) -> Option<usize> {
+    let key = speaker(&takes[i]);
+    let same: Vec<usize> = (0..takes.len()).filter(|&j| speaker(&takes[j]) == key).collect();
+    if same.len() < 2 {
+        return None;
+    }
+    let k = same.iter().position(|&j| j == i).unwrap_or(0);
+    Some(same[(k + 1) % same.len()])
+}
+
 /// A comparison set: `pred[i]` is scored against `gt[i]` (same lengths).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Comparison {
@@ -182,13 +194,11 @@ pub fn baseline(kind: Baseline, gt: &[TakeData], seed: u64) -> Result<Comparison
             let mut gts = Vec::new();
             let mut preds = Vec::new();
             for (i, t) in gt.iter().enumerate() {
-                let same: Vec<usize> = (0..gt.len()).filter(|&j| gt[j].speaker == t.speaker).collect();
-                if same.len() < 2 {
+                let Some(j) = next_of_same_speaker(gt, i, |t| t.speaker.clone()) else {
                     notes.push(format!("{}: speaker {} has no other take; left out of the out-of-sync baseline", t.name, t.speaker));
                     continue;
-                }
-                let k = same.iter().position(|&j| j == i).unwrap_or(0);
-                let other = &gt[same[(k + 1) % same.len()]];
+                };
+                let other = &gt[j];
                 let n = t.frames().min(other.frames());
                 gts.push(t.truncated(n));
                 let mut p = other.truncated(n);

@@ -101,13 +101,9 @@ impl<S: System> SwappedAudio<S> {
     pub fn new(inner: S, takes: &[EvalTake]) -> SwappedAudio<S> {
         let mut donors = HashMap::new();
         for (i, t) in takes.iter().enumerate() {
-            let same: Vec<usize> = (0..takes.len()).filter(|&j| takes[j].speaker() == t.speaker()).collect();
-            if same.len() < 2 {
-                continue;
+            if let Some(j) = crate::baselines::next_of_same_speaker(takes, i, EvalTake::speaker) {
+                donors.insert(t.name.clone(), fitted(&takes[j].take.audio, &t.take.audio));
             }
-            let k = same.iter().position(|&j| j == i).unwrap_or(0);
-            let donor = &takes[same[(k + 1) % same.len()]].take.audio;
-            donors.insert(t.name.clone(), fitted(donor, &t.take.audio));
         }
         SwappedAudio { inner, donors }
     }
