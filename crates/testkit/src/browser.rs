@@ -7,15 +7,18 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// Headless Chromium, or None (with a message).
+/// Where Chromium is installed, if it is.
+pub fn chromium_path() -> Option<PathBuf> {
+    ["/usr/bin/chromium", "/usr/bin/chromium-browser", "/usr/bin/google-chrome"].into_iter().map(PathBuf::from).find(|p| p.exists())
+}
+
+/// Headless Chromium for a test, or None under the skip rule (with a message).
 pub fn chromium() -> Option<PathBuf> {
-    for c in ["/usr/bin/chromium", "/usr/bin/chromium-browser", "/usr/bin/google-chrome"] {
-        if Path::new(c).exists() {
-            return Some(c.into());
-        }
+    let found = chromium_path();
+    if found.is_none() {
+        crate::missing("chromium not installed (apt-get install -y chromium)");
     }
-    crate::missing("chromium not installed (apt-get install -y chromium)");
-    None
+    found
 }
 
 /// A PNG as (width, height, RGB bytes).

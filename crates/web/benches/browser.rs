@@ -65,11 +65,7 @@ fn main() {
         eprintln!("no built site at {} (scripts/build_web.sh DIR, then UNIGESTURE_WEB_SITE=DIR)", site.display());
         std::process::exit(2);
     }
-    let Some(bin) = ["/usr/bin/chromium", "/usr/bin/chromium-browser", "/usr/bin/google-chrome"]
-        .into_iter()
-        .map(std::path::PathBuf::from)
-        .find(|p| p.exists())
-    else {
+    let Some(bin) = unigesture_testkit::browser::chromium_path() else {
         eprintln!("chromium not installed (apt-get install -y chromium)");
         std::process::exit(2);
     };
