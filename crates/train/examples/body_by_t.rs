@@ -54,7 +54,7 @@ fn spread(x: &Tensor<3>) -> f64 {
     scalar((flat - mean).square().mean_dim(0).sqrt().mean())
 }
 
-fn run<N: BodyNetwork>(net: &N, bundle: &Bundle, ds: &CacheDataset, max_windows: usize) {
+fn run<N: BodyNetwork>(net: &N, bundle: &Bundle, ds: &CacheDataset, max_windows: usize) -> Result<(), String> {
     let device = Device::flex();
     let cfg = bundle.body_config.clone();
     let (n, ns, d, a) = (cfg.chunk_len, cfg.n_seed, cfg.pose_dim, cfg.audio_dim);
@@ -68,7 +68,8 @@ fn run<N: BodyNetwork>(net: &N, bundle: &Bundle, ds: &CacheDataset, max_windows:
     let prev_audio = t3(ds.stack(&ws, n, 0, Stream::Audio), a);
     let x0 = t3(ds.stack(&ws, n, h, Stream::Body), d);
     let audio = t3(ds.stack(&ws, n, h, Stream::Audio), a);
-    let style = style_one_hot(&ds.styles(&ws), cfg.n_styles, &device).expect("cache styles fit the bundle");
+    let style = style_one_hot(&ds.styles(&ws), cfg.n_styles, &device)
+        .map_err(|e| format!("the cache's styles do not fit the bundle's {} styles: {e}", cfg.n_styles))?;
     let memory = net.memory(prev.clone(), &BodyCond::new(prev.clone().slice_dim(1, 0..ns), style.clone(), prev_audio));
     let cond = BodyCond::new(x0.clone().slice_dim(1, 0..ns), style, audio).with_memory(memory);
     let diffusion = GaussianDiffusion::cosine(bundle.meta.diffusion_steps);
@@ -116,18 +117,28 @@ fn run<N: BodyNetwork>(net: &N, bundle: &Bundle, ds: &CacheDataset, max_windows:
         let out = sample(net, s.scheduler(&diffusion).as_ref(), &cond, x_t, Some(&mut rng));
         println!("{name:>16} {:>10.4} {:>12.3} {:>10.3}", mean_sq(&out, &x0), spread(&out) / gt_spread, motion(&out) / gt_motion);
     }
+    Ok(())
 }
 
 fn main() {
+    if let Err(e) = body_by_t() {
+        eprintln!("body_by_t: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn body_by_t() -> Result<(), String> {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 3 {
-        eprintln!("usage: body_by_t BUNDLE CACHE [WINDOWS]");
-        std::process::exit(2);
+        return Err("usage: body_by_t BUNDLE CACHE [WINDOWS]".into());
     }
     let device = Device::flex();
-    let bundle = Bundle::load(Path::new(&args[1]), &device).expect("bundle");
-    let ds = CacheDataset::open(Path::new(&args[2])).expect("cache");
-    let max_windows = args.get(3).map(|s| s.parse().expect("WINDOWS is a number")).unwrap_or(64);
+    let bundle = Bundle::load(Path::new(&args[1]), &device).map_err(|e| e.to_string())?;
+    let ds = CacheDataset::open(Path::new(&args[2])).map_err(|e| e.to_string())?;
+    let max_windows = match args.get(3) {
+        Some(w) => w.parse().map_err(|_| format!("WINDOWS must be a number, got {w:?}"))?,
+        None => 64,
+    };
     let (cs, bs) = (ds.stats_of(Stream::Body), &bundle.body_stats);
     let diff = cs.mean.iter().zip(&bs.mean).chain(cs.std.iter().zip(&bs.std)).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
     println!("cache vs bundle body stats: max |difference| {diff:.2e}");
