@@ -4,6 +4,7 @@
 //! (Debian `mesa-vulkan-drivers`, lavapipe) runs them for real; where no wgpu adapter opens, the
 //! tests follow the workspace's skip rule (`unigesture-testkit`: SKIP, or fail under `CI=true`).
 //!
-//! Built with `cargo test -p unigesture-gpu-tests --features wgpu`; without the feature the
-//! tests compile to nothing (see Cargo.toml).
+//! Built with `cargo test -p unigesture-gpu-tests --features wgpu --profile gpu-test` (the
+//! profile: Cargo.toml); without the feature the tests compile to nothing. `.ci/run` runs them on
+//! lavapipe.
 #![forbid(unsafe_code)]
