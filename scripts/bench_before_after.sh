@@ -35,18 +35,20 @@ for l in sys.stdin:
     if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == sys.argv[1]:
         print(m["executable"])' "$3" | tail -n 1
 }
+# Each side's tree, and each bench's package folder (crates/NAME, package unigesture-NAME) and
+# bench target.
+declare -A root=([before]="$old" [after]="$PWD") label=([before]="$REV" [after]="working tree")
+declare -A crate=([train]=train [pipeline]=generate) target=([train]=train_step [pipeline]=pipeline)
 declare -A exe
 for side in before after; do
-  dir=$([ "$side" = before ] && echo "$old" || echo "$PWD")
-  exe[$side.train]=$(build "$dir" unigesture-train train_step)
-  exe[$side.pipeline]=$(build "$dir" unigesture-generate pipeline)
+  for b in train pipeline; do
+    exe[$side.$b]=$(build "${root[$side]}" "unigesture-${crate[$b]}" "${target[$b]}")
+  done
 done
 
 run() { # SIDE BENCH: from its package's folder, as `cargo bench` does
-  echo "== $1 ($([ "$1" = before ] && echo "$REV" || echo "working tree")): $2" >&2
-  local dir
-  dir=$([ "$1" = before ] && echo "$old" || echo "$PWD")/crates/$([ "$2" = train ] && echo train || echo generate)
-  (cd "$dir" && "${exe[$1.$2]}" --bench) | tee "$out/$1.$2.txt" >&2
+  echo "== $1 (${label[$1]}): $2" >&2
+  (cd "${root[$1]}/crates/${crate[$2]}" && "${exe[$1.$2]}" --bench) | tee "$out/$1.$2.txt" >&2
 }
 run before train
 run after train
