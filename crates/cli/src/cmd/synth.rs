@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use std::path::PathBuf;
-use unigesture_data::synth::{write_corpus, GestureTiming, SynthConfig, SynthRules};
+use unigesture_data::synth::{write_corpus, GestureTiming, SynthConfig, SynthRules, VoiceDraw};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -27,6 +27,17 @@ pub struct Args {
     /// centred on the stressed vowel: the ground truth's motion beats land on audio onsets).
     #[arg(long, value_enum, default_value_t = Timing::Reactive)]
     pub gesture_timing: Timing,
+    /// Whose voice each take is spoken in: `speaker` (one voice per speaker and seed; another
+    /// seed gives the same speakers new voices) or `take` (a new voice for every take: training
+    /// audio in many voices).
+    #[arg(long, value_enum, default_value_t = Voices::Speaker)]
+    pub voices: Voices,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum Voices {
+    Speaker,
+    Take,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -42,7 +53,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Timing::Reactive => GestureTiming::Reactive,
         Timing::Synchronous => GestureTiming::Synchronous,
     };
-    let rules = SynthRules { gesture_timing, ..SynthRules::default() };
+    let voices = match args.voices {
+        Voices::Speaker => VoiceDraw::PerSpeaker,
+        Voices::Take => VoiceDraw::PerTake,
+    };
+    let rules = SynthRules { gesture_timing, voices, ..SynthRules::default() };
     let report =
         write_corpus(&args.out, &cfg, &rules).with_context(|| format!("writing the synthetic corpus to {}", args.out.display()))?;
     println!(

@@ -17,8 +17,14 @@
 //! take in test and its last in val: a corpus of only those would test emotions training never
 //! heard). BEAT data keeps BEAT's split; this is the synthetic corpus' choice of takes.
 //!
-//! # The rules (all constants in [`SynthRules`], all randomness in [`plan::Plan`] and
-//! the per-speaker [`plan::Voice`], ChaCha8 seeded by `(seed, take)`)
+//! # The rules (all constants in [`SynthRules`], all randomness in [`plan::Plan`], the
+//! [`plan::Voice`] and the per-speaker [`plan::Manner`], ChaCha8 seeded by `(seed, take)`)
+//!
+//! Speakers: a speaker's manner (dominant hand, arm and nod amplitude) depends on the speaker id
+//! alone, so every corpus seed has the same four people; the voice (f0, formant scale, tempo) is
+//! drawn from the corpus seed and the speaker ([`VoiceDraw::PerSpeaker`], the default: another
+//! seed gives the same speakers new voices and new utterances) or from the seed and the take
+//! ([`VoiceDraw::PerTake`]: every take a new voice, an augmentation for training).
 //!
 //! Speech ([`voice`]): phrases of 3-9 syllables separated by 0.25-0.7 s pauses;
 //! syllable = optional consonant (p t k s sh f m n; 40-90 ms) + vowel (a e i o u; 90-180
@@ -83,7 +89,7 @@ pub mod voice;
 
 use crate::beat::{fnv1a64, Emotion, TakeId, SPEAKERS};
 use crate::DataError;
-use plan::{Plan, Voice};
+use plan::{Manner, Plan, Voice};
 use rng::Rng;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -101,6 +107,17 @@ pub struct GestureAxes {
     pub shoulder_abd: (usize, f64, f64),
     pub elbow: (usize, f64, f64),
     pub wrist: (usize, f64, f64),
+}
+
+/// Whose voice a take is spoken in (module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VoiceDraw {
+    /// One voice per speaker and corpus seed (the default: a speaker sounds the same in every
+    /// take; another seed gives the same speakers new voices).
+    PerSpeaker,
+    /// A new voice for every take (seeded by the corpus seed and the take id): training audio
+    /// in many voices, for models that must follow voices they have not heard.
+    PerTake,
 }
 
 /// When arm strokes and head nods happen relative to their stressed syllable (module doc).
@@ -146,6 +163,8 @@ pub struct SynthRules {
     pub max_gesture: f64,
     /// When strokes and nods happen relative to their stressed syllable (module doc).
     pub gesture_timing: GestureTiming,
+    /// One voice per speaker or one per take (module doc).
+    pub voices: VoiceDraw,
     /// Reactive timing: peak time of the stroke / nod pulse after the vowel starts (tempo 1).
     pub stroke_tp_s: f64,
     pub nod_tp_s: f64,
@@ -205,6 +224,7 @@ impl Default for SynthRules {
             off_hand: 0.3,
             max_gesture: 1.6,
             gesture_timing: GestureTiming::Reactive,
+            voices: VoiceDraw::PerSpeaker,
             stroke_tp_s: 0.25,
             nod_tp_s: 0.15,
             stroke_rise_s: 0.15,
@@ -312,12 +332,25 @@ pub fn speaker_voice(seed: u64, speaker: u32) -> Voice {
     Voice::draw(&mut Rng::new(seed ^ 0x5eed_5a1c_e000_0000, speaker as u64))
 }
 
+/// The voice of take `id` under [`VoiceDraw::PerTake`].
+pub fn take_voice(seed: u64, id: &TakeId) -> Voice {
+    Voice::draw(&mut Rng::new(seed ^ 0x5eed_5a1c_e000_0000 ^ fnv1a64(id.to_string().as_bytes()), 1 << 32))
+}
+
+/// How speaker `speaker` moves: the same under every corpus seed.
+pub fn speaker_manner(speaker: u32) -> Manner {
+    Manner::draw(&mut Rng::new(0x6d61_6e6e_6572, speaker as u64))
+}
+
 /// Render one take (deterministic in `(rules, id, seconds, seed)`).
 pub fn synth_take(rules: &SynthRules, id: &TakeId, seconds: f64, seed: u64) -> SynthTake {
     let emotion = id.emotion().unwrap_or(Emotion::Neutral);
-    let voice = speaker_voice(seed, id.speaker);
+    let voice = match rules.voices {
+        VoiceDraw::PerSpeaker => speaker_voice(seed, id.speaker),
+        VoiceDraw::PerTake => take_voice(seed, id),
+    };
     let take_seed = seed.wrapping_add(fnv1a64(id.to_string().as_bytes()));
-    let plan = Plan::draw(rules, voice, emotion, seconds, &mut Rng::new(take_seed, 1));
+    let plan = Plan::draw(rules, voice, speaker_manner(id.speaker), emotion, seconds, &mut Rng::new(take_seed, 1));
     let samples = voice::render(&plan, rules, &mut Rng::new(take_seed, 2));
     let face = motion::render_face(&plan, rules, &mut Rng::new(take_seed, 3));
     let body = motion::render_body(&plan, rules, &mut Rng::new(take_seed, 4));
@@ -402,7 +435,7 @@ pub fn semantic_txt(plan: &Plan, rules: &SynthRules) -> String {
     for syl in plan.syllables.iter().filter(|s| s.stressed) {
         let start = (syl.vowel_start - before).max(0.0);
         let end = (syl.vowel_start + after).min(plan.seconds);
-        let score = ((syl.gain / rules.stress_gain) * plan.voice.arm_amp * plan.style.gesture).min(1.0);
+        let score = ((syl.gain / rules.stress_gain) * plan.manner.arm_amp * plan.style.gesture).min(1.0);
         let word = plan.words.get(syl.word).map(|w| w.text.as_str()).unwrap_or("");
         let _ = writeln!(s, "beat\t{start:.3}\t{end:.3}\t{:.3}\t{score:.3}\t{word}", end - start);
     }

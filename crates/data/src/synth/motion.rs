@@ -228,13 +228,13 @@ pub fn render_body(plan: &Plan, rules: &SynthRules, rng: &mut Rng) -> Bvh {
     let dt = 1.0 / fps;
     let j = |name: &str| bvh.joint_index(name).expect("BEAT joint");
     let offsets = bvh.channel_offsets();
-    let voice = plan.voice;
-    let (wr, wl) = match voice.hand {
+    let (voice, manner) = (plan.voice, plan.manner);
+    let (wr, wl) = match manner.hand {
         Handedness::Right => (1.0, rules.off_hand),
         Handedness::Left => (rules.off_hand, 1.0),
         Handedness::Both => (0.8, 0.8),
     };
-    let amp = ((voice.arm_amp * plan.style.gesture) as f64).min(rules.max_gesture);
+    let amp = ((manner.arm_amp * plan.style.gesture) as f64).min(rules.max_gesture);
     // (joint, axis, degrees at drive 1, which drive)
     enum Src {
         StrokeR,
@@ -255,8 +255,8 @@ pub fn render_body(plan: &Plan, rules: &SynthRules, rng: &mut Rng) -> Bvh {
         (Push { joint: j("LeftArm"), axis: g.shoulder_abd.0, deg: g.shoulder_abd.2 * wl * amp }, Src::StrokeL),
         (Push { joint: j("LeftForeArm"), axis: g.elbow.0, deg: g.elbow.2 * wl * amp }, Src::StrokeL),
         (Push { joint: j("LeftHand"), axis: g.wrist.0, deg: g.wrist.2 * wl * amp }, Src::StrokeL),
-        (Push { joint: j("Head"), axis: 0, deg: rules.nod_deg * voice.nod_amp as f64 * (plan.style.gesture as f64).sqrt() }, Src::Nod),
-        (Push { joint: j("Neck"), axis: 0, deg: 0.4 * rules.nod_deg * voice.nod_amp as f64 }, Src::Nod),
+        (Push { joint: j("Head"), axis: 0, deg: rules.nod_deg * manner.nod_amp as f64 * (plan.style.gesture as f64).sqrt() }, Src::Nod),
+        (Push { joint: j("Neck"), axis: 0, deg: 0.4 * rules.nod_deg * manner.nod_amp as f64 }, Src::Nod),
         (Push { joint: j("Spine"), axis: 2, deg: rules.sway_deg }, Src::Sway),
         (Push { joint: j("Spine1"), axis: 0, deg: rules.breath_deg }, Src::Breath),
         (Push { joint: j("Hips"), axis: 2, deg: rules.shift_tilt_deg }, Src::Shift),

@@ -123,7 +123,8 @@ pub struct Phrase {
     pub end: f64,
 }
 
-/// Per-speaker constants (drawn from the corpus seed and the speaker id).
+/// How a voice sounds: drawn from the corpus seed and the speaker id (or the take id, under
+/// [`super::VoiceDraw::PerTake`]), so another corpus seed gives the same speakers new voices.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Voice {
     /// Mean f0 at phrase start, Hz.
@@ -134,6 +135,12 @@ pub struct Voice {
     pub formant_scale: f32,
     /// Speech rate multiplier (> 1 faster); also speeds up gestures.
     pub tempo: f32,
+}
+
+/// How a speaker moves: drawn from the speaker id alone, the same under every corpus seed (a
+/// speaker is one person; the style conditioning of the models names them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Manner {
     pub hand: Handedness,
     /// Arm stroke and head nod amplitude multipliers.
     pub arm_amp: f32,
@@ -152,6 +159,12 @@ impl Voice {
         let female = rng.uniform() < 0.5;
         let (f0, fs) =
             if female { (rng.range(175.0, 235.0), rng.range(1.08, 1.18)) } else { (rng.range(95.0, 135.0), rng.range(0.92, 1.02)) };
+        Voice { f0: f0 as f32, f0_range: rng.range(0.1, 0.3) as f32, formant_scale: fs as f32, tempo: rng.range(0.85, 1.2) as f32 }
+    }
+}
+
+impl Manner {
+    pub fn draw(rng: &mut Rng) -> Manner {
         let h = rng.uniform();
         let hand = if h < 0.5 {
             Handedness::Right
@@ -160,15 +173,7 @@ impl Voice {
         } else {
             Handedness::Both
         };
-        Voice {
-            f0: f0 as f32,
-            f0_range: rng.range(0.1, 0.3) as f32,
-            formant_scale: fs as f32,
-            tempo: rng.range(0.85, 1.2) as f32,
-            hand,
-            arm_amp: rng.range(0.6, 1.4) as f32,
-            nod_amp: rng.range(0.5, 1.5) as f32,
-        }
+        Manner { hand, arm_amp: rng.range(0.6, 1.4) as f32, nod_amp: rng.range(0.5, 1.5) as f32 }
     }
 }
 
@@ -220,6 +225,7 @@ pub struct Plan {
     pub seconds: f64,
     pub emotion: Emotion,
     pub voice: Voice,
+    pub manner: Manner,
     pub style: EmotionStyle,
     pub syllables: Vec<Syllable>,
     pub words: Vec<Word>,
@@ -229,7 +235,7 @@ pub struct Plan {
 impl Plan {
     /// Draw phrases of syllables until `seconds` is filled (the last phrase ends
     /// before `seconds - rules.tail_s`).
-    pub fn draw(rules: &SynthRules, voice: Voice, emotion: Emotion, seconds: f64, rng: &mut Rng) -> Plan {
+    pub fn draw(rules: &SynthRules, voice: Voice, manner: Manner, emotion: Emotion, seconds: f64, rng: &mut Rng) -> Plan {
         let style = EmotionStyle::of(emotion);
         let rate = (voice.tempo * style.tempo) as f64;
         let mut t = rng.range(rules.lead_s.0, rules.lead_s.1);
@@ -306,7 +312,7 @@ impl Plan {
                 break;
             }
         }
-        Plan { seconds, emotion, voice, style, syllables, words, phrases }
+        Plan { seconds, emotion, voice, manner, style, syllables, words, phrases }
     }
 }
 

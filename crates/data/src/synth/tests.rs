@@ -159,7 +159,7 @@ fn motion_is_predictable_from_audio_and_not_without_it() {
     // a mismatched take's does not.
     let hand = |t: &SynthTake| -> Vec<f64> {
         let sk = unigesture_motion::beat_skeleton();
-        let name = match t.plan.voice.hand {
+        let name = match t.plan.manner.hand {
             plan::Handedness::Left => "LeftHand",
             _ => "RightHand",
         };
@@ -255,7 +255,7 @@ fn synchronous_strokes_hold_through_the_stressed_vowel() {
     }
     assert!(max_geo < 0.15, "geodesic step {max_geo} rad/frame");
     let sk = unigesture_motion::beat_skeleton();
-    let arm = sk.joint_index(if t.plan.voice.hand == plan::Handedness::Left { "LeftArm" } else { "RightArm" }).unwrap();
+    let arm = sk.joint_index(if t.plan.manner.hand == plan::Handedness::Left { "LeftArm" } else { "RightArm" }).unwrap();
     let step = |f: usize| unigesture_motion::rotation::angle_between(&ry(f)[arm], &ry(f + 1)[arm]);
     let fps = rules.body_fps;
     let stressed: Vec<f64> = t.plan.syllables.iter().filter(|s| s.stressed).map(|s| s.vowel_start).collect();
