@@ -81,7 +81,8 @@ pub fn device() -> burn::prelude::Device {
 ///   `whisper:FILE.bin[@LAYER]` (CTranslate2 file).
 ///
 /// The `@LAYER` suffix is read only when what follows the last `@` is a number, so folders
-/// with `@` in their names still work.
+/// with `@` in their names still work. Any of them followed by `+cmvn` (e.g. `mel+cmvn`): its
+/// features normalised per utterance (`unigesture_features::cmvn`).
 pub fn from_spec(spec: &str) -> Result<Box<dyn AudioFeatures>, EncoderError> {
     from_spec_on(spec, &device())
 }
@@ -89,6 +90,9 @@ pub fn from_spec(spec: &str) -> Result<Box<dyn AudioFeatures>, EncoderError> {
 /// [`from_spec`] with the pretrained encoders on `dev` (the `mel` front end is host code).
 pub fn from_spec_on(spec: &str, dev: &burn::prelude::Device) -> Result<Box<dyn AudioFeatures>, EncoderError> {
     let spec_trim = spec.trim();
+    if let Some(inner) = spec_trim.strip_suffix(unigesture_features::CMVN_SUFFIX) {
+        return Ok(Box::new(unigesture_features::UtteranceNorm::new(from_spec_on(inner, dev)?)));
+    }
     if spec_trim == "mel" {
         return Ok(Box::new(unigesture_features::MelFeatures::default()));
     }

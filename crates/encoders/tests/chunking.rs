@@ -126,12 +126,23 @@ fn spec_strings_and_errors() {
 
     let mel = from_spec("mel").unwrap();
     assert_eq!(mel.name(), "mel");
+    // `+cmvn`: the same front end normalised per utterance (any front end)
+    let cm = from_spec("mel+cmvn").unwrap();
+    assert_eq!((cm.name().as_str(), cm.dim()), ("mel+cmvn", 84));
+    assert!(!cm.receptive_field().exact, "per-utterance statistics are not a local function of the audio");
+    let wcm = from_spec(&format!("wavlm:{}@1+cmvn", dir.display())).unwrap();
+    assert!(wcm.name().ends_with("@1+cmvn"), "{}", wcm.name());
+    let mw = wcm.extract_native(&wav).unwrap();
+    let c0 = mw.column(0);
+    let mean = c0.iter().map(|&x| x as f64).sum::<f64>() / c0.len() as f64;
+    assert!(mean.abs() < 1e-5, "normalised column mean {mean}");
 
     let err = |s: &str| from_spec(s).err().unwrap_or_else(|| panic!("{s} should fail"));
     assert!(matches!(err(&format!("wavlm:{}@3", dir.display())), EncoderError::BadSpec { .. }));
     assert!(matches!(err("conformer:/x"), EncoderError::BadSpec { .. }));
     assert!(matches!(err("wavlm"), EncoderError::BadSpec { .. }));
     assert!(matches!(err("wavlm:"), EncoderError::BadSpec { .. }));
+    assert!(matches!(err("+cmvn"), EncoderError::BadSpec { .. }));
     let missing = err("wav2vec2:/no/such/folder");
     assert!(missing.to_string().contains("/no/such/folder"), "{missing}");
     // a WavLM folder asked for as HuBERT: model_type mismatch, named

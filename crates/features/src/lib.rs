@@ -10,12 +10,14 @@
 
 mod align;
 pub mod cache;
+pub mod cmvn;
 mod matrix;
 pub mod mel;
 pub mod stream;
 
 pub use align::{align_taps, align_to, frames_for};
 pub use cache::{read_features, write_features, FeatureCache};
+pub use cmvn::{UtteranceNorm, CMVN_SUFFIX};
 pub use matrix::FeatureMatrix;
 pub use mel::{MelConfig, MelFeatures};
 pub use stream::FeatureStream;

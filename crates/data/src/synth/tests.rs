@@ -106,7 +106,7 @@ fn synth_files_read_back_with_the_readers() {
 
 #[test]
 fn take_ids_make_every_split_non_empty() {
-    for (s, k) in [(1, 3), (2, 6), (1, 13), (3, 4), (30, 3)] {
+    for (s, k) in [(1, 3), (2, 6), (1, 13), (3, 4), (30, 3), (1, 30), (1, 160)] {
         let ids = take_ids(s, k);
         assert_eq!(ids.len(), s * k);
         for scheme in [SplitScheme::Beat, SplitScheme::Paper] {
@@ -122,6 +122,11 @@ fn take_ids_make_every_split_non_empty() {
     }
     let emotions: std::collections::HashSet<_> = take_ids(1, 15).iter().filter_map(|t| t.emotion()).collect();
     assert_eq!(emotions.len(), 8, "15 takes per speaker cover the 8 emotions");
+    // beyond the first 17, about half of the further takes are emotional speech (BEAT's share)
+    let more = &take_ids(1, 45)[17..];
+    let emotional = more.iter().filter(|t| t.emotion().is_some_and(|e| e != Emotion::Neutral)).count();
+    assert!((12..=16).contains(&emotional), "{emotional} of {} further takes emotional", more.len());
+    assert!(more.iter().all(|t| t.beat_split() == Split::Train), "further takes are train takes");
 }
 
 #[test]
