@@ -20,11 +20,12 @@ if [[ "${SMOKE:-0}" == 1 ]]; then
   SPK=2 TAKES=4 SECS=8
   FACE=20 BODY=20 VQ=20 FGD=20
 else
-  SPK=4 TAKES=12 SECS=30
+  SPK=4 TAKES=30 SECS=30
   FACE=1500 BODY=10000 VQ=1500 FGD=1000
 fi
 
-$BIN synth --out "$OUT/beat" --speakers "$SPK" --takes "$TAKES" --seconds "$SECS" --seed "$SEED"
+# --voices take: every take in a new voice, so that the face and body follow speech, not a voice
+$BIN synth --out "$OUT/beat" --speakers "$SPK" --takes "$TAKES" --seconds "$SECS" --seed "$SEED" --voices take
 $BIN prepare --data "$OUT/beat" --out "$OUT/cache" --audio-features mel --split beat --fps 30
 common=(--cache "$OUT/cache" --config tiny --seed "$SEED")
 $BIN train face  "${common[@]}" --out "$OUT/runs/face"  --max-steps "$FACE"
