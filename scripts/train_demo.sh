@@ -20,8 +20,8 @@ if [[ "${SMOKE:-0}" == 1 ]]; then
   SPK=2 TAKES=4 SECS=8
   FACE=20 BODY=20 VQ=20 FGD=20
 else
-  SPK=4 TAKES=30 SECS=30
-  FACE=1500 BODY=10000 VQ=1500 FGD=1000
+  SPK=4 TAKES=60 SECS=30
+  FACE=3000 BODY=10000 VQ=1500 FGD=1000
 fi
 
 # --voices take: every take in a new voice, so that the face and body follow speech, not a voice

@@ -292,28 +292,20 @@ fn take_slot(k: usize) -> (u32, u32) {
     if k < FIRST.len() {
         return FIRST[k];
     }
-    // Further train takes: neutral speech ids 11..=56 alternating with the emotion blocks' other
-    // train ids (anger, surprise, sadness, fear, happiness, contempt, disgust in turn), so that a
-    // larger corpus holds emotional speech in about BEAT's share (54 of 118 speech ids), then
-    // conversations 2..=11, then ids beyond BEAT's (119.., neutral, train).
-    const EMOTION_TRAIN: [(u32, u32); 7] = [(75, 79), (97, 101), (83, 85), (105, 109), (67, 71), (89, 93), (113, 117)];
-    let mut emotional = Vec::new();
-    for round in 0..5 {
-        emotional.extend(EMOTION_TRAIN.iter().filter(|&&(a, b)| a + round <= b).map(|&(a, _)| a + round));
-    }
-    let neutral: Vec<u32> = (11..=56).collect();
-    let mut order: Vec<(u32, u32)> = Vec::with_capacity(neutral.len() + emotional.len() + 10);
-    let (mut n, mut e) = (neutral.iter(), emotional.iter());
-    loop {
-        let (a, b) = (n.next(), e.next());
-        if a.is_none() && b.is_none() {
-            break;
-        }
-        order.extend(a.map(|&id| (0, id)).into_iter().chain(b.map(|&id| (0, id))));
-    }
-    order.extend((2..=11).map(|id| (1, id)));
+    // Further train ids, avoiding those used above: speech 11..=56, then conversations 2..=11.
+    // Neutral, not emotional speech in BEAT's share: measured (issue 12, 4 speakers × 60 takes,
+    // one voice per take, the face on new voices) the face's L2 was 0.644× the mean face's with
+    // these and 0.693× with the emotion blocks' other train ids interleaved (a new voice's emotion
+    // is guessed from its loudness and pitch, wrongly on some neutral takes).
     let j = k - FIRST.len();
-    order.get(j).copied().unwrap_or_else(|| (0, 119 + (j - order.len()) as u32))
+    if j < 46 {
+        (0, 11 + j as u32)
+    } else if j < 56 {
+        (1, 2 + (j - 46) as u32)
+    } else {
+        // Beyond BEAT's id space: 119.. have no emotion (train, neutral style).
+        (0, 119 + (j - 56) as u32)
+    }
 }
 
 /// The take ids of a synthetic corpus, speaker-major.

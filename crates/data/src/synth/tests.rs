@@ -122,11 +122,9 @@ fn take_ids_make_every_split_non_empty() {
     }
     let emotions: std::collections::HashSet<_> = take_ids(1, 15).iter().filter_map(|t| t.emotion()).collect();
     assert_eq!(emotions.len(), 8, "15 takes per speaker cover the 8 emotions");
-    // beyond the first 17, about half of the further takes are emotional speech (BEAT's share)
+    // beyond the first 17: neutral train takes (BEAT's ids 11..=56, then conversations)
     let more = &take_ids(1, 45)[17..];
-    let emotional = more.iter().filter(|t| t.emotion().is_some_and(|e| e != Emotion::Neutral)).count();
-    assert!((12..=16).contains(&emotional), "{emotional} of {} further takes emotional", more.len());
-    assert!(more.iter().all(|t| t.beat_split() == Split::Train), "further takes are train takes");
+    assert!(more.iter().all(|t| t.beat_split() == Split::Train && t.emotion().is_none_or(|e| e == Emotion::Neutral)));
 }
 
 #[test]

@@ -68,10 +68,22 @@ impl FaceTrainConfig {
         }
     }
 
-    /// CPU smoke preset: the tiny network, 1.6 s windows, a higher rate to learn in minutes.
+    /// CPU preset: 1.6 s windows, a higher rate to learn in minutes, and a generator wider than
+    /// the models' test size ([`FaceGeneratorConfig::tiny`]: 2×8 attention, 16 TCN channels,
+    /// 6.5k parameters): 4×16 attention and 64 channels over dilations 1, 2, 4, 8 (125k). Measured
+    /// on voices training never heard (issue 12; test split of another corpus seed, 4 speakers ×
+    /// 60 takes, one voice per take, 3000 steps): L2 0.644× the mean face's against 0.698× for
+    /// the 6.5k-parameter generator; on 12 takes per speaker the wider one overfits (1.13× against
+    /// 0.87×).
     pub fn tiny() -> Self {
         Self {
-            model: FaceGeneratorConfig::tiny(),
+            model: FaceGeneratorConfig {
+                n_heads: 4,
+                head_dim: 16,
+                tcn_channels: 64,
+                tcn_dilations: vec![1, 2, 4, 8],
+                ..FaceGeneratorConfig::tiny()
+            },
             data: FaceData { window: 48, stride: 8 },
             optim: OptimConfig::adam(2e-3, 0.9, 0.999),
             schedule: ScheduleConfig::cosine(20, 0.1),
