@@ -5,7 +5,7 @@
 
 pub mod loss;
 
-pub use loss::{body_loss, huber_loss, BodyBatch, BodyLoss, PrevWindow};
+pub use loss::{body_loss, huber_loss, memory_pass, BodyBatch, BodyLoss, PrevWindow};
 
 use std::path::Path;
 
@@ -143,6 +143,14 @@ impl Task for BodyTask<'_> {
     }
 
     fn loss(&self, model: &BodyDenoiser, b: &BodyPairBatch, device: &Device, rng: &mut ChaCha8Rng) -> Tensor<1> {
+        body_loss(model, &self.diffusion, &self.tensors(b, device), rng).loss
+    }
+}
+
+impl BodyTask<'_> {
+    /// The batch as tensors on `device`: the current window as `x0`, its first `n_seed` frames as
+    /// the seed, and the previous window (when the model uses memory).
+    pub fn tensors(&self, b: &BodyPairBatch, device: &Device) -> BodyBatch {
         let c = &self.cfg.model;
         let (n, ns, d, a) = (c.chunk_len, c.n_seed, c.pose_dim, c.audio_dim);
         let motion = tensor3(b.motion.clone(), [b.b, n, d], device);
@@ -150,14 +158,13 @@ impl Task for BodyTask<'_> {
             let m = tensor3(b.prev_motion.clone(), [b.b, n, d], device);
             PrevWindow { seed: m.clone().slice_dim(1, 0..ns), motion: m, audio: tensor3(b.prev_audio.clone(), [b.b, n, a], device) }
         });
-        let batch = BodyBatch {
+        BodyBatch {
             seed: motion.clone().slice_dim(1, 0..ns),
             motion,
             style: style_one_hot(&b.style, c.n_styles, device).expect("style ids come from the cache's table"),
             audio: tensor3(b.audio.clone(), [b.b, n, a], device),
             prev,
-        };
-        body_loss(model, &self.diffusion, &batch, rng).loss
+        }
     }
 }
 

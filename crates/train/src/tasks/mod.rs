@@ -2,6 +2,7 @@
 //! cache windows and a `train_*` entry point that writes a run folder.
 
 pub mod body;
+pub mod distill;
 pub mod face;
 pub mod fgd;
 pub mod vqvae;

@@ -70,10 +70,21 @@ pub fn body_loss(model: &BodyDenoiser, diffusion: &GaussianDiffusion, batch: &Bo
     let t: Vec<usize> = (0..b).map(|_| rng.random_range(0..diffusion.num_steps())).collect();
     let noise = gaussian(dims, rng, &device);
     let mask = CondMask::sample(b, model.config().cond_mask_prob, rng);
-    // The memory pass needs no gradient: on an autodiff device it runs on the inference view of
-    // the model (`valid()`: no graph bookkeeping, no dropout; on flex the CPU engine) and its
-    // result comes back as constants of the autodiff device.
-    let memory = batch.prev.as_ref().and_then(|p| {
+    let memory = memory_pass(model, batch, &mask);
+    let cond = BodyCond::new(batch.seed.clone(), batch.style.clone(), batch.audio.clone()).with_mask(mask.clone()).with_memory(memory);
+    let x_t = diffusion.q_sample(batch.motion.clone(), &t, noise);
+    let x0 = model.forward(x_t, &t, &cond).x0;
+    BodyLoss { loss: huber_loss(x0, batch.motion.clone()), t, mask }
+}
+
+/// The Transformer-XL memory of `batch` (its previous window's clean motion at `t = 0`, under
+/// `mask`), detached; `None` without a previous window or for the rotary variant. The pass
+/// needs no gradient: on an autodiff device it runs on the inference view of the model
+/// (`valid()`: no graph bookkeeping, no dropout; on flex the CPU engine) and its result comes
+/// back as constants of the autodiff device.
+pub fn memory_pass(model: &BodyDenoiser, batch: &BodyBatch, mask: &CondMask) -> Option<Memory> {
+    let device = batch.motion.device();
+    batch.prev.as_ref().and_then(|p| {
         if device.is_autodiff() && model.config().global_attention == GlobalAttention::TransformerXl {
             let plain = model.valid();
             let c = BodyCond::new(p.seed.clone().inner(), batch.style.clone().inner(), p.audio.clone().inner()).with_mask(mask.clone());
@@ -87,11 +98,7 @@ pub fn body_loss(model: &BodyDenoiser, diffusion: &GaussianDiffusion, batch: &Bo
             let c = BodyCond::new(p.seed.clone(), batch.style.clone(), p.audio.clone()).with_mask(mask.clone());
             model.memory(p.motion.clone(), &c)
         }
-    });
-    let cond = BodyCond::new(batch.seed.clone(), batch.style.clone(), batch.audio.clone()).with_mask(mask.clone()).with_memory(memory);
-    let x_t = diffusion.q_sample(batch.motion.clone(), &t, noise);
-    let x0 = model.forward(x_t, &t, &cond).x0;
-    BodyLoss { loss: huber_loss(x0, batch.motion.clone()), t, mask }
+    })
 }
 
 #[cfg(test)]

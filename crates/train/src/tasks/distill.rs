@@ -1,0 +1,309 @@
+//! Few-step sampling by distillation of a trained body denoiser (SPEC §6's sampler, issue 12 §3).
+//!
+//! Teacher: a trained body run, frozen, on its inference view. Student: a copy of the teacher's
+//! weights (same config), trained so that its `K`-step deterministic DDIM sample matches the
+//! teacher's `N`-step deterministic DDIM sample from the same `x_T` under the same condition.
+//! Per batch (the body task's window pairs, [`BodyTask`]):
+//! * the condition as [`super::body::body_loss`] builds it: seed = the window's first `n_seed`
+//!   frames, style, audio, the Transformer-XL memory from the previous window (each network its
+//!   own, as in sampling), the classifier-free mask drawn per sample with the model's
+//!   `cond_mask_prob` (so that guidance, eq. 5, still has both halves to mix);
+//! * `x_T ~ N(0, I)`, drawn after the mask from the same rng;
+//! * target `x̃0 = DDIM_N^teacher(x_T, c)` (η = 0, the mean path of [`sample`]), no gradient;
+//! * student `x^(K) = DDIM_K^student(x_T, c)` on `respaced_timesteps(T, K)` with η = 0, the
+//!   gradient flowing through all `K` evaluations; with η = 0 the last DDIM step returns that
+//!   evaluation's `x̂0` (`ᾱ_prev = 1`), so `x^(K)` is the student's final `x̂0`;
+//! * `L = Huber(x^(K), x̃0) + w₁·Huber(x̂0^(1), x̃0)` with `x̂0^(1)` the student's first
+//!   evaluation (`w₁ = first_step_weight`, 0 by default).
+//!
+//! The run folder has the body run format (`config.json`, `model.safetensors`, `data.json`,
+//! `stats/`, `train.json` with `task = "distill"` and the teacher's `model` / `data`) and
+//! `distill.json` ([`DistillInfo`]): the student's `K`, the teacher's path and `N`.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use unigesture_data::Split;
+use unigesture_models::body::{BodyCond, BodyDenoiser, BodyNetwork, CondMask, Memory};
+use unigesture_models::cpu::CpuDenoiser;
+use unigesture_models::diffusion::{gaussian, sample, Ddim, GaussianDiffusion, Scheduler};
+
+use super::body::{huber_loss, memory_pass, BodyBatch, BodyPairBatch, BodyTask, BodyTrainConfig};
+use super::TrainReport;
+use crate::cache::CacheStats;
+use crate::config::{read_file, ConfigSource};
+use crate::dataset::CacheDataset;
+use crate::error::{Result, TrainError};
+use crate::optim::{OptimConfig, ScheduleConfig};
+use crate::run::{setup_run_dir, DataInfo};
+use crate::trainer::{self, LoopConfig, Part, RunOptions, Task};
+
+/// The record of a distilled run (`RUN/distill.json`, and `BUNDLE/body_distilled/distill.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DistillInfo {
+    /// DDIM steps (η = 0) the student was trained to sample with.
+    pub student_steps: usize,
+    /// DDIM steps (η = 0) of the teacher's target.
+    pub teacher_steps: usize,
+    /// The teacher's run folder.
+    pub teacher: PathBuf,
+}
+
+/// File name of [`DistillInfo`] in a run folder.
+pub const DISTILL_INFO: &str = "distill.json";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DistillTrainConfig {
+    /// `N`: DDIM steps of the teacher's target.
+    pub teacher_steps: usize,
+    /// `K`: DDIM steps of the student.
+    pub student_steps: usize,
+    /// `w₁`: weight of the extra loss on the student's first-evaluation `x̂0`.
+    #[serde(default)]
+    pub first_step_weight: f64,
+    pub optim: OptimConfig,
+    pub schedule: ScheduleConfig,
+    #[serde(rename = "loop")]
+    pub train: LoopConfig,
+}
+
+impl DistillTrainConfig {
+    /// The paper-size denoiser: N = 50, K = 2, AdamW 1e-5, batch 64.
+    pub fn paper() -> Self {
+        Self {
+            teacher_steps: 50,
+            student_steps: 2,
+            first_step_weight: 0.0,
+            optim: OptimConfig::adamw(1e-5),
+            schedule: ScheduleConfig::constant(),
+            train: LoopConfig { batch: 64, epochs: 20, max_steps: None, checkpoint_every: 500, max_valid_batches: 8, seed: 0 },
+        }
+    }
+
+    /// The tiny denoiser on CPU: N = 50, K = 2, AdamW 1e-4, batch 16.
+    pub fn tiny() -> Self {
+        Self {
+            teacher_steps: 50,
+            student_steps: 2,
+            first_step_weight: 0.0,
+            optim: OptimConfig::adamw(1e-4),
+            schedule: ScheduleConfig::cosine(20, 0.1),
+            train: LoopConfig { batch: 16, epochs: 5, max_steps: None, checkpoint_every: 200, max_valid_batches: 4, seed: 0 },
+        }
+    }
+
+    pub fn resolve(src: &ConfigSource, diffusion_steps: usize) -> Result<Self> {
+        let c = match src {
+            ConfigSource::Paper => Self::paper(),
+            ConfigSource::Tiny => Self::tiny(),
+            ConfigSource::File(p) => read_file(p)?,
+        };
+        c.check(&src.name(), diffusion_steps)?;
+        Ok(c)
+    }
+
+    /// Steps within `1..=T`, a finite non-negative first-step weight.
+    pub fn check(&self, source: &str, diffusion_steps: usize) -> Result<()> {
+        for (what, s) in [("teacher_steps", self.teacher_steps), ("student_steps", self.student_steps)] {
+            if s == 0 || s > diffusion_steps {
+                return Err(TrainError::config(source, format!("{what} = {s}: must be 1..={diffusion_steps} (the teacher's T)")));
+            }
+        }
+        if !(self.first_step_weight >= 0.0 && self.first_step_weight.is_finite()) {
+            return Err(TrainError::config(source, format!("first_step_weight = {} must be ≥ 0", self.first_step_weight)));
+        }
+        Ok(())
+    }
+}
+
+/// What [`distill_loss`] computed, for logging and tests.
+#[derive(Clone, Debug)]
+pub struct DistillLoss {
+    /// Scalar loss, differentiable in the student.
+    pub loss: Tensor<1>,
+    /// `Huber(x^(K), x̃0)` alone (no gradient).
+    pub final_loss: f32,
+    pub mask: CondMask,
+    /// The student's `K`-step sample `x^(K)` and the teacher's target `x̃0` (detached).
+    pub student: Tensor<3>,
+    pub target: Tensor<3>,
+}
+
+/// `t` on the device the teacher runs on (the plain view of an autodiff tensor).
+fn plain<const D: usize>(t: Tensor<D>) -> Tensor<D> {
+    if t.device().is_autodiff() {
+        t.inner()
+    } else {
+        t
+    }
+}
+
+/// The teacher's deterministic `N`-step DDIM sample from `x_t` (plain device) under `batch`'s
+/// condition with `mask`; the memory is the teacher's own on the previous window.
+pub fn teacher_sample<N: BodyNetwork + ?Sized>(
+    teacher: &N,
+    diffusion: &GaussianDiffusion,
+    steps: usize,
+    batch: &BodyBatch,
+    mask: &CondMask,
+    x_t: Tensor<3>,
+) -> Tensor<3> {
+    let (seed, style, audio) = (plain(batch.seed.clone()), plain(batch.style.clone()), plain(batch.audio.clone()));
+    let memory = batch.prev.as_ref().and_then(|p| {
+        let c = BodyCond::new(plain(p.seed.clone()), style.clone(), plain(p.audio.clone())).with_mask(mask.clone());
+        teacher.memory(plain(p.motion.clone()), &c)
+    });
+    let cond = BodyCond::new(seed, style, audio).with_mask(mask.clone()).with_memory(memory);
+    sample(teacher, &Ddim::new(diffusion, steps, 0.0), &cond, x_t, None)
+}
+
+/// The student's deterministic `K`-step DDIM run from `x_t` through `forward` (differentiable):
+/// every evaluation's `x̂0` in visiting order and the final sample.
+pub fn student_sample(
+    student: &BodyDenoiser,
+    diffusion: &GaussianDiffusion,
+    steps: usize,
+    cond: &BodyCond,
+    mut x: Tensor<3>,
+) -> (Vec<Tensor<3>>, Tensor<3>) {
+    let b = x.dims()[0];
+    let ddim = Ddim::new(diffusion, steps, 0.0);
+    let mut x0s = Vec::with_capacity(steps);
+    for (k, &t) in ddim.timesteps().iter().enumerate() {
+        let x0 = student.forward(x.clone(), &vec![t; b], cond).x0;
+        x = ddim.step(x, x0.clone(), k, None);
+        x0s.push(x0);
+    }
+    (x0s, x)
+}
+
+/// One distillation objective evaluation (module docs): draws the classifier-free mask, then
+/// `x_T`, from `rng`. `teacher` runs on the plain device of `batch`'s tensors (their inner
+/// device when they are autodiff); the student on `batch`'s device.
+pub fn distill_loss<N: BodyNetwork + ?Sized>(
+    student: &BodyDenoiser,
+    teacher: &N,
+    diffusion: &GaussianDiffusion,
+    cfg: &DistillTrainConfig,
+    batch: &BodyBatch,
+    rng: &mut ChaCha8Rng,
+) -> DistillLoss {
+    let device = batch.motion.device();
+    let dims = batch.motion.dims();
+    let mask = CondMask::sample(dims[0], student.config().cond_mask_prob, rng);
+    let x_t = gaussian(dims, rng, &device);
+    let target = teacher_sample(teacher, diffusion, cfg.teacher_steps, batch, &mask, plain(x_t.clone()));
+    let target = if device.is_autodiff() { Tensor::from_inner(target) } else { target };
+    let memory: Option<Memory> = memory_pass(student, batch, &mask);
+    let cond = BodyCond::new(batch.seed.clone(), batch.style.clone(), batch.audio.clone()).with_mask(mask.clone()).with_memory(memory);
+    let (x0s, out) = student_sample(student, diffusion, cfg.student_steps, &cond, x_t);
+    let final_term = huber_loss(out.clone(), target.clone());
+    let final_loss: f32 = final_term.clone().detach().into_scalar();
+    let loss = if cfg.first_step_weight > 0.0 && x0s.len() > 1 {
+        final_term + huber_loss(x0s[0].clone(), target.clone()).mul_scalar(cfg.first_step_weight)
+    } else {
+        final_term
+    };
+    DistillLoss { loss, final_loss, mask, student: out.detach(), target }
+}
+
+/// The frozen teacher: the network on the plain flex device and, there, its CPU engine.
+pub struct Teacher {
+    pub model: BodyDenoiser,
+    cpu: Option<CpuDenoiser>,
+}
+
+impl Teacher {
+    pub fn new(model: BodyDenoiser) -> Self {
+        let cpu = CpuDenoiser::new(&model);
+        Self { model, cpu }
+    }
+}
+
+/// Distillation over the body task's window pairs.
+pub struct DistillTask<'a> {
+    pub body: BodyTask<'a>,
+    pub cfg: &'a DistillTrainConfig,
+    pub teacher: Teacher,
+}
+
+impl Task for DistillTask<'_> {
+    type Model = BodyDenoiser;
+    type Batch = BodyPairBatch;
+
+    fn len(&self, part: Part) -> usize {
+        self.body.len(part)
+    }
+
+    fn batch(&self, part: Part, indices: &[usize]) -> BodyPairBatch {
+        self.body.batch(part, indices)
+    }
+
+    fn loss(&self, model: &BodyDenoiser, b: &BodyPairBatch, device: &Device, rng: &mut ChaCha8Rng) -> Tensor<1> {
+        let batch = self.body.tensors(b, device);
+        let d = &self.body.diffusion;
+        match &self.teacher.cpu {
+            Some(cpu) => distill_loss(model, cpu, d, self.cfg, &batch, rng).loss,
+            None => distill_loss(model, &self.teacher.model, d, self.cfg, &batch, rng).loss,
+        }
+    }
+}
+
+/// The teacher run's body config (`train.json`), checked to be a body run.
+pub fn read_teacher_config(teacher: &Path) -> Result<BodyTrainConfig> {
+    let p = teacher.join("train.json");
+    let v: serde_json::Value = serde_json::from_slice(&unigesture_io::read(&p)?).map_err(|e| TrainError::parse(&p, e))?;
+    let task = v.get("task").and_then(|t| t.as_str()).unwrap_or("");
+    if task != "body" {
+        return Err(TrainError::config(teacher.display(), format!("is a `{task}` run: the teacher must be a `body` run")));
+    }
+    serde_json::from_value(v).map_err(|e| TrainError::parse(&p, e))
+}
+
+/// Distil the body run `teacher` on `cache` into `opts.run_dir` (module docs).
+pub fn train_distill(
+    cache: &Path,
+    teacher: &Path,
+    cfg_src: &ConfigSource,
+    adjust: impl FnOnce(&mut DistillTrainConfig),
+    opts: &RunOptions,
+) -> Result<TrainReport> {
+    let body_cfg = read_teacher_config(teacher)?;
+    let ds = CacheDataset::open_splits(cache, &[Split::Train, Split::Val])?;
+    let info = DataInfo::from_meta(&ds.meta);
+    if DataInfo::read(teacher)? != info || CacheStats::read(teacher)? != ds.stats {
+        return Err(TrainError::config(
+            teacher.display(),
+            format!("the teacher was trained on other data than the cache {} (data.json or stats differ)", cache.display()),
+        ));
+    }
+    let mut cfg = DistillTrainConfig::resolve(cfg_src, body_cfg.data.diffusion_steps)?;
+    adjust(&mut cfg);
+    cfg.check(&cfg_src.name(), body_cfg.data.diffusion_steps)?;
+    let (teacher_model, student) = {
+        let _guard = trainer::backend_rng_lock();
+        let load = |d: &Device| BodyDenoiser::load(teacher, d).map_err(|e| TrainError::record(teacher, e));
+        (load(&Device::flex())?, load(&Device::flex().autodiff())?)
+    };
+    if teacher_model.config() != &body_cfg.model {
+        return Err(TrainError::config(teacher.display(), "config.json differs from train.json's model"));
+    }
+    let task = DistillTask { body: BodyTask::new(&ds, &body_cfg), cfg: &cfg, teacher: Teacher::new(teacher_model) };
+    let mut json = serde_json::to_value(&cfg).expect("config serialises");
+    json["task"] = "distill".into();
+    json["model"] = serde_json::to_value(&body_cfg.model).expect("config serialises");
+    json["data"] = serde_json::to_value(&body_cfg.data).expect("config serialises");
+    json["teacher"] = teacher.display().to_string().into();
+    setup_run_dir(&opts.run_dir, &json, &info, &ds.stats, opts.resume)?;
+    let record = DistillInfo { student_steps: cfg.student_steps, teacher_steps: cfg.teacher_steps, teacher: teacher.to_path_buf() };
+    unigesture_io::write_atomic(&opts.run_dir.join(DISTILL_INFO), &serde_json::to_vec_pretty(&record).expect("json"))?;
+    let out = trainer::train(&task, move |_| student, &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
+    let model = out.model.valid();
+    model.save(&opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
+    Ok(TrainReport::new(opts.run_dir.clone(), &out, task.body.train.len(), task.body.valid.len()))
+}
+
+#[cfg(test)]
+mod tests;
