@@ -101,12 +101,12 @@ fn e2e_trained_model_beats_the_baselines() {
     let t = Instant::now();
     let gr = fgd::train_fgd(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = Some(300), &RunOptions::new(d("fgd"))).unwrap();
     eprintln!("fgd: {} steps, loss {:?} -> {:?}, {:.1} s", gr.steps, gr.first_loss, gr.last_loss, t.elapsed().as_secs_f64());
-    let parts = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: Some(d("fgd")) };
+    let parts = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: Some(d("fgd")), distilled: None };
     assemble(&parts, &d("bundle"), &Device::flex()).unwrap();
 
     let t = Instant::now();
     let mut ec = EvalConfig::new(vec![d("bundle")], d("beat"), d("report"));
-    ec.sampler = Sampler::Ddim { steps: 10, eta: 0.0 };
+    ec.samplers = vec![Sampler::Ddim { steps: 10, eta: 0.0 }];
     ec.ablate_vqvae = true;
     let (report, files) = run(&ec, &mut |_| {}).unwrap();
     eprintln!("eval: {:.1} s; total {:.1} s", t.elapsed().as_secs_f64(), t0.elapsed().as_secs_f64());

@@ -144,6 +144,7 @@ pub fn sampler_name(s: &Sampler) -> String {
         Sampler::Ddpm => "ddpm".into(),
         Sampler::Ddim { steps, eta } if *eta == 0.0 => format!("ddim-{steps}"),
         Sampler::Ddim { steps, eta } => format!("ddim-{steps}-eta-{eta}"),
+        Sampler::Distilled => "distilled".into(),
     }
 }
 
@@ -206,6 +207,12 @@ pub struct Generated {
     pub timings: Timings,
 }
 
+/// A body network of the bundle as the samplers run it.
+pub(crate) enum BodyNet<'g> {
+    Cpu(&'g CpuDenoiser),
+    Burn(&'g unigesture_models::body::BodyDenoiser),
+}
+
 /// The inference pipeline around a loaded bundle (module docs).
 pub struct Generator {
     bundle: Bundle,
@@ -215,6 +222,8 @@ pub struct Generator {
     diffusion: GaussianDiffusion,
     /// The body denoiser on the CPU engine, when the bundle lives on the flex device.
     cpu_body: Option<CpuDenoiser>,
+    /// The distilled student on the CPU engine (same condition as `cpu_body`).
+    cpu_distilled: Option<CpuDenoiser>,
     device: Device,
     /// Where the bundle came from (for the metadata), e.g. its folder or "embedded demo".
     pub label: String,
@@ -270,7 +279,8 @@ impl Generator {
         let label = bundle.dir.display().to_string();
         // The CPU engine exists only when the bundle's weights are on the flex device.
         let cpu_body = CpuDenoiser::new(&bundle.body);
-        Ok(Self { bundle, face_front, body_front, diffusion, cpu_body, device: device.clone(), label })
+        let cpu_distilled = bundle.body_distilled.as_ref().and_then(|d| CpuDenoiser::new(&d.model));
+        Ok(Self { bundle, face_front, body_front, diffusion, cpu_body, cpu_distilled, device: device.clone(), label })
     }
 
     /// Load the bundle folder `dir` and build a generator (flex CPU device).
@@ -332,7 +342,41 @@ impl Generator {
         )))
     }
 
+    /// Whether the bundle has a distilled body student ([`Sampler::Distilled`] runs it).
+    pub fn has_distilled(&self) -> bool {
+        self.bundle.body_distilled.is_some()
+    }
+
+    /// The body network `sampler` runs and the scheduler choice it runs with:
+    /// [`Sampler::Distilled`] is the bundle's student with its `K`-step DDIM (η = 0), every other
+    /// sampler the body denoiser; on the flex device their CPU engine.
+    pub(crate) fn body_network(&self, sampler: Sampler) -> Result<(BodyNet<'_>, Sampler)> {
+        match sampler {
+            Sampler::Distilled => {
+                let d = self.bundle.body_distilled.as_ref().ok_or_else(|| GenerateError::Bundle {
+                    dir: self.bundle.dir.clone(),
+                    problem: "--sampler distilled: this bundle has no distilled body student (body_distilled/: \
+                              `unigesture train distill`, then `train bundle --distilled RUN`)"
+                        .into(),
+                })?;
+                let net = match &self.cpu_distilled {
+                    Some(cpu) => BodyNet::Cpu(cpu),
+                    None => BodyNet::Burn(&d.model),
+                };
+                Ok((net, Sampler::distilled(d.steps)))
+            }
+            s => Ok((
+                match &self.cpu_body {
+                    Some(cpu) => BodyNet::Cpu(cpu),
+                    None => BodyNet::Burn(&self.bundle.body),
+                },
+                s,
+            )),
+        }
+    }
+
     fn check(&self, opts: &GenerateOptions) -> Result<()> {
+        self.body_network(opts.sampler)?;
         let ns = self.styles().len();
         if opts.style >= ns {
             return Err(GenerateError::Option(format!("style {} out of range: this bundle has {ns} styles", opts.style)));
@@ -418,7 +462,8 @@ impl Generator {
         let t2 = Instant::now();
         let style_b = style_one_hot(&[opts.style], b.body_config.n_styles, dev).map_err(|e| stage("body diffusion", e))?;
         let seed = Tensor::<3>::zeros([1, b.body_config.n_seed, bd], dev); // normalised mean pose
-        let lopts = LongSampleOptions { sampler: opts.sampler, gamma: opts.guidance, seed: opts.seed };
+        let (net, sampler) = self.body_network(opts.sampler)?;
+        let lopts = LongSampleOptions { sampler, gamma: opts.guidance, seed: opts.seed };
         let mut n_chunks = 1;
         let mut first_chunk: Option<f64> = None;
         let mut stream_err: Option<GenerateError> = None;
@@ -446,9 +491,9 @@ impl Generator {
             on_chunk(&StreamChunk { chunk: info.chunk, n_chunks: info.n_chunks, start, end, body, face, elapsed_s });
         };
         // The body network: the CPU engine on the flex device, burn's ops elsewhere.
-        let body_hat = match &self.cpu_body {
-            Some(cpu) => sample_long(cpu, &self.diffusion, body_audio, style_b, seed, &lopts, on_run),
-            None => sample_long(&b.body, &self.diffusion, body_audio, style_b, seed, &lopts, on_run),
+        let body_hat = match net {
+            BodyNet::Cpu(cpu) => sample_long(cpu, &self.diffusion, body_audio, style_b, seed, &lopts, on_run),
+            BodyNet::Burn(model) => sample_long(model, &self.diffusion, body_audio, style_b, seed, &lopts, on_run),
         }
         .map_err(|e| stage("body diffusion", e))?;
         if let Some(e) = stream_err {
@@ -573,6 +618,7 @@ pub fn random_bundle_on(
         body: body.init(dev),
         body_config: body.clone(),
         body_audio: AudioPart { spec: spec.to_string(), stats: NormStats::identity(a) },
+        body_distilled: None,
         vqvae: vqvae.init(dev),
         vqvae_config: vqvae,
         fgd: None,

@@ -51,6 +51,7 @@ use unigesture_models::vqvae::split_motion;
 use unigesture_motion::BodyMotion;
 
 use crate::long::{ChunkSampler, LongSampleOptions};
+use crate::BodyNet;
 use crate::{stage, to_vec, GenerateError, GenerateOptions, Generated, Generator, Result, Timings, SPEECH_RATE};
 
 /// Options of a live session.
@@ -214,10 +215,11 @@ impl Generator {
         let style_b = style_one_hot(&[opts.generate.style], b.body_config.n_styles, dev).map_err(|e| stage("body diffusion", e))?;
         let seed = Tensor::<3>::zeros([1, n_seed, b.body_config.pose_dim], dev); // normalised mean pose
         let o = &opts.generate;
-        let lopts = LongSampleOptions { sampler: o.sampler, gamma: o.guidance, seed: o.seed };
-        let body = match &self.cpu_body {
-            Some(cpu) => ChunkSampler::new(cpu, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Cpu),
-            None => ChunkSampler::new(&b.body, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Burn),
+        let (net, sampler) = self.body_network(o.sampler)?;
+        let lopts = LongSampleOptions { sampler, gamma: o.guidance, seed: o.seed };
+        let body = match net {
+            BodyNet::Cpu(cpu) => ChunkSampler::new(cpu, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Cpu),
+            BodyNet::Burn(model) => ChunkSampler::new(model, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Burn),
         }
         .map_err(|e| stage("body diffusion", e))?;
         Ok(LiveSession {

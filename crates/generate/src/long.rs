@@ -96,10 +96,13 @@ impl<'a, N: BodyNetwork + ?Sized> ChunkSampler<'a, N> {
         if !options.gamma.is_finite() {
             return bad("guidance scale is not finite".into());
         }
+        let Some(scheduler) = options.sampler.scheduler(diffusion) else {
+            return bad("the distilled sampler is a bundle's student: sample with its network and `Sampler::distilled(K)`".into());
+        };
         Ok(Self {
             model,
             guided: Guided::new(model, options.gamma),
-            scheduler: options.sampler.scheduler(diffusion),
+            scheduler,
             rng: ChaCha8Rng::seed_from_u64(options.seed),
             style,
             seed,

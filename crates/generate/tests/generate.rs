@@ -250,3 +250,34 @@ fn a_stage_failure_keeps_its_error_as_the_source() {
     assert!(e.to_string().starts_with("audio features: "), "{e}");
     assert!(e.to_string().contains("non-finite"), "{e}");
 }
+
+/// `Sampler::Distilled` runs the bundle's student with its own K deterministic DDIM steps: a
+/// student with the body's weights gives exactly DDIM-K on the body, a student with other
+/// weights another motion; a bundle without a student is an error naming the bundle.
+#[test]
+fn the_distilled_sampler_runs_the_student_and_needs_one() {
+    use unigesture_models::bundle::{DistillInfo, DistilledPart};
+    let base = generator().bundle().clone();
+    let wav = speech(2.0, 4);
+    let opts = |sampler| GenerateOptions { seed: 1, sampler, ..GenerateOptions::default() };
+    let student = |model| DistilledPart { model, steps: 2, info: DistillInfo { student_steps: 2, teacher_steps: 50, teacher: "t".into() } };
+
+    let none = Generator::new(Bundle { body_distilled: None, ..base.clone() }).unwrap();
+    assert!(!none.has_distilled());
+    let e = none.generate(&wav, &opts(Sampler::Distilled)).unwrap_err().to_string();
+    assert!(e.contains(&base.dir.display().to_string()) && e.contains("no distilled body student"), "{e}");
+
+    let same = Generator::new(Bundle { body_distilled: Some(student(base.body.clone())), ..base.clone() }).unwrap();
+    assert!(same.has_distilled());
+    let d = same.generate(&wav, &opts(Sampler::Distilled)).unwrap();
+    let ddim2 = same.generate(&wav, &opts(Sampler::Ddim { steps: 2, eta: 0.0 })).unwrap();
+    assert_eq!(d.body_features, ddim2.body_features);
+    let ddim3 = same.generate(&wav, &opts(Sampler::Ddim { steps: 3, eta: 0.0 })).unwrap();
+    assert_ne!(d.body_features, ddim3.body_features);
+
+    let other = base.body_config.init(&burn::prelude::Device::flex());
+    let g = Generator::new(Bundle { body_distilled: Some(student(other)), ..base }).unwrap();
+    let o = g.generate(&wav, &opts(Sampler::Distilled)).unwrap();
+    assert_ne!(o.body_features, ddim2.body_features);
+    assert_eq!(unigesture_generate::sampler_name(&Sampler::Distilled), "distilled");
+}

@@ -10,6 +10,8 @@
 //! BUNDLE/face/encoder/  config.json preprocessor_config.json model.safetensors   (optional)
 //!                                                                  its fine-tuned speech encoder
 //! BUNDLE/body/   config.json model.safetensors audio_stats.json   body denoiser
+//! BUNDLE/body_distilled/  config.json model.safetensors distill.json body_stats.json audio_stats.json
+//!                                                                  few-step student (optional)
 //! BUNDLE/vqvae/  config.json model.safetensors                    VQ-VAE fusion
 //! BUNDLE/fgd/    config.json model.safetensors positions.json     FGD autoencoder (optional)
 //! ```
@@ -27,6 +29,14 @@
 //! generation computes the face features with it, whole takes through the chunked
 //! `SpeechFeatures` path. The body keeps its own feature spec. Without `face_encoder` a bundle
 //! loads exactly as before.
+//!
+//! `body_distilled/` (optional) holds a distilled student of the body denoiser
+//! (`unigesture train distill`): the same network config, trained so that its `K`-step
+//! deterministic DDIM sample matches the body's `N`-step one; `distill.json` ([`DistillInfo`])
+//! records `K` (`student_steps`), `N` and the teacher run, `body_stats.json` / `audio_stats.json`
+//! the statistics it was trained with. [`Bundle::load`] loads it into [`Bundle::body_distilled`]
+//! when the folder exists and refuses a student whose config or statistics differ from the
+//! body's; without the folder a bundle loads exactly as before.
 
 use std::path::{Path, PathBuf};
 
@@ -85,6 +95,32 @@ pub struct FaceEncoderInfo {
     /// The pretrained spec the fine-tuning started from.
     pub pretrained: String,
     pub freeze_feature_encoder: bool,
+}
+
+/// What a distilled run (`RUN/distill.json`) and the bundle's `body_distilled/distill.json`
+/// record about the student.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DistillInfo {
+    /// `K`: DDIM steps (η = 0) the student was trained to sample with.
+    pub student_steps: usize,
+    /// `N`: DDIM steps (η = 0) of the teacher's target.
+    pub teacher_steps: usize,
+    /// The teacher's run folder.
+    pub teacher: PathBuf,
+}
+
+/// The distilled student's folder in a bundle.
+pub const DISTILLED_DIR: &str = "body_distilled";
+/// [`DistillInfo`]'s file in a distilled run and in [`DISTILLED_DIR`].
+pub const DISTILL_INFO: &str = "distill.json";
+
+/// The bundle's distilled body student.
+#[derive(Debug, Clone)]
+pub struct DistilledPart {
+    pub model: BodyDenoiser,
+    /// `K`, the DDIM steps (η = 0) it samples with.
+    pub steps: usize,
+    pub info: DistillInfo,
 }
 
 /// The fine-tuned encoder's folder inside a face run / the bundle's `face/`.
@@ -160,6 +196,8 @@ pub struct Bundle {
     pub body: BodyDenoiser,
     pub body_config: BodyDenoiserConfig,
     pub body_audio: AudioPart,
+    /// The few-step student of the body denoiser, if the bundle has one (module docs).
+    pub body_distilled: Option<DistilledPart>,
     pub vqvae: VqVae,
     pub vqvae_config: VqVaeConfig,
     pub fgd: Option<FgdPart>,
@@ -233,6 +271,13 @@ impl Bundle {
         let body_audio = AudioPart { spec: meta.body.audio_features.clone(), stats: stats(&bdir.join("audio_stats.json"))? };
         check_dim(&bdir, "body audio statistics width", body_audio.stats.dim(), meta.body.dims.audio)?;
 
+        let ddir = dir.join(DISTILLED_DIR);
+        let body_distilled = if ddir.is_dir() {
+            Some(load_distilled(&ddir, device, &body_config, &body_stats, &body_audio.stats, meta.diffusion_steps)?)
+        } else {
+            None
+        };
+
         let vdir = dir.join("vqvae");
         let (vqvae, vqvae_config) = VqVae::load(&vdir, device).map_err(|e| BundleError::checkpoint(&vdir, e))?;
         check_dim(&vdir, "VQ-VAE body width", vqvae_config.body_dim, meta.body.dims.body)?;
@@ -260,6 +305,7 @@ impl Bundle {
             body,
             body_config,
             body_audio,
+            body_distilled,
             vqvae,
             vqvae_config,
             fgd,
@@ -270,6 +316,35 @@ impl Bundle {
     pub fn style_index(&self, speaker: &str) -> Option<usize> {
         style_index(&self.meta.styles, speaker)
     }
+}
+
+/// The student in `ddir`, checked against the body part: same network config, same motion and
+/// audio statistics, `1 ≤ K ≤ T`.
+fn load_distilled(
+    ddir: &Path,
+    device: &Device,
+    body_config: &BodyDenoiserConfig,
+    body_stats: &NormStats,
+    audio_stats: &NormStats,
+    diffusion_steps: usize,
+) -> Result<DistilledPart> {
+    let ip = ddir.join(DISTILL_INFO);
+    let info: DistillInfo =
+        serde_json::from_slice(&unigesture_io::read(&ip)?).map_err(|source| BundleError::Parse { path: ip.clone(), source })?;
+    if info.student_steps == 0 || info.student_steps > diffusion_steps {
+        return Err(BundleError::part(&ip, format!("student_steps {} must be 1..={diffusion_steps}", info.student_steps)));
+    }
+    let model = BodyDenoiser::load(ddir, device).map_err(|e| BundleError::checkpoint(ddir, e))?;
+    if model.config() != body_config {
+        return Err(BundleError::part(ddir, "the distilled student's network config differs from body/'s: it is not a student of this body"));
+    }
+    if &stats(&ddir.join("body_stats.json"))? != body_stats {
+        return Err(BundleError::part(ddir, "the distilled student's motion statistics differ from the bundle's: trained on other data"));
+    }
+    if &stats(&ddir.join("audio_stats.json"))? != audio_stats {
+        return Err(BundleError::part(ddir, "the distilled student's audio statistics differ from body/'s: trained on other data"));
+    }
+    Ok(DistilledPart { model, steps: info.student_steps, info })
 }
 
 /// The spec string naming an encoder folder (`{family}:{dir}[@{layer}]`).

@@ -112,9 +112,10 @@ fn run<N: BodyNetwork>(net: &N, bundle: &Bundle, ds: &CacheDataset, max_windows:
         ("ddim-2 η=0", Sampler::Ddim { steps: 2, eta: 0.0 }),
     ];
     for (name, s) in samplers {
+        let Some(scheduler) = s.scheduler(&diffusion) else { continue };
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let x_t = gaussian([b, n, d], &mut rng, &device);
-        let out = sample(net, s.scheduler(&diffusion).as_ref(), &cond, x_t, Some(&mut rng));
+        let out = sample(net, scheduler.as_ref(), &cond, x_t, Some(&mut rng));
         println!("{name:>16} {:>10.4} {:>12.3} {:>10.3}", mean_sq(&out, &x0), spread(&out) / gt_spread, motion(&out) / gt_motion);
     }
     Ok(())

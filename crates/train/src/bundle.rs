@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use burn::prelude::*;
 pub use unigesture_models::bundle::Bundle;
 use unigesture_models::bundle::{
-    encoder_spec, BundleMeta, Dims, FaceEncoderInfo, PartInfo, BUNDLE_FILE, BUNDLE_VERSION, ENCODER_DIR, FGD_POSITIONS,
+    encoder_spec, BundleMeta, Dims, FaceEncoderInfo, PartInfo, BUNDLE_FILE, BUNDLE_VERSION, DISTILLED_DIR, DISTILL_INFO, ENCODER_DIR,
+    FGD_POSITIONS,
 };
 use unigesture_models::face::FaceGeneratorConfig;
 use unigesture_models::stats::NormStats;
@@ -29,6 +30,8 @@ pub struct BundleParts {
     pub body: PathBuf,
     pub vqvae: PathBuf,
     pub fgd: Option<PathBuf>,
+    /// A distilled student of `body` (`train distill`), stored as `body_distilled/`.
+    pub distilled: Option<PathBuf>,
 }
 
 fn read_stats_of_run(run: &Path, which: &str) -> Result<NormStats> {
@@ -130,6 +133,23 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
     copy(&parts.body.join("model.safetensors"), &out.join("body/model.safetensors"))?;
     copy(&parts.body.join("config.json"), &out.join("body/config.json"))?;
     copy(&parts.body.join("stats/audio.json"), &out.join("body/audio_stats.json"))?;
+    let ddir = out.join(DISTILLED_DIR);
+    let _ = std::fs::remove_dir_all(&ddir);
+    if let Some(run) = &parts.distilled {
+        let got = task_of(run)?;
+        if got != "distill" {
+            return Err(TrainError::bundle(run, format!("is a `{got}` run, expected a `distill` run")));
+        }
+        let same_audio = read_stats_of_run(run, "audio")? == read_stats_of_run(&parts.body, "audio")?;
+        if DataInfo::read(run)? != *bi || read_stats_of_run(run, "body")? != body_stats || !same_audio {
+            return Err(TrainError::bundle(run, "the distilled run's data or statistics differ from the body run's: not its student"));
+        }
+        for f in ["config.json", "model.safetensors", DISTILL_INFO] {
+            copy(&run.join(f), &ddir.join(f))?;
+        }
+        copy(&run.join("stats/body.json"), &ddir.join("body_stats.json"))?;
+        copy(&run.join("stats/audio.json"), &ddir.join("audio_stats.json"))?;
+    }
     copy(&parts.vqvae.join("config.json"), &out.join("vqvae/config.json"))?;
     copy(&parts.vqvae.join("model.safetensors"), &out.join("vqvae/model.safetensors"))?;
     body_stats.save(&out.join("stats/body.json")).map_err(|source| TrainError::Stats { what: "bundle", path: out.into(), source })?;

@@ -120,6 +120,7 @@ macro_rules! parts {
 parts!(
     crate::tasks::face::FaceTrainConfig,
     crate::tasks::body::BodyTrainConfig,
+    crate::tasks::distill::DistillTrainConfig,
     crate::tasks::vqvae::VqTrainConfig,
     crate::tasks::fgd::FgdTrainConfig
 );
@@ -127,7 +128,7 @@ parts!(
 /// The preset `src` (paper or tiny) of network `task` (face, body, vqvae, fgd) as pretty JSON, a
 /// starting point for a config file. Data widths are placeholders filled from the cache.
 pub fn preset_json(task: &str, src: &ConfigSource) -> Result<String> {
-    use crate::tasks::{body::BodyTrainConfig, face::FaceTrainConfig, fgd::FgdTrainConfig, vqvae::VqTrainConfig};
+    use crate::tasks::{body::BodyTrainConfig, distill::DistillTrainConfig, face::FaceTrainConfig, fgd::FgdTrainConfig, vqvae::VqTrainConfig};
     let paper = match src {
         ConfigSource::Paper => true,
         ConfigSource::Tiny => false,
@@ -138,11 +139,13 @@ pub fn preset_json(task: &str, src: &ConfigSource) -> Result<String> {
         ("face", false) => serde_json::to_value(FaceTrainConfig::tiny()),
         ("body", true) => serde_json::to_value(BodyTrainConfig::paper()),
         ("body", false) => serde_json::to_value(BodyTrainConfig::tiny()),
+        ("distill", true) => serde_json::to_value(DistillTrainConfig::paper()),
+        ("distill", false) => serde_json::to_value(DistillTrainConfig::tiny()),
         ("vqvae", true) => serde_json::to_value(VqTrainConfig::paper()),
         ("vqvae", false) => serde_json::to_value(VqTrainConfig::tiny()),
         ("fgd", true) => serde_json::to_value(FgdTrainConfig::paper()),
         ("fgd", false) => serde_json::to_value(FgdTrainConfig::tiny()),
-        (other, _) => return Err(TrainError::config(other, "networks are face, body, vqvae, fgd")),
+        (other, _) => return Err(TrainError::config(other, "networks are face, body, distill, vqvae, fgd")),
     }
     .expect("configs serialise");
     Ok(serde_json::to_string_pretty(&v).expect("json"))

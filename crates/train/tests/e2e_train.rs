@@ -1,4 +1,5 @@
-//! End to end on a small synthetic BEAT corpus: prepare, each trainer, resume, the bundle.
+//! End to end on a small synthetic BEAT corpus: prepare, each trainer, resume, the bundle (with
+//! and without a distilled body student).
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -11,7 +12,7 @@ use unigesture_train::bundle::{assemble, Bundle, BundleParts};
 use unigesture_train::cache::CacheMeta;
 use unigesture_train::config::ConfigSource;
 use unigesture_train::prepare::{prepare, PrepareOptions};
-use unigesture_train::tasks::{body, face, fgd, vqvae};
+use unigesture_train::tasks::{body, distill, face, fgd, vqvae};
 use unigesture_train::trainer::RunOptions;
 
 struct Corpus {
@@ -206,7 +207,7 @@ fn e2e_bundle_from_all_runs() {
     assert!(fr.last_loss.unwrap() < fr.first_loss.unwrap(), "FGD AE loss falls: {:?} -> {:?}", fr.first_loss, fr.last_loss);
 
     let dev = Device::flex();
-    let parts = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: Some(d("fgd")) };
+    let parts = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: Some(d("fgd")), distilled: None };
     let b = assemble(&parts, &d("bundle"), &dev).unwrap();
     assert_eq!(b.meta.styles.len(), 2);
     assert_eq!(b.style_index("scott"), Some(1));
@@ -267,4 +268,79 @@ fn e2e_vqvae_resume_across_dead_code_restarts_repeats_the_uninterrupted_run() {
     };
     assert!(usage("a")["restarted_codes"].as_u64().unwrap() > 0, "the run restarts codes, so the test covers them");
     assert_eq!(usage("a"), usage("b"));
+}
+
+/// `train distill` writes a body-format run folder with `distill.json`; the bundle takes it as
+/// `body_distilled/` (and loads as before without it); a student that is not the body's is
+/// refused, naming its folder.
+#[test]
+fn e2e_distill_run_and_the_bundle_with_and_without_its_student() {
+    let c = corpus();
+    let tmp = tempfile::tempdir().unwrap();
+    let d = |n: &str| tmp.path().join(n);
+    face::train_face(&c.cache, &ConfigSource::Tiny, |cfg| cfg.train.max_steps = Some(2), &run_opts(&d("face"))).unwrap();
+    body::train_body(&c.cache, &ConfigSource::Tiny, |cfg| cfg.train.max_steps = Some(2), &run_opts(&d("body"))).unwrap();
+    vqvae::train_vqvae(&c.cache, &ConfigSource::Tiny, |cfg| cfg.train.max_steps = Some(2), &run_opts(&d("vq"))).unwrap();
+    let few = |cfg: &mut distill::DistillTrainConfig| {
+        cfg.train.max_steps = Some(3);
+        cfg.train.batch = 4;
+        cfg.teacher_steps = 4;
+    };
+    let r = distill::train_distill(&c.cache, &d("body"), &ConfigSource::Tiny, few, &run_opts(&d("student"))).unwrap();
+    assert_eq!(r.steps, 3);
+    for f in ["train.json", "data.json", "config.json", "model.safetensors", "stats/body.json", "stats/audio.json", "distill.json"] {
+        assert!(d("student").join(f).is_file(), "{f} in the distilled run folder");
+    }
+    let info: distill::DistillInfo = serde_json::from_slice(&std::fs::read(d("student/distill.json")).unwrap()).unwrap();
+    assert_eq!((info.student_steps, info.teacher_steps, info.teacher.as_path()), (2, 4, d("body").as_path()));
+    // Distilling a run that is not a body run is refused.
+    let e = distill::train_distill(&c.cache, &d("face"), &ConfigSource::Tiny, few, &run_opts(&d("bad"))).unwrap_err().to_string();
+    assert!(e.contains("the teacher must be a `body` run"), "{e}");
+
+    let dev = Device::flex();
+    let plain = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: None, distilled: None };
+    let b = assemble(&plain, &d("bundle"), &dev).unwrap();
+    assert!(b.body_distilled.is_none() && !d("bundle/body_distilled").exists());
+    let with = BundleParts { distilled: Some(d("student")), ..plain.clone() };
+    let b = assemble(&with, &d("bundle"), &dev).unwrap();
+    let s = b.body_distilled.as_ref().expect("the student is loaded");
+    assert_eq!(s.steps, 2);
+    assert_eq!(s.model.config(), &b.body_config);
+    // Its weights are the student's, not the body's.
+    let w = |m: &unigesture_models::body::BodyDenoiser| m.out.weight.val().into_data().try_to_vec::<f32>().unwrap();
+    assert_ne!(w(&s.model), w(&b.body));
+    // Assembling again without it gives the plain bundle back.
+    let b = assemble(&plain, &d("bundle"), &dev).unwrap();
+    assert!(b.body_distilled.is_none() && !d("bundle/body_distilled").exists());
+    // A body run is not a student.
+    let wrong = BundleParts { distilled: Some(d("body")), ..plain.clone() };
+    let e = assemble(&wrong, &d("bad_bundle"), &dev).unwrap_err().to_string();
+    assert!(e.contains("is a `body` run, expected a `distill` run"), "{e}");
+
+    // A student whose statistics or network differ from the body's is refused, naming its folder.
+    assemble(&with, &d("bundle"), &dev).unwrap();
+    let sp = d("bundle/body_distilled/body_stats.json");
+    let good = std::fs::read(&sp).unwrap();
+    let mut st: serde_json::Value = serde_json::from_slice(&good).unwrap();
+    st["mean"][0] = (st["mean"][0].as_f64().unwrap() + 1.0).into();
+    std::fs::write(&sp, serde_json::to_vec(&st).unwrap()).unwrap();
+    let e = Bundle::load(&d("bundle"), &dev).unwrap_err().to_string();
+    assert!(e.contains("bundle/body_distilled") && e.contains("motion statistics differ"), "{e}");
+    std::fs::write(&sp, &good).unwrap();
+    Bundle::load(&d("bundle"), &dev).unwrap();
+    body::train_body(
+        &c.cache,
+        &ConfigSource::Tiny,
+        |cfg| {
+            cfg.train.max_steps = Some(1);
+            cfg.model.n_layers = 1;
+        },
+        &run_opts(&d("other_body")),
+    )
+    .unwrap();
+    for f in ["config.json", "model.safetensors"] {
+        std::fs::copy(d("other_body").join(f), d("bundle/body_distilled").join(f)).unwrap();
+    }
+    let e = Bundle::load(&d("bundle"), &dev).unwrap_err().to_string();
+    assert!(e.contains("bundle/body_distilled") && e.contains("network config differs from body/'s"), "{e}");
 }

@@ -31,9 +31,12 @@ pub struct Args {
     /// DDIM stochasticity η: 0 deterministic (default), 1 the DDPM posterior variance.
     #[arg(long)]
     pub eta: Option<f64>,
-    /// Sampler: ddim (fast, --steps) or ddpm (all T steps, the paper).
-    #[arg(long, default_value = "ddim", value_parser = ["ddim", "ddpm"])]
-    pub sampler: String,
+    /// Sampler: ddim (fast, --steps), ddim-K (K steps), ddpm (all T steps, the paper) or
+    /// distilled (each bundle's distilled body student, its own steps). Repeat it or give a
+    /// comma list (`ddpm,ddim-50,ddim-2,distilled`) for one row per sampler and bundle. Default:
+    /// distilled when every bundle has a student and neither --steps nor --eta is given, else ddim.
+    #[arg(long, value_delimiter = ',')]
+    pub sampler: Vec<String>,
     /// Seeds per take (seed, seed+1, …); FGD and diversity pool over all of them.
     #[arg(long, default_value_t = 1)]
     pub seeds: usize,
@@ -65,14 +68,35 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let sampler = super::generate::sampler_choice(&a.sampler, a.steps, a.eta)?;
+    let all_distilled = a.model.iter().all(|m| m.join(unigesture_models::bundle::DISTILLED_DIR).is_dir());
+    let samplers = if a.sampler.is_empty() {
+        vec![super::generate::sampler_choice(None, a.steps, a.eta, all_distilled)?]
+    } else {
+        let mut v = Vec::new();
+        for s in &a.sampler {
+            let one = match s.strip_prefix("ddim-") {
+                Some(k) => {
+                    let k: usize = k.parse().with_context(|| format!("--sampler {s}: ddim-K needs a number of steps"))?;
+                    super::generate::sampler_choice(Some("ddim"), Some(k), a.eta, false)?
+                }
+                None if ["ddim", "ddpm", "distilled"].contains(&s.as_str()) => {
+                    let steps = if s == "ddim" { a.steps } else { None };
+                    let eta = if s == "ddpm" { None } else { a.eta };
+                    super::generate::sampler_choice(Some(s), steps, eta, false)?
+                }
+                None => bail!("--sampler {s}: expected ddim, ddim-K, ddpm or distilled"),
+            };
+            v.push(one);
+        }
+        v
+    };
     if !a.guidance.is_finite() {
         bail!("--guidance {} is not a number", a.guidance);
     }
     let mut cfg = EvalConfig::new(a.model, a.data, a.out);
     cfg.split = a.split;
     cfg.scheme = a.scheme;
-    cfg.sampler = sampler;
+    cfg.samplers = samplers;
     cfg.guidance = a.guidance;
     cfg.seeds = a.seeds;
     cfg.seed = a.seed;

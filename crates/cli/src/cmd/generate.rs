@@ -83,9 +83,12 @@ pub struct GenArgs {
     /// DDIM stochasticity η: 0 deterministic (default), 1 the DDPM posterior variance.
     #[arg(long)]
     pub eta: Option<f64>,
-    /// Sampler: ddim (fast, --steps) or ddpm (the paper's ancestral sampler over all T steps).
-    #[arg(long, default_value = "ddim", value_parser = ["ddim", "ddpm"])]
-    pub sampler: String,
+    /// Sampler: ddim (fast, --steps), ddpm (the paper's ancestral sampler over all T steps) or
+    /// distilled (the bundle's distilled body student with its own few DDIM steps, from
+    /// `train distill`). Default: distilled when the bundle has a student and neither --steps nor
+    /// --eta is given, else ddim.
+    #[arg(long, value_parser = ["ddim", "ddpm", "distilled"])]
+    pub sampler: Option<String>,
     /// Guidance scale γ of the paper's eq. 5 (1 = no extra unconditional pass).
     #[arg(long, default_value_t = 1.0)]
     pub guidance: f64,
@@ -96,12 +99,17 @@ pub struct GenArgs {
     pub device: super::device::DeviceArg,
 }
 
-/// The sampler of `--sampler`, `--steps` and `--eta` (`generate`, `demo`, `live`, `eval`).
-pub fn sampler_choice(sampler: &str, steps: Option<usize>, eta: Option<f64>) -> anyhow::Result<Sampler> {
+/// The sampler of `--sampler`, `--steps` and `--eta` (`generate`, `demo`, `live`, `eval`);
+/// without `--sampler`, the distilled student when the bundle has one (`has_distilled`) and
+/// neither `--steps` nor `--eta` is given, else DDIM.
+pub fn sampler_choice(sampler: Option<&str>, steps: Option<usize>, eta: Option<f64>, has_distilled: bool) -> anyhow::Result<Sampler> {
+    let sampler = sampler.unwrap_or(if has_distilled && steps.is_none() && eta.is_none() { "distilled" } else { "ddim" });
     match (sampler, steps, eta) {
         ("ddpm", Some(_), _) => bail!("--steps is for the DDIM sampler; --sampler ddpm runs all of the bundle's diffusion steps"),
         ("ddpm", _, Some(_)) => bail!("--eta is for the DDIM sampler; --sampler ddpm is ancestral (the posterior variance)"),
         ("ddpm", None, None) => Ok(Sampler::Ddpm),
+        ("distilled", None, None) => Ok(Sampler::Distilled),
+        ("distilled", _, _) => bail!("--steps / --eta are for the DDIM sampler; --sampler distilled runs the student's own steps"),
         (_, Some(0), _) => bail!("--steps must be at least 1"),
         (_, _, Some(e)) if !(e >= 0.0 && e.is_finite()) => bail!("--eta must be a number ≥ 0 (got {e})"),
         (_, steps, eta) => Ok(Sampler::Ddim { steps: steps.unwrap_or(50), eta: eta.unwrap_or(0.0) }),
@@ -122,7 +130,7 @@ impl GenArgs {
             let how = if self.style.is_some() { "--style" } else { "default; choose with --style" };
             println!("style: {style} = {} ({how}; styles: {})", g.styles()[style], g.styles().join(", "));
         }
-        let sampler = sampler_choice(&self.sampler, self.steps, self.eta)?;
+        let sampler = sampler_choice(self.sampler.as_deref(), self.steps, self.eta, g.has_distilled())?;
         Ok(GenerateOptions {
             style,
             seed: self.seed,

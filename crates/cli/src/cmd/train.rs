@@ -1,6 +1,6 @@
-//! `unigesture train face|body|vqvae|fgd|all|bundle|config`: train one network from a prepared cache
-//! into a run folder, train everything and bundle it, assemble a bundle from finished runs, or
-//! print a preset config.
+//! `unigesture train face|body|distill|vqvae|fgd|all|bundle|config`: train one network from a
+//! prepared cache into a run folder, distil a trained body run into a few-step student, train
+//! everything and bundle it, assemble a bundle from finished runs, or print a preset config.
 //! Ctrl-C stops after the current step with a checkpoint; `--resume` continues exactly.
 
 use std::path::{Path, PathBuf};
@@ -12,7 +12,7 @@ use burn::prelude::Device;
 use unigesture_features::AudioFeatures;
 use unigesture_train::bundle::{assemble, BundleParts};
 use unigesture_train::config::{preset_json, ConfigSource, Overrides};
-use unigesture_train::tasks::{body, face, fgd, vqvae, TrainReport};
+use unigesture_train::tasks::{body, distill, face, fgd, vqvae, TrainReport};
 use unigesture_train::trainer::RunOptions;
 
 #[derive(clap::Args)]
@@ -27,6 +27,10 @@ enum What {
     Face(TrainArgs),
     /// The body diffusion denoiser (Transformer-XL memory over consecutive windows).
     Body(TrainArgs),
+    /// A few-step body sampler: a copy of the trained body denoiser --teacher trained so that its
+    /// K-step DDIM sample (config `student_steps`, 2 by default) matches the teacher's N-step
+    /// DDIM sample (`teacher_steps`) from the same noise. Bundle it with `train bundle --distilled`.
+    Distill(DistillArgs),
     /// The VQ-VAE that fuses face and body.
     Vqvae(TrainArgs),
     /// The motion autoencoder of the FGD metric.
@@ -41,7 +45,7 @@ enum What {
 
 #[derive(clap::Args)]
 struct ConfigArgs {
-    /// face | body | vqvae | fgd
+    /// face | body | distill | vqvae | fgd
     network: String,
     /// paper | tiny
     #[arg(long, default_value = "paper")]
@@ -93,6 +97,21 @@ struct TrainArgs {
 }
 
 #[derive(clap::Args)]
+struct DistillArgs {
+    /// The trained body run folder to distil (`train body --out`); it must come from --cache.
+    #[arg(long)]
+    teacher: PathBuf,
+    /// Teacher DDIM steps N (overrides the config's `teacher_steps`).
+    #[arg(long)]
+    teacher_steps: Option<usize>,
+    /// Student DDIM steps K (overrides the config's `student_steps`).
+    #[arg(long)]
+    student_steps: Option<usize>,
+    #[command(flatten)]
+    train: TrainArgs,
+}
+
+#[derive(clap::Args)]
 struct BundleArgs {
     #[arg(long)]
     face: PathBuf,
@@ -102,6 +121,9 @@ struct BundleArgs {
     vqvae: PathBuf,
     #[arg(long)]
     fgd: Option<PathBuf>,
+    /// A distilled student of the body run (`train distill --out`), stored as body_distilled/.
+    #[arg(long)]
+    distilled: Option<PathBuf>,
     /// Bundle folder to write.
     #[arg(long)]
     out: PathBuf,
@@ -186,6 +208,16 @@ fn config_source(config: &str) -> anyhow::Result<ConfigSource> {
 }
 
 fn train_one(which: &str, a: &TrainArgs, run: &Path, stop: &Arc<AtomicBool>) -> anyhow::Result<TrainReport> {
+    train_one_with(which, a, None, run, stop)
+}
+
+fn train_one_with(
+    which: &str,
+    a: &TrainArgs,
+    distill: Option<&DistillArgs>,
+    run: &Path,
+    stop: &Arc<AtomicBool>,
+) -> anyhow::Result<TrainReport> {
     let src = config_source(&a.config)?;
     let o = a.options(run, which, stop)?;
     let ctx = || format!("training {which} from {} into {}", a.cache.display(), run.display());
@@ -194,7 +226,7 @@ fn train_one(which: &str, a: &TrainArgs, run: &Path, stop: &Arc<AtomicBool>) -> 
     let created = run.ancestors().take_while(|p| !p.as_os_str().is_empty() && !p.exists()).last().map(Path::to_path_buf);
     std::fs::create_dir_all(run).with_context(|| format!("creating {}", run.display()))?;
     write_args(run)?;
-    let r = train_network(which, a, &src, &o);
+    let r = train_network(which, a, distill, &src, &o);
     if let (Err(_), Some(created)) = (&r, created) {
         // Refused before training started (bad cache, config, ...): leave no folder behind that
         // holds nothing but the command line.
@@ -208,7 +240,13 @@ fn train_one(which: &str, a: &TrainArgs, run: &Path, stop: &Arc<AtomicBool>) -> 
     Ok(r)
 }
 
-fn train_network(which: &str, a: &TrainArgs, src: &ConfigSource, o: &RunOptions) -> anyhow::Result<TrainReport> {
+fn train_network(
+    which: &str,
+    a: &TrainArgs,
+    distill: Option<&DistillArgs>,
+    src: &ConfigSource,
+    o: &RunOptions,
+) -> anyhow::Result<TrainReport> {
     let ov = a.overrides();
     Ok(match which {
         "face" => face::train_face(
@@ -225,6 +263,15 @@ fn train_network(which: &str, a: &TrainArgs, src: &ConfigSource, o: &RunOptions)
             o,
         )?,
         "body" => body::train_body(&a.cache, src, |c| ov.apply(c), o)?,
+        "distill" => {
+            let Some(d) = distill else { anyhow::bail!("distill: no --teacher given") };
+            let adjust = |c: &mut distill::DistillTrainConfig| {
+                ov.apply(c);
+                c.teacher_steps = d.teacher_steps.unwrap_or(c.teacher_steps);
+                c.student_steps = d.student_steps.unwrap_or(c.student_steps);
+            };
+            distill::train_distill(&a.cache, &d.teacher, src, adjust, o)?
+        }
         "vqvae" => {
             let (r, usage) = vqvae::train_vqvae(&a.cache, src, |c| ov.apply(c), o)?;
             for u in usage {
@@ -241,7 +288,7 @@ fn train_network(which: &str, a: &TrainArgs, src: &ConfigSource, o: &RunOptions)
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if let What::Body(a) | What::Vqvae(a) | What::Fgd(a) = &args.what {
+    if let What::Body(a) | What::Vqvae(a) | What::Fgd(a) | What::Distill(DistillArgs { train: a, .. }) = &args.what {
         if a.encoder.is_some() {
             anyhow::bail!("--encoder fine-tunes the face generator's encoder: it applies to `train face` and `train all` only");
         }
@@ -249,6 +296,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.what {
         What::Face(a) => train_one("face", &a, &a.out.clone(), &stop_flag()).map(|_| ()),
         What::Body(a) => train_one("body", &a, &a.out.clone(), &stop_flag()).map(|_| ()),
+        What::Distill(d) => train_one_with("distill", &d.train, Some(&d), &d.train.out.clone(), &stop_flag()).map(|_| ()),
         What::Vqvae(a) => train_one("vqvae", &a, &a.out.clone(), &stop_flag()).map(|_| ()),
         What::Fgd(a) => train_one("fgd", &a, &a.out.clone(), &stop_flag()).map(|_| ()),
         What::All(a) => {
@@ -265,6 +313,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 body: a.out.join("body"),
                 vqvae: a.out.join("vqvae"),
                 fgd: Some(a.out.join("fgd")),
+                distilled: None,
             };
             bundle(&parts, &a.out.join("bundle"))
         }
@@ -273,7 +322,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Ok(())
         }
         What::Bundle(b) => {
-            let parts = BundleParts { face: b.face, body: b.body, vqvae: b.vqvae, fgd: b.fgd };
+            let parts = BundleParts { face: b.face, body: b.body, vqvae: b.vqvae, fgd: b.fgd, distilled: b.distilled };
             bundle(&parts, &b.out)
         }
     }
@@ -282,10 +331,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 fn bundle(parts: &BundleParts, out: &Path) -> anyhow::Result<()> {
     let b = assemble(parts, out, &Device::flex()).with_context(|| format!("assembling the bundle {}", out.display()))?;
     println!(
-        "bundle {}: face ({}), body ({}), vqvae{}; {} styles: {}",
+        "bundle {}: face ({}), body ({}){}, vqvae{}; {} styles: {}",
         out.display(),
         b.meta.face.audio_features,
         b.meta.body.audio_features,
+        b.body_distilled.as_ref().map(|d| format!(", distilled body ({} steps)", d.steps)).unwrap_or_default(),
         if b.fgd.is_some() { ", fgd" } else { "" },
         b.meta.styles.len(),
         b.meta.styles.join(", ")

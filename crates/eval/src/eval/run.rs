@@ -25,7 +25,8 @@ pub struct EvalConfig {
     pub split: Split,
     pub scheme: SplitScheme,
     pub out: PathBuf,
-    pub sampler: Sampler,
+    /// The samplers to evaluate every bundle with (one row each; at least one).
+    pub samplers: Vec<Sampler>,
     pub guidance: f64,
     /// Seeds per take (`seed, seed + 1, …`).
     pub seeds: usize,
@@ -53,7 +54,7 @@ impl EvalConfig {
             split: Split::Test,
             scheme: SplitScheme::Beat,
             out: out.into(),
-            sampler: Sampler::Ddim { steps: 50, eta: 0.0 },
+            samplers: vec![Sampler::Ddim { steps: 50, eta: 0.0 }],
             guidance: 1.0,
             seeds: 1,
             seed: 0,
@@ -80,6 +81,9 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     }
     if cfg.seeds == 0 {
         return Err(EvalError::Invalid("--seeds must be at least 1".into()));
+    }
+    if cfg.samplers.is_empty() {
+        return Err(EvalError::Invalid("no sampler given".into()));
     }
     let bundle_err = |dir: &Path, e: &dyn std::fmt::Display| EvalError::File { path: dir.to_path_buf(), message: e.to_string() };
     let mut generators = Vec::new();
@@ -113,22 +117,30 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     progress(Progress::Loaded { takes: takes.len(), skipped: skipped.len(), pca_takes: pca_fit.len() });
     let set = EvalSet::new(takes, &pca_fit, fgd)?;
 
-    let options = GenerateOptions { sampler: cfg.sampler, guidance: cfg.guidance, ..GenerateOptions::default() };
     let mut models = Vec::new();
+    let several = cfg.samplers.len() > 1;
     for (dir, g) in generators {
-        let variants: &[bool] = if cfg.ablate_vqvae { &[true, false] } else { &[true] };
+        let variants: Vec<(Sampler, bool)> = cfg
+            .samplers
+            .iter()
+            .flat_map(|&s| if cfg.ablate_vqvae { vec![(s, true), (s, false)] } else { vec![(s, true)] })
+            .collect();
         let mut g = Some(g);
-        for (k, &fusion) in variants.iter().enumerate() {
+        for (k, &(sampler, fusion)) in variants.iter().enumerate() {
             let gen = if k + 1 == variants.len() {
                 g.take().expect("generator")
             } else {
                 Generator::load_on(&dir, &cfg.device).map_err(|e| bundle_err(&dir, &e))?
             };
-            let sys = GeneratorSystem::new(gen, GenerateOptions { fusion, ..options.clone() });
+            let options = GenerateOptions { sampler, guidance: cfg.guidance, fusion, ..GenerateOptions::default() };
+            let mut sys = GeneratorSystem::new(gen, options);
+            if several {
+                sys.label = format!("{} · {}", sys.label, sampler_name(&sampler));
+            }
             let description = format!(
                 "bundle `{}`, {}, guidance {}, {} seed(s) from {}{}",
                 dir.display(),
-                sampler_name(&cfg.sampler),
+                sampler_name(&sampler),
                 cfg.guidance,
                 cfg.seeds,
                 cfg.seed,
@@ -175,7 +187,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
         fps,
         settings: json!({
             "models": cfg.models.iter().map(|m| m.display().to_string()).collect::<Vec<_>>(),
-            "sampler": sampler_name(&cfg.sampler),
+            "sampler": cfg.samplers.iter().map(sampler_name).collect::<Vec<_>>().join(","),
             "guidance": cfg.guidance,
             "seeds": cfg.seeds,
             "seed": cfg.seed,

@@ -63,20 +63,31 @@ pub enum Sampler {
     Ddpm,
     /// DDIM on `steps` respaced steps with stochasticity `eta` (0 = deterministic).
     Ddim { steps: usize, eta: f64 },
+    /// A bundle's distilled body student (`body_distilled/`) with its own `K` deterministic DDIM
+    /// steps: the network and `K` come from the bundle, so this choice has no scheduler of its own
+    /// until [`Sampler::distilled`] resolves it.
+    Distilled,
 }
 
 impl Sampler {
-    /// The scheduler of this choice on `diffusion`'s schedule.
-    pub fn scheduler<'a>(&self, diffusion: &'a GaussianDiffusion) -> Box<dyn Scheduler + 'a> {
+    /// What the distilled student runs: DDIM on its `student_steps` with η = 0.
+    pub fn distilled(student_steps: usize) -> Self {
+        Sampler::Ddim { steps: student_steps, eta: 0.0 }
+    }
+
+    /// The scheduler of this choice on `diffusion`'s schedule; `None` for [`Sampler::Distilled`]
+    /// (resolve it first with [`Sampler::distilled`]).
+    pub fn scheduler<'a>(&self, diffusion: &'a GaussianDiffusion) -> Option<Box<dyn Scheduler + 'a>> {
         match *self {
-            Sampler::Ddpm => Box::new(Ddpm::new(diffusion)),
-            Sampler::Ddim { steps, eta } => Box::new(Ddim::new(diffusion, steps, eta)),
+            Sampler::Ddpm => Some(Box::new(Ddpm::new(diffusion))),
+            Sampler::Ddim { steps, eta } => Some(Box::new(Ddim::new(diffusion, steps, eta))),
+            Sampler::Distilled => None,
         }
     }
 
-    /// Network evaluations per sampling run.
-    pub fn evaluations(&self, diffusion: &GaussianDiffusion) -> usize {
-        self.scheduler(diffusion).timesteps().len()
+    /// Network evaluations per sampling run; `None` for the unresolved [`Sampler::Distilled`].
+    pub fn evaluations(&self, diffusion: &GaussianDiffusion) -> Option<usize> {
+        self.scheduler(diffusion).map(|s| s.timesteps().len())
     }
 }
 

@@ -20,7 +20,7 @@
 //! `stats/`, `train.json` with `task = "distill"` and the teacher's `model` / `data`) and
 //! `distill.json` ([`DistillInfo`]): the student's `K`, the teacher's path and `N`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use burn::prelude::*;
 use rand_chacha::ChaCha8Rng;
@@ -40,19 +40,7 @@ use crate::optim::{OptimConfig, ScheduleConfig};
 use crate::run::{setup_run_dir, DataInfo};
 use crate::trainer::{self, LoopConfig, Part, RunOptions, Task};
 
-/// The record of a distilled run (`RUN/distill.json`, and `BUNDLE/body_distilled/distill.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct DistillInfo {
-    /// DDIM steps (η = 0) the student was trained to sample with.
-    pub student_steps: usize,
-    /// DDIM steps (η = 0) of the teacher's target.
-    pub teacher_steps: usize,
-    /// The teacher's run folder.
-    pub teacher: PathBuf,
-}
-
-/// File name of [`DistillInfo`] in a run folder.
-pub const DISTILL_INFO: &str = "distill.json";
+pub use unigesture_models::bundle::{DistillInfo, DISTILL_INFO};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DistillTrainConfig {
