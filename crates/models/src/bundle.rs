@@ -272,7 +272,8 @@ impl Bundle {
         check_dim(&bdir, "body audio statistics width", body_audio.stats.dim(), meta.body.dims.audio)?;
 
         let ddir = dir.join(DISTILLED_DIR);
-        let body_distilled = if ddir.is_dir() {
+        // Present on disk, or mounted in memory (the embedded bundle, where only files are seen).
+        let body_distilled = if ddir.is_dir() || unigesture_io::is_file(&ddir.join(DISTILL_INFO)) {
             Some(load_distilled(&ddir, device, &body_config, &body_stats, &body_audio.stats, meta.diffusion_steps)?)
         } else {
             None
@@ -336,7 +337,10 @@ fn load_distilled(
     }
     let model = BodyDenoiser::load(ddir, device).map_err(|e| BundleError::checkpoint(ddir, e))?;
     if model.config() != body_config {
-        return Err(BundleError::part(ddir, "the distilled student's network config differs from body/'s: it is not a student of this body"));
+        return Err(BundleError::part(
+            ddir,
+            "the distilled student's network config differs from body/'s: it is not a student of this body",
+        ));
     }
     if &stats(&ddir.join("body_stats.json"))? != body_stats {
         return Err(BundleError::part(ddir, "the distilled student's motion statistics differ from the bundle's: trained on other data"));

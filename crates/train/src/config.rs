@@ -128,7 +128,9 @@ parts!(
 /// The preset `src` (paper or tiny) of network `task` (face, body, vqvae, fgd) as pretty JSON, a
 /// starting point for a config file. Data widths are placeholders filled from the cache.
 pub fn preset_json(task: &str, src: &ConfigSource) -> Result<String> {
-    use crate::tasks::{body::BodyTrainConfig, distill::DistillTrainConfig, face::FaceTrainConfig, fgd::FgdTrainConfig, vqvae::VqTrainConfig};
+    use crate::tasks::{
+        body::BodyTrainConfig, distill::DistillTrainConfig, face::FaceTrainConfig, fgd::FgdTrainConfig, vqvae::VqTrainConfig,
+    };
     let paper = match src {
         ConfigSource::Paper => true,
         ConfigSource::Tiny => false,

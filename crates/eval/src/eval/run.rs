@@ -120,11 +120,8 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     let mut models = Vec::new();
     let several = cfg.samplers.len() > 1;
     for (dir, g) in generators {
-        let variants: Vec<(Sampler, bool)> = cfg
-            .samplers
-            .iter()
-            .flat_map(|&s| if cfg.ablate_vqvae { vec![(s, true), (s, false)] } else { vec![(s, true)] })
-            .collect();
+        let variants: Vec<(Sampler, bool)> =
+            cfg.samplers.iter().flat_map(|&s| if cfg.ablate_vqvae { vec![(s, true), (s, false)] } else { vec![(s, true)] }).collect();
         let mut g = Some(g);
         for (k, &(sampler, fusion)) in variants.iter().enumerate() {
             let gen = if k + 1 == variants.len() {

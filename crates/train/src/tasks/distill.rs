@@ -58,10 +58,11 @@ pub struct DistillTrainConfig {
 }
 
 impl DistillTrainConfig {
-    /// The paper-size denoiser: N = 50, K = 2, AdamW 1e-5, batch 64.
+    /// The paper-size denoiser: N = 10 (the tiny preset's measured choice, not measured at this
+    /// size), K = 2, AdamW 1e-5, batch 64.
     pub fn paper() -> Self {
         Self {
-            teacher_steps: 50,
+            teacher_steps: 10,
             student_steps: 2,
             first_step_weight: 0.0,
             optim: OptimConfig::adamw(1e-5),
@@ -70,10 +71,12 @@ impl DistillTrainConfig {
         }
     }
 
-    /// The tiny denoiser on CPU: N = 50, K = 2, AdamW 1e-4, batch 16.
+    /// The tiny denoiser on CPU: N = 10, K = 2, AdamW 1e-4, batch 16. N = 10: of DDPM, DDIM-50
+    /// and DDIM-10 the teacher's best sampler by FGD on the demo bundle (8 test takes × 2 seeds:
+    /// fused FGD 26.5, 17.8, 7.27).
     pub fn tiny() -> Self {
         Self {
-            teacher_steps: 50,
+            teacher_steps: 10,
             student_steps: 2,
             first_step_weight: 0.0,
             optim: OptimConfig::adamw(1e-4),
