@@ -22,6 +22,7 @@
 
 use std::path::Path;
 
+use burn::nn::DropoutConfig;
 use burn::prelude::*;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -51,6 +52,10 @@ pub struct DistillTrainConfig {
     /// `w₁`: weight of the extra loss on the student's first-evaluation `x̂0`.
     #[serde(default)]
     pub first_step_weight: f64,
+    /// Dropout of the student's layers while it trains (`None`: the teacher's `dropout`). A
+    /// setting of training only: the student's saved config is the teacher's.
+    #[serde(default)]
+    pub student_dropout: Option<f64>,
     pub optim: OptimConfig,
     pub schedule: ScheduleConfig,
     #[serde(rename = "loop")]
@@ -65,6 +70,7 @@ impl DistillTrainConfig {
             teacher_steps: 10,
             student_steps: 2,
             first_step_weight: 0.0,
+            student_dropout: None,
             optim: OptimConfig::adamw(1e-5),
             schedule: ScheduleConfig::constant(),
             train: LoopConfig { batch: 64, epochs: 20, max_steps: None, checkpoint_every: 500, max_valid_batches: 8, seed: 0 },
@@ -79,6 +85,7 @@ impl DistillTrainConfig {
             teacher_steps: 10,
             student_steps: 2,
             first_step_weight: 0.0,
+            student_dropout: None,
             optim: OptimConfig::adamw(1e-4),
             schedule: ScheduleConfig::cosine(20, 0.1),
             train: LoopConfig { batch: 16, epochs: 5, max_steps: None, checkpoint_every: 200, max_valid_batches: 4, seed: 0 },
@@ -101,6 +108,9 @@ impl DistillTrainConfig {
             if s == 0 || s > diffusion_steps {
                 return Err(TrainError::config(source, format!("{what} = {s}: must be 1..={diffusion_steps} (the teacher's T)")));
             }
+        }
+        if let Some(p) = self.student_dropout.filter(|p| !(0.0..1.0).contains(p)) {
+            return Err(TrainError::config(source, format!("student_dropout = {p} must be in [0, 1)")));
         }
         if !(self.first_step_weight >= 0.0 && self.first_step_weight.is_finite()) {
             return Err(TrainError::config(source, format!("first_step_weight = {} must be ≥ 0", self.first_step_weight)));
@@ -242,6 +252,15 @@ impl Task for DistillTask<'_> {
     }
 }
 
+/// `model` with every dropout layer at probability `p`; its config (what it saves) is unchanged.
+pub fn with_dropout(mut model: BodyDenoiser, p: f64) -> BodyDenoiser {
+    model.local.dropout = DropoutConfig::new(p).init();
+    for layer in &mut model.layers {
+        layer.dropout = DropoutConfig::new(p).init();
+    }
+    model
+}
+
 /// The teacher run's body config (`train.json`), checked to be a body run.
 pub fn read_teacher_config(teacher: &Path) -> Result<BodyTrainConfig> {
     let p = teacher.join("train.json");
@@ -281,6 +300,10 @@ pub fn train_distill(
     if teacher_model.config() != &body_cfg.model {
         return Err(TrainError::config(teacher.display(), "config.json differs from train.json's model"));
     }
+    let student = match cfg.student_dropout {
+        Some(p) => with_dropout(student, p),
+        None => student,
+    };
     let task = DistillTask { body: BodyTask::new(&ds, &body_cfg), cfg: &cfg, teacher: Teacher::new(teacher_model) };
     let mut json = serde_json::to_value(&cfg).expect("config serialises");
     json["task"] = "distill".into();

@@ -135,3 +135,24 @@ fn steps_outside_the_schedule_are_refused() {
     assert!(e.contains("first_step_weight"), "{e}");
     steps(1000, 1, 0.0).check("tiny", 1000).unwrap();
 }
+
+/// `student_dropout`: a network built with dropout 0.5 gives another output on every training
+/// forward pass; with its dropout set to 0 the pass is deterministic and equals the inference
+/// view, and the config it saves is unchanged.
+#[test]
+fn with_dropout_sets_the_layers_and_keeps_the_config() {
+    let device = Device::flex().autodiff();
+    let cfg = test_config().with_dropout(0.5);
+    let model = cfg.init(&device);
+    let b = batch(&cfg, 2, &device);
+    let cond = BodyCond::new(b.seed.clone(), b.style.clone(), b.audio.clone());
+    let x = Tensor::<3>::random([2, cfg.chunk_len, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+    let run = |m: &BodyDenoiser| m.forward(x.clone(), &[500, 500], &cond).x0;
+    let diff = |a: Tensor<3>, b: Tensor<3>| (a - b).abs().max().into_scalar::<f32>();
+    assert!(diff(run(&model), run(&model)) > 1e-4, "dropout 0.5 draws masks");
+    let off = with_dropout(model.clone(), 0.0);
+    assert_eq!(diff(run(&off), run(&off)), 0.0);
+    let plain = off.valid().forward(x.clone().inner(), &[500, 500], &BodyCond::new(b.seed.inner(), b.style.inner(), b.audio.inner())).x0;
+    assert!(diff(run(&off), Tensor::from_inner(plain)) < 1e-5);
+    assert_eq!(off.config(), &cfg);
+}
