@@ -416,6 +416,7 @@ fn demo_and_generate_write_every_output() {
     for (args, msg) in [
         (vec!["--fps", "0"], "--fps 0 must be a positive number"),
         (vec!["--sampler", "ddpm", "--steps", "3"], "--steps is for the DDIM sampler"),
+        (vec!["--sampler", "distilled", "--steps", "2"], "--sampler distilled runs the student's own steps"),
         (vec!["--start", "2", "--end", "1"], "--end 1 s must be after --start 2 s"),
     ] {
         let mut a = vec!["generate", "--audio", s(&f.speech), "--out", s(&out)];
@@ -579,7 +580,7 @@ fn train_all_bundle_generate_and_eval() {
         &cli(["train", "body", "--cache", s(&f.cache), "--out", s(&d.path().join("x")), "--encoder", "wav2vec2:dir"]),
         &["--encoder fine-tunes the face generator's encoder"],
     );
-    fails(&cli(["train", "config", "nothing"]), &["networks are face, body, vqvae, fgd"]);
+    fails(&cli(["train", "config", "nothing"]), &["networks are face, body, distill, vqvae, fgd"]);
     fails(&cli(["train", "config", "face", "--preset", "huge"]), &["presets are `paper` and `tiny`"]);
     // eval: the demo bundle on the corpus's test split (2 takes per speaker), one DDIM step,
     // with the audio-sensitivity rows.
@@ -605,6 +606,16 @@ fn train_all_bundle_generate_and_eval() {
         &cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--steps", "0"]),
         &["--steps must be at least 1"],
     );
+    // One row per sampler of --sampler's list.
+    let rows = d.path().join("rows");
+    let r = cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&rows), "--sampler", "ddim-1,ddim-2", "--limit", "2"]);
+    ok(&r);
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(rows.join("report.json")).unwrap()).unwrap();
+    let labels: Vec<&str> = j["systems"].as_array().unwrap().iter().filter_map(|s| s["label"].as_str()).collect();
+    assert!(labels.contains(&"UnifiedGesture-F · ddim-1") && labels.contains(&"UnifiedGesture-F · ddim-2"), "{labels:?}");
+    for (sampler, msg) in [("bogus", "expected ddim, ddim-K, ddpm or distilled"), ("ddim-x", "ddim-K needs a number of steps")] {
+        fails(&cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&rows), "--sampler", sampler]), &[msg]);
+    }
     let r = cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--split", "bogus"]);
     assert_eq!(r.code, 2, "{r:?}");
     assert!(r.stderr.contains("bogus"), "{}", r.stderr);
