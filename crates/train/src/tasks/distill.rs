@@ -77,9 +77,12 @@ impl DistillTrainConfig {
         }
     }
 
-    /// The tiny denoiser on CPU: N = 10, K = 2, AdamW 1e-4, batch 16. N = 10: of DDPM, DDIM-50
-    /// and DDIM-10 the teacher's best sampler by FGD on the demo bundle (8 test takes × 2 seeds:
-    /// fused FGD 26.5, 17.8, 7.27).
+    /// The tiny denoiser on CPU: N = 10, K = 2, AdamW 1e-4, batch 16, 4000 steps (about 4 min at
+    /// 18 steps/s on 2 cores). Measured on the demo bundle's teacher (synthetic corpus, 8 test
+    /// takes): N = 10 is the teacher's best sampler by FGD of DDPM, DDIM-50 and DDIM-10 (fused FGD
+    /// 26.5, 17.8, 7.27 at 2 seeds); at 6 seeds the student after 2000 / 4000 steps has fused FGD
+    /// 7.79 / 5.74 against DDIM-10's 6.19 and plain DDIM-2's 20.97; `first_step_weight` 1 (7.26
+    /// at 2 seeds, against 3.09 without it) and `student_dropout` 0 (10.91 at 6 seeds) did worse.
     pub fn tiny() -> Self {
         Self {
             teacher_steps: 10,
@@ -88,7 +91,7 @@ impl DistillTrainConfig {
             student_dropout: None,
             optim: OptimConfig::adamw(1e-4),
             schedule: ScheduleConfig::cosine(20, 0.1),
-            train: LoopConfig { batch: 16, epochs: 5, max_steps: None, checkpoint_every: 200, max_valid_batches: 4, seed: 0 },
+            train: LoopConfig { batch: 16, epochs: 20, max_steps: Some(4000), checkpoint_every: 500, max_valid_batches: 4, seed: 0 },
         }
     }
 
