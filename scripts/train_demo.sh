@@ -6,8 +6,10 @@
 #   scripts/train_demo.sh [OUT]        # default OUT = target/demo
 #   SMOKE=1 scripts/train_demo.sh      # a few steps each, to check the pipeline (seconds)
 #   BIN=target/release/unigesture scripts/train_demo.sh   # with a binary already built
+#   DISTILL=4000 scripts/train_demo.sh # also distil the body into a 2-step student (about 4 min)
 #
-# Writes OUT/beat (corpus), OUT/cache, OUT/runs/{face,body,vqvae,fgd} and the bundle OUT/bundle.
+# Writes OUT/beat (corpus), OUT/cache, OUT/runs/{face,body,vqvae,fgd} (and runs/body_distilled
+# with DISTILL) and the bundle OUT/bundle.
 # Deterministic: the same commit and seeds give the same bundle.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,6 +21,7 @@ BIN="${BIN:-${CARGO_TARGET_DIR:-target}/debug/unigesture}"
 if [[ "${SMOKE:-0}" == 1 ]]; then
   SPK=2 TAKES=4 SECS=8
   FACE=20 BODY=20 VQ=20 FGD=20
+  DISTILL="${DISTILL:+20}"
 else
   SPK=4 TAKES=12 SECS=30
   FACE=1500 BODY=10000 VQ=1500 FGD=1000
@@ -31,6 +34,11 @@ $BIN train face  "${common[@]}" --out "$OUT/runs/face"  --max-steps "$FACE"
 $BIN train body  "${common[@]}" --out "$OUT/runs/body"  --max-steps "$BODY"
 $BIN train vqvae "${common[@]}" --out "$OUT/runs/vqvae" --max-steps "$VQ"
 $BIN train fgd   "${common[@]}" --out "$OUT/runs/fgd"   --max-steps "$FGD"
+distilled=()
+if [[ -n "${DISTILL:-}" && "${DISTILL:-0}" != 0 ]]; then
+  $BIN train distill "${common[@]}" --teacher "$OUT/runs/body" --out "$OUT/runs/body_distilled" --max-steps "$DISTILL"
+  distilled=(--distilled "$OUT/runs/body_distilled")
+fi
 $BIN train bundle --face "$OUT/runs/face" --body "$OUT/runs/body" --vqvae "$OUT/runs/vqvae" \
-  --fgd "$OUT/runs/fgd" --out "$OUT/bundle"
+  --fgd "$OUT/runs/fgd" "${distilled[@]}" --out "$OUT/bundle"
 echo "demo bundle: $OUT/bundle"
