@@ -30,7 +30,7 @@ use unigesture_generate::{Generator, Sampler};
 use unigesture_train::bundle::{assemble, BundleParts};
 use unigesture_train::config::ConfigSource;
 use unigesture_train::prepare::{prepare, PrepareOptions};
-use unigesture_train::tasks::{body, face, fgd, vqvae};
+use unigesture_train::tasks::{body, distill, face, fgd, vqvae};
 use unigesture_train::trainer::RunOptions;
 
 fn row<'a>(systems: &'a [SystemResult], label: &str) -> &'a SystemResult {
@@ -42,6 +42,7 @@ fn v(x: Option<f64>, what: &str) -> f64 {
 }
 
 const BODY_STEPS: u64 = 2000;
+const DISTILL_STEPS: u64 = 600;
 /// The networks' face on new voices against the mean face (L2, LVD), at most this ratio.
 const E2E_FACE_VS_MEAN: f64 = 0.9;
 /// Fused velocity CCA above the audio-replaced run's by at least this.
@@ -112,12 +113,22 @@ fn e2e_trained_model_beats_the_baselines() {
     let t = Instant::now();
     let gr = fgd::train_fgd(&d("cache"), &ConfigSource::Tiny, |c| c.train.max_steps = Some(300), &RunOptions::new(d("fgd"))).unwrap();
     eprintln!("fgd: {} steps, loss {:?} -> {:?}, {:.1} s", gr.steps, gr.first_loss, gr.last_loss, t.elapsed().as_secs_f64());
-    let parts = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: Some(d("fgd")) };
+    let t = Instant::now();
+    let dr = distill::train_distill(
+        &d("cache"),
+        &d("body"),
+        &ConfigSource::Tiny,
+        |c| c.train.max_steps = steps(DISTILL_STEPS),
+        &RunOptions::new(d("distill")),
+    )
+    .unwrap();
+    eprintln!("distill: {} steps, loss {:?} -> {:?}, {:.1} s", dr.steps, dr.first_loss, dr.last_loss, t.elapsed().as_secs_f64());
+    let parts = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: Some(d("fgd")), distilled: Some(d("distill")) };
     assemble(&parts, &d("bundle"), &Device::flex()).unwrap();
 
     let t = Instant::now();
     let mut ec = EvalConfig::new(vec![d("bundle")], d("beat-new"), d("report"));
-    ec.sampler = Sampler::Ddim { steps: 10, eta: 0.0 };
+    ec.samplers = vec![Sampler::Ddim { steps: 10, eta: 0.0 }, Sampler::Distilled];
     ec.ablate_vqvae = true;
     ec.audio_swapped = true;
     let (report, files) = run(&ec, &mut |_| {}).unwrap();
@@ -130,10 +141,10 @@ fn e2e_trained_model_beats_the_baselines() {
     assert_eq!(report.takes.len(), 6, "2 test takes per speaker");
     let md = std::fs::read_to_string(d("report/report.md")).unwrap();
     assert!(md.contains("## Table 1: body") && md.contains("## Table 2: face") && md.contains("## Table 3: ablations"), "{md}");
-    assert!(md.contains("| - VQVAE |"), "the no-fusion ablation row");
+    assert!(md.contains("| - VQVAE · ddim-10 |") && md.contains("| - VQVAE · distilled |"), "the no-fusion ablation rows");
 
-    let full = &row(&report.systems, "UnifiedGesture-F").summary;
-    let m = &row(&report.systems, "- VQVAE").summary;
+    let full = &row(&report.systems, "UnifiedGesture-F · ddim-10").summary;
+    let m = &row(&report.systems, "- VQVAE · ddim-10").summary;
     let other = &row(&report.systems, "other take (out of sync)").summary;
     let mean = &row(&report.systems, "mean pose").summary;
     // The ceiling: the ground truth fed through the model path (with this bundle's FGD encoder)
@@ -233,8 +244,8 @@ fn e2e_trained_model_beats_the_baselines() {
     // New voices (the evaluation corpus' speakers were never heard): the face against the mean
     // face, and the audio-sensitivity check: the same model on the same takes with each take's
     // audio replaced by another take's must lose its sync.
-    let sw = &row(&report.systems, "UnifiedGesture-F (audio of another take)").summary;
-    let sw_m = &row(&report.systems, "- VQVAE (audio of another take)").summary;
+    let sw = &row(&report.systems, "UnifiedGesture-F · ddim-10 (audio of another take)").summary;
+    let sw_m = &row(&report.systems, "- VQVAE · ddim-10 (audio of another take)").summary;
     let (l2_mean, lvd_mean) = (v(mean.face_l2, "mean-face L2"), v(mean.lvd, "mean-face LVD"));
     check(l2 < E2E_FACE_VS_MEAN * l2_mean, format!("face L2 {l2:.4} not below {E2E_FACE_VS_MEAN}× the mean face's {l2_mean:.4} ({:.2}×; measured 0.38×)", ratio(l2, l2_mean)));
     check(lvd < E2E_FACE_VS_MEAN * lvd_mean, format!("LVD {lvd:.4} not below {E2E_FACE_VS_MEAN}× the mean face's {lvd_mean:.4} ({:.2}×; measured 0.32×)", ratio(lvd, lvd_mean)));
@@ -250,6 +261,21 @@ fn e2e_trained_model_beats_the_baselines() {
         format!("the diffusion's PCA-8 velocity CCA {vcca_m:.3} not above the audio-replaced run's {vcca_sw_m:.3} + 0.15 (measured 0.332 vs 0.133)"),
     );
     check(l2 < 0.8 * l2_sw, format!("face L2 {l2:.4} not well below the audio-replaced run's {l2_sw:.4} ({:.2}×; measured 0.30×)", ratio(l2, l2_sw)));
+    // Few-step sampling: the distilled student (2 network evaluations per chunk) against its
+    // teacher's DDIM-10, fused and the diffusion's own.
+    let few = &row(&report.systems, "UnifiedGesture-F · distilled").summary;
+    let few_m = &row(&report.systems, "- VQVAE · distilled").summary;
+    let (fgd_few, fgd_few_m) = (v(few.fgd, "distilled FGD"), v(few_m.fgd, "distilled FGD, no fusion"));
+    check(
+        fgd_few < 1.1 * fgd_f,
+        format!("distilled fused FGD {fgd_few:.2} not within 10 % of DDIM-10's {fgd_f:.2} ({:.2}×)", ratio(fgd_few, fgd_f)),
+    );
+    check(
+        fgd_few_m < 1.1 * fgd_m,
+        format!("distilled FGD {fgd_few_m:.2} not within 10 % of DDIM-10's {fgd_m:.2} ({:.2}×)", ratio(fgd_few_m, fgd_m)),
+    );
+    let vcca_few = v(few.cca_pca_vel_global, "distilled velocity CCA");
+    check(vcca_few > vcca_sw + E2E_SYNC_MARGIN, format!("distilled fused velocity CCA {vcca_few:.3} not above the audio-replaced run's {vcca_sw:.3} + {E2E_SYNC_MARGIN}"));
     for (ok, msg) in &checks {
         eprintln!("{} {msg}", if *ok { "ok  " } else { "FAIL" });
     }
