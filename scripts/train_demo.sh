@@ -6,7 +6,7 @@
 #   scripts/train_demo.sh [OUT]        # default OUT = target/demo
 #   SMOKE=1 scripts/train_demo.sh      # a few steps each, to check the pipeline (seconds)
 #   BIN=target/release/unigesture scripts/train_demo.sh   # with a binary already built
-#   DISTILL=4000 scripts/train_demo.sh # also distil the body into a 2-step student (about 4 min)
+#   DISTILL=0 scripts/train_demo.sh    # without the 2-step student (DISTILL=N: N distillation steps, default 4000)
 #
 # Writes OUT/beat (corpus), OUT/cache, OUT/runs/{face,body,vqvae,fgd} (and runs/body_distilled
 # with DISTILL) and the bundle OUT/bundle.
@@ -25,6 +25,7 @@ if [[ "${SMOKE:-0}" == 1 ]]; then
 else
   SPK=4 TAKES=60 SECS=30
   FACE=3000 BODY=10000 VQ=1500 FGD=1000
+  DISTILL="${DISTILL:-4000}"
 fi
 
 # --voices take: every take in a new voice, so that the face and body follow speech, not a voice

@@ -34,7 +34,7 @@ pub struct Args {
     /// Sampler: ddim (fast, --steps), ddim-K (K steps), ddpm (all T steps, the paper) or
     /// distilled (each bundle's distilled body student, its own steps). Repeat it or give a
     /// comma list (`ddpm,ddim-50,ddim-2,distilled`) for one row per sampler and bundle. Default:
-    /// distilled when every bundle has a student and neither --steps nor --eta is given, else ddim.
+    /// ddim.
     #[arg(long, value_delimiter = ',')]
     pub sampler: Vec<String>,
     /// Seeds per take (seed, seed+1, …); FGD and diversity pool over all of them.
@@ -68,21 +68,20 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let all_distilled = a.model.iter().all(|m| m.join(unigesture_models::bundle::DISTILLED_DIR).is_dir());
     let samplers = if a.sampler.is_empty() {
-        vec![super::generate::sampler_choice(None, a.steps, a.eta, all_distilled)?]
+        vec![super::generate::sampler_choice(None, a.steps, a.eta)?]
     } else {
         let mut v = Vec::new();
         for s in &a.sampler {
             let one = match s.strip_prefix("ddim-") {
                 Some(k) => {
                     let k: usize = k.parse().with_context(|| format!("--sampler {s}: ddim-K needs a number of steps"))?;
-                    super::generate::sampler_choice(Some("ddim"), Some(k), a.eta, false)?
+                    super::generate::sampler_choice(Some("ddim"), Some(k), a.eta)?
                 }
                 None if ["ddim", "ddpm", "distilled"].contains(&s.as_str()) => {
                     let steps = if s == "ddim" { a.steps } else { None };
                     let eta = if s == "ddpm" { None } else { a.eta };
-                    super::generate::sampler_choice(Some(s), steps, eta, false)?
+                    super::generate::sampler_choice(Some(s), steps, eta)?
                 }
                 None => bail!("--sampler {s}: expected ddim, ddim-K, ddpm or distilled"),
             };

@@ -85,8 +85,8 @@ pub struct GenArgs {
     pub eta: Option<f64>,
     /// Sampler: ddim (fast, --steps), ddpm (the paper's ancestral sampler over all T steps) or
     /// distilled (the bundle's distilled body student with its own few DDIM steps, from
-    /// `train distill`). Default: distilled when the bundle has a student and neither --steps nor
-    /// --eta is given, else ddim.
+    /// `train distill`; 2 network evaluations per chunk). Default: ddim (the student is not the
+    /// default: its FGD is not yet within 5 % of the full sampler's, issue 12).
     #[arg(long, value_parser = ["ddim", "ddpm", "distilled"])]
     pub sampler: Option<String>,
     /// Guidance scale γ of the paper's eq. 5 (1 = no extra unconditional pass).
@@ -100,10 +100,9 @@ pub struct GenArgs {
 }
 
 /// The sampler of `--sampler`, `--steps` and `--eta` (`generate`, `demo`, `live`, `eval`);
-/// without `--sampler`, the distilled student when the bundle has one (`has_distilled`) and
-/// neither `--steps` nor `--eta` is given, else DDIM.
-pub fn sampler_choice(sampler: Option<&str>, steps: Option<usize>, eta: Option<f64>, has_distilled: bool) -> anyhow::Result<Sampler> {
-    let sampler = sampler.unwrap_or(if has_distilled && steps.is_none() && eta.is_none() { "distilled" } else { "ddim" });
+/// without `--sampler`, DDIM.
+pub fn sampler_choice(sampler: Option<&str>, steps: Option<usize>, eta: Option<f64>) -> anyhow::Result<Sampler> {
+    let sampler = sampler.unwrap_or("ddim");
     match (sampler, steps, eta) {
         ("ddpm", Some(_), _) => bail!("--steps is for the DDIM sampler; --sampler ddpm runs all of the bundle's diffusion steps"),
         ("ddpm", _, Some(_)) => bail!("--eta is for the DDIM sampler; --sampler ddpm is ancestral (the posterior variance)"),
@@ -130,7 +129,7 @@ impl GenArgs {
             let how = if self.style.is_some() { "--style" } else { "default; choose with --style" };
             println!("style: {style} = {} ({how}; styles: {})", g.styles()[style], g.styles().join(", "));
         }
-        let sampler = sampler_choice(self.sampler.as_deref(), self.steps, self.eta, g.has_distilled())?;
+        let sampler = sampler_choice(self.sampler.as_deref(), self.steps, self.eta)?;
         Ok(GenerateOptions {
             style,
             seed: self.seed,
