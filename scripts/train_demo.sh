@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Train the demo model bundle: tiny presets on a synthetic BEAT-format corpus.
-# About 12-15 minutes on 2 cores (dev profile: dependencies are built at opt-level 3), most of it
-# the body's 10000 steps (2500 left its denoiser lossy: tracker issue 12, crates/models ddpm.rs).
+# About 12 minutes on 2 cores with a release binary (assets/demo/README.md has the parts), most of
+# it the body's 10000 steps and the student's 4000 distillation steps.
 #
 #   scripts/train_demo.sh [OUT]        # default OUT = target/demo
 #   SMOKE=1 scripts/train_demo.sh      # a few steps each, to check the pipeline (seconds)
