@@ -512,7 +512,7 @@ fn face_config(dir: &Path, channels: usize) -> PathBuf {
 fn checkpoints_of_the_wrong_shape_are_named() {
     let f = fixture();
     let d = tmp();
-    // A training checkpoint of 16 channels resumed into a run of 8.
+    // A training checkpoint of 64 channels (the tiny preset) resumed into a run of 8.
     let (a, b) = (d.path().join("a"), d.path().join("b"));
     ok(&train_face(&a, "tiny", 1, &[]));
     let face8 = face_config(d.path(), 8);
@@ -520,7 +520,7 @@ fn checkpoints_of_the_wrong_shape_are_named() {
     std::fs::remove_dir_all(b.join("checkpoint")).unwrap();
     copy_dir(&a.join("checkpoint"), &b.join("checkpoint"));
     let r = train_face(&b, s(&face8), 2, &["--resume"]);
-    fails(&r, &[s(&b.join("checkpoint/step-00000001/model.bpk")), "does not fit the model", "tcn.0.conv1.weight", "[16, 16, 3]"]);
+    fails(&r, &[s(&b.join("checkpoint/step-00000001/model.bpk")), "does not fit the model", "tcn.0.conv1.weight", "[64, 64, 3]"]);
     // A bundle whose face weights are another network's (2 styles where the bundle has 4).
     let bundle = d.path().join("bundle");
     copy_dir(&f.bundle, &bundle);
