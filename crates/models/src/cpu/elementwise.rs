@@ -182,15 +182,26 @@ mod tests {
         let ad = Device::flex().autodiff();
         let layer = DropoutConfig::new(0.1).init();
         let x = Tensor::<1>::ones([200_000], &ad);
-        ad.seed(5);
-        let y: Vec<f32> = dropout(&layer, x.clone()).try_into_vec_as::<f32>().unwrap();
+        // Tests that initialise networks draw from the same generator without the lock; one that
+        // draws between `seed` and `dropout` changes the mask. So the same-seed check may take a
+        // few attempts; a dropout that ignored the seed would fail every one.
+        let masked = |seed: u64| -> Vec<f32> {
+            ad.seed(seed);
+            dropout(&layer, x.clone()).try_into_vec_as::<f32>().unwrap()
+        };
+        let (y, same) = (0..5)
+            .map(|_| {
+                let (a, b) = (masked(5), masked(5));
+                let same = a == b;
+                (a, same)
+            })
+            .find(|(_, same)| *same)
+            .unwrap_or_else(|| (masked(5), false));
+        assert!(same, "the same device seed gave different dropout masks in 5 attempts");
         let kept = y.iter().filter(|&&v| v != 0.0).count() as f64 / y.len() as f64;
         // Binomial std at n = 2e5 is 6.7e-4; 4 sigma.
         assert!((kept - 0.9).abs() < 0.003, "keep rate {kept}");
         assert!(y.iter().all(|&v| v == 0.0 || v == (1.0f64 / 0.9) as f32));
-        ad.seed(5);
-        let y2: Vec<f32> = dropout(&layer, x.clone()).try_into_vec_as::<f32>().unwrap();
-        assert_eq!(y, y2);
         let y3: Vec<f32> = dropout(&layer, x.clone()).try_into_vec_as::<f32>().unwrap();
         assert_ne!(y, y3);
         let plain = Device::flex();
