@@ -133,7 +133,14 @@ fn e2e_face_training_loss_falls() {
     let c = corpus();
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("face");
-    let r = face::train_face(&c.cache, &ConfigSource::Tiny, |cfg| cfg.train.max_steps = Some(600), &run_opts(&run)).unwrap();
+    // The generator at the models' test size: the tiny preset's wider one (125k parameters)
+    // overfits this corpus' few takes (measured: valid 1.073 against the mean prediction's 0.960).
+    let small_face = |cfg: &mut face::FaceTrainConfig| {
+        let m = &mut cfg.model;
+        (m.n_heads, m.head_dim, m.tcn_channels, m.tcn_dilations) = (2, 8, 16, vec![1, 2]);
+        cfg.train.max_steps = Some(600);
+    };
+    let r = face::train_face(&c.cache, &ConfigSource::Tiny, small_face, &run_opts(&run)).unwrap();
     let (a, b) = (r.first_loss.unwrap(), r.last_loss.unwrap());
     eprintln!("face: loss {a:.4} -> {b:.4}, valid {:?}, {:.1} steps/s", r.last_valid_loss, r.steps_per_second());
     assert!(b < 0.7 * a, "face loss {a} -> {b}");
