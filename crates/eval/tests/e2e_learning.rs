@@ -86,8 +86,7 @@ fn e2e_trained_model_beats_the_baselines() {
     // parameters) rather than the tiny preset's wider one: 10 s instead of 97 s here, and on 12
     // training takes the wider one is no better (face L2 0.43× the mean face's against 0.38×).
     let small_face = |c: &mut face::FaceTrainConfig| {
-        let m = &mut c.model;
-        (m.n_heads, m.head_dim, m.tcn_channels, m.tcn_dilations) = (2, 8, 16, vec![1, 2]);
+        c.use_small_generator();
         c.train.max_steps = steps(2500);
     };
     let fr = face::train_face(&d("cache"), &ConfigSource::Tiny, small_face, &RunOptions::new(d("face"))).unwrap();

@@ -136,8 +136,7 @@ fn e2e_face_training_loss_falls() {
     // The generator at the models' test size: the tiny preset's wider one (125k parameters)
     // overfits this corpus' few takes (measured: valid 1.073 against the mean prediction's 0.960).
     let small_face = |cfg: &mut face::FaceTrainConfig| {
-        let m = &mut cfg.model;
-        (m.n_heads, m.head_dim, m.tcn_channels, m.tcn_dilations) = (2, 8, 16, vec![1, 2]);
+        cfg.use_small_generator();
         cfg.train.max_steps = Some(600);
     };
     let r = face::train_face(&c.cache, &ConfigSource::Tiny, small_face, &run_opts(&run)).unwrap();

@@ -92,6 +92,15 @@ impl FaceTrainConfig {
         }
     }
 
+    /// The generator's size set to the models' test size ([`FaceGeneratorConfig::tiny`]: attention
+    /// heads and width, TCN channels and dilations), the data widths kept: for corpora of a few
+    /// takes, which the tiny preset's wider generator overfits.
+    pub fn use_small_generator(&mut self) {
+        let small = FaceGeneratorConfig::tiny();
+        let m = &mut self.model;
+        (m.n_heads, m.head_dim, m.tcn_channels, m.tcn_dilations) = (small.n_heads, small.head_dim, small.tcn_channels, small.tcn_dilations);
+    }
+
     /// The config named by `src`, fitted to the cache's widths (`model.audio_dim`: only
     /// without an encoder; [`train_face`] fits it to the encoder's width).
     pub fn resolve(src: &ConfigSource, info: &DataInfo) -> Result<Self> {
