@@ -132,6 +132,11 @@ pub struct GenerateOptions {
     /// Face generator window and overlap, frames.
     pub face_chunk: usize,
     pub face_overlap: usize,
+    /// With `fusion`: also return B̂, F̂ as they were before the fusion ([`Generated::unfused`]),
+    /// so that one run gives both the fused output and the "− VQVAE" ablation's (the same
+    /// diffusion noise, one sampling). Not part of the metadata.
+    #[serde(skip)]
+    pub keep_unfused: bool,
 }
 
 fn ser_sampler<S: serde::Serializer>(s: &Sampler, ser: S) -> std::result::Result<S::Ok, S::Error> {
@@ -158,6 +163,7 @@ impl Default for GenerateOptions {
             fusion: true,
             face_chunk: 300,
             face_overlap: 30,
+            keep_unfused: false,
         }
     }
 }
@@ -205,6 +211,9 @@ pub struct Generated {
     pub n_chunks: usize,
     pub options: GenerateOptions,
     pub timings: Timings,
+    /// The diffusion's B̂ and the face generator's F̂ of this run as motion, before the fusion:
+    /// with `fusion` and `keep_unfused` (else `None`).
+    pub unfused: Option<(BodyMotion, FaceAnim)>,
 }
 
 /// A body network of the bundle as the samplers run it.
@@ -399,6 +408,38 @@ impl Generator {
         Ok(())
     }
 
+    /// The VQ-VAE fusion alone on given motion (e.g. the ground truth: the fusion's ceiling,
+    /// what its reconstruction loses): normalised with the bundle's statistics, fused,
+    /// denormalised (the face clamped to 0..1), as in [`Self::generate`]'s step 4. `face` must
+    /// have the bundle's 51 channels and `body` its joints, both `frames` long.
+    pub fn fuse_motion(&self, body: &BodyMotion, face: &FaceAnim) -> Result<(BodyMotion, FaceAnim)> {
+        let b = &self.bundle;
+        let (bd, fd) = (b.body_config.pose_dim, b.face_config.out_dim);
+        let frames = body.frames();
+        let mut body_v = body.to_features();
+        if body_v.len() != frames * bd || face.frames != frames || face.weights.len() != frames * fd {
+            return Err(GenerateError::Option(format!(
+                "fusion input: body {frames} frames × {} (the bundle's {bd}), face {} frames × {} (the bundle's {fd})",
+                body_v.len() / frames.max(1),
+                face.frames,
+                face.weights.len() / face.frames.max(1)
+            )));
+        }
+        let mut face_v = face.weights.clone();
+        b.body_stats.normalise(&mut body_v).map_err(|e| stage("body", e))?;
+        b.face_stats.normalise(&mut face_v).map_err(|e| stage("face", e))?;
+        let dev = &self.device;
+        let body_t = Tensor::<3>::from_data(TensorData::new(body_v, [1, frames, bd]), dev);
+        let face_t = Tensor::<3>::from_data(TensorData::new(face_v, [1, frames, fd]), dev);
+        let (body_t, face_t) = split_motion(b.vqvae.fuse(face_t, body_t), bd);
+        let (mut body_v, mut face_v) = (to_vec(body_t)?, to_vec(face_t)?);
+        b.body_stats.denormalise(&mut body_v).map_err(|e| stage("body", e))?;
+        b.face_stats.denormalise(&mut face_v).map_err(|e| stage("face", e))?;
+        clamp01(&mut face_v);
+        let body = BodyMotion::from_features(&body_v, frames, (bd - 3) / 6, body.fps).map_err(|e| stage("body motion", e))?;
+        Ok((body, FaceAnim { fps: face.fps, names: b.meta.face_names.clone(), weights: face_v, frames }))
+    }
+
     /// [`Self::generate_streaming`] without a callback.
     pub fn generate(&self, wav: &Waveform, opts: &GenerateOptions) -> Result<Generated> {
         self.generate_streaming(wav, opts, |_| {})
@@ -504,7 +545,15 @@ impl Generator {
 
         // 4. fusion (or the "− VQVAE" ablation)
         let t3 = Instant::now();
+        let mut unfused = None;
         let (mut body_v, mut face_v) = if opts.fusion {
+            if opts.keep_unfused {
+                let mut body = to_vec(body_hat.clone())?;
+                b.body_stats.denormalise(&mut body).map_err(|e| stage("body", e))?;
+                let body = BodyMotion::from_features(&body, frames, (bd - 3) / 6, fps).map_err(|e| stage("body motion", e))?;
+                let face = FaceAnim { fps, names: b.meta.face_names.clone(), weights: face_stream.clone(), frames };
+                unfused = Some((body, face));
+            }
             let m = b.vqvae.fuse(face_hat, body_hat);
             let (body, face) = split_motion(m, bd);
             (to_vec(body)?, to_vec(face)?)
@@ -523,7 +572,7 @@ impl Generator {
         let body = BodyMotion::from_features(&body_v, frames, joints, fps).map_err(|e| stage("body motion", e))?;
         let face = FaceAnim { fps, names: b.meta.face_names.clone(), weights: face_v, frames };
         timings.total_s = t0.elapsed().as_secs_f64();
-        Ok(Generated { body, face, body_features: body_v, frames, fps, n_chunks, options: opts.clone(), timings })
+        Ok(Generated { body, face, body_features: body_v, frames, fps, n_chunks, options: opts.clone(), timings, unfused })
     }
 }
 

@@ -466,7 +466,7 @@ impl<'g> LiveSession<'g> {
         let face = FaceAnim { fps, names: b.meta.face_names.clone(), weights, frames };
         let options = self.opts.generate.clone();
         let n_chunks = frames.div_ceil(self.n_live - self.n_seed);
-        Ok(Generated { body: motion, face, body_features, frames, fps, n_chunks, options, timings: Timings::default() })
+        Ok(Generated { body: motion, face, body_features, frames, fps, n_chunks, options, timings: Timings::default(), unfused: None })
     }
 }
 

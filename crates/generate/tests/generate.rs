@@ -138,6 +138,42 @@ fn streaming_chunks_are_ordered_contiguous_and_equal_the_result_without_fusion()
 }
 
 #[test]
+fn keep_unfused_gives_the_run_without_fusion_and_fuse_motion_is_its_fusion() {
+    let g = generator();
+    let wav = speech(3.0, 4);
+    let mut o = fast(2);
+    let plain = g.generate(&wav, &o).unwrap();
+    assert!(plain.unfused.is_none(), "kept only when asked");
+    o.keep_unfused = true;
+    let kept = g.generate(&wav, &o).unwrap();
+    assert_eq!(kept.body_features, plain.body_features, "keeping B̂, F̂ does not change the fused output");
+    let (body, face) = kept.unfused.clone().expect("kept");
+    o.keep_unfused = false;
+    o.fusion = false;
+    let without = g.generate(&wav, &o).unwrap();
+    assert_eq!(body, without.body, "B̂ of the fused run = the run without fusion (same seed)");
+    assert_eq!(face.weights, without.face.weights);
+    assert_ne!(kept.face.weights, face.weights, "the fusion changes the face");
+
+    // the fusion alone on that motion is the fused run's step 4: its output is far closer to
+    // the fused run's than B̂, F̂ are (not equal: B̂ passes through rotations, which makes its 6D
+    // columns orthonormal, before it is fused again)
+    let (fb, ff) = g.fuse_motion(&body, &face).unwrap();
+    let mad = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| (x - y).abs() as f64).sum::<f64>() / a.len() as f64;
+    let (fused_body, fused_face) = (kept.body.to_features(), &kept.face.weights);
+    let (to_fused, to_plain) = (mad(&fb.to_features(), &fused_body), mad(&body.to_features(), &fused_body));
+    assert!(to_fused < 0.2 * to_plain, "body: fuse_motion {to_fused} from the fused run, B̂ {to_plain}");
+    let (to_fused, to_plain) = (mad(&ff.weights, fused_face), mad(&face.weights, fused_face));
+    assert!(to_fused < 0.2 * to_plain, "face: fuse_motion {to_fused} from the fused run, F̂ {to_plain}");
+    assert_eq!(g.fuse_motion(&body, &face).unwrap().1.weights, ff.weights, "deterministic");
+    let mut short = face.clone();
+    short.frames -= 1;
+    short.weights.truncate(short.frames * 51);
+    let e = g.fuse_motion(&body, &short).unwrap_err().to_string();
+    assert!(e.contains("fusion input") && e.contains("frames"), "{e}");
+}
+
+#[test]
 fn styles_by_index_id_name_and_errors() {
     let g = generator();
     let styles = g.styles().to_vec();

@@ -157,14 +157,35 @@ impl VqVaeConfig {
         }
     }
 
-    /// A small model for CPU tests. Width 64, 128 codes of 32 dims: with 32 channels and 32
+    /// A small model for CPU tests. Width 64, 1024 codes of 32 dims: with 32 channels and 32
     /// codes of 16 dims (the first tiny preset) the fused face of the e2e test stayed at the mean
-    /// face. Smooth L1 in L_rec (module docs). λ_pos = λ_neg = 0.05 instead of the paper's 0.5:
-    /// L⁺ pulls the face and body codes of a position together, and in a model this small that
-    /// erases what only the face carries (e2e corpus, 1500-2000 steps, fused face L2 vs the
-    /// out-of-sync baseline's 0.493: λ 0.5 → 0.297, 0.05 → 0.271, 0 → 0.185), while some pull
-    /// helps the body's timing (PCA-8 velocity CCA 0.50 / 0.64 / 0.42, out-of-sync 0.43).
-    /// Dead codes restart after 20 unused steps (5 restarted some code almost every step).
+    /// face. Smooth L1 in L_rec (module docs). Dead codes restart after 20 unused steps (5
+    /// restarted some code almost every step).
+    ///
+    /// Codebook size and λ_pos = λ_neg = 0.005 (the paper: 512 codes, λ 0.5), from the fusion's
+    /// ceiling, the ground truth through the VQ-VAE alone (`eval --ablate-vqvae`, row "GT
+    /// through the VQ-VAE"), on the demo's corpus (4 speakers × 60 takes, 1500 steps; test split
+    /// of corpus seed 1, voices never heard; mean pose FGD 131.6, mean face L2 0.583; the
+    /// fused row with the demo's diffusion at DDIM-10, whose own output scores FGD 7.8):
+    ///
+    /// | codes | λ | ceiling FGD | ceiling face L2 | fused FGD | fused face L2 |
+    /// |---|---|---|---|---|---|
+    /// | 128 | 0.05 (the old preset) | 23.5 | 0.372 | 34.2 | 0.468 |
+    /// | 512 × 64 dims | 0.05 | | | 34.1 | 0.465 |
+    /// | 128, no quantisation | 0.05 | | | 31.6 | 0.453 |
+    /// | 128 | 0 | 22.4 | 0.289 | 31.4 | 0.417 |
+    /// | 128 | 0.005 | 1.6 | 0.306 | 11.2 | 0.416 |
+    /// | 1024 | 0 (seeds 0, 1) | 1.26 / 1.30 | 0.265 / 0.259 | 12.3 / 11.4 | 0.401 / 0.397 |
+    /// | **1024** | **0.005** | **1.39** | **0.291** | **11.9** | **0.406** |
+    /// | 2 × 512 (separate) | 0 | 1.15 | 0.281 | 11.4 | 0.404 |
+    /// | none (a plain autoencoder) | 0 | 0.39 | 0.092 | 10.8 | 0.358 |
+    ///
+    /// L⁺ pulls the face and body codes of a position together; at λ 0.05 it erases what only
+    /// one stream carries (the ceiling as bad as with λ 0 and 128 codes, where quantisation
+    /// alone loses it and single runs swing between 1.6 and 22); 1024 codes make the ceiling
+    /// 17× better whatever λ (below 0.01) and the seed. λ 0.005 keeps the paper's term at a
+    /// weight that does not erase. A wider model (128 channels, 2 residual blocks) or 6000
+    /// steps did not help the old preset (validation loss 0.103 / 0.112 against 0.089).
     pub fn tiny() -> Self {
         Self {
             face_dim: 51,
@@ -172,14 +193,14 @@ impl VqVaeConfig {
             channels: 64,
             downsample: 2,
             res_blocks: 1,
-            codebook_size: 128,
+            codebook_size: 1024,
             code_dim: 32,
             n_pos: 64,
             n_neg: 64,
             restart_after: 20,
             rec_loss: RecLoss::SmoothL1 { beta: 1.0 },
-            lambda_pos: 0.05,
-            lambda_neg: 0.05,
+            lambda_pos: 0.005,
+            lambda_neg: 0.005,
             ..Self::paper()
         }
     }

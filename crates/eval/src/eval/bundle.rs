@@ -1,7 +1,9 @@
 //! A model bundle as the evaluation sees it: its generator as a [`System`] and the ablation
 //! label of its configuration (paper table 3). Its FGD encoder is [`crate::fgd_encoder`]'s.
 
+use std::cell::RefCell;
 use std::collections::HashMap;
+use std::rc::Rc;
 
 use unigesture_audio::Waveform;
 use unigesture_generate::{GenerateOptions, Generator};
@@ -48,20 +50,39 @@ impl<F: FnMut(&EvalTake, u64) -> Result<Motion, EvalError>> System for FnSystem<
 }
 
 /// A trained bundle's [`Generator`] as a system: each take is generated from its audio with
-/// the style of its speaker and the seed given.
+/// the style of its speaker and the seed given. Several rows of one bundle share its
+/// generator (loaded once).
 pub struct GeneratorSystem {
-    pub generator: Generator,
+    pub generator: Rc<Generator>,
     /// Everything but `style` and `seed`, which come from the take and the evaluation.
     pub options: GenerateOptions,
     pub label: String,
+    /// Shared with the "− VQVAE" row of the same sampler ([`GeneratorSystem::ablation_of`]):
+    /// a fused row leaves there the B̂, F̂ of each generation, the ablation row takes them
+    /// instead of sampling the diffusion again with the same noise.
+    unfused: Option<UnfusedCache>,
 }
+
+/// Take name and seed → the motion before the fusion (B̂, F̂) of a fused row's generation.
+type UnfusedCache = Rc<RefCell<HashMap<(String, u64), Motion>>>;
 
 impl GeneratorSystem {
     /// Label from the bundle's configuration ([`ablation_label`], `options.fusion = false` is
     /// the "- VQVAE" row).
-    pub fn new(generator: Generator, options: GenerateOptions) -> GeneratorSystem {
+    pub fn new(generator: Rc<Generator>, options: GenerateOptions) -> GeneratorSystem {
         let label = ablation_label(generator.bundle(), !options.fusion);
-        GeneratorSystem { generator, options, label }
+        GeneratorSystem { generator, options, label, unfused: None }
+    }
+
+    /// This (fused) row's "− VQVAE" ablation: the same generator and options without the
+    /// fusion, scored on this row's own B̂, F̂ when this row has generated the take and seed
+    /// before (as [`super::evaluate`] runs the rows in order), else generated anew (the same
+    /// motion: the sampler is deterministic for a seed).
+    pub fn ablation_of(&mut self) -> GeneratorSystem {
+        let cache = self.unfused.get_or_insert_with(Default::default).clone();
+        let mut a = GeneratorSystem::new(self.generator.clone(), GenerateOptions { fusion: false, ..self.options.clone() });
+        a.unfused = Some(cache);
+        a
     }
 }
 
@@ -70,16 +91,26 @@ impl System for GeneratorSystem {
         self.label.clone()
     }
     fn generate(&mut self, take: &EvalTake, seed: u64) -> Result<Motion, EvalError> {
+        let key = (take.name.clone(), seed);
+        if !self.options.fusion {
+            if let Some(m) = self.unfused.as_ref().and_then(|c| c.borrow_mut().remove(&key)) {
+                return Ok(m);
+            }
+        }
         let err = |message: String| EvalError::System { system: self.label.clone(), take: take.name.clone(), message };
-        let key = format!("{}_{}", take.take.id.speaker, take.take.id.name);
-        let style = style_index(self.generator.styles(), &key)
-            .ok_or_else(|| err(format!("speaker {key} is not in the bundle's style table ({})", self.generator.styles().join(", "))))?;
-        let opts = GenerateOptions { style, seed, ..self.options.clone() };
+        let id = format!("{}_{}", take.take.id.speaker, take.take.id.name);
+        let style = style_index(self.generator.styles(), &id)
+            .ok_or_else(|| err(format!("speaker {id} is not in the bundle's style table ({})", self.generator.styles().join(", "))))?;
+        let keep_unfused = self.options.fusion && self.unfused.is_some();
+        let opts = GenerateOptions { style, seed, keep_unfused, ..self.options.clone() };
         let g = self.generator.generate(&take.take.audio, &opts).map_err(|source| EvalError::SystemFailed {
             system: self.label.clone(),
             take: take.name.clone(),
             source: Box::new(source),
         })?;
+        if let (Some(cache), Some((body, face))) = (&self.unfused, g.unfused) {
+            cache.borrow_mut().insert(key, Motion { body, face });
+        }
         Ok(Motion { body: g.body, face: g.face })
     }
 }

@@ -3,6 +3,7 @@
 //! model and baseline, write the report.
 
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 use std::time::Instant;
 
 use burn::prelude::*;
@@ -10,7 +11,7 @@ use serde_json::json;
 use unigesture_data::{Split, SplitScheme};
 use unigesture_generate::{sampler_name, GenerateOptions, Generator, Sampler};
 
-use super::bundle::{GeneratorSystem, SwappedAudio};
+use super::bundle::{FnSystem, GeneratorSystem, SwappedAudio};
 use super::report::{write_report, Report};
 use super::{baseline_description, evaluate, load_split, BaselineEntry, EvalError, EvalSet, ModelEntry, RunOptions};
 use crate::fgd_encoder::FgdEncoder;
@@ -117,33 +118,28 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     progress(Progress::Loaded { takes: takes.len(), skipped: skipped.len(), pca_takes: pca_fit.len() });
     let set = EvalSet::new(takes, &pca_fit, fgd)?;
 
+    // Rows: per bundle and sampler the fused model, then (with `ablate_vqvae`) its "- VQVAE"
+    // row, scored on the same generation's B̂, F̂ (GeneratorSystem::ablation_of); the same
+    // again with each take's audio replaced (`audio_swapped`) after all of them. One generator
+    // per bundle serves all its rows.
     let mut models = Vec::new();
+    let mut ceilings = Vec::new();
     let several = cfg.samplers.len() > 1;
     for (dir, g) in generators {
-        let variants: Vec<(Sampler, bool)> =
-            cfg.samplers.iter().flat_map(|&s| if cfg.ablate_vqvae { vec![(s, true), (s, false)] } else { vec![(s, true)] }).collect();
-        let mut g = Some(g);
-        for (k, &(sampler, fusion)) in variants.iter().enumerate() {
-            let gen = if k + 1 == variants.len() {
-                g.take().expect("generator")
-            } else {
-                Generator::load_on(&dir, &cfg.device).map_err(|e| bundle_err(&dir, &e))?
-            };
-            let options = GenerateOptions { sampler, guidance: cfg.guidance, fusion, ..GenerateOptions::default() };
-            let mut sys = GeneratorSystem::new(gen, options);
-            if several {
-                sys.label = format!("{} · {}", sys.label, sampler_name(&sampler));
+        let g = Rc::new(g);
+        for &sampler in &cfg.samplers {
+            let options = GenerateOptions { sampler, guidance: cfg.guidance, ..GenerateOptions::default() };
+            let mut fused = GeneratorSystem::new(g.clone(), options);
+            let ablated = cfg.ablate_vqvae.then(|| fused.ablation_of());
+            for mut sys in std::iter::once(fused).chain(ablated) {
+                if several {
+                    sys.label = format!("{} · {}", sys.label, sampler_name(&sampler));
+                }
+                models.push((sys, dir.clone()));
             }
-            let description = format!(
-                "bundle `{}`, {}, guidance {}, {} seed(s) from {}{}",
-                dir.display(),
-                sampler_name(&sampler),
-                cfg.guidance,
-                cfg.seeds,
-                cfg.seed,
-                if fusion { "" } else { ", without the VQ-VAE fusion" }
-            );
-            models.push((sys, description, dir.clone()));
+        }
+        if cfg.ablate_vqvae {
+            ceilings.push((g, dir));
         }
     }
     // Two bundles with the same configuration get the same label: number them.
@@ -154,22 +150,67 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             m.0.label = format!("{} #{n}", labels[i]);
         }
     }
-    let mut entries = Vec::new();
-    let mut swapped = Vec::new();
-    for (sys, description, dir) in models {
-        if cfg.audio_swapped {
-            let gen = Generator::load_on(&dir, &cfg.device).map_err(|e| bundle_err(&dir, &e))?;
-            let inner = GeneratorSystem { generator: gen, options: sys.options.clone(), label: sys.label.clone() };
+    let description = |dir: &Path, sys: &GeneratorSystem| {
+        format!(
+            "bundle `{}`, {}, guidance {}, {} seed(s) from {}{}",
+            dir.display(),
+            sampler_name(&sys.options.sampler),
+            cfg.guidance,
+            cfg.seeds,
+            cfg.seed,
+            if sys.options.fusion { "" } else { ", without the VQ-VAE fusion (B̂, F̂ of the fused row's generation)" }
+        )
+    };
+    let mut swapped: Vec<ModelEntry> = Vec::new();
+    if cfg.audio_swapped {
+        // The same rows again, each fused row with its own ablation twin.
+        let mut twin: Option<GeneratorSystem> = None;
+        for (sys, dir) in &models {
+            let mut s = match (sys.options.fusion, twin.take()) {
+                (false, Some(t)) => t,
+                _ => GeneratorSystem::new(sys.generator.clone(), sys.options.clone()),
+            };
+            s.label = sys.label.clone();
+            if sys.options.fusion && cfg.ablate_vqvae {
+                twin = Some(s.ablation_of());
+            }
             swapped.push(ModelEntry {
-                system: Box::new(SwappedAudio::new(inner, &set.takes)),
                 description: format!(
-                    "{description}; each take generated from the next take of its speaker's audio (audio-sensitivity check)"
+                    "{}; each take generated from the next take of its speaker's audio (audio-sensitivity check)",
+                    description(dir, sys)
                 ),
+                system: Box::new(SwappedAudio::new(s, &set.takes)),
             });
         }
-        entries.push(ModelEntry { system: Box::new(sys), description });
     }
-    let models: Vec<ModelEntry> = entries.into_iter().chain(swapped).collect();
+    let entries: Vec<ModelEntry> =
+        models.into_iter().map(|(sys, dir)| ModelEntry { description: description(&dir, &sys), system: Box::new(sys) }).collect();
+    // With the ablation: the ground truth through each bundle's VQ-VAE alone, the fused rows'
+    // ceiling (what the fusion's reconstruction loses on motion it was trained to reconstruct).
+    let n_ceilings = ceilings.len();
+    let ceilings = ceilings.into_iter().enumerate().map(|(i, (g, dir))| {
+        let label = if n_ceilings > 1 { format!("GT through the VQ-VAE #{}", i + 1) } else { "GT through the VQ-VAE".to_string() };
+        let name = label.clone();
+        let system = FnSystem {
+            label,
+            f: move |t: &super::EvalTake, _seed: u64| {
+                let (body, face) = g.fuse_motion(&t.take.body, &t.take.face).map_err(|e| EvalError::SystemFailed {
+                    system: name.clone(),
+                    take: t.name.clone(),
+                    source: Box::new(e),
+                })?;
+                Ok(super::Motion { body, face })
+            },
+        };
+        ModelEntry {
+            description: format!(
+                "the ground truth's body and face through the VQ-VAE of bundle `{}` alone (no generation): the fused rows' ceiling",
+                dir.display()
+            ),
+            system: Box::new(system),
+        }
+    });
+    let models: Vec<ModelEntry> = entries.into_iter().chain(ceilings).chain(swapped).collect();
     let (baselines, notes) = set.baselines(cfg.seed);
     let baselines =
         baselines.into_iter().map(|(b, comparison)| BaselineEntry { comparison, description: baseline_description(b).into() }).collect();
