@@ -49,7 +49,9 @@ const E2E_FEW_STEP_RATIO: f64 = 1.6;
 const E2E_FACE_VS_MEAN: f64 = 0.9;
 /// Fused velocity CCA above the audio-replaced run's by at least this.
 const E2E_SYNC_MARGIN: f64 = 0.2;
-const VQ_STEPS: u64 = 1500;
+/// VQ-VAE steps (1500 before: the ceiling FGD 8.6 instead of 14.3, the fused row FGD 21.3 /
+/// face L2 0.162 instead of 24.9 / 0.179; about 30 s more in the test profile).
+const VQ_STEPS: u64 = 1000;
 
 #[test]
 fn e2e_trained_model_beats_the_baselines() {
@@ -167,15 +169,18 @@ fn e2e_trained_model_beats_the_baselines() {
     let (oracle, _) = common::oracle_and_gt_rows(&set);
     common::assert_ceiling(&oracle, row(&report.systems, "GT vs GT"), true);
 
-    // Measured on 2026-12-18 (release profile, 2 cores shared with other work; the whole test
-    // 200 s, of which face 11 s, body 41 s, VQ-VAE ~80 s, distillation 36 s, eval 36 s). Evaluated on corpus seed 12 (voices
-    // training never heard). Columns: FGD, PCA-8 velocity CCA global (metrics::cca docs), LVD,
+    // Measured on 2026-12-18 (the test profile, 2 cores: the whole test 275 s, of which face
+    // 18 s, body 54 s, VQ-VAE 60 s, distillation 51 s, eval 84 s; the VQ-VAE is the tiny preset
+    // of 1024 codes and λ 0.005, VqVaeConfig::tiny; with the old preset, 128 codes and λ 0.05,
+    // the fused row was FGD 22.4, CCA 0.588, LVD 0.184, L2 0.243). Evaluated on corpus seed 12
+    // (voices training never heard). Columns: FGD, PCA-8 velocity CCA global (metrics::cca docs), LVD,
     // face L2, BC (filtered) and BC (plain BEAT form), jerk (GT 6044):
     //
     //   row                                   FGD    PCA8v  LVD    L2     BC     BCraw  jerk
-    //   UnifiedGesture-F (fused)              22.4   0.588  0.184  0.243  0.192  0.842   6817
+    //   UnifiedGesture-F (fused)              24.9   0.569  0.104  0.179  0.217  0.835   7413
     //   - VQVAE (F̂, B̂ direct)                25.7   0.332  0.086  0.132  0.217  0.823  10492
-    //   fused, audio of another take          22.4   0.092  0.296  0.379  0.236  0.820   6817
+    //   GT through the VQ-VAE (its ceiling)   14.3   0.975  0.081  0.104  0.172  0.806   9103
+    //   fused, audio of another take          24.9   0.114  0.329  0.409  0.243  0.826   7413
     //   - VQVAE, audio of another take        25.7   0.133  0.337  0.433  0.225  0.810  10492
     //   mean pose / mean face                221.0   –      0.270  0.348  0.000  0.000      0
     //   other take (out of sync)               0.0   0.277  0.349  0.457  0.185  0.777   6044
@@ -187,11 +192,11 @@ fn e2e_trained_model_beats_the_baselines() {
     // on the training seed's own voices it had reached 0.29× / 0.41×).
     //
     // Untrained (UNIGESTURE_E2E_UNTRAINED=1: face, body and VQ-VAE 1 step each, FGD encoder
-    // trained as above, distillation 1 step), the same run otherwise; 14 of the 18 checks below
+    // trained as above, distillation 1 step), the same run otherwise; 16 of the 20 checks below
     // fail (all but the plain BC and the jerk bound, which guard against jitter, and the two
     // few-step bounds, which compare the student with its own teacher):
     //
-    //   UnifiedGesture-F (fused)             222.2   0.131  0.271  0.347  0.000  0.835     27
+    //   UnifiedGesture-F (fused)             222.3   0.096  0.271  0.347  0.000  0.843      9
     //   - VQVAE (F̂, B̂ direct)               109.8   0.242  0.309  0.389  0.316  0.821  10857
     //
     // What the table shows, and why the checks are these:
@@ -224,19 +229,38 @@ fn e2e_trained_model_beats_the_baselines() {
     let (vcca_f, vcca_o) = (v(full.cca_pca_vel_global, "fused velocity CCA"), v(other.cca_pca_vel_global, "other velocity CCA"));
     check(
         l2_f < 0.65 * l2_o,
-        format!("fused face L2 {l2_f:.4} not well below out-of-sync {l2_o:.4} ({:.2}×; measured 0.53×)", ratio(l2_f, l2_o)),
+        format!("fused face L2 {l2_f:.4} not well below out-of-sync {l2_o:.4} ({:.2}×; measured 0.39×)", ratio(l2_f, l2_o)),
     );
     check(
         lvd_f < 0.65 * lvd_o,
-        format!("fused LVD {lvd_f:.4} not well below out-of-sync {lvd_o:.4} ({:.2}×; measured 0.53×)", ratio(lvd_f, lvd_o)),
+        format!("fused LVD {lvd_f:.4} not well below out-of-sync {lvd_o:.4} ({:.2}×; measured 0.30×)", ratio(lvd_f, lvd_o)),
     );
     check(
         fgd_f < 0.3 * fgd_mean,
-        format!("fused FGD {fgd_f:.2} not well below the mean pose {fgd_mean:.2} ({:.2}×; measured 0.10×)", ratio(fgd_f, fgd_mean)),
+        format!("fused FGD {fgd_f:.2} not well below the mean pose {fgd_mean:.2} ({:.2}×; measured 0.11×)", ratio(fgd_f, fgd_mean)),
     );
     check(
         vcca_f > vcca_o + 0.1,
-        format!("fused PCA-8 velocity CCA {vcca_f:.3} not above out-of-sync {vcca_o:.3} + 0.1 (measured 0.588 vs 0.277)"),
+        format!("fused PCA-8 velocity CCA {vcca_f:.3} not above out-of-sync {vcca_o:.3} + 0.1 (measured 0.569 vs 0.277)"),
+    );
+    // the fusion's ceiling: the ground truth through the VQ-VAE alone reconstructs the motion
+    // (the VQ-VAE of 128 codes and λ 0.05 did not: on the demo corpus its ceiling was FGD 0.18×
+    // the mean pose's and face L2 0.64× the mean face's, as bad as the generated face)
+    let ceil = &row(&report.systems, "GT through the VQ-VAE").summary;
+    let (fgd_c, l2_c, l2_mean) = (v(ceil.fgd, "ceiling FGD"), v(ceil.face_l2, "ceiling L2"), v(mean.face_l2, "mean-face L2"));
+    check(
+        fgd_c < 0.15 * fgd_mean,
+        format!(
+            "the VQ-VAE's ceiling FGD {fgd_c:.2} not below 0.15× the mean pose's {fgd_mean:.2} ({:.3}×; measured 0.065×)",
+            ratio(fgd_c, fgd_mean)
+        ),
+    );
+    check(
+        l2_c < 0.5 * l2_mean,
+        format!(
+            "the VQ-VAE's ceiling face L2 {l2_c:.4} not below 0.5× the mean face's {l2_mean:.4} ({:.2}×; measured 0.30×)",
+            ratio(l2_c, l2_mean)
+        ),
     );
     // the networks' own outputs (the "- VQVAE" row: face generator F̂, body diffusion B̂)
     let (l2, lvd) = (v(m.face_l2, "L2"), v(m.lvd, "LVD"));
@@ -256,7 +280,7 @@ fn e2e_trained_model_beats_the_baselines() {
     // audio replaced by another take's must lose its sync.
     let sw = &row(&report.systems, "UnifiedGesture-F · ddim-10 (audio of another take)").summary;
     let sw_m = &row(&report.systems, "- VQVAE · ddim-10 (audio of another take)").summary;
-    let (l2_mean, lvd_mean) = (v(mean.face_l2, "mean-face L2"), v(mean.lvd, "mean-face LVD"));
+    let lvd_mean = v(mean.lvd, "mean-face LVD");
     check(
         l2 < E2E_FACE_VS_MEAN * l2_mean,
         format!("face L2 {l2:.4} not below {E2E_FACE_VS_MEAN}× the mean face's {l2_mean:.4} ({:.2}×; measured 0.38×)", ratio(l2, l2_mean)),
@@ -267,13 +291,13 @@ fn e2e_trained_model_beats_the_baselines() {
     );
     check(
         l2_f < 0.85 * l2_mean,
-        format!("fused face L2 {l2_f:.4} not below 0.85× the mean face's {l2_mean:.4} ({:.2}×; measured 0.70×)", ratio(l2_f, l2_mean)),
+        format!("fused face L2 {l2_f:.4} not below 0.85× the mean face's {l2_mean:.4} ({:.2}×; measured 0.51×)", ratio(l2_f, l2_mean)),
     );
     let (vcca_sw, l2_sw) = (v(sw.cca_pca_vel_global, "swapped velocity CCA"), v(sw_m.face_l2, "swapped L2"));
     let (vcca_m, vcca_sw_m) = (v(m.cca_pca_vel_global, "velocity CCA"), v(sw_m.cca_pca_vel_global, "swapped velocity CCA"));
     check(
         vcca_f > vcca_sw + E2E_SYNC_MARGIN,
-        format!("fused PCA-8 velocity CCA {vcca_f:.3} not above the audio-replaced run's {vcca_sw:.3} + {E2E_SYNC_MARGIN} (measured 0.588 vs 0.092)"),
+        format!("fused PCA-8 velocity CCA {vcca_f:.3} not above the audio-replaced run's {vcca_sw:.3} + {E2E_SYNC_MARGIN} (measured 0.569 vs 0.114)"),
     );
     check(
         vcca_m > vcca_sw_m + 0.15,
@@ -294,7 +318,7 @@ fn e2e_trained_model_beats_the_baselines() {
     check(
         fgd_few < E2E_FEW_STEP_RATIO * fgd_f,
         format!(
-            "distilled fused FGD {fgd_few:.2} not within {E2E_FEW_STEP_RATIO}× DDIM-10's {fgd_f:.2} ({:.2}×; measured 1.34×)",
+            "distilled fused FGD {fgd_few:.2} not within {E2E_FEW_STEP_RATIO}× DDIM-10's {fgd_f:.2} ({:.2}×; measured 1.20×)",
             ratio(fgd_few, fgd_f)
         ),
     );
@@ -306,14 +330,14 @@ fn e2e_trained_model_beats_the_baselines() {
         ),
     );
     // Not asserted: the student below the teacher's own DDIM-2. With this test's budget (a
-    // 2000-step teacher, 600 distillation steps) it is not (measured: distilled FGD 30.0 fused /
-    // 36.5 diffusion, DDIM-2 25.6 / 24.4, DDIM-10 22.4 / 25.7); the demo bundle's student is
+    // 2000-step teacher, 600 distillation steps) it is not (measured: distilled FGD 29.8 fused /
+    // 36.5 diffusion, DDIM-2 28.4 / 24.4, DDIM-10 24.9 / 25.7); the demo bundle's student is
     // (crates/train distill docs).
     eprintln!("DDIM-2 FGD fused {fgd_two:.2}, no fusion {fgd_two_m:.2}");
     let vcca_few = v(few.cca_pca_vel_global, "distilled velocity CCA");
     check(
         vcca_few > vcca_sw + E2E_SYNC_MARGIN,
-        format!("distilled fused velocity CCA {vcca_few:.3} not above the audio-replaced run's {vcca_sw:.3} + {E2E_SYNC_MARGIN} (measured 0.599)"),
+        format!("distilled fused velocity CCA {vcca_few:.3} not above the audio-replaced run's {vcca_sw:.3} + {E2E_SYNC_MARGIN} (measured 0.583)"),
     );
     for (ok, msg) in &checks {
         eprintln!("{} {msg}", if *ok { "ok  " } else { "FAIL" });

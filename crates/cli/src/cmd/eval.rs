@@ -46,7 +46,9 @@ pub struct Args {
     /// Guidance scale γ of eq. 5 (1 = reference).
     #[arg(long, default_value_t = 1.0)]
     pub guidance: f64,
-    /// Also evaluate each model without the VQ-VAE fusion (the "- VQVAE" ablation rows).
+    /// Also evaluate each model without the VQ-VAE fusion (the "- VQVAE" ablation rows, scored on
+    /// the fused rows' own diffusion and face outputs), and the ground truth through each
+    /// bundle's VQ-VAE alone (the row "GT through the VQ-VAE": the fusion's ceiling).
     #[arg(long)]
     pub ablate_vqvae: bool,
     /// Also evaluate every model row with each take's audio replaced by the next take of its

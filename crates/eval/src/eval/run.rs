@@ -32,7 +32,8 @@ pub struct EvalConfig {
     /// Seeds per take (`seed, seed + 1, …`).
     pub seeds: usize,
     pub seed: u64,
-    /// Also evaluate every model without the VQ-VAE fusion (the "- VQVAE" rows).
+    /// Also evaluate every model without the VQ-VAE fusion (the "- VQVAE" rows, on the fused
+    /// rows' own B̂, F̂) and the ground truth through each bundle's VQ-VAE (its ceiling).
     pub ablate_vqvae: bool,
     /// Also evaluate every model row with each take's audio replaced by another take's
     /// ([`SwappedAudio`]: the audio-sensitivity check).
