@@ -410,12 +410,20 @@ impl Generator {
 
     /// The VQ-VAE fusion alone on given motion (e.g. the ground truth: the fusion's ceiling,
     /// what its reconstruction loses): normalised with the bundle's statistics, fused,
-    /// denormalised (the face clamped to 0..1), as in [`Self::generate`]'s step 4. `face` must
-    /// have the bundle's 51 channels and `body` its joints, both `frames` long.
+    /// denormalised (the face clamped to 0..1), as in [`Self::generate`]'s step 4. `face` is
+    /// taken in the bundle's channel order (by name; a missing shape is 0), `body` must have the
+    /// bundle's joints, both `frames` long.
     pub fn fuse_motion(&self, body: &BodyMotion, face: &FaceAnim) -> Result<(BodyMotion, FaceAnim)> {
         let b = &self.bundle;
         let (bd, fd) = (b.body_config.pose_dim, b.face_config.out_dim);
         let frames = body.frames();
+        let reordered;
+        let face = if face.names == b.meta.face_names {
+            face
+        } else {
+            reordered = face.with_names(&b.meta.face_names.iter().map(String::as_str).collect::<Vec<_>>());
+            &reordered
+        };
         let mut body_v = body.to_features();
         if body_v.len() != frames * bd || face.frames != frames || face.weights.len() != frames * fd {
             return Err(GenerateError::Option(format!(
