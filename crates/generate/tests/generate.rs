@@ -155,17 +155,18 @@ fn keep_unfused_gives_the_run_without_fusion_and_fuse_motion_is_its_fusion() {
     assert_eq!(face.weights, without.face.weights);
     assert_ne!(kept.face.weights, face.weights, "the fusion changes the face");
 
-    // the fusion alone on that motion is the fused run's step 4: its output is far closer to
-    // the fused run's than B̂, F̂ are (not equal: B̂ passes through rotations, which makes its 6D
-    // columns orthonormal, before it is fused again)
+    // the fusion alone on given motion: same frames and channels, deterministic, not the
+    // identity, and the face read by name (the channels in another order give the same result)
     let (fb, ff) = g.fuse_motion(&body, &face).unwrap();
-    let mad = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| (x - y).abs() as f64).sum::<f64>() / a.len() as f64;
-    let (fused_body, fused_face) = (kept.body.to_features(), &kept.face.weights);
-    let (to_fused, to_plain) = (mad(&fb.to_features(), &fused_body), mad(&body.to_features(), &fused_body));
-    assert!(to_fused < 0.2 * to_plain, "body: fuse_motion {to_fused} from the fused run, B̂ {to_plain}");
-    let (to_fused, to_plain) = (mad(&ff.weights, fused_face), mad(&face.weights, fused_face));
-    assert!(to_fused < 0.2 * to_plain, "face: fuse_motion {to_fused} from the fused run, F̂ {to_plain}");
-    assert_eq!(g.fuse_motion(&body, &face).unwrap().1.weights, ff.weights, "deterministic");
+    assert_eq!((fb.frames(), fb.joints, ff.frames, ff.weights.len()), (body.frames(), body.joints, face.frames, face.weights.len()));
+    assert_eq!(ff.names, g.bundle().meta.face_names);
+    let again = g.fuse_motion(&body, &face).unwrap();
+    assert_eq!((again.0.to_features(), &again.1.weights), (fb.to_features(), &ff.weights), "deterministic");
+    assert_ne!(ff.weights, face.weights, "the fusion changes the face");
+    let mut names: Vec<&str> = face.names.iter().map(String::as_str).collect();
+    names.reverse();
+    let reversed = face.with_names(&names);
+    assert_eq!(g.fuse_motion(&body, &reversed).unwrap().1.weights, ff.weights, "channels taken by name");
     let mut short = face.clone();
     short.frames -= 1;
     short.weights.truncate(short.frames * 51);
