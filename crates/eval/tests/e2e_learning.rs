@@ -202,10 +202,10 @@ fn e2e_trained_model_beats_the_baselines() {
     // What the table shows, and why the checks are these:
     // - Face: on voices it never heard, the networks' face is 0.38× the mean face's L2 (LVD 0.32×)
     //   and 0.30× the audio-replaced run's: it follows the speech, not the voice; the fused face
-    //   0.70× the mean face's.
+    //   0.51× the mean face's (0.70× with the old VQ-VAE preset).
     // - CCA: PCA-8 positions correlate by chance (slow sway, breathing and weight shifts); on
-    //   velocities the out-of-sync take drops to 0.28; the fused body reaches 0.59 and falls to
-    //   0.09 with another take's audio; the diffusion's own body 0.33, 0.13 with another's.
+    //   velocities the out-of-sync take drops to 0.28; the fused body reaches 0.57 and falls to
+    //   0.11 with another take's audio; the diffusion's own body 0.33, 0.13 with another's.
     // - BC: not asserted above out-of-sync in the filtered form. In this corpus (the synth's
     //   default, reactive gesture timing) the ground truth itself scores about as the out-of-sync
     //   take: the strokes peak 0.25 s after a stressed vowel starts, and the speed minima fall at
