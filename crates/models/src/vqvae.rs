@@ -182,10 +182,13 @@ impl VqVaeConfig {
     ///
     /// L⁺ pulls the face and body codes of a position together; at λ 0.05 it erases what only
     /// one stream carries (the ceiling as bad as with λ 0 and 128 codes, where quantisation
-    /// alone loses it and single runs swing between 1.6 and 22); 1024 codes make the ceiling
-    /// 17× better whatever λ (below 0.01) and the seed. λ 0.005 keeps the paper's term at a
-    /// weight that does not erase. A wider model (128 channels, 2 residual blocks) or 6000
-    /// steps did not help the old preset (validation loss 0.103 / 0.112 against 0.089).
+    /// alone loses it and single runs swing between 1.6 and 22); with 1024 codes the ceiling is
+    /// 17× better at λ 0 (two seeds) and at 0.005. λ 0.005 keeps the paper's term at a weight
+    /// that does not erase. A wider model (128 channels, 2 residual blocks) or 6000 steps did not
+    /// help the old preset (validation loss 0.103 / 0.112 against 0.089). Earlier (the e2e
+    /// corpus, 128 codes, 1500-2000 steps) λ 0.5 / 0.05 / 0 gave the fused face L2 0.297 /
+    /// 0.271 / 0.185 (out of sync 0.493) and the PCA-8 velocity CCA 0.50 / 0.64 / 0.42 (out of
+    /// sync 0.43): some pull helped the body's timing there; not re-measured at 1024 codes.
     pub fn tiny() -> Self {
         Self {
             face_dim: 51,
