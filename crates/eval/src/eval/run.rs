@@ -2,6 +2,7 @@
 //! end-to-end test take the same path: load the bundles and the split, generate, score every
 //! model and baseline, write the report.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::time::Instant;
@@ -128,15 +129,22 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     let several = cfg.samplers.len() > 1;
     for (dir, g) in generators {
         let g = Rc::new(g);
+        // The fused row and (with the ablation) its "- VQVAE" twin of one sampler.
+        let rows = |options: &GenerateOptions| {
+            let mut fused = GeneratorSystem::new(g.clone(), options.clone());
+            let ablated = cfg.ablate_vqvae.then(|| fused.ablation_of());
+            std::iter::once(fused).chain(ablated).collect::<Vec<_>>()
+        };
         for &sampler in &cfg.samplers {
             let options = GenerateOptions { sampler, guidance: cfg.guidance, ..GenerateOptions::default() };
-            let mut fused = GeneratorSystem::new(g.clone(), options);
-            let ablated = cfg.ablate_vqvae.then(|| fused.ablation_of());
-            for mut sys in std::iter::once(fused).chain(ablated) {
+            let swapped: Vec<Option<GeneratorSystem>> =
+                if cfg.audio_swapped { rows(&options).into_iter().map(Some).collect() } else { Vec::new() };
+            let mut swapped = swapped.into_iter();
+            for mut sys in rows(&options) {
                 if several {
                     sys.label = format!("{} · {}", sys.label, sampler_name(&sampler));
                 }
-                models.push((sys, dir.clone()));
+                models.push((sys, swapped.next().flatten(), dir.clone()));
             }
         }
         if cfg.ablate_vqvae {
@@ -162,19 +170,11 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             if sys.options.fusion { "" } else { ", without the VQ-VAE fusion (B̂, F̂ of the fused row's generation)" }
         )
     };
+    // With `audio_swapped`: the same rows again (their own fused/ablation pairs), after all rows.
     let mut swapped: Vec<ModelEntry> = Vec::new();
-    if cfg.audio_swapped {
-        // The same rows again, each fused row with its own ablation twin.
-        let mut twin: Option<GeneratorSystem> = None;
-        for (sys, dir) in &models {
-            let mut s = match (sys.options.fusion, twin.take()) {
-                (false, Some(t)) => t,
-                _ => GeneratorSystem::new(sys.generator.clone(), sys.options.clone()),
-            };
+    for (sys, sw, dir) in &mut models {
+        if let Some(mut s) = sw.take() {
             s.label = sys.label.clone();
-            if sys.options.fusion && cfg.ablate_vqvae {
-                twin = Some(s.ablation_of());
-            }
             swapped.push(ModelEntry {
                 description: format!(
                     "{}; each take generated from the next take of its speaker's audio (audio-sensitivity check)",
@@ -185,22 +185,29 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
         }
     }
     let entries: Vec<ModelEntry> =
-        models.into_iter().map(|(sys, dir)| ModelEntry { description: description(&dir, &sys), system: Box::new(sys) }).collect();
+        models.into_iter().map(|(sys, _, dir)| ModelEntry { description: description(&dir, &sys), system: Box::new(sys) }).collect();
     // With the ablation: the ground truth through each bundle's VQ-VAE alone, the fused rows'
     // ceiling (what the fusion's reconstruction loses on motion it was trained to reconstruct).
     let n_ceilings = ceilings.len();
     let ceilings = ceilings.into_iter().enumerate().map(|(i, (g, dir))| {
         let label = if n_ceilings > 1 { format!("GT through the VQ-VAE #{}", i + 1) } else { "GT through the VQ-VAE".to_string() };
         let name = label.clone();
+        // The ground truth does not depend on the seed: fused once per take.
+        let mut done: HashMap<String, super::Motion> = HashMap::new();
         let system = FnSystem {
             label,
             f: move |t: &super::EvalTake, _seed: u64| {
+                if let Some(m) = done.get(&t.name) {
+                    return Ok(m.clone());
+                }
                 let (body, face) = g.fuse_motion(&t.take.body, &t.take.face).map_err(|e| EvalError::SystemFailed {
                     system: name.clone(),
                     take: t.name.clone(),
                     source: Box::new(e),
                 })?;
-                Ok(super::Motion { body, face })
+                let m = super::Motion { body, face };
+                done.insert(t.name.clone(), m.clone());
+                Ok(m)
             },
         };
         ModelEntry {

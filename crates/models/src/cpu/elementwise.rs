@@ -189,15 +189,12 @@ mod tests {
             ad.seed(seed);
             dropout(&layer, x.clone()).try_into_vec_as::<f32>().unwrap()
         };
-        let (y, same) = (0..5)
-            .map(|_| {
+        let y = (0..5)
+            .find_map(|_| {
                 let (a, b) = (masked(5), masked(5));
-                let same = a == b;
-                (a, same)
+                (a == b).then_some(a)
             })
-            .find(|(_, same)| *same)
-            .unwrap_or_else(|| (masked(5), false));
-        assert!(same, "the same device seed gave different dropout masks in 5 attempts");
+            .expect("the same device seed gave different dropout masks in 5 attempts");
         let kept = y.iter().filter(|&&v| v != 0.0).count() as f64 / y.len() as f64;
         // Binomial std at n = 2e5 is 6.7e-4; 4 sigma.
         assert!((kept - 0.9).abs() < 0.003, "keep rate {kept}");
