@@ -93,7 +93,11 @@ impl Sampler {
 
 /// Standard normal noise of `shape` from `rng` (Box–Muller on `rng`'s f64 stream).
 pub fn gaussian<const D: usize>(shape: [usize; D], rng: &mut ChaCha8Rng, device: &Device) -> Tensor<D> {
-    let n: usize = shape.iter().product();
+    Tensor::<D>::from_data(TensorData::new(gaussian_vec(shape.iter().product(), rng), shape), device)
+}
+
+/// `n` standard normal draws from `rng`, the stream [`gaussian`] uses.
+pub fn gaussian_vec(n: usize, rng: &mut ChaCha8Rng) -> Vec<f32> {
     let mut v = Vec::with_capacity(n + 1);
     while v.len() < n {
         let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
@@ -104,7 +108,7 @@ pub fn gaussian<const D: usize>(shape: [usize; D], rng: &mut ChaCha8Rng, device:
         v.push((r * a.sin()) as f32);
     }
     v.truncate(n);
-    Tensor::<D>::from_data(TensorData::new(v, shape), device)
+    v
 }
 
 /// Runs `scheduler` from `x_T` with `model` under `cond`. `rng = None`: noise-free mean path.

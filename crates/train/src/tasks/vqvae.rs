@@ -11,6 +11,15 @@
 //! std of the raw weight, [`face_own_unit_weights`]): the face is measured in blendshape units,
 //! its weights averaging 1 so the face/body balance is unchanged. Body channels weigh 1.
 //!
+//! Denoising (`data.input_noise_body`, `_face`; off in both presets): at generation the
+//! fusion reads the networks' B̂, F̂, not the ground truth it was trained on. With the option
+//! the training input is the ground truth plus noise, correlated over
+//! `data.input_noise_frames` frames ([`correlated_noise`]), and the target the clean ground
+//! truth, so the fusion learns to map motion near the data back onto it. Validation reads clean
+//! input (the reconstruction it reports stays the fusion's ceiling). The noise comes from the
+//! step's generator; with the option off nothing is drawn, so a run's random stream is the
+//! one it had before the option existed.
+//!
 //! Resume: the codebook monitor (dead-code timers, usage counts) and the restart count are the
 //! task's state, saved in every checkpoint (`Task::state`), so a resumed run restarts the same
 //! codes at the same steps as an uninterrupted one.
@@ -42,6 +51,23 @@ pub struct VqData {
     /// normalised units (module docs). `false`: every normalised channel weighs 1.
     #[serde(default)]
     pub face_in_own_units: bool,
+    /// Denoising (module docs): during training, Gaussian noise of this std (normalised units)
+    /// is added to the encoder's body input, while the target stays the clean ground truth.
+    /// 0 (the default): off, the paper's recipe.
+    #[serde(default)]
+    pub input_noise_body: f32,
+    /// The same for the face input.
+    #[serde(default)]
+    pub input_noise_face: f32,
+    /// Frames between the noise's knots: the noise is drawn every `input_noise_frames` frames
+    /// and linearly interpolated between them, so its errors last as long as a generated
+    /// motion's do. 1: white noise.
+    #[serde(default = "one")]
+    pub input_noise_frames: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,7 +85,14 @@ impl VqTrainConfig {
     pub fn paper() -> Self {
         Self {
             model: VqVaeConfig::paper(),
-            data: VqData { window: 64, stride: 8, face_in_own_units: true },
+            data: VqData {
+                window: 64,
+                stride: 8,
+                face_in_own_units: true,
+                input_noise_body: 0.0,
+                input_noise_face: 0.0,
+                input_noise_frames: 1,
+            },
             optim: OptimConfig::adam(1e-4, 0.5, 0.98),
             schedule: ScheduleConfig::constant(),
             train: LoopConfig { batch: 256, epochs: 200, max_steps: None, checkpoint_every: 1000, max_valid_batches: 20, seed: 0 },
@@ -69,7 +102,14 @@ impl VqTrainConfig {
     pub fn tiny() -> Self {
         Self {
             model: VqVaeConfig::tiny(),
-            data: VqData { window: 32, stride: 8, face_in_own_units: true },
+            data: VqData {
+                window: 32,
+                stride: 8,
+                face_in_own_units: true,
+                input_noise_body: 0.0,
+                input_noise_face: 0.0,
+                input_noise_frames: 1,
+            },
             optim: OptimConfig::adam(1e-3, 0.5, 0.98),
             schedule: ScheduleConfig::cosine(20, 0.1),
             train: LoopConfig { batch: 16, epochs: 20, max_steps: None, checkpoint_every: 200, max_valid_batches: 8, seed: 0 },
@@ -85,6 +125,14 @@ impl VqTrainConfig {
         fit_dim(&mut c.model.body_dim, info.dims.body, "model.body_dim", src)?;
         fit_dim(&mut c.model.face_dim, info.dims.face, "model.face_dim", src)?;
         c.model.validate().map_err(|e| TrainError::config_check(src.name(), e))?;
+        for (name, v) in [("body", c.data.input_noise_body), ("face", c.data.input_noise_face)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(TrainError::config(src.name(), format!("data.input_noise_{name} ({v}) must be finite and >= 0")));
+            }
+        }
+        if c.data.input_noise_frames == 0 {
+            return Err(TrainError::config(src.name(), "data.input_noise_frames must be at least 1 (1: white noise)"));
+        }
         if c.data.window == 0 || c.data.stride == 0 || c.data.window % c.model.downsample != 0 {
             return Err(TrainError::config(
                 src.name(),
@@ -162,6 +210,16 @@ impl Task for VqTask<'_> {
         let body = tensor3(b.body.clone(), [b.b, t, bd], device);
         let face = tensor3(b.face.clone(), [b.b, t, fd], device);
         let target = Tensor::cat(vec![body.clone(), face.clone()], 2);
+        let (d, k) = (&self.cfg.data, self.cfg.data.input_noise_frames);
+        let training = device.is_autodiff();
+        let body = match d.input_noise_body {
+            s if s > 0.0 && training => body + tensor3(correlated_noise(b.b, t, bd, k, s, rng), [b.b, t, bd], device),
+            _ => body,
+        };
+        let face = match d.input_noise_face {
+            s if s > 0.0 && training => face + tensor3(correlated_noise(b.b, t, fd, k, s, rng), [b.b, t, fd], device),
+            _ => face,
+        };
         let out = model.forward(face, body);
         let w = self.rec_weights.as_ref().map(|w| Tensor::<1>::from_floats(w.as_slice(), device));
         let loss = model.loss_weighted(&out, target, w.as_ref(), rng).total;
@@ -197,6 +255,22 @@ impl Task for VqTask<'_> {
     }
 }
 
+/// Noise `[b, t, d]` of std `std` at knots every `every` frames (frame 0, `every`, …, and one past
+/// the end), linearly interpolated between them: white for `every` = 1.
+pub fn correlated_noise(b: usize, t: usize, d: usize, every: usize, std: f32, rng: &mut ChaCha8Rng) -> Vec<f32> {
+    let knots = t.div_ceil(every) + 1;
+    let z = unigesture_models::diffusion::gaussian_vec(b * knots * d, rng);
+    let mut out = Vec::with_capacity(b * t * d);
+    for i in 0..b {
+        for f in 0..t {
+            let (k, a) = (f / every, (f % every) as f32 / every as f32);
+            let (lo, hi) = (&z[(i * knots + k) * d..][..d], &z[(i * knots + k + 1) * d..][..d]);
+            out.extend(lo.iter().zip(hi).map(|(l, h)| std * ((1.0 - a) * l + a * h)));
+        }
+    }
+    out
+}
+
 /// Train the VQ-VAE on `cache` into `opts.run_dir`; also writes `codebook.json`.
 pub fn train_vqvae(
     cache: &Path,
@@ -223,4 +297,80 @@ pub fn train_vqvae(
     });
     unigesture_io::write_atomic(&opts.run_dir.join("codebook.json"), &serde_json::to_vec_pretty(&usage).expect("json"))?;
     Ok((TrainReport::new(opts.run_dir.clone(), &out, task.train.len(), task.valid.len()), report))
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+
+    use super::*;
+
+    #[test]
+    fn correlated_noise_is_linear_between_knots_and_has_the_asked_std() {
+        let (b, t, d, every, std) = (3, 20, 5, 4, 0.5);
+        let n = correlated_noise(b, t, d, every, std, &mut ChaCha8Rng::seed_from_u64(1));
+        assert_eq!(n.len(), b * t * d);
+        let at = |i: usize, f: usize, c: usize| n[(i * t + f) * d + c];
+        for i in 0..b {
+            for c in 0..d {
+                // frames 0, 4, 8, … are knots; the frames between lie on the line through them
+                for k in 0..t / every - 1 {
+                    let (lo, hi) = (at(i, k * every, c), at(i, (k + 1) * every, c));
+                    for j in 1..every {
+                        let want = lo + (hi - lo) * j as f32 / every as f32;
+                        assert!((at(i, k * every + j, c) - want).abs() < 1e-5, "frame {} channel {c}", k * every + j);
+                    }
+                }
+            }
+        }
+        // white noise (every = 1): std as asked, mean 0, over 40000 draws
+        let w = correlated_noise(8, 1000, 5, 1, std, &mut ChaCha8Rng::seed_from_u64(2));
+        let mean = w.iter().map(|&x| x as f64).sum::<f64>() / w.len() as f64;
+        let sd = (w.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / w.len() as f64).sqrt();
+        assert!(mean.abs() < 0.01 && (sd - std as f64).abs() < 0.01, "mean {mean}, std {sd}");
+        // neighbouring frames: independent when white, correlated with knots 4 frames apart
+        let lag1 = |v: &[f32], t: usize| {
+            let (mut s, mut q) = (0.0f64, 0.0f64);
+            for f in 0..v.len() / 5 - 1 {
+                if (f + 1) % t != 0 {
+                    s += (v[f * 5] * v[(f + 1) * 5]) as f64;
+                    q += (v[f * 5] as f64).powi(2);
+                }
+            }
+            s / q
+        };
+        let c = correlated_noise(8, 1000, 5, 4, std, &mut ChaCha8Rng::seed_from_u64(3));
+        assert!(
+            lag1(&w, 1000).abs() < 0.05 && lag1(&c, 1000) > 0.7,
+            "lag-1 correlation {} white, {} every 4",
+            lag1(&w, 1000),
+            lag1(&c, 1000)
+        );
+        // the same generator state gives the same noise
+        assert_eq!(n, correlated_noise(b, t, d, every, std, &mut ChaCha8Rng::seed_from_u64(1)));
+    }
+
+    #[test]
+    fn a_negative_or_nan_input_noise_and_zero_noise_frames_are_refused_by_name() {
+        let dims = unigesture_models::bundle::Dims { body: 453, face: 51, audio: 84 };
+        let info = DataInfo { audio_features: "mel".into(), fps: 30.0, dims, styles: vec!["1_wayne".into()], face_names: vec![] };
+        for (body, face, frames) in [(-0.1, 0.0, 1), (0.0, f32::NAN, 1), (0.3, 0.3, 0)] {
+            let mut c = VqTrainConfig::tiny();
+            c.model.body_dim = 453;
+            (c.data.input_noise_body, c.data.input_noise_face, c.data.input_noise_frames) = (body, face, frames);
+            // TOML, which (unlike JSON) writes NaN
+            let tmp = tempfile::tempdir().unwrap();
+            let p = tmp.path().join("vq.toml");
+            std::fs::write(&p, toml::to_string(&c).unwrap()).unwrap();
+            let e = VqTrainConfig::resolve(&ConfigSource::File(p.clone()), &info).unwrap_err().to_string();
+            assert!(e.contains("data.input_noise") && e.contains("vq.toml"), "{body} {face} {frames}: {e}");
+        }
+        // the presets resolve with the option off, and a config without the fields reads as off
+        let c = VqTrainConfig::resolve(&ConfigSource::Tiny, &info).unwrap();
+        assert_eq!((c.data.input_noise_body, c.data.input_noise_face, c.data.input_noise_frames), (0.0, 0.0, 1));
+        let mut j = serde_json::to_value(VqTrainConfig::tiny()).unwrap();
+        j["data"].as_object_mut().unwrap().retain(|k, _| !k.starts_with("input_noise"));
+        let old: VqTrainConfig = serde_json::from_value(j).unwrap();
+        assert_eq!(old.data, VqTrainConfig::tiny().data);
+    }
 }
