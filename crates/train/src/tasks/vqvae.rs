@@ -99,6 +99,29 @@ impl VqTrainConfig {
         }
     }
 
+    /// The tiny preset. Denoising stays off: measured on the demo's corpus (the demo bundle with
+    /// only its VQ-VAE retrained, 1500 steps; the test split of corpus seed 1, voices never heard,
+    /// 16 takes × 2 seeds; mean pose FGD 131.6; the diffusion's own B̂ scores FGD 7.76 at DDIM-10
+    /// and 5.58 at DDIM-50), fused body FGD at DDIM-10 / DDIM-50 and the ceiling (the ground
+    /// truth through the VQ-VAE):
+    ///
+    /// | input noise (std, knots every) | run seed | fused FGD DDIM-10 / 50 | ceiling FGD | fused LVD (DDIM-10) |
+    /// |---|---|---|---|---|
+    /// | off (this preset) | 0 / 1 | 11.85 / 14.58, 11.98 / 14.30 | 1.39, 1.56 | 0.113, 0.121 |
+    /// | body and face 0.2, 8 frames | 0 | – / 13.59 | 1.80 | |
+    /// | body and face 0.2, white | 0 | – / 14.03 | 1.33 | |
+    /// | body and face 0.5, 8 frames | 0 / 1 | 10.33 / 13.19, 11.16 / 14.45 | 1.78, 1.22 | 0.114, 0.146 |
+    /// | body and face 0.5, 16 frames | 0 | 11.19 / – | 1.54 | |
+    /// | body and face 1.0, 8 frames | 0 | 32.1 / – | 22.3 (collapsed) | |
+    /// | body only 0.5, 8 frames | 0 / 1 | 31.0 / 25.7 (collapsed), 10.18 / 12.87 | 19.9, 1.58 | |
+    ///
+    /// Where it does not collapse (2 of the 8 runs with noise did: the swing between runs that
+    /// 128 codes showed, `VqVaeConfig::tiny`), noise gains 0-15 % of the fused FGD, not the
+    /// 1.5-2.6× the fusion loses on B̂ (fused 11.9 / 14.4 against B̂'s own 7.8 / 5.6), and noise
+    /// on the face input cost the face's LVD in one of two runs. Where the loss is (a throwaway
+    /// change of eval's ceiling row, DDIM-10, not kept): B̂ fused with the ground truth's face
+    /// scores FGD 12.3 (so the face input is not the cause), the ground truth's body fused with
+    /// F̂ 1.46 (the ceiling): the VQ-VAE loses on the generated body.
     pub fn tiny() -> Self {
         Self {
             model: VqVaeConfig::tiny(),
