@@ -214,8 +214,11 @@ fn live_page_draws_streamed_frames_in_chromium() {
     // frames kept arriving, about 30 a second (loose: two cores shared with a build)
     let advanced = num(&s2, "body_frame") - num(&s1, "body_frame");
     assert!(advanced >= 10 && advanced as f64 <= 30.0 * between + 10.0, "{advanced} body frames arrived in {between:.2} s: {s1} / {s2}");
+    // The page's rate is over the last 30 arrivals: no upper bound, since after the page stalls
+    // (a loaded machine: a CI run measured 68.6 when the 1 s wait took 2.34 s) the frames queued
+    // in the socket arrive together; the send rate is bounded by `advanced` above.
     let rate: f64 = status_field(&s2, "rate").unwrap().parse().unwrap();
-    assert!((10.0..=60.0).contains(&rate), "arrival rate {rate}: {s2}");
+    assert!(rate.is_finite() && rate >= 10.0, "arrival rate {rate}: {s2}");
     assert!(num(&s2, "face_frame") >= num(&s2, "body_frame"), "face frames are sent first: {s2}");
     // the figure is drawn (camera from the rest pose keeps it in view) and moved; the face moved
     assert_eq!((shot1.0, shot1.1), (900, 700));
