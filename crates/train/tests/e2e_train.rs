@@ -350,3 +350,22 @@ fn e2e_distill_run_and_the_bundle_with_and_without_its_student() {
     let e = Bundle::load(&d("bundle"), &dev).unwrap_err().to_string();
     assert!(e.contains("bundle/body_distilled") && e.contains("network config differs from body/'s"), "{e}");
 }
+
+/// The VQ-VAE's denoising option (`data.input_noise_*`) trains on noisy input: the first step's
+/// loss (same seed, same weights) differs from the run without it, and stays finite.
+#[test]
+fn e2e_vqvae_input_noise_changes_the_training_input() {
+    let c = corpus();
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |name: &str, noise: f32| {
+        let adjust = |cfg: &mut vqvae::VqTrainConfig| {
+            cfg.train.max_steps = Some(2);
+            cfg.train.batch = 4;
+            (cfg.data.input_noise_body, cfg.data.input_noise_face, cfg.data.input_noise_frames) = (noise, noise, 4);
+        };
+        vqvae::train_vqvae(&c.cache, &ConfigSource::Tiny, adjust, &run_opts(&tmp.path().join(name))).unwrap().0
+    };
+    let (clean, noisy) = (run("clean", 0.0), run("noisy", 0.5));
+    let (a, b) = (clean.first_loss.unwrap(), noisy.first_loss.unwrap());
+    assert!(a.is_finite() && b.is_finite() && a != b, "first-step loss {a} without noise, {b} with");
+}

@@ -233,16 +233,14 @@ impl Task for VqTask<'_> {
         let body = tensor3(b.body.clone(), [b.b, t, bd], device);
         let face = tensor3(b.face.clone(), [b.b, t, fd], device);
         let target = Tensor::cat(vec![body.clone(), face.clone()], 2);
-        let (d, k) = (&self.cfg.data, self.cfg.data.input_noise_frames);
-        let training = device.is_autodiff();
-        let body = match d.input_noise_body {
-            s if s > 0.0 && training => body + tensor3(correlated_noise(b.b, t, bd, k, s, rng), [b.b, t, bd], device),
-            _ => body,
+        // Denoising: noise on the input in training only (the target above stays clean).
+        let (training, k) = (device.is_autodiff(), self.cfg.data.input_noise_frames);
+        let mut noisy = |x: Tensor<3>, dim: usize, std: f32| match std > 0.0 && training {
+            true => x + tensor3(correlated_noise(b.b, t, dim, k, std, rng), [b.b, t, dim], device),
+            false => x,
         };
-        let face = match d.input_noise_face {
-            s if s > 0.0 && training => face + tensor3(correlated_noise(b.b, t, fd, k, s, rng), [b.b, t, fd], device),
-            _ => face,
-        };
+        let body = noisy(body, bd, self.cfg.data.input_noise_body);
+        let face = noisy(face, fd, self.cfg.data.input_noise_face);
         let out = model.forward(face, body);
         let w = self.rec_weights.as_ref().map(|w| Tensor::<1>::from_floats(w.as_slice(), device));
         let loss = model.loss_weighted(&out, target, w.as_ref(), rng).total;
