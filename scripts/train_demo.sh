@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
 # Train the demo model bundle: tiny presets on a synthetic BEAT-format corpus.
-# About 12 minutes on 2 cores with a release binary (assets/demo/README.md has the parts), most of
-# it the body's 10000 steps and the student's 4000 distillation steps.
+# About 22 minutes on 2 cores with a release binary (assets/demo/README.md has the parts), most of
+# it the body's 10000 steps, the rollouts and the student's 4000 distillation steps.
 #
 #   scripts/train_demo.sh [OUT]        # default OUT = target/demo
 #   SMOKE=1 scripts/train_demo.sh      # a few steps each, to check the pipeline (seconds)
 #   BIN=target/release/unigesture scripts/train_demo.sh   # with a binary already built
 #   DISTILL=0 scripts/train_demo.sh    # without the 2-step student (DISTILL=N: N distillation steps, default 4000)
 #
-# Writes OUT/beat (corpus), OUT/cache, OUT/runs/{face,body,vqvae,fgd} (and runs/body_distilled
-# with DISTILL) and the bundle OUT/bundle.
+# Writes OUT/beat (corpus), OUT/cache, OUT/runs/{face,body,vqvae_gt,vqvae,fgd} (and
+# runs/body_distilled with DISTILL), OUT/bundle_gt (the paper's recipe: the VQ-VAE trained on the
+# ground truth only), OUT/rollouts (that bundle's own B̂, F̂ for the training takes) and the
+# bundle OUT/bundle (its VQ-VAE trained on the rollouts beside the ground truth).
 # Deterministic: the same commit and seeds give the same bundle.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,11 +22,11 @@ BIN="${BIN:-${CARGO_TARGET_DIR:-target}/debug/unigesture}"
 
 if [[ "${SMOKE:-0}" == 1 ]]; then
   SPK=2 TAKES=4 SECS=8
-  FACE=20 BODY=20 VQ=20 FGD=20
+  FACE=20 BODY=20 VQ=20 VQ_RO=20 FGD=20
   DISTILL="${DISTILL:+20}"
 else
   SPK=4 TAKES=60 SECS=30
-  FACE=3000 BODY=10000 VQ=1500 FGD=1000
+  FACE=3000 BODY=10000 VQ=1500 VQ_RO=3000 FGD=1000
   DISTILL="${DISTILL:-4000}"
 fi
 
@@ -34,13 +36,20 @@ $BIN prepare --data "$OUT/beat" --out "$OUT/cache" --audio-features mel --split 
 common=(--cache "$OUT/cache" --config tiny --seed "$SEED")
 $BIN train face  "${common[@]}" --out "$OUT/runs/face"  --max-steps "$FACE"
 $BIN train body  "${common[@]}" --out "$OUT/runs/body"  --max-steps "$BODY"
-$BIN train vqvae "${common[@]}" --out "$OUT/runs/vqvae" --max-steps "$VQ"
+$BIN train vqvae "${common[@]}" --out "$OUT/runs/vqvae_gt" --max-steps "$VQ"
 $BIN train fgd   "${common[@]}" --out "$OUT/runs/fgd"   --max-steps "$FGD"
+# The fusion trained on what it reads at generation: the networks' own output for the training
+# takes (DDIM-50, no fusion), reconstructed beside the ground truth (assets/demo/README.md).
+$BIN train bundle --face "$OUT/runs/face" --body "$OUT/runs/body" --vqvae "$OUT/runs/vqvae_gt" \
+  --fgd "$OUT/runs/fgd" --out "$OUT/bundle_gt"
+$BIN train rollouts --model "$OUT/bundle_gt" --cache "$OUT/cache" --out "$OUT/rollouts" --quiet
+$BIN train vqvae "${common[@]}" --rollouts "$OUT/rollouts" --out "$OUT/runs/vqvae" --max-steps "$VQ_RO"
 distilled=()
 if [[ -n "${DISTILL:-}" && "${DISTILL:-0}" != 0 ]]; then
   $BIN train distill "${common[@]}" --teacher "$OUT/runs/body" --out "$OUT/runs/body_distilled" --max-steps "$DISTILL"
   distilled=(--distilled "$OUT/runs/body_distilled")
 fi
+# DDIM-10 by default: the fused output scores better there than at DDIM-50 (assets/demo/README.md)
 $BIN train bundle --face "$OUT/runs/face" --body "$OUT/runs/body" --vqvae "$OUT/runs/vqvae" \
-  --fgd "$OUT/runs/fgd" "${distilled[@]}" --out "$OUT/bundle"
+  --fgd "$OUT/runs/fgd" "${distilled[@]}" --ddim-steps 10 --out "$OUT/bundle"
 echo "demo bundle: $OUT/bundle"

@@ -12,7 +12,7 @@ use std::sync::OnceLock;
 
 const SUBCOMMANDS: [&str; 11] =
     ["demo", "generate", "live", "index", "synth", "inspect", "features", "prepare", "train", "eval", "metrics"];
-const TRAIN_SUBCOMMANDS: [&str; 7] = ["face", "body", "vqvae", "fgd", "all", "bundle", "config"];
+const TRAIN_SUBCOMMANDS: [&str; 8] = ["face", "body", "vqvae", "fgd", "all", "bundle", "rollouts", "config"];
 
 /// What one run of the binary did.
 #[derive(Debug)]
@@ -559,6 +559,36 @@ fn train_all_bundle_generate_and_eval() {
     let r = cli(["generate", "--audio", s(&f.speech), "--model", s(&bundle), "--out", s(&out), "--steps", "1", "--style", "scott"]);
     ok(&r);
     assert!(out.join("2_scott_0_1_1.bvh").is_file());
+    // The bundle's own output for the cache's training takes, then a VQ-VAE trained on it beside
+    // the ground truth: twice the training windows.
+    let ro = d.path().join("rollouts");
+    let r = cli(["train", "rollouts", "--model", s(&bundle), "--cache", s(&f.cache), "--out", s(&ro), "--steps", "1", "--quiet"]);
+    let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(f.cache.join("meta.json")).unwrap()).unwrap();
+    let train = meta["takes"].as_array().unwrap().iter().filter(|t| t["split"] == "train").count();
+    assert!(ok(&r).stdout.contains(&format!("rollouts: {train} training takes")), "{}", r.stdout);
+    assert!(ro.join("meta.json").is_file() && ro.join("derived.json").is_file());
+    let vq = |out: &str, extra: &[&str]| {
+        let mut a = vec!["train", "vqvae", "--cache", s(&f.cache), "--config", "tiny", "--max-steps", "1", "--quiet", "--out"];
+        let out = d.path().join(out);
+        a.push(s(&out));
+        a.extend_from_slice(extra);
+        cli(a)
+    };
+    let windows = |r: &Run| {
+        let line = ok(r).stdout.lines().find(|l| l.starts_with("vqvae:")).unwrap_or_default().to_string();
+        line.split(" train / ")
+            .next()
+            .and_then(|h| h.rsplit(' ').next())
+            .and_then(|n| n.parse::<usize>().ok())
+            .unwrap_or_else(|| panic!("{line}"))
+    };
+    let (plain, with) = (windows(&vq("vq-plain", &[])), windows(&vq("vq-ro", &["--rollouts", s(&ro)])));
+    assert_eq!(with, 2 * plain);
+    fails(&vq("vq-gt", &["--rollouts", s(&f.cache)]), &["derived", s(&f.cache)]);
+    fails(
+        &cli(["train", "body", "--cache", s(&f.cache), "--out", s(&d.path().join("x")), "--rollouts", s(&ro)]),
+        &["--rollouts is the VQ-VAE's training data"],
+    );
     // Assembling from runs of the wrong kind names the run.
     let rb = |face: &Path| {
         cli([
@@ -575,6 +605,27 @@ fn train_all_bundle_generate_and_eval() {
         ])
     };
     ok(&rb(&runs.join("face")));
+    // A bundle's own default DDIM steps: what generate runs without --steps (and --steps wins).
+    let part_dirs = [runs.join("face"), runs.join("body"), runs.join("vqvae")];
+    let parts = [s(&part_dirs[0]), s(&part_dirs[1]), s(&part_dirs[2])];
+    let with_steps = |k: &str, out: &Path| {
+        let mut a = vec!["train", "bundle", "--face", parts[0], "--body", parts[1], "--vqvae", parts[2], "--ddim-steps", k, "--out"];
+        a.push(s(out));
+        cli(a)
+    };
+    let b3 = d.path().join("b3");
+    ok(&with_steps("3", &b3));
+    let sampler_of = |extra: &[&str], out: &str| {
+        let out = d.path().join(out);
+        let mut a = vec!["generate", "--audio", s(&f.speech), "--model", s(&b3), "--out", s(&out)];
+        a.extend_from_slice(extra);
+        ok(&cli(a));
+        let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("2_scott_0_1_1_meta.json")).unwrap()).unwrap();
+        meta["generation"]["sampler"].as_str().map(str::to_string).unwrap_or_else(|| panic!("{meta}"))
+    };
+    assert_eq!(sampler_of(&[], "g3"), "ddim-3");
+    assert_eq!(sampler_of(&["--steps", "1"], "g1"), "ddim-1");
+    fails(&with_steps("0", &d.path().join("b0")), &["bundle.json", "ddim_steps 0 must be 1..=1000"]);
     fails(&rb(&runs.join("body")), &[s(&runs.join("body")), "is a `body` run, expected a `face` run"]);
     fails(
         &cli(["train", "body", "--cache", s(&f.cache), "--out", s(&d.path().join("x")), "--encoder", "wav2vec2:dir"]),

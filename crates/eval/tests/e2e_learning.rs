@@ -134,7 +134,14 @@ fn e2e_trained_model_beats_the_baselines() {
     )
     .unwrap();
     eprintln!("distill: {} steps, loss {:?} -> {:?}, {:.1} s", dr.steps, dr.first_loss, dr.last_loss, t.elapsed().as_secs_f64());
-    let parts = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: Some(d("fgd")), distilled: Some(d("distill")) };
+    let parts = BundleParts {
+        face: d("face"),
+        body: d("body"),
+        vqvae: d("vq"),
+        fgd: Some(d("fgd")),
+        distilled: Some(d("distill")),
+        ddim_steps: None,
+    };
     assemble(&parts, &d("bundle"), &Device::flex()).unwrap();
 
     let t = Instant::now();

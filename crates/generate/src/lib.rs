@@ -72,6 +72,9 @@ use unigesture_models::face::style_one_hot;
 use unigesture_models::vqvae::split_motion;
 use unigesture_motion::BodyMotion;
 
+/// DDIM steps of a bundle that names none ([`Generator::default_ddim_steps`]).
+pub const DEFAULT_DDIM_STEPS: usize = 50;
+
 /// Sample rate every front end reads.
 pub const SPEECH_RATE: u32 = 16_000;
 
@@ -158,7 +161,7 @@ impl Default for GenerateOptions {
         Self {
             style: 0,
             seed: 0,
-            sampler: Sampler::Ddim { steps: 50, eta: 0.0 },
+            sampler: Sampler::Ddim { steps: DEFAULT_DDIM_STEPS, eta: 0.0 },
             guidance: 1.0,
             fusion: true,
             face_chunk: 300,
@@ -349,6 +352,12 @@ impl Generator {
              drop --emotion, or use a bundle trained with emotion styles",
             self.styles().join(", ")
         )))
+    }
+
+    /// DDIM steps to run when none are asked for: the bundle's own choice
+    /// ([`unigesture_models::bundle::BundleMeta::ddim_steps`]), else [`DEFAULT_DDIM_STEPS`].
+    pub fn default_ddim_steps(&self) -> usize {
+        self.bundle.meta.ddim_steps.unwrap_or(DEFAULT_DDIM_STEPS)
     }
 
     /// Whether the bundle has a distilled body student ([`Sampler::Distilled`] runs it).
@@ -661,6 +670,7 @@ pub fn random_bundle_on(
         vqvae: part(),
         fgd: None,
         diffusion_steps,
+        ddim_steps: None,
         face_encoder: None,
     };
     Ok(Bundle {

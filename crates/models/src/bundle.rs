@@ -153,6 +153,10 @@ pub struct BundleMeta {
     pub fgd: Option<PartInfo>,
     /// Diffusion steps T the body denoiser was trained with.
     pub diffusion_steps: usize,
+    /// DDIM steps that `generate`, `demo` and `live` run when neither a sampler nor steps are
+    /// asked for (`train bundle --ddim-steps`, chosen by measuring this bundle); `None`: 50.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ddim_steps: Option<usize>,
     /// The face part's fine-tuned encoder (in `face/encoder/`), if it was trained with one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub face_encoder: Option<FaceEncoderInfo>,
@@ -227,6 +231,9 @@ impl Bundle {
             serde_json::from_slice(&unigesture_io::read(&mp)?).map_err(|source| BundleError::Parse { path: mp.clone(), source })?;
         if meta.version != BUNDLE_VERSION {
             return Err(BundleError::part(dir, format!("bundle version {} (this build reads {BUNDLE_VERSION})", meta.version)));
+        }
+        if let Some(k) = meta.ddim_steps.filter(|&k| k == 0 || k > meta.diffusion_steps) {
+            return Err(BundleError::part(&mp, format!("ddim_steps {k} must be 1..={} (diffusion_steps)", meta.diffusion_steps)));
         }
         let body_stats = stats(&dir.join("stats/body.json"))?;
         let face_stats = stats(&dir.join("stats/face.json"))?;

@@ -32,6 +32,8 @@ pub struct BundleParts {
     pub fgd: Option<PathBuf>,
     /// A distilled student of `body` (`train distill`), stored as `body_distilled/`.
     pub distilled: Option<PathBuf>,
+    /// The bundle's default DDIM steps (`BundleMeta::ddim_steps`; `None`: 50).
+    pub ddim_steps: Option<usize>,
 }
 
 fn read_stats_of_run(run: &Path, which: &str) -> Result<NormStats> {
@@ -174,6 +176,7 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
         vqvae: part(vi),
         fgd,
         diffusion_steps: steps,
+        ddim_steps: parts.ddim_steps,
         face_encoder,
     };
     // bundle.json goes last; if a part then fails to load, it is removed again.

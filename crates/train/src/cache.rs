@@ -211,6 +211,99 @@ pub fn write_take(path: &Path, a: &TakeArrays, metadata: &std::collections::BTre
     Ok(())
 }
 
+/// Name of the file a derived cache ([`write_derived`]) records its origin in.
+pub const DERIVED_FILE: &str = "derived.json";
+
+/// Write a cache derived from the cache at `src` into `out`: the takes of `splits`, each with its
+/// body and face replaced by what `motion` returns for it (raw, `frames × dims.body` and
+/// `frames × dims.face`, e.g. a model's own output for the take: the rollouts the VQ-VAE fusion
+/// can train on, `tasks::vqvae`), its audio features and waveform kept. The meta (style table,
+/// splits, frame counts) and the normalisation stats are the source's, so a window of the
+/// derived cache normalises exactly as the same window of the source and the two line up take
+/// by take, frame by frame. `about` (what made the motion) is written to `out/derived.json`
+/// together with the source's path. The cache is written into a sibling folder and renamed onto
+/// `out` when complete, so an error leaves an earlier derived cache at `out` as it was; an `out`
+/// that holds anything but a derived cache is refused. A take's error names it.
+pub fn write_derived(
+    src: &Path,
+    out: &Path,
+    splits: &[Split],
+    about: serde_json::Value,
+    mut motion: impl FnMut(&TakeEntry, &TakeArrays) -> std::result::Result<(Matrix, Matrix), crate::error::BoxError>,
+) -> Result<CacheMeta> {
+    let meta = CacheMeta::read(src)?;
+    let stats = CacheStats::read(src)?;
+    if out == src || (out.exists() && out.canonicalize().ok() == src.canonicalize().ok()) {
+        return Err(TrainError::cache(out, "a derived cache cannot replace its source"));
+    }
+    let is_empty = |d: &Path| std::fs::read_dir(d).map(|mut e| e.next().is_none()).unwrap_or(false);
+    if out.exists() && !out.join(DERIVED_FILE).is_file() && !is_empty(out) {
+        return Err(TrainError::cache(out, "exists and is not a derived cache: choose a new folder"));
+    }
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "derived".into());
+    let tmp = out.with_file_name(format!(".{name}.partial-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let r = derive_into(src, &meta, &stats, &tmp, splits, about, &mut motion).and_then(|derived| {
+        if out.exists() {
+            std::fs::remove_dir_all(out).map_err(|e| unigesture_io::IoError::new(out, e))?;
+        }
+        std::fs::rename(&tmp, out).map_err(|e| unigesture_io::IoError::new(out, e))?;
+        Ok(derived)
+    });
+    if r.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    r
+}
+
+fn derive_into(
+    src: &Path,
+    meta: &CacheMeta,
+    stats: &CacheStats,
+    out: &Path,
+    splits: &[Split],
+    about: serde_json::Value,
+    motion: &mut impl FnMut(&TakeEntry, &TakeArrays) -> std::result::Result<(Matrix, Matrix), crate::error::BoxError>,
+) -> Result<CacheMeta> {
+    let mut derived = CacheMeta { takes: Vec::new(), ..meta.clone() };
+    for t in meta.takes.iter().filter(|t| splits.contains(&t.split)) {
+        let path = src.join(&t.file);
+        let (arrays, md) = read_take(&path, &t.id, &meta.audio_features, &meta.dims)?;
+        let (body, face) =
+            motion(t, &arrays).map_err(|source| TrainError::Dataset { what: format!("take {} ({})", t.id, path.display()), source })?;
+        let want = |m: &Matrix, cols: usize, what: &str| match (m.rows, m.cols) {
+            (r, c) if r == t.frames && c == cols => Ok(()),
+            (r, c) => Err(TrainError::Dataset {
+                what: format!("take {} ({})", t.id, path.display()),
+                source: format!("derived {what} is {r} × {c}, the take has {} frames × {cols}", t.frames).into(),
+            }),
+        };
+        want(&body, meta.dims.body, "body")?;
+        want(&face, meta.dims.face, "face")?;
+        if let Some(i) = body.data.iter().chain(&face.data).position(|v| !v.is_finite()) {
+            return Err(TrainError::Dataset {
+                what: format!("take {} ({})", t.id, path.display()),
+                source: format!("derived motion has a non-finite value (value {i})").into(),
+            });
+        }
+        let file = out.join(&t.file);
+        if let Some(dir) = file.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| unigesture_io::IoError::new(dir, e))?;
+        }
+        write_take(&file, &TakeArrays { body, face, ..arrays }, &md)?;
+        derived.takes.push(t.clone());
+    }
+    if derived.takes.is_empty() {
+        return Err(TrainError::cache(src, format!("no take in the splits {splits:?} to derive from")));
+    }
+    std::fs::create_dir_all(out.join("stats")).map_err(|e| unigesture_io::IoError::new(out, e))?;
+    stats.write(out)?;
+    let origin = serde_json::json!({ "source": src.display().to_string(), "splits": splits, "motion": about });
+    unigesture_io::write_atomic(&out.join(DERIVED_FILE), &serde_json::to_vec_pretty(&origin).expect("json"))?;
+    derived.write(out)?;
+    Ok(derived)
+}
+
 /// Read one take file and check it: the feature spec, the take id, the widths, that all
 /// three matrices have the same frame count and that the waveform is there. Returns the
 /// arrays and the header metadata.

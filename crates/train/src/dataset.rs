@@ -368,4 +368,56 @@ mod tests {
         let e = CacheDataset::open(&dir.path().join("nope")).unwrap_err().to_string();
         assert!(e.contains("not a prepared cache"), "{e}");
     }
+
+    #[test]
+    fn a_derived_cache_lines_up_with_its_source_and_bad_motion_is_named() {
+        use crate::cache::write_derived;
+        let dir = tempfile::tempdir().unwrap();
+        let (src, out) = (dir.path().join("src"), dir.path().join("out"));
+        cache(&src, 20);
+        let shift = |_: &TakeEntry, a: &TakeArrays| -> std::result::Result<(Matrix, Matrix), crate::error::BoxError> {
+            let mut body = a.body.clone();
+            body.data.iter_mut().for_each(|v| *v += 100.0);
+            Ok((body, a.face.clone()))
+        };
+        let meta = write_derived(&src, &out, &[Split::Train], serde_json::json!("shifted"), shift).unwrap();
+        assert_eq!(meta, CacheMeta::read(&src).unwrap());
+        let (a, b) = (CacheDataset::open(&src).unwrap(), CacheDataset::open(&out).unwrap());
+        assert_eq!(a.stats, b.stats);
+        let w = [Window { take: 0, start: 5 }];
+        // the same normalisation: (x + 100 − 1) / 2 against (x − 1) / 2
+        let (sb, db) = (a.stack(&w, 2, 0, Stream::Body), b.stack(&w, 2, 0, Stream::Body));
+        assert!(sb.iter().zip(&db).all(|(s, d)| (d - s - 50.0).abs() < 1e-5), "{sb:?} {db:?}");
+        assert_eq!(a.stack(&w, 2, 0, Stream::Face), b.stack(&w, 2, 0, Stream::Face));
+        assert_eq!(a.stack_wave(&w, 2), b.stack_wave(&w, 2));
+        // motion of the wrong length, a NaN, no take of the splits, the source itself: named
+        let short = |_: &TakeEntry, a: &TakeArrays| -> std::result::Result<(Matrix, Matrix), crate::error::BoxError> {
+            Ok((Matrix::new(19, 3, a.body.data[..57].to_vec()), a.face.clone()))
+        };
+        let e = write_derived(&src, &dir.path().join("e1"), &[Split::Train], serde_json::Value::Null, short).unwrap_err().to_string();
+        assert!(e.contains("1_wayne_0_9_9") && e.contains("19 × 3") && e.contains("20 frames"), "{e}");
+        let nan = |_: &TakeEntry, a: &TakeArrays| -> std::result::Result<(Matrix, Matrix), crate::error::BoxError> {
+            let mut face = a.face.clone();
+            face.data[7] = f32::NAN;
+            Ok((a.body.clone(), face))
+        };
+        let e = write_derived(&src, &dir.path().join("e2"), &[Split::Train], serde_json::Value::Null, nan).unwrap_err().to_string();
+        assert!(e.contains("1_wayne_0_9_9") && e.contains("non-finite"), "{e}");
+        let e = write_derived(&src, &dir.path().join("e3"), &[Split::Test], serde_json::Value::Null, shift).unwrap_err().to_string();
+        assert!(e.contains("no take"), "{e}");
+        let e = write_derived(&src, &src, &[Split::Train], serde_json::Value::Null, shift).unwrap_err().to_string();
+        assert!(e.contains("cannot replace its source"), "{e}");
+        assert_eq!(CacheDataset::open(&src).unwrap().stack(&w, 2, 0, Stream::Body), sb, "the source is untouched");
+        // a folder of other things is refused; a derived cache is replaced, and kept when the
+        // new one fails
+        let e = write_derived(&src, dir.path(), &[Split::Train], serde_json::Value::Null, shift).unwrap_err().to_string();
+        assert!(e.contains("not a derived cache"), "{e}");
+        assert!(write_derived(&src, &out, &[Split::Train], serde_json::json!("again"), nan).is_err());
+        assert_eq!(CacheDataset::open(&out).unwrap().stack(&w, 2, 0, Stream::Body), db);
+        write_derived(&src, &out, &[Split::Train], serde_json::json!("again"), short).unwrap_err();
+        write_derived(&src, &out, &[Split::Train], serde_json::json!("same"), |_, a| Ok((a.body.clone(), a.face.clone()))).unwrap();
+        assert_eq!(CacheDataset::open(&out).unwrap().stack(&w, 2, 0, Stream::Body), sb);
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.file_name()).collect();
+        assert!(left.iter().all(|n| !n.to_string_lossy().contains("partial")), "{left:?}");
+    }
 }

@@ -213,7 +213,7 @@ fn e2e_bundle_from_all_runs() {
     assert!(fr.last_loss.unwrap() < fr.first_loss.unwrap(), "FGD AE loss falls: {:?} -> {:?}", fr.first_loss, fr.last_loss);
 
     let dev = Device::flex();
-    let parts = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: Some(d("fgd")), distilled: None };
+    let parts = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: Some(d("fgd")), distilled: None, ddim_steps: None };
     let b = assemble(&parts, &d("bundle"), &dev).unwrap();
     assert_eq!(b.meta.styles.len(), 2);
     assert_eq!(b.style_index("scott"), Some(1));
@@ -304,7 +304,7 @@ fn e2e_distill_run_and_the_bundle_with_and_without_its_student() {
     assert!(e.contains("the teacher must be a `body` run"), "{e}");
 
     let dev = Device::flex();
-    let plain = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: None, distilled: None };
+    let plain = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: None, distilled: None, ddim_steps: None };
     let b = assemble(&plain, &d("bundle"), &dev).unwrap();
     assert!(b.body_distilled.is_none() && !d("bundle/body_distilled").exists());
     let with = BundleParts { distilled: Some(d("student")), ..plain.clone() };
@@ -368,4 +368,63 @@ fn e2e_vqvae_input_noise_changes_the_training_input() {
     let (clean, noisy) = (run("clean", 0.0), run("noisy", 0.5));
     let (a, b) = (clean.first_loss.unwrap(), noisy.first_loss.unwrap());
     assert!(a.is_finite() && b.is_finite() && a != b, "first-step loss {a} without noise, {b} with");
+}
+
+/// Rollout training (`data.rollouts`, tasks::vqvae): a rollout cache equal to the ground truth
+/// with the rollouts as target and without the ground truth's windows is the plain run, window
+/// for window (same losses); motion that differs from the ground truth changes the training
+/// input; with the ground truth's windows too an epoch holds both.
+#[test]
+fn e2e_vqvae_rollouts_reach_the_training_input_and_target() {
+    use unigesture_train::cache::write_derived;
+    use unigesture_train::tasks::vqvae::{RolloutTarget, VqRollouts};
+    let c = corpus();
+    let tmp = tempfile::tempdir().unwrap();
+    let derive = |name: &str, shift: f32| {
+        let out = tmp.path().join(name);
+        write_derived(&c.cache, &out, &[Split::Train], serde_json::json!({ "shift": shift }), |_, a| {
+            let mut body = a.body.clone();
+            body.data.iter_mut().for_each(|v| *v += shift);
+            Ok((body, a.face.clone()))
+        })
+        .unwrap();
+        out
+    };
+    let (same, shifted) = (derive("same", 0.0), derive("shifted", 0.3));
+    let run = |name: &str, r: Option<VqRollouts>| {
+        let adjust = |cfg: &mut vqvae::VqTrainConfig| {
+            cfg.train.max_steps = Some(2);
+            cfg.train.batch = 4;
+            cfg.data.rollouts = r.clone();
+        };
+        vqvae::train_vqvae(&c.cache, &ConfigSource::Tiny, adjust, &run_opts(&tmp.path().join(name))).unwrap().0
+    };
+    let ro = |cache: &Path, target, with_ground_truth| {
+        Some(VqRollouts { cache: cache.to_path_buf(), body_target: target, face_target: RolloutTarget::Rollout, with_ground_truth })
+    };
+    let plain = run("plain", None);
+    let alike = run("alike", ro(&same, RolloutTarget::Rollout, false));
+    assert_eq!((alike.first_loss, alike.last_loss, alike.train_windows), (plain.first_loss, plain.last_loss, plain.train_windows));
+    let moved = run("moved", ro(&shifted, RolloutTarget::GroundTruth, false));
+    assert!(
+        moved.first_loss.unwrap().is_finite() && moved.first_loss != plain.first_loss,
+        "{:?} vs {:?}",
+        moved.first_loss,
+        plain.first_loss
+    );
+    // the target: the shifted rollout itself, not the ground truth
+    let own = run("own", ro(&shifted, RolloutTarget::Rollout, false));
+    assert!(own.first_loss.unwrap().is_finite() && own.first_loss != moved.first_loss, "{:?} vs {:?}", own.first_loss, moved.first_loss);
+    let both = run("both", ro(&shifted, RolloutTarget::GroundTruth, true));
+    assert_eq!(both.train_windows, 2 * plain.train_windows);
+    // the derived cache records where it came from; a rollout cache of other statistics is refused by name
+    let derived: serde_json::Value = serde_json::from_slice(&std::fs::read(shifted.join("derived.json")).unwrap()).unwrap();
+    assert_eq!(derived["motion"]["shift"], 0.3f32 as f64);
+    let stats = shifted.join("stats/body.json");
+    let mut s: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    s["mean"][0] = serde_json::json!(123.0);
+    std::fs::write(&stats, serde_json::to_vec(&s).unwrap()).unwrap();
+    let adjust = |cfg: &mut vqvae::VqTrainConfig| cfg.data.rollouts = ro(&shifted, RolloutTarget::Rollout, true);
+    let e = vqvae::train_vqvae(&c.cache, &ConfigSource::Tiny, adjust, &run_opts(&tmp.path().join("bad"))).unwrap_err().to_string();
+    assert!(e.contains("statistics") && e.contains("shifted"), "{e}");
 }

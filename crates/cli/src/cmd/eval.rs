@@ -71,19 +71,19 @@ pub struct Args {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let samplers = if a.sampler.is_empty() {
-        vec![super::generate::sampler_choice(None, a.steps, a.eta)?]
+        vec![super::generate::sampler_choice(None, a.steps, a.eta, unigesture_generate::DEFAULT_DDIM_STEPS)?]
     } else {
         let mut v = Vec::new();
         for s in &a.sampler {
             let one = match s.strip_prefix("ddim-") {
                 Some(k) => {
                     let k: usize = k.parse().with_context(|| format!("--sampler {s}: ddim-K needs a number of steps"))?;
-                    super::generate::sampler_choice(Some("ddim"), Some(k), a.eta)?
+                    super::generate::sampler_choice(Some("ddim"), Some(k), a.eta, k)?
                 }
                 None if ["ddim", "ddpm", "distilled"].contains(&s.as_str()) => {
                     let steps = if s == "ddim" { a.steps } else { None };
                     let eta = if s == "ddpm" { None } else { a.eta };
-                    super::generate::sampler_choice(Some(s), steps, eta)?
+                    super::generate::sampler_choice(Some(s), steps, eta, unigesture_generate::DEFAULT_DDIM_STEPS)?
                 }
                 None => bail!("--sampler {s}: expected ddim, ddim-K, ddpm or distilled"),
             };

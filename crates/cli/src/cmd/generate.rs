@@ -77,7 +77,8 @@ pub struct GenArgs {
     /// Seed of the diffusion noise (same seed, same input, same model: identical output).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// DDIM steps (respaced). Default 50.
+    /// DDIM steps (respaced). Default: the bundle's own (`train bundle --ddim-steps`; the demo
+    /// bundle's 10), else 50.
     #[arg(long)]
     pub steps: Option<usize>,
     /// DDIM stochasticity η: 0 deterministic (default), 1 the DDPM posterior variance.
@@ -100,8 +101,9 @@ pub struct GenArgs {
 }
 
 /// The sampler of `--sampler`, `--steps` and `--eta` (`generate`, `demo`, `live`, `eval`);
-/// without `--sampler`, DDIM.
-pub fn sampler_choice(sampler: Option<&str>, steps: Option<usize>, eta: Option<f64>) -> anyhow::Result<Sampler> {
+/// without `--sampler`, DDIM, on `default_steps` without `--steps` (the bundle's
+/// `Generator::default_ddim_steps`, or 50).
+pub fn sampler_choice(sampler: Option<&str>, steps: Option<usize>, eta: Option<f64>, default_steps: usize) -> anyhow::Result<Sampler> {
     let sampler = sampler.unwrap_or("ddim");
     match (sampler, steps, eta) {
         ("ddpm", Some(_), _) => bail!("--steps is for the DDIM sampler; --sampler ddpm runs all of the bundle's diffusion steps"),
@@ -111,7 +113,7 @@ pub fn sampler_choice(sampler: Option<&str>, steps: Option<usize>, eta: Option<f
         ("distilled", _, _) => bail!("--steps / --eta are for the DDIM sampler; --sampler distilled runs the student's own steps"),
         (_, Some(0), _) => bail!("--steps must be at least 1"),
         (_, _, Some(e)) if !(e >= 0.0 && e.is_finite()) => bail!("--eta must be a number ≥ 0 (got {e})"),
-        (_, steps, eta) => Ok(Sampler::Ddim { steps: steps.unwrap_or(50), eta: eta.unwrap_or(0.0) }),
+        (_, steps, eta) => Ok(Sampler::Ddim { steps: steps.unwrap_or(default_steps), eta: eta.unwrap_or(0.0) }),
     }
 }
 
@@ -129,7 +131,7 @@ impl GenArgs {
             let how = if self.style.is_some() { "--style" } else { "default; choose with --style" };
             println!("style: {style} = {} ({how}; styles: {})", g.styles()[style], g.styles().join(", "));
         }
-        let sampler = sampler_choice(self.sampler.as_deref(), self.steps, self.eta)?;
+        let sampler = sampler_choice(self.sampler.as_deref(), self.steps, self.eta, g.default_ddim_steps())?;
         Ok(GenerateOptions {
             style,
             seed: self.seed,

@@ -1,6 +1,7 @@
-//! `unigesture train face|body|distill|vqvae|fgd|all|bundle|config`: train one network from a
-//! prepared cache into a run folder, distil a trained body run into a few-step student, train
-//! everything and bundle it, assemble a bundle from finished runs, or print a preset config.
+//! `unigesture train face|body|distill|vqvae|fgd|all|bundle|rollouts|config`: train one network
+//! from a prepared cache into a run folder, distil a trained body run into a few-step student,
+//! train everything and bundle it, assemble a bundle from finished runs, write a bundle's own
+//! output for a cache's takes (the VQ-VAE's rollout data), or print a preset config.
 //! Ctrl-C stops after the current step with a checkpoint; `--resume` continues exactly.
 
 use std::path::{Path, PathBuf};
@@ -39,6 +40,10 @@ enum What {
     All(TrainArgs),
     /// Assemble a model bundle from finished runs.
     Bundle(BundleArgs),
+    /// Write a bundle's own output (the diffusion's B̂, the face generator's F̂; no fusion) for
+    /// the training takes of a cache, as a cache of the same layout: the VQ-VAE's rollout data
+    /// (its config's `data.rollouts`, see `train config vqvae`).
+    Rollouts(RolloutArgs),
     /// Print a preset training config as JSON (a starting point for --config FILE).
     Config(ConfigArgs),
 }
@@ -86,6 +91,12 @@ struct TrainArgs {
     /// With --encoder: train the conv feature extractor too.
     #[arg(long, requires = "encoder")]
     train_feature_encoder: bool,
+    /// VQ-VAE only: also train on this rollout cache (`train rollouts --out`), reconstructing the
+    /// networks' own output beside the ground truth (sets the config's `data.rollouts`, keeping
+    /// its targets and `with_ground_truth` when it has them; else both targets the rollout, with
+    /// the ground truth's windows too: what the demo bundle was trained with).
+    #[arg(long, value_name = "DIR")]
+    rollouts: Option<PathBuf>,
     /// Continue from the run folder's checkpoint.
     #[arg(long)]
     resume: bool,
@@ -112,6 +123,33 @@ struct DistillArgs {
 }
 
 #[derive(clap::Args)]
+struct RolloutArgs {
+    /// Model bundle folder whose networks make the rollouts; default: the embedded demo bundle.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// The prepared cache (`unigesture prepare`) the bundle was trained on.
+    #[arg(long)]
+    cache: PathBuf,
+    /// Folder of the rollout cache to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Sampler of the body diffusion, as `generate`'s (ddim, ddim-K, ddpm, distilled); default
+    /// ddim with --steps (50), what `generate` runs.
+    #[arg(long)]
+    sampler: Option<String>,
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Seed of take i's diffusion noise: seed + i.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// No per-take lines.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    device: super::device::DeviceArg,
+}
+
+#[derive(clap::Args)]
 struct BundleArgs {
     #[arg(long)]
     face: PathBuf,
@@ -124,6 +162,10 @@ struct BundleArgs {
     /// A distilled student of the body run (`train distill --out`), stored as body_distilled/.
     #[arg(long)]
     distilled: Option<PathBuf>,
+    /// The DDIM steps `generate`, `demo` and `live` run with this bundle when no --sampler or
+    /// --steps is given (default 50); choose it by `eval --sampler ddim-50,ddim-10,…`.
+    #[arg(long)]
+    ddim_steps: Option<usize>,
     /// Bundle folder to write.
     #[arg(long)]
     out: PathBuf,
@@ -273,7 +315,18 @@ fn train_network(
             distill::train_distill(&a.cache, &d.teacher, src, adjust, o)?
         }
         "vqvae" => {
-            let (r, usage) = vqvae::train_vqvae(&a.cache, src, |c| ov.apply(c), o)?;
+            let adjust = |c: &mut vqvae::VqTrainConfig| {
+                ov.apply(c);
+                if let Some(dir) = &a.rollouts {
+                    use vqvae::RolloutTarget::Rollout;
+                    let (body_target, face_target, with_ground_truth) =
+                        c.data.rollouts.as_ref().map_or((Rollout, Rollout, true), |r| (r.body_target, r.face_target, r.with_ground_truth));
+                    // absolute, so that the config saved beside the run still names it from elsewhere
+                    let cache = std::path::absolute(dir).unwrap_or_else(|_| dir.clone());
+                    c.data.rollouts = Some(vqvae::VqRollouts { cache, body_target, face_target, with_ground_truth });
+                }
+            };
+            let (r, usage) = vqvae::train_vqvae(&a.cache, src, adjust, o)?;
             for u in usage {
                 println!(
                     "codebook {}: {}/{} codes used, perplexity {:.1}, {} dead, {} restarted",
@@ -291,6 +344,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let What::Body(a) | What::Vqvae(a) | What::Fgd(a) | What::Distill(DistillArgs { train: a, .. }) = &args.what {
         if a.encoder.is_some() {
             anyhow::bail!("--encoder fine-tunes the face generator's encoder: it applies to `train face` and `train all` only");
+        }
+    }
+    if let What::Face(a) | What::Body(a) | What::Fgd(a) | What::All(a) | What::Distill(DistillArgs { train: a, .. }) = &args.what {
+        if a.rollouts.is_some() {
+            anyhow::bail!("--rollouts is the VQ-VAE's training data: it applies to `train vqvae` only");
         }
     }
     match args.what {
@@ -314,6 +372,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 vqvae: a.out.join("vqvae"),
                 fgd: Some(a.out.join("fgd")),
                 distilled: None,
+                ddim_steps: None,
             };
             bundle(&parts, &a.out.join("bundle"))
         }
@@ -322,10 +381,82 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Ok(())
         }
         What::Bundle(b) => {
-            let parts = BundleParts { face: b.face, body: b.body, vqvae: b.vqvae, fgd: b.fgd, distilled: b.distilled };
+            let parts =
+                BundleParts { face: b.face, body: b.body, vqvae: b.vqvae, fgd: b.fgd, distilled: b.distilled, ddim_steps: b.ddim_steps };
             bundle(&parts, &b.out)
         }
+        What::Rollouts(r) => rollouts(&r),
     }
+}
+
+/// `train rollouts`: every training take's audio (the cache's waveform) through the bundle's
+/// face generator and body diffusion, no fusion, written as a derived cache
+/// (`unigesture_train::cache::write_derived`): body and face replaced, the rest the source's.
+fn rollouts(a: &RolloutArgs) -> anyhow::Result<()> {
+    use unigesture_data::Split;
+    use unigesture_generate::GenerateOptions;
+    use unigesture_train::arrays::Matrix;
+    use unigesture_train::cache::{i16_to_sample, CacheMeta, WAVE_RATE};
+
+    let g = super::generate::load_generator(a.model.as_ref(), &a.device)?;
+    let meta = CacheMeta::read(&a.cache).with_context(|| format!("reading the cache {}", a.cache.display()))?;
+    let (bd, fd) = (g.bundle().body_config.pose_dim, g.bundle().face_config.out_dim);
+    if (bd, fd) != (meta.dims.body, meta.dims.face) || (g.fps() - meta.fps).abs() > 1e-9 {
+        anyhow::bail!(
+            "the bundle {} (body {bd}, face {fd} wide, {} fps) does not fit the cache {} (body {}, face {}, {} fps)",
+            g.label,
+            g.fps(),
+            a.cache.display(),
+            meta.dims.body,
+            meta.dims.face,
+            meta.fps
+        );
+    }
+    let sampler = super::generate::sampler_choice(a.sampler.as_deref(), a.steps, None, g.default_ddim_steps())?;
+    let names: Vec<&str> = meta.face_names.iter().map(String::as_str).collect();
+    let t0 = std::time::Instant::now();
+    let mut n = 0u64;
+    let about = serde_json::json!({
+        "what": "rollouts: the bundle's B̂ and F̂ (no fusion)", "bundle": g.label,
+        "sampler": unigesture_generate::sampler_name(&sampler), "seed": a.seed,
+    });
+    let derived = unigesture_train::cache::write_derived(&a.cache, &a.out, &[Split::Train], about, |t, arrays| {
+        let style = g.resolve_style(&meta.styles[t.style])?;
+        let opts = GenerateOptions { style, seed: a.seed + n, sampler, fusion: false, ..GenerateOptions::default() };
+        n += 1;
+        let wav = unigesture_audio::Waveform::new(arrays.wave.iter().map(|&v| i16_to_sample(v)).collect(), WAVE_RATE);
+        let out = g.generate(&wav, &opts)?;
+        if out.frames.abs_diff(t.frames) > 2 {
+            return Err(
+                format!("generated {} frames for its {} (the audio's length does not fit the motion's)", out.frames, t.frames).into()
+            );
+        }
+        // The last frame repeated (or frames dropped) to the take's exact length.
+        let fit = |v: Vec<f32>, dim: usize| {
+            let mut v = v;
+            v.truncate(t.frames * dim);
+            while v.len() < t.frames * dim {
+                let last = v[v.len() - dim..].to_vec();
+                v.extend(last);
+            }
+            Matrix::new(t.frames, dim, v)
+        };
+        let face = out.face.with_names(&names);
+        if !a.quiet {
+            println!("{}: {} frames, {:.1} s", t.id, t.frames, out.timings.total_s);
+        }
+        Ok((fit(out.body_features, bd), fit(face.weights, fd)))
+    })
+    .with_context(|| format!("writing rollouts of {} into {}", a.cache.display(), a.out.display()))?;
+    let frames: usize = derived.takes.iter().map(|t| t.frames).sum();
+    println!(
+        "rollouts: {} training takes, {frames} frames ({:.0} s of motion) in {:.1} s; cache {}",
+        derived.takes.len(),
+        frames as f64 / meta.fps,
+        t0.elapsed().as_secs_f64(),
+        a.out.display()
+    );
+    Ok(())
 }
 
 fn bundle(parts: &BundleParts, out: &Path) -> anyhow::Result<()> {

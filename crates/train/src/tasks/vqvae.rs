@@ -20,6 +20,22 @@
 //! step's generator; with the option off nothing is drawn, so a run's random stream is the
 //! one it had before the option existed.
 //!
+//! Rollouts (`data.rollouts`; off in both presets): the other way to train on what the fusion
+//! reads at generation. `unigesture train rollouts` writes a cache derived from the training
+//! cache ([`crate::cache::write_derived`]) whose body and face are the bundle's own B̂ and F̂ for
+//! every training take (its diffusion and face generator on the take's audio, no fusion). With
+//! the option the training windows are the rollout cache's windows, input B̂, F̂, each stream's
+//! target as `data.rollouts.body_target` / `face_target` say: `ground_truth` (the take's own B₀
+//! or F₀ at the same frames: the fusion learns to correct the networks' output toward the data,
+//! a regression to the conditional mean, which suits the face's per-frame L2 and blurs a body
+//! whose FGD rewards variety) or `rollout` (B̂ or F̂ itself: the fusion learns to reconstruct the
+//! networks' output faithfully and adds its shared codebook's coherence without losing what
+//! the diffusion made); with `with_ground_truth` the
+//! ground truth's own windows (B₀, F₀ in and out, the paper's recipe) are trained on as well,
+//! one epoch holding both. Validation stays on the ground truth (the reported reconstruction is
+//! the fusion's ceiling). The rollout cache must hold the training takes with the training
+//! cache's frame counts and statistics (checked when the run starts).
+//!
 //! Resume: the codebook monitor (dead-code timers, usage counts) and the restart count are the
 //! task's state, saved in every checkpoint (`Task::state`), so a resumed run restarts the same
 //! codes at the same steps as an uninterrupted one.
@@ -64,10 +80,42 @@ pub struct VqData {
     /// motion's do. 1: white noise.
     #[serde(default = "one")]
     pub input_noise_frames: usize,
+    /// Train on the networks' own output (module docs, "Rollouts"). `None`: the ground truth
+    /// only, the paper's recipe.
+    #[serde(default)]
+    pub rollouts: Option<VqRollouts>,
 }
 
 fn one() -> usize {
     1
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Rollout training data of the VQ-VAE (module docs, "Rollouts").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VqRollouts {
+    /// The rollout cache (`unigesture train rollouts --out`), relative to the working directory.
+    pub cache: std::path::PathBuf,
+    /// What a rollout window's body is trained to come out as.
+    pub body_target: RolloutTarget,
+    /// What a rollout window's face is trained to come out as.
+    pub face_target: RolloutTarget,
+    /// Also train on the ground truth's own windows (ground truth in and out).
+    #[serde(default = "yes")]
+    pub with_ground_truth: bool,
+}
+
+/// The target of a rollout window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RolloutTarget {
+    /// The take's ground truth at the same frames.
+    GroundTruth,
+    /// The rollout itself.
+    Rollout,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -92,6 +140,7 @@ impl VqTrainConfig {
                 input_noise_body: 0.0,
                 input_noise_face: 0.0,
                 input_noise_frames: 1,
+                rollouts: None,
             },
             optim: OptimConfig::adam(1e-4, 0.5, 0.98),
             schedule: ScheduleConfig::constant(),
@@ -132,6 +181,7 @@ impl VqTrainConfig {
                 input_noise_body: 0.0,
                 input_noise_face: 0.0,
                 input_noise_frames: 1,
+                rollouts: None,
             },
             optim: OptimConfig::adam(1e-3, 0.5, 0.98),
             schedule: ScheduleConfig::cosine(20, 0.1),
@@ -166,17 +216,24 @@ impl VqTrainConfig {
     }
 }
 
+/// A batch: the encoder's input and (when it differs, rollout windows) the target.
 pub struct VqBatch {
     pub b: usize,
     pub body: Vec<f32>,
     pub face: Vec<f32>,
+    /// Target body and face; `None`: the input is the target.
+    pub target: Option<(Vec<f32>, Vec<f32>)>,
 }
 
 pub struct VqTask<'a> {
     pub ds: &'a CacheDataset,
     pub cfg: &'a VqTrainConfig,
+    /// The ground truth's training windows (the epoch's first `train.len()` indices, unless
+    /// rollouts replace them).
     pub train: Vec<Window>,
     pub valid: Vec<Window>,
+    /// Rollout training windows and their dataset (module docs, "Rollouts").
+    rollouts: Option<RolloutWindows<'a>>,
     monitor: RefCell<CodebookMonitor>,
     last: RefCell<Option<VqVaeOutput>>,
     restarted: RefCell<u64>,
@@ -193,6 +250,23 @@ pub fn face_own_unit_weights(body_dim: usize, face_std: &[f32]) -> Vec<f32> {
     w
 }
 
+struct RolloutWindows<'a> {
+    ds: &'a CacheDataset,
+    /// Windows of `ds`'s training takes.
+    windows: Vec<Window>,
+    /// `ds`'s take index → the training cache's.
+    to_source: Vec<usize>,
+    body_target: RolloutTarget,
+    face_target: RolloutTarget,
+    with_ground_truth: bool,
+}
+
+/// Where a training index points: a ground-truth window or a rollout window.
+enum Pick {
+    Truth(Window),
+    Rollout(Window),
+}
+
 impl<'a> VqTask<'a> {
     pub fn new(ds: &'a CacheDataset, cfg: &'a VqTrainConfig) -> Self {
         let w = cfg.data.window;
@@ -201,10 +275,75 @@ impl<'a> VqTask<'a> {
             cfg,
             train: ds.windows(Split::Train, w, cfg.data.stride),
             valid: ds.windows(Split::Val, w, w),
+            rollouts: None,
             monitor: RefCell::new(CodebookMonitor::new(&cfg.model)),
             last: RefCell::new(None),
             restarted: RefCell::new(0),
             rec_weights: cfg.data.face_in_own_units.then(|| face_own_unit_weights(cfg.model.body_dim, &ds.stats_of(Stream::Face).std)),
+        }
+    }
+
+    /// Train on the rollout cache `rds` as `data.rollouts` says (module docs). Errors when its
+    /// statistics differ from the training cache's, or a training take is missing from it or has
+    /// another frame count.
+    pub fn with_rollouts(mut self, rds: &'a CacheDataset) -> Result<Self> {
+        let Some(r) = &self.cfg.data.rollouts else { return Ok(self) };
+        if rds.stats != self.ds.stats || rds.meta.dims != self.ds.meta.dims {
+            return Err(TrainError::cache(
+                &rds.dir,
+                format!(
+                    "its statistics or widths are not those of the training cache {}: derive it from that cache",
+                    self.ds.dir.display()
+                ),
+            ));
+        }
+        let mut to_source = Vec::with_capacity(rds.takes.len());
+        for t in &rds.takes {
+            match self.ds.takes.iter().position(|s| s.id == t.id) {
+                Some(i) if self.ds.takes[i].frames == t.frames => to_source.push(i),
+                Some(i) => {
+                    return Err(TrainError::cache(
+                        &rds.dir,
+                        format!("take {} has {} frames, {} in the training cache", t.id, t.frames, self.ds.takes[i].frames),
+                    ))
+                }
+                None => {
+                    return Err(TrainError::cache(
+                        &rds.dir,
+                        format!("take {} is not in the training cache {}", t.id, self.ds.dir.display()),
+                    ))
+                }
+            }
+        }
+        let windows = rds.windows(Split::Train, self.cfg.data.window, self.cfg.data.stride);
+        if windows.is_empty() {
+            return Err(TrainError::cache(&rds.dir, "no training window: the rollout cache holds no training take of the window's length"));
+        }
+        self.rollouts = Some(RolloutWindows {
+            ds: rds,
+            windows,
+            to_source,
+            body_target: r.body_target,
+            face_target: r.face_target,
+            with_ground_truth: r.with_ground_truth,
+        });
+        Ok(self)
+    }
+
+    /// Ground-truth training windows in an epoch (0 when rollouts replace them).
+    fn truth_len(&self) -> usize {
+        match &self.rollouts {
+            Some(r) if !r.with_ground_truth => 0,
+            _ => self.train.len(),
+        }
+    }
+
+    fn pick(&self, part: Part, i: usize) -> Pick {
+        match (part, &self.rollouts) {
+            (Part::Valid, _) => Pick::Truth(self.valid[i]),
+            (Part::Train, _) if i < self.truth_len() => Pick::Truth(self.train[i]),
+            (Part::Train, Some(r)) => Pick::Rollout(r.windows[i - self.truth_len()]),
+            (Part::Train, None) => unreachable!("index {i} past the training windows"),
         }
     }
 
@@ -219,20 +358,55 @@ impl Task for VqTask<'_> {
     type Batch = VqBatch;
 
     fn len(&self, part: Part) -> usize {
-        super::part_windows(part, &self.train, &self.valid).len()
+        match part {
+            Part::Train => self.truth_len() + self.rollouts.as_ref().map_or(0, |r| r.windows.len()),
+            Part::Valid => self.valid.len(),
+        }
     }
 
     fn batch(&self, part: Part, indices: &[usize]) -> VqBatch {
-        let ws = super::pick_windows(part, &self.train, &self.valid, indices);
         let t = self.cfg.data.window;
-        VqBatch { b: ws.len(), body: self.ds.stack(&ws, t, 0, Stream::Body), face: self.ds.stack(&ws, t, 0, Stream::Face) }
+        let picks: Vec<Pick> = indices.iter().map(|&i| self.pick(part, i)).collect();
+        let Some(r) = self.rollouts.as_ref().filter(|_| picks.iter().any(|p| matches!(p, Pick::Rollout(_)))) else {
+            let ws: Vec<Window> = picks
+                .iter()
+                .map(|p| match p {
+                    Pick::Truth(w) | Pick::Rollout(w) => *w,
+                })
+                .collect();
+            return VqBatch {
+                b: ws.len(),
+                body: self.ds.stack(&ws, t, 0, Stream::Body),
+                face: self.ds.stack(&ws, t, 0, Stream::Face),
+                target: None,
+            };
+        };
+        // One window at a time: its input from its own dataset, each stream's target as asked.
+        let (mut body, mut face, mut tbody, mut tface) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for p in &picks {
+            let (input, truth) = match *p {
+                Pick::Truth(w) => ((self.ds, w), (self.ds, w)),
+                Pick::Rollout(w) => ((r.ds, w), (self.ds, Window { take: r.to_source[w.take], start: w.start })),
+            };
+            let target =
+                |which: RolloutTarget| if matches!(p, Pick::Rollout(_)) && which == RolloutTarget::Rollout { input } else { truth };
+            let ((bds, bw), (fds, fw)) = (target(r.body_target), target(r.face_target));
+            body.extend(input.0.stack(&[input.1], t, 0, Stream::Body));
+            face.extend(input.0.stack(&[input.1], t, 0, Stream::Face));
+            tbody.extend(bds.stack(&[bw], t, 0, Stream::Body));
+            tface.extend(fds.stack(&[fw], t, 0, Stream::Face));
+        }
+        VqBatch { b: picks.len(), body, face, target: Some((tbody, tface)) }
     }
 
     fn loss(&self, model: &VqVae, b: &VqBatch, device: &Device, rng: &mut ChaCha8Rng) -> Tensor<1> {
         let (t, bd, fd) = (self.cfg.data.window, self.cfg.model.body_dim, self.cfg.model.face_dim);
         let body = tensor3(b.body.clone(), [b.b, t, bd], device);
         let face = tensor3(b.face.clone(), [b.b, t, fd], device);
-        let target = Tensor::cat(vec![body.clone(), face.clone()], 2);
+        let target = match &b.target {
+            None => Tensor::cat(vec![body.clone(), face.clone()], 2),
+            Some((tb, tf)) => Tensor::cat(vec![tensor3(tb.clone(), [b.b, t, bd], device), tensor3(tf.clone(), [b.b, t, fd], device)], 2),
+        };
         // Denoising: noise on the input in training only (the target above stays clean).
         let (training, k) = (device.is_autodiff(), self.cfg.data.input_noise_frames);
         let mut noisy = |x: Tensor<3>, dim: usize, std: f32| match std > 0.0 && training {
@@ -303,7 +477,20 @@ pub fn train_vqvae(
     let info = DataInfo::from_meta(&ds.meta);
     let mut cfg = VqTrainConfig::resolve(cfg_src, &info)?;
     adjust(&mut cfg);
-    let task = VqTask::new(&ds, &cfg);
+    let rds = match &cfg.data.rollouts {
+        Some(r) if !r.cache.join(crate::cache::DERIVED_FILE).is_file() => {
+            return Err(TrainError::cache(
+                &r.cache,
+                "data.rollouts: not a derived cache (no derived.json): write the rollouts with `unigesture train rollouts`",
+            ))
+        }
+        Some(r) => Some(CacheDataset::open_splits(&r.cache, &[Split::Train])?),
+        None => None,
+    };
+    let task = match &rds {
+        Some(rds) => VqTask::new(&ds, &cfg).with_rollouts(rds)?,
+        None => VqTask::new(&ds, &cfg),
+    };
     let mut json = serde_json::to_value(&cfg).expect("config serialises");
     json["task"] = "vqvae".into();
     setup_run_dir(&opts.run_dir, &json, &info, &ds.stats, opts.resume)?;
@@ -317,7 +504,7 @@ pub fn train_vqvae(
         })).collect::<Vec<_>>(),
     });
     unigesture_io::write_atomic(&opts.run_dir.join("codebook.json"), &serde_json::to_vec_pretty(&usage).expect("json"))?;
-    Ok((TrainReport::new(opts.run_dir.clone(), &out, task.train.len(), task.valid.len()), report))
+    Ok((TrainReport::new(opts.run_dir.clone(), &out, task.len(Part::Train), task.valid.len()), report))
 }
 
 #[cfg(test)]
