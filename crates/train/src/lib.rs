@@ -1,7 +1,8 @@
 //! unigesture-train: the prepared training cache, the training loops of the three networks
 //! (+ the FGD encoder), checkpoints with exact resume, and the model bundle.
 //!
-//! - [`cache`]: the cache layout (`meta.json`, per-take safetensors, stats);
+//! - [`cache`]: the cache layout (`meta.json`, per-take safetensors, stats) and caches derived
+//!   from one with other motion ([`cache::write_derived`]: the VQ-VAE's rollouts);
 //! - [`dataset`]: [`dataset::CacheDataset`] and its windows;
 //! - [`trainer`]: the generic loop ([`trainer::Task`], [`trainer::train`]); [`parallel`]: its
 //!   step on one device or data-parallel over several;

@@ -171,6 +171,35 @@ impl VqTrainConfig {
     /// change of eval's ceiling row, DDIM-10, not kept): B̂ fused with the ground truth's face
     /// scores FGD 12.3 (so the face input is not the cause), the ground truth's body fused with
     /// F̂ 1.46 (the ceiling): the VQ-VAE loses on the generated body.
+    ///
+    /// Rollouts (`data.rollouts`, off here: a preset cannot name a rollout cache; the demo bundle
+    /// is trained with `--rollouts`, scripts/train_demo.sh). The same corpus and test split; the
+    /// rollouts are the demo bundle's own B̂, F̂ at DDIM-50 for the 208 training takes (374 s);
+    /// fused body FGD and PCA-8 velocity CCA (global) at DDIM-10 / DDIM-50, face L2 at DDIM-10
+    /// (mean face 0.583), the ceiling's FGD. The diffusion's own B̂: FGD 7.76 / 5.58, velocity CCA
+    /// 0.589 / 0.566; the face generator's F̂: L2 0.375.
+    ///
+    /// | training windows (input → target, body / face) | steps | seed | fused FGD | velocity CCA | face L2 | ceiling |
+    /// |---|---|---|---|---|---|---|
+    /// | ground truth → itself (the paper's; this preset) | 1500 | 0 | 11.85 / 14.58 | 0.666 / 0.651 | 0.406 | 1.39 |
+    /// | rollouts → ground truth / ground truth, and the ground truth | 1500 | 0 | 29.1 / 28.6 | 0.856 / 0.857 | 0.414 | 24.1 |
+    /// | rollouts → ground truth / ground truth only | 1500 | 0 | 26.1 / 26.2 | 0.879 / 0.879 | 0.423 | 50.3 |
+    /// | rollouts → rollout / rollout, and the ground truth | 1500 | 0 / 1 | 9.93 / 11.21, 10.86 / 12.25 | 0.711 / 0.690, 0.701 / 0.683 | 0.412, 0.408 | 2.15, 1.33 |
+    /// | the same, rollouts made at DDIM-10 | 1500 | 0 | 10.30 / 11.85 | 0.645 / 0.626 | 0.400 | 1.70 |
+    /// | **the same (DDIM-50 rollouts): the demo bundle** | 3000 | 0 | **9.66 / 10.50** | **0.623 / 0.599** | **0.394** | 1.92 |
+    /// | rollouts → rollout / ground truth, and the ground truth | 3000 | 0 | 9.26 / 10.26 | 0.621 / 0.595 | 0.402 | 2.07 |
+    /// | rollouts → rollout / rollout only | 1500 | 0 / 1 | 8.55 / 9.03, 8.97 / 8.88 | 0.599 / 0.584, 0.616 / 0.594 | 0.407, 0.405 | 2.65, 2.86 |
+    /// | rollouts → rollout / ground truth only | 1500 | 0 | 9.11 / 9.63 | 0.606 / 0.589 | 0.411 | 2.73 |
+    /// | the same | 3000 | 0 | 7.75 / 6.84 | 0.593 / 0.563 | 0.399 | 5.45 |
+    ///
+    /// A ground-truth target for generated input collapses the fusion (a regression to the mean
+    /// of motions the diffusion does not follow frame by frame). Reconstructing the rollouts
+    /// brings the fused FGD from 1.5-2.6× B̂'s to 1.0-1.9×, the more so the more the fusion is
+    /// trained on them alone and the longer; but the velocity CCA that the fusion adds over B̂
+    /// (its shared codebook couples the body to the face, which follows the audio) shrinks toward
+    /// B̂'s as the fusion grows faithful. The demo bundle's choice holds FGD ≤ 0.08× the mean pose's
+    /// (131.6) and velocity CCA ≥ 0.6 at DDIM-10 (0.073×, 0.623), its default sampler; at DDIM-50
+    /// it misses both by a hair (0.080×, 0.599).
     pub fn tiny() -> Self {
         Self {
             model: VqVaeConfig::tiny(),
