@@ -133,9 +133,10 @@ struct RolloutArgs {
     /// Folder of the rollout cache to write.
     #[arg(long)]
     out: PathBuf,
-    /// Sampler of the body diffusion, as `generate`'s (ddim, ddim-K, ddpm, distilled); default
-    /// ddim with --steps (50), what `generate` runs.
-    #[arg(long)]
+    /// Sampler of the body diffusion, as `generate`'s (ddim, ddpm, distilled); default ddim with
+    /// --steps, else the bundle's own DDIM steps (`train bundle --ddim-steps`; 50 without): what
+    /// `generate` runs with the bundle.
+    #[arg(long, value_parser = ["ddim", "ddpm", "distilled"])]
     sampler: Option<String>,
     #[arg(long)]
     steps: Option<usize>,

@@ -30,11 +30,11 @@
 //! a regression to the conditional mean, which suits the face's per-frame L2 and blurs a body
 //! whose FGD rewards variety) or `rollout` (B̂ or F̂ itself: the fusion learns to reconstruct the
 //! networks' output faithfully and adds its shared codebook's coherence without losing what
-//! the diffusion made); with `with_ground_truth` the
-//! ground truth's own windows (B₀, F₀ in and out, the paper's recipe) are trained on as well,
-//! one epoch holding both. Validation stays on the ground truth (the reported reconstruction is
-//! the fusion's ceiling). The rollout cache must hold the training takes with the training
-//! cache's frame counts and statistics (checked when the run starts).
+//! the diffusion made); with `with_ground_truth` the ground truth's own windows (B₀, F₀ in and
+//! out, the paper's recipe) are trained on as well, one epoch holding both. Validation stays on
+//! the ground truth (the reported reconstruction is the fusion's ceiling). The rollout cache's
+//! takes must be takes of the training cache with the same frame counts, and its statistics the
+//! training cache's (checked when the run starts; `train rollouts` writes it so).
 //!
 //! Resume: the codebook monitor (dead-code timers, usage counts) and the restart count are the
 //! task's state, saved in every checkpoint (`Task::state`), so a resumed run restarts the same
