@@ -194,7 +194,7 @@ impl VqTrainConfig {
     ///
     /// A ground-truth target for generated input collapses the fusion (a regression to the mean
     /// of motions the diffusion does not follow frame by frame). Reconstructing the rollouts
-    /// brings the fused FGD from 1.5-2.6× B̂'s to 1.0-1.9×, the more so the more the fusion is
+    /// brings the fused FGD from 1.5-2.6× B̂'s to 1.0-2.2×, the more so the more the fusion is
     /// trained on them alone and the longer; but the velocity CCA that the fusion adds over B̂
     /// (its shared codebook couples the body to the face, which follows the audio) shrinks toward
     /// B̂'s as the fusion grows faithful. The demo bundle's choice holds FGD ≤ 0.08× the mean pose's
