@@ -222,8 +222,9 @@ pub const DERIVED_FILE: &str = "derived.json";
 /// derived cache normalises exactly as the same window of the source and the two line up take
 /// by take, frame by frame. `about` (what made the motion) is written to `out/derived.json`
 /// together with the source's path. The cache is written into a sibling folder and renamed onto
-/// `out` when complete, so an error leaves an earlier derived cache at `out` as it was; an `out`
-/// that holds anything but a derived cache is refused. A take's error names it.
+/// `out` when complete, so an error leaves an earlier derived cache at `out` as it was (the
+/// sibling folder of a killed run is removed by the next); an `out` that holds anything but a
+/// derived cache is refused. A take's error names it.
 pub fn write_derived(
     src: &Path,
     out: &Path,
@@ -243,6 +244,7 @@ pub fn write_derived(
     let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "derived".into());
     let tmp = out.with_file_name(format!(".{name}.partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
+    remove_stale_partials(out, &name);
     let r = derive_into(src, &meta, &stats, &tmp, splits, about, &mut motion).and_then(|derived| {
         if out.exists() {
             std::fs::remove_dir_all(out).map_err(|e| unigesture_io::IoError::new(out, e))?;
@@ -254,6 +256,24 @@ pub fn write_derived(
         let _ = std::fs::remove_dir_all(&tmp);
     }
     r
+}
+
+/// Remove the `.{name}.partial-PID` folders beside `out` of runs that were killed (their process
+/// is gone; Linux's /proc tells; elsewhere nothing is removed).
+fn remove_stale_partials(out: &Path, name: &str) {
+    let dir = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let prefix = format!(".{name}.partial-");
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let pid = file.strip_prefix(&prefix).and_then(|p| p.parse::<u32>().ok());
+        if pid.is_some_and(|p| p != std::process::id() && Path::new("/proc/self").exists() && !Path::new(&format!("/proc/{p}")).exists()) {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
 }
 
 fn derive_into(

@@ -417,6 +417,14 @@ mod tests {
         write_derived(&src, &out, &[Split::Train], serde_json::json!("again"), short).unwrap_err();
         write_derived(&src, &out, &[Split::Train], serde_json::json!("same"), |_, a| Ok((a.body.clone(), a.face.clone()))).unwrap();
         assert_eq!(CacheDataset::open(&out).unwrap().stack(&w, 2, 0, Stream::Body), sb);
+        // the sibling folder of a killed run (a process that is gone) is removed by the next run
+        // (where /proc tells whether a process is gone)
+        if std::path::Path::new("/proc/self").exists() {
+            let stale = dir.path().join(format!(".out.partial-{}", u32::MAX));
+            std::fs::create_dir_all(stale.join("takes")).unwrap();
+            write_derived(&src, &out, &[Split::Train], serde_json::json!("same"), |_, a| Ok((a.body.clone(), a.face.clone()))).unwrap();
+            assert!(!stale.exists());
+        }
         let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().flatten().map(|e| e.file_name()).collect();
         assert!(left.iter().all(|n| !n.to_string_lossy().contains("partial")), "{left:?}");
     }
