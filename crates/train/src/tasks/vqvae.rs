@@ -285,9 +285,8 @@ struct RolloutWindows<'a> {
     windows: Vec<Window>,
     /// `ds`'s take index → the training cache's.
     to_source: Vec<usize>,
-    body_target: RolloutTarget,
-    face_target: RolloutTarget,
-    with_ground_truth: bool,
+    /// The config's `data.rollouts` (targets, whether the ground truth's windows are kept).
+    spec: &'a VqRollouts,
 }
 
 /// Where a training index points: a ground-truth window or a rollout window.
@@ -312,11 +311,18 @@ impl<'a> VqTask<'a> {
         }
     }
 
-    /// Train on the rollout cache `rds` as `data.rollouts` says (module docs). Errors when its
-    /// statistics differ from the training cache's, or a training take is missing from it or has
+    /// Train on the rollout cache `rds` as `data.rollouts` says (module docs). Errors when it is
+    /// not a derived cache, its statistics differ from the training cache's, or a training take is missing from it or has
     /// another frame count.
     pub fn with_rollouts(mut self, rds: &'a CacheDataset) -> Result<Self> {
-        let Some(r) = &self.cfg.data.rollouts else { return Ok(self) };
+        let cfg: &'a VqTrainConfig = self.cfg;
+        let Some(spec) = &cfg.data.rollouts else { return Ok(self) };
+        if !rds.dir.join(crate::cache::DERIVED_FILE).is_file() {
+            return Err(TrainError::cache(
+                &rds.dir,
+                "data.rollouts: not a derived cache (no derived.json): write the rollouts with `unigesture train rollouts`",
+            ));
+        }
         if rds.stats != self.ds.stats || rds.meta.dims != self.ds.meta.dims {
             return Err(TrainError::cache(
                 &rds.dir,
@@ -348,21 +354,14 @@ impl<'a> VqTask<'a> {
         if windows.is_empty() {
             return Err(TrainError::cache(&rds.dir, "no training window: the rollout cache holds no training take of the window's length"));
         }
-        self.rollouts = Some(RolloutWindows {
-            ds: rds,
-            windows,
-            to_source,
-            body_target: r.body_target,
-            face_target: r.face_target,
-            with_ground_truth: r.with_ground_truth,
-        });
+        self.rollouts = Some(RolloutWindows { ds: rds, windows, to_source, spec });
         Ok(self)
     }
 
     /// Ground-truth training windows in an epoch (0 when rollouts replace them).
     fn truth_len(&self) -> usize {
         match &self.rollouts {
-            Some(r) if !r.with_ground_truth => 0,
+            Some(r) if !r.spec.with_ground_truth => 0,
             _ => self.train.len(),
         }
     }
@@ -419,7 +418,7 @@ impl Task for VqTask<'_> {
             };
             let target =
                 |which: RolloutTarget| if matches!(p, Pick::Rollout(_)) && which == RolloutTarget::Rollout { input } else { truth };
-            let ((bds, bw), (fds, fw)) = (target(r.body_target), target(r.face_target));
+            let ((bds, bw), (fds, fw)) = (target(r.spec.body_target), target(r.spec.face_target));
             body.extend(input.0.stack(&[input.1], t, 0, Stream::Body));
             face.extend(input.0.stack(&[input.1], t, 0, Stream::Face));
             tbody.extend(bds.stack(&[bw], t, 0, Stream::Body));
@@ -507,12 +506,6 @@ pub fn train_vqvae(
     let mut cfg = VqTrainConfig::resolve(cfg_src, &info)?;
     adjust(&mut cfg);
     let rds = match &cfg.data.rollouts {
-        Some(r) if !r.cache.join(crate::cache::DERIVED_FILE).is_file() => {
-            return Err(TrainError::cache(
-                &r.cache,
-                "data.rollouts: not a derived cache (no derived.json): write the rollouts with `unigesture train rollouts`",
-            ))
-        }
         Some(r) => Some(CacheDataset::open_splits(&r.cache, &[Split::Train])?),
         None => None,
     };
