@@ -422,7 +422,11 @@ fn rollouts(a: &RolloutArgs) -> anyhow::Result<()> {
         "sampler": unigesture_generate::sampler_name(&sampler), "seed": a.seed,
     });
     let derived = unigesture_train::cache::write_derived(&a.cache, &a.out, &[Split::Train], about, |t, arrays| {
-        let style = g.resolve_style(&meta.styles[t.style])?;
+        let key = meta
+            .styles
+            .get(t.style)
+            .ok_or_else(|| format!("style {} is outside meta.json's style table ({} styles)", t.style, meta.styles.len()))?;
+        let style = g.resolve_style(key)?;
         let opts = GenerateOptions { style, seed: a.seed + n, sampler, fusion: false, ..GenerateOptions::default() };
         n += 1;
         let wav = unigesture_audio::Waveform::new(arrays.wave.iter().map(|&v| i16_to_sample(v)).collect(), WAVE_RATE);
