@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Train the demo model bundle: tiny presets on a synthetic BEAT-format corpus.
-# About 22 minutes on 2 cores with a release binary (assets/demo/README.md has the parts), most of
+# About 27 minutes on 2 cores with a release binary (assets/demo/README.md has the parts), most of
 # it the body's 10000 steps, the rollouts and the student's 4000 distillation steps.
 #
 #   scripts/train_demo.sh [OUT]        # default OUT = target/demo
 #   SMOKE=1 scripts/train_demo.sh      # a few steps each, to check the pipeline (seconds)
 #   BIN=target/release/unigesture scripts/train_demo.sh   # with a binary already built
-#   DISTILL=0 scripts/train_demo.sh    # without the 2-step student (DISTILL=N: N distillation steps, default 4000)
+#   DISTILL=0 scripts/train_demo.sh    # without the 2-step student, the default sampler (DISTILL=N: N distillation steps, default 4000)
 #
 # Writes OUT/beat (corpus), OUT/cache, OUT/runs/{face,body,vqvae_gt,vqvae,fgd} (and
 # runs/body_distilled with DISTILL), OUT/bundle_gt (the paper's recipe: the VQ-VAE trained on the
@@ -49,7 +49,8 @@ if [[ -n "${DISTILL:-}" && "${DISTILL:-0}" != 0 ]]; then
   $BIN train distill "${common[@]}" --teacher "$OUT/runs/body" --out "$OUT/runs/body_distilled" --max-steps "$DISTILL"
   distilled=(--distilled "$OUT/runs/body_distilled")
 fi
-# DDIM-10 by default: the fused output scores better there than at DDIM-50 (assets/demo/README.md)
+# The student is the bundle's default sampler; --ddim-steps 10 is what `--sampler ddim` runs: the
+# fused output scores better there than at DDIM-50 (assets/demo/README.md)
 $BIN train bundle --face "$OUT/runs/face" --body "$OUT/runs/body" --vqvae "$OUT/runs/vqvae" \
   --fgd "$OUT/runs/fgd" "${distilled[@]}" --ddim-steps 10 --out "$OUT/bundle"
 echo "demo bundle: $OUT/bundle"

@@ -413,6 +413,15 @@ fn demo_and_generate_write_every_output() {
     let (take, _) = unigesture_motion::Bvh::read(out.join("2_scott_0_1_1.bvh")).unwrap();
     assert_eq!((take.fps(), take.frames), (15.0, 45), "3 s at --fps 15");
     assert!(out.join("2_scott_0_1_1_stream.ndjson").is_file());
+    // The embedded bundle has a distilled student: it is the default; --steps alone is DDIM.
+    let sampler_in = |dir: &Path| -> String {
+        let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("2_scott_0_1_1_meta.json")).unwrap()).unwrap();
+        meta["generation"]["sampler"].as_str().unwrap_or_default().to_string()
+    };
+    assert_eq!(sampler_in(&out), "ddim-1");
+    let dflt = d.path().join("gen_default");
+    ok(&cli(["generate", "--audio", s(&f.speech), "--out", s(&dflt)]));
+    assert_eq!(sampler_in(&dflt), "distilled");
     for (args, msg) in [
         (vec!["--fps", "0"], "--fps 0 must be a positive number"),
         (vec!["--sampler", "ddpm", "--steps", "3"], "--steps is for the DDIM sampler"),
@@ -659,12 +668,22 @@ fn train_all_bundle_generate_and_eval() {
     );
     // One row per sampler of --sampler's list.
     let rows = d.path().join("rows");
-    let r = cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&rows), "--sampler", "ddim-1,ddim-2", "--limit", "2"]);
+    let samplers = "ddim-1,ddim-2,ddim-2-trailing";
+    let r = cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&rows), "--sampler", samplers, "--limit", "2"]);
     ok(&r);
     let j: serde_json::Value = serde_json::from_slice(&std::fs::read(rows.join("report.json")).unwrap()).unwrap();
     let labels: Vec<&str> = j["systems"].as_array().unwrap().iter().filter_map(|s| s["label"].as_str()).collect();
-    assert!(labels.contains(&"UnifiedGesture-F · ddim-1") && labels.contains(&"UnifiedGesture-F · ddim-2"), "{labels:?}");
-    for (sampler, msg) in [("bogus", "expected ddim, ddim-K, ddpm or distilled"), ("ddim-x", "ddim-K needs a number of steps")] {
+    for want in ["ddim-1", "ddim-2", "ddim-2-trailing"] {
+        assert!(labels.contains(&format!("UnifiedGesture-F · {want}").as_str()), "{want}: {labels:?}");
+    }
+    // The two spacings of 2 steps visit other timesteps ([999, 0] and [999, 499]): other motion.
+    let fgd_of = |label: &str| j["systems"].as_array().unwrap().iter().find(|s| s["label"] == label).unwrap()["summary"]["fgd"].clone();
+    assert_ne!(fgd_of("UnifiedGesture-F · ddim-2"), fgd_of("UnifiedGesture-F · ddim-2-trailing"));
+    for (sampler, msg) in [
+        ("bogus", "expected ddim, ddim-K, ddim-K-trailing, ddpm or distilled"),
+        ("ddim-x", "ddim-K or ddim-K-trailing needs a number of steps"),
+        ("ddim-x-trailing", "needs a number of steps"),
+    ] {
         fails(&cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&rows), "--sampler", sampler]), &[msg]);
     }
     let r = cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--split", "bogus"]);

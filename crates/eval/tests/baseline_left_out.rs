@@ -35,7 +35,7 @@ fn corpus(root: &Path, takes: &[(usize, &[u32])]) {
 
 fn evaluate(root: &Path) -> (Report, String, serde_json::Value) {
     let mut ec = EvalConfig::new(vec![demo_bundle()], root.join("beat"), root.join("report"));
-    ec.samplers = vec![Sampler::Ddim { steps: 2, eta: 0.0 }];
+    ec.samplers = vec![Sampler::ddim(2, 0.0)];
     std::fs::create_dir_all(root.join("report")).unwrap();
     let (report, _) = run(&ec, &mut |_| {}).unwrap();
     let md = std::fs::read_to_string(root.join("report/report.md")).unwrap();

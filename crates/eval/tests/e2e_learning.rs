@@ -43,8 +43,9 @@ fn v(x: Option<f64>, what: &str) -> f64 {
 
 const BODY_STEPS: u64 = 2000;
 const DISTILL_STEPS: u64 = 600;
-/// The distilled student's FGD at most this many times its teacher's DDIM-10 FGD.
-const E2E_FEW_STEP_RATIO: f64 = 1.6;
+/// The distilled student's FGD at most this many times DDIM-10's, and its fused velocity CCA at
+/// least 1/this of DDIM-10's (issue 12: few-step within 10 % of the many-step sampler).
+const E2E_FEW_STEP_RATIO: f64 = 1.1;
 /// The networks' face on new voices against the mean face (L2, LVD), at most this ratio.
 const E2E_FACE_VS_MEAN: f64 = 0.9;
 /// Fused velocity CCA above the audio-replaced run's by at least this.
@@ -146,7 +147,7 @@ fn e2e_trained_model_beats_the_baselines() {
 
     let t = Instant::now();
     let mut ec = EvalConfig::new(vec![d("bundle")], d("beat-new"), d("report"));
-    ec.samplers = vec![Sampler::Ddim { steps: 10, eta: 0.0 }, Sampler::Ddim { steps: 2, eta: 0.0 }, Sampler::Distilled];
+    ec.samplers = vec![Sampler::ddim(10, 0.0), Sampler::ddim(2, 0.0), Sampler::Distilled];
     ec.ablate_vqvae = true;
     ec.audio_swapped = true;
     let (report, files) = run(&ec, &mut |_| {}).unwrap();
@@ -177,7 +178,8 @@ fn e2e_trained_model_beats_the_baselines() {
     common::assert_ceiling(&oracle, row(&report.systems, "GT vs GT"), true);
 
     // Measured on 2026-12-18 (the test profile, 2 cores: the whole test 275 s, of which face
-    // 18 s, body 54 s, VQ-VAE 60 s, distillation 51 s, eval 84 s; the VQ-VAE is the tiny preset
+    // 18 s, body 54 s, VQ-VAE 60 s, distillation 51 s, eval 84 s (distillation 124 s since its
+    // teacher runs DDIM-50, 2026-12-18, the whole test 331 s); the VQ-VAE is the tiny preset
     // of 1024 codes and λ 0.005, VqVaeConfig::tiny; with the old preset, 128 codes and λ 0.05,
     // the fused row was FGD 22.4, CCA 0.588, LVD 0.184, L2 0.243). Evaluated on corpus seed 12
     // (voices training never heard). Columns: FGD, PCA-8 velocity CCA global (metrics::cca docs), LVD,
@@ -199,9 +201,9 @@ fn e2e_trained_model_beats_the_baselines() {
     // on the training seed's own voices it had reached 0.29× / 0.41×).
     //
     // Untrained (UNIGESTURE_E2E_UNTRAINED=1: face, body and VQ-VAE 1 step each, FGD encoder
-    // trained as above, distillation 1 step), the same run otherwise; 16 of the 20 checks below
-    // fail (all but the plain BC and the jerk bound, which guard against jitter, and the two
-    // few-step bounds, which compare the student with its own teacher):
+    // trained as above, distillation 1 step), the same run otherwise; 16 of the 21 checks below
+    // fail (all but the plain BC and the jerk bound, which guard against jitter, and the three
+    // few-step bounds, which compare the student with its own teacher; rerun 2026-12-18):
     //
     //   UnifiedGesture-F (fused)             222.3   0.096  0.271  0.347  0.000  0.843      9
     //   - VQVAE (F̂, B̂ direct)               109.8   0.242  0.309  0.389  0.316  0.821  10857
@@ -322,29 +324,37 @@ fn e2e_trained_model_beats_the_baselines() {
     let two_m = &row(&report.systems, "- VQVAE · ddim-2").summary;
     let (fgd_few, fgd_few_m) = (v(few.fgd, "distilled FGD"), v(few_m.fgd, "distilled FGD, no fusion"));
     let (fgd_two, fgd_two_m) = (v(two.fgd, "DDIM-2 FGD"), v(two_m.fgd, "DDIM-2 FGD, no fusion"));
+    // The tiny preset's student (2 evaluations on trailing steps against the teacher's DDIM-50,
+    // 600 steps here). Measured 2026-12-18: FGD 16.0 fused / 19.6 diffusion against DDIM-10's
+    // 23.5 / 25.7 (0.68× / 0.76×) and DDIM-2's 21.3 / 24.4; fused velocity CCA 0.637 against
+    // DDIM-10's 0.631. Not asserted: the student's own velocity CCA (0.224 against DDIM-10's
+    // 0.332, 0.67×) and jerk (29216, 4.8× the ground truth's; fused 7630): its own output is
+    // jittery and follows the audio less, and the fusion makes up for both. With the previous
+    // preset (DDIM-10 teacher, linspace steps [999, 0]) the student was 1.20× / 1.42× DDIM-10's
+    // FGD and 29.8 / 36.5 against DDIM-2's 28.4 / 24.4.
     check(
         fgd_few < E2E_FEW_STEP_RATIO * fgd_f,
         format!(
-            "distilled fused FGD {fgd_few:.2} not within {E2E_FEW_STEP_RATIO}× DDIM-10's {fgd_f:.2} ({:.2}×; measured 1.20×)",
+            "distilled fused FGD {fgd_few:.2} not within {E2E_FEW_STEP_RATIO}× DDIM-10's {fgd_f:.2} ({:.2}×; measured 0.68×)",
             ratio(fgd_few, fgd_f)
         ),
     );
     check(
         fgd_few_m < E2E_FEW_STEP_RATIO * fgd_m,
         format!(
-            "distilled FGD {fgd_few_m:.2} not within {E2E_FEW_STEP_RATIO}× DDIM-10's {fgd_m:.2} ({:.2}×; measured 1.42×)",
+            "distilled FGD {fgd_few_m:.2} not within {E2E_FEW_STEP_RATIO}× DDIM-10's {fgd_m:.2} ({:.2}×; measured 0.76×)",
             ratio(fgd_few_m, fgd_m)
         ),
     );
-    // Not asserted: the student below the teacher's own DDIM-2. With this test's budget (a
-    // 2000-step teacher, 600 distillation steps) it is not (measured: distilled FGD 29.8 fused /
-    // 36.5 diffusion, DDIM-2 28.4 / 24.4, DDIM-10 24.9 / 25.7); the demo bundle's student is
-    // (crates/train distill docs).
     eprintln!("DDIM-2 FGD fused {fgd_two:.2}, no fusion {fgd_two_m:.2}");
     let vcca_few = v(few.cca_pca_vel_global, "distilled velocity CCA");
     check(
+        vcca_few * E2E_FEW_STEP_RATIO > vcca_f,
+        format!("distilled fused velocity CCA {vcca_few:.3} not within 1/{E2E_FEW_STEP_RATIO} of DDIM-10's {vcca_f:.3} (measured 0.637 vs 0.631)"),
+    );
+    check(
         vcca_few > vcca_sw + E2E_SYNC_MARGIN,
-        format!("distilled fused velocity CCA {vcca_few:.3} not above the audio-replaced run's {vcca_sw:.3} + {E2E_SYNC_MARGIN} (measured 0.583)"),
+        format!("distilled fused velocity CCA {vcca_few:.3} not above the audio-replaced run's {vcca_sw:.3} + {E2E_SYNC_MARGIN} (measured 0.637)"),
     );
     for (ok, msg) in &checks {
         eprintln!("{} {msg}", if *ok { "ok  " } else { "FAIL" });

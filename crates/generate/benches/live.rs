@@ -46,13 +46,7 @@ fn main() {
         ("face look-ahead 6 (the tiny TCN's reach)", LiveOptions { face_lookahead: 6, ..base.clone() }),
         ("body chunk 12", LiveOptions { body_chunk: Some(12), ..base.clone() }),
         ("body chunk 24 (the bundle's offline length)", LiveOptions { body_chunk: Some(24), ..base.clone() }),
-        (
-            "DDIM-10",
-            LiveOptions {
-                generate: GenerateOptions { sampler: Sampler::Ddim { steps: 10, eta: 0.0 }, ..Default::default() },
-                ..base.clone()
-            },
-        ),
+        ("DDIM-10", LiveOptions { generate: GenerateOptions { sampler: Sampler::ddim(10, 0.0), ..Default::default() }, ..base.clone() }),
     ];
     for (name, o) in rows {
         let blocks = unigesture_audio::live::paced_file(&wav, 1.0).expect("paced file");

@@ -71,7 +71,7 @@ fn bench_config(name: &str, g: &Generator, wav: &Waveform) {
     let mut rows = Vec::new();
     for steps in [10usize, 25, 50] {
         let t0 = Instant::now();
-        let r = run(g, wav, Sampler::Ddim { steps, eta: 0.0 });
+        let r = run(g, wav, Sampler::ddim(steps, 0.0));
         let wall = t0.elapsed().as_secs_f64();
         let t = &r.timings;
         println!(
@@ -105,7 +105,7 @@ fn peak(config: &str) {
     let before = vm_hwm_kib().unwrap_or(0);
     let wav = speech(600.0);
     let t0 = Instant::now();
-    let r = run(&g, &wav, Sampler::Ddim { steps: 10, eta: 0.0 });
+    let r = run(&g, &wav, Sampler::ddim(10, 0.0));
     let wall = t0.elapsed().as_secs_f64();
     let after = vm_hwm_kib().unwrap_or(0);
     println!(

@@ -67,7 +67,7 @@ use unigesture_features::AudioFeatures;
 pub use unigesture_models::bundle::Bundle;
 use unigesture_models::cpu::CpuDenoiser;
 use unigesture_models::diffusion::GaussianDiffusion;
-pub use unigesture_models::diffusion::Sampler;
+pub use unigesture_models::diffusion::{Sampler, Spacing};
 use unigesture_models::face::style_one_hot;
 use unigesture_models::vqvae::split_motion;
 use unigesture_motion::BodyMotion;
@@ -146,12 +146,21 @@ fn ser_sampler<S: serde::Serializer>(s: &Sampler, ser: S) -> std::result::Result
     ser.serialize_str(&sampler_name(s))
 }
 
-/// `"ddpm"` or `"ddim-K"` (with `-eta-E` when η ≠ 0).
+/// `"ddpm"` or `"ddim-K"` (with `-trailing` for [`Spacing::Trailing`] and `-eta-E` when η ≠ 0).
 pub fn sampler_name(s: &Sampler) -> String {
     match s {
         Sampler::Ddpm => "ddpm".into(),
-        Sampler::Ddim { steps, eta } if *eta == 0.0 => format!("ddim-{steps}"),
-        Sampler::Ddim { steps, eta } => format!("ddim-{steps}-eta-{eta}"),
+        Sampler::Ddim { steps, eta, spacing } => {
+            let spacing = match spacing {
+                Spacing::Linspace => "",
+                Spacing::Trailing => "-trailing",
+            };
+            if *eta == 0.0 {
+                format!("ddim-{steps}{spacing}")
+            } else {
+                format!("ddim-{steps}{spacing}-eta-{eta}")
+            }
+        }
         Sampler::Distilled => "distilled".into(),
     }
 }
@@ -161,7 +170,7 @@ impl Default for GenerateOptions {
         Self {
             style: 0,
             seed: 0,
-            sampler: Sampler::Ddim { steps: DEFAULT_DDIM_STEPS, eta: 0.0 },
+            sampler: Sampler::ddim(DEFAULT_DDIM_STEPS, 0.0),
             guidance: 1.0,
             fusion: true,
             face_chunk: 300,
@@ -360,6 +369,17 @@ impl Generator {
         self.bundle.meta.ddim_steps.unwrap_or(DEFAULT_DDIM_STEPS)
     }
 
+    /// The sampler to run when the user names none: the bundle's distilled student when it has
+    /// one (its few evaluations per chunk are what makes the bundle fast; the demo's fused output
+    /// scores as its DDIM-10's, assets/demo/README.md), else DDIM on [`Self::default_ddim_steps`].
+    pub fn default_sampler(&self) -> Sampler {
+        if self.has_distilled() {
+            Sampler::Distilled
+        } else {
+            Sampler::ddim(self.default_ddim_steps(), 0.0)
+        }
+    }
+
     /// Whether the bundle has a distilled body student ([`Sampler::Distilled`] runs it).
     pub fn has_distilled(&self) -> bool {
         self.bundle.body_distilled.is_some()
@@ -381,7 +401,7 @@ impl Generator {
                     Some(cpu) => BodyNet::Cpu(cpu),
                     None => BodyNet::Burn(&d.model),
                 };
-                Ok((net, Sampler::distilled(d.steps)))
+                Ok((net, Sampler::distilled(d.steps, d.info.student_spacing)))
             }
             s => Ok((
                 match &self.cpu_body {
@@ -399,7 +419,7 @@ impl Generator {
         if opts.style >= ns {
             return Err(GenerateError::Option(format!("style {} out of range: this bundle has {ns} styles", opts.style)));
         }
-        if let Sampler::Ddim { steps, eta } = opts.sampler {
+        if let Sampler::Ddim { steps, eta, .. } = opts.sampler {
             let t = self.diffusion.num_steps();
             if steps == 0 || steps > t {
                 return Err(GenerateError::Option(format!("--steps {steps}: must be 1..={t} (the bundle's diffusion steps)")));

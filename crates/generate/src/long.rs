@@ -88,7 +88,7 @@ impl<'a, N: BodyNetwork + ?Sized> ChunkSampler<'a, N> {
         if chunk_len <= cfg.n_seed {
             return bad(format!("chunk length {chunk_len} must be larger than the model's {} seed frames", cfg.n_seed));
         }
-        if let Sampler::Ddim { steps, eta } = options.sampler {
+        if let Sampler::Ddim { steps, eta, .. } = options.sampler {
             if steps == 0 || eta.is_nan() || eta < 0.0 {
                 return bad(format!("DDIM needs steps ≥ 1 and eta ≥ 0 (got {steps}, {eta})"));
             }
@@ -97,7 +97,7 @@ impl<'a, N: BodyNetwork + ?Sized> ChunkSampler<'a, N> {
             return bad("guidance scale is not finite".into());
         }
         let Some(scheduler) = options.sampler.scheduler(diffusion) else {
-            return bad("the distilled sampler is a bundle's student: sample with its network and `Sampler::distilled(K)`".into());
+            return bad("the distilled sampler is a bundle's student: sample with its network and `Sampler::distilled(K, spacing)`".into());
         };
         Ok(Self {
             model,
@@ -335,7 +335,7 @@ mod tests {
         let d = GaussianDiffusion::cosine(1000);
         let (n, ns) = (cfg.chunk_len, cfg.n_seed);
         let seed = whole.clone().slice_dim(1, 0..ns);
-        let opts = LongSampleOptions { sampler: Sampler::Ddim { steps: 25, eta: 0.0 }, gamma: 1.0, seed: 4 };
+        let opts = LongSampleOptions { sampler: Sampler::ddim(25, 0.0), gamma: 1.0, seed: 4 };
         let out = sample_long(&model, &d, audio, style, seed, &opts, |_, _| {}).unwrap();
         let err: f32 = (out.clone() - whole.clone()).abs().mean().into_scalar();
         let diffs = frame_diffs(&out);
@@ -365,7 +365,7 @@ mod tests {
         let audio = Tensor::<3>::random([1, total, cfg.audio_dim], Distribution::Normal(0.0, 1.0), &device);
         let style = Tensor::<2>::from_data(TensorData::new(vec![1.0f32, 0.0, 0.0], [1, 3]), &device);
         let seed = Tensor::<3>::zeros([1, ns, cfg.pose_dim], &device);
-        let opts = LongSampleOptions { sampler: Sampler::Ddim { steps: 10, eta: 0.5 }, gamma: 1.5, seed: 4 };
+        let opts = LongSampleOptions { sampler: Sampler::ddim(10, 0.5), gamma: 1.5, seed: 4 };
         let mut runs: Vec<(ChunkInfo, Tensor<3>)> = Vec::new();
         let out = sample_long(&model, &d, audio.clone(), style.clone(), seed.clone(), &opts, |i, x| runs.push((i.clone(), x))).unwrap();
         assert_eq!(out.dims(), [1, total, cfg.pose_dim]);

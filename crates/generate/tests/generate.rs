@@ -11,7 +11,7 @@ use unigesture_data::TakeId;
 use unigesture_export::{OutputOptions, PreviewKind};
 use unigesture_generate::output::{write_result, StreamWriter};
 use unigesture_generate::shard::Shard;
-use unigesture_generate::{embedded, trim, Bundle, GenerateOptions, Generator, Sampler};
+use unigesture_generate::{embedded, trim, Bundle, GenerateOptions, Generator, Sampler, Spacing};
 
 fn generator() -> &'static Generator {
     static G: OnceLock<Generator> = OnceLock::new();
@@ -28,7 +28,7 @@ fn speech(seconds: f64, seed: u64) -> Waveform {
 }
 
 fn fast(seed: u64) -> GenerateOptions {
-    GenerateOptions { seed, sampler: Sampler::Ddim { steps: 5, eta: 0.0 }, ..GenerateOptions::default() }
+    GenerateOptions { seed, sampler: Sampler::ddim(5, 0.0), ..GenerateOptions::default() }
 }
 
 #[test]
@@ -197,7 +197,7 @@ fn styles_by_index_id_name_and_errors() {
     let b = g.generate(&wav, &GenerateOptions { style: 1, ..fast(0) }).unwrap();
     assert_ne!(a.face.weights, b.face.weights);
     assert!(g.generate(&wav, &GenerateOptions { style: styles.len(), ..fast(0) }).is_err());
-    assert!(g.generate(&wav, &GenerateOptions { sampler: Sampler::Ddim { steps: 0, eta: 0.0 }, ..fast(0) }).is_err());
+    assert!(g.generate(&wav, &GenerateOptions { sampler: Sampler::ddim(0, 0.0), ..fast(0) }).is_err());
     assert!(g.generate(&wav, &GenerateOptions { guidance: f64::NAN, ..fast(0) }).is_err());
 }
 
@@ -297,7 +297,12 @@ fn the_distilled_sampler_runs_the_student_and_needs_one() {
     let base = generator().bundle().clone();
     let wav = speech(2.0, 4);
     let opts = |sampler| GenerateOptions { seed: 1, sampler, ..GenerateOptions::default() };
-    let student = |model| DistilledPart { model, steps: 2, info: DistillInfo { student_steps: 2, teacher_steps: 50, teacher: "t".into() } };
+    let student_at = |model, student_spacing| DistilledPart {
+        model,
+        steps: 2,
+        info: DistillInfo { student_steps: 2, student_spacing, teacher_steps: 50, teacher: "t".into() },
+    };
+    let student = |model| student_at(model, Spacing::Linspace);
 
     let none = Generator::new(Bundle { body_distilled: None, ..base.clone() }).unwrap();
     assert!(!none.has_distilled());
@@ -307,14 +312,22 @@ fn the_distilled_sampler_runs_the_student_and_needs_one() {
     let same = Generator::new(Bundle { body_distilled: Some(student(base.body.clone())), ..base.clone() }).unwrap();
     assert!(same.has_distilled());
     let d = same.generate(&wav, &opts(Sampler::Distilled)).unwrap();
-    let ddim2 = same.generate(&wav, &opts(Sampler::Ddim { steps: 2, eta: 0.0 })).unwrap();
+    let ddim2 = same.generate(&wav, &opts(Sampler::ddim(2, 0.0))).unwrap();
     assert_eq!(d.body_features, ddim2.body_features);
-    let ddim3 = same.generate(&wav, &opts(Sampler::Ddim { steps: 3, eta: 0.0 })).unwrap();
+    let ddim3 = same.generate(&wav, &opts(Sampler::ddim(3, 0.0))).unwrap();
     assert_ne!(d.body_features, ddim3.body_features);
+    // A student trained on trailing steps samples on them (distill.json's `student_spacing`).
+    let trailing =
+        Generator::new(Bundle { body_distilled: Some(student_at(base.body.clone(), Spacing::Trailing)), ..base.clone() }).unwrap();
+    let dt = trailing.generate(&wav, &opts(Sampler::Distilled)).unwrap();
+    let ddim2t = same.generate(&wav, &opts(Sampler::Ddim { steps: 2, eta: 0.0, spacing: Spacing::Trailing })).unwrap();
+    assert_eq!(dt.body_features, ddim2t.body_features);
+    assert_ne!(dt.body_features, ddim2.body_features);
 
     let other = base.body_config.init(&burn::prelude::Device::flex());
     let g = Generator::new(Bundle { body_distilled: Some(student(other)), ..base }).unwrap();
     let o = g.generate(&wav, &opts(Sampler::Distilled)).unwrap();
     assert_ne!(o.body_features, ddim2.body_features);
     assert_eq!(unigesture_generate::sampler_name(&Sampler::Distilled), "distilled");
+    assert_eq!(unigesture_generate::sampler_name(&Sampler::Ddim { steps: 2, eta: 0.0, spacing: Spacing::Trailing }), "ddim-2-trailing");
 }

@@ -33,8 +33,9 @@
 //! `body_distilled/` (optional) holds a distilled student of the body denoiser
 //! (`unigesture train distill`): the same network config, trained so that its `K`-step
 //! deterministic DDIM sample matches the body's `N`-step one; `distill.json` ([`DistillInfo`])
-//! records `K` (`student_steps`), `N` and the teacher run, `body_stats.json` / `audio_stats.json`
-//! the statistics it was trained with. [`Bundle::load`] loads it into [`Bundle::body_distilled`]
+//! records `K` (`student_steps`), where they lie (`student_spacing`), `N` and the teacher run,
+//! `body_stats.json` / `audio_stats.json` the statistics it was trained with. A bundle with a
+//! student samples with it by default (`Generator::default_sampler` in unigesture-generate). [`Bundle::load`] loads it into [`Bundle::body_distilled`]
 //! when the folder exists and refuses a student whose config or statistics differ from the
 //! body's; without the folder a bundle loads exactly as before.
 
@@ -44,6 +45,7 @@ use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::body::{BodyDenoiser, BodyDenoiserConfig};
+use crate::diffusion::Spacing;
 use crate::face::{FaceGenerator, FaceGeneratorConfig};
 use crate::fgd::{FgdAutoencoder, FgdConfig};
 use crate::stats::NormStats;
@@ -103,6 +105,10 @@ pub struct FaceEncoderInfo {
 pub struct DistillInfo {
     /// `K`: DDIM steps (η = 0) the student was trained to sample with.
     pub student_steps: usize,
+    /// Where those `K` steps lie on `0 … T−1` (absent in students made before it was recorded:
+    /// [`Spacing::Linspace`], what they were trained with).
+    #[serde(default)]
+    pub student_spacing: Spacing,
     /// `N`: DDIM steps (η = 0) of the teacher's target.
     pub teacher_steps: usize,
     /// The teacher's run folder.
@@ -153,8 +159,9 @@ pub struct BundleMeta {
     pub fgd: Option<PartInfo>,
     /// Diffusion steps T the body denoiser was trained with.
     pub diffusion_steps: usize,
-    /// DDIM steps that `generate`, `demo` and `live` run when neither a sampler nor steps are
-    /// asked for (`train bundle --ddim-steps`, chosen by measuring this bundle); `None`: 50.
+    /// DDIM steps that `generate`, `demo` and `live` run for DDIM without `--steps` (by default
+    /// when the bundle has no distilled student; `train bundle --ddim-steps`, chosen by measuring
+    /// this bundle); `None`: 50.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ddim_steps: Option<usize>,
     /// The face part's fine-tuned encoder (in `face/encoder/`), if it was trained with one.

@@ -104,12 +104,12 @@ fn run<N: BodyNetwork>(net: &N, bundle: &Bundle, ds: &CacheDataset, max_windows:
     println!("{:>16} {:>10} {:>12} {:>10}", "sampler", "mse vs GT", "spread/GT", "motion/GT");
     let samplers = [
         ("ddpm", Sampler::Ddpm),
-        ("ddim-1000 η=0", Sampler::Ddim { steps: 1000, eta: 0.0 }),
-        ("ddim-200 η=1", Sampler::Ddim { steps: 200, eta: 1.0 }),
-        ("ddim-50 η=1", Sampler::Ddim { steps: 50, eta: 1.0 }),
-        ("ddim-50 η=0", Sampler::Ddim { steps: 50, eta: 0.0 }),
-        ("ddim-10 η=0", Sampler::Ddim { steps: 10, eta: 0.0 }),
-        ("ddim-2 η=0", Sampler::Ddim { steps: 2, eta: 0.0 }),
+        ("ddim-1000 η=0", Sampler::ddim(1000, 0.0)),
+        ("ddim-200 η=1", Sampler::ddim(200, 1.0)),
+        ("ddim-50 η=1", Sampler::ddim(50, 1.0)),
+        ("ddim-50 η=0", Sampler::ddim(50, 0.0)),
+        ("ddim-10 η=0", Sampler::ddim(10, 0.0)),
+        ("ddim-2 η=0", Sampler::ddim(2, 0.0)),
     ];
     for (name, s) in samplers {
         let Some(scheduler) = s.scheduler(&diffusion) else { continue };

@@ -8,6 +8,7 @@ use burn::prelude::*;
 use unigesture_data::synth::{write_corpus, SynthConfig, SynthRules};
 use unigesture_data::Split;
 use unigesture_features::MelFeatures;
+use unigesture_models::diffusion::Spacing;
 use unigesture_train::bundle::{assemble, Bundle, BundleParts};
 use unigesture_train::cache::CacheMeta;
 use unigesture_train::config::ConfigSource;
@@ -291,6 +292,7 @@ fn e2e_distill_run_and_the_bundle_with_and_without_its_student() {
         cfg.train.max_steps = Some(3);
         cfg.train.batch = 4;
         cfg.teacher_steps = 4;
+        cfg.student_spacing = Spacing::Trailing;
     };
     let r = distill::train_distill(&c.cache, &d("body"), &ConfigSource::Tiny, few, &run_opts(&d("student"))).unwrap();
     assert_eq!(r.steps, 3);
@@ -299,6 +301,7 @@ fn e2e_distill_run_and_the_bundle_with_and_without_its_student() {
     }
     let info: distill::DistillInfo = serde_json::from_slice(&std::fs::read(d("student/distill.json")).unwrap()).unwrap();
     assert_eq!((info.student_steps, info.teacher_steps, info.teacher.as_path()), (2, 4, d("body").as_path()));
+    assert_eq!(info.student_spacing, Spacing::Trailing);
     // Distilling a run that is not a body run is refused.
     let e = distill::train_distill(&c.cache, &d("face"), &ConfigSource::Tiny, few, &run_opts(&d("bad"))).unwrap_err().to_string();
     assert!(e.contains("the teacher must be a `body` run"), "{e}");
@@ -310,8 +313,15 @@ fn e2e_distill_run_and_the_bundle_with_and_without_its_student() {
     let with = BundleParts { distilled: Some(d("student")), ..plain.clone() };
     let b = assemble(&with, &d("bundle"), &dev).unwrap();
     let s = b.body_distilled.as_ref().expect("the student is loaded");
-    assert_eq!(s.steps, 2);
+    assert_eq!((s.steps, s.info.student_spacing), (2, Spacing::Trailing));
     assert_eq!(s.model.config(), &b.body_config);
+    // A distill.json from before the spacing was recorded: the students of then, evenly respaced.
+    let ip = d("bundle/body_distilled/distill.json");
+    let mut old: serde_json::Value = serde_json::from_slice(&std::fs::read(&ip).unwrap()).unwrap();
+    old.as_object_mut().unwrap().remove("student_spacing");
+    std::fs::write(&ip, serde_json::to_vec(&old).unwrap()).unwrap();
+    let s = Bundle::load(&d("bundle"), &dev).unwrap().body_distilled.expect("the student is loaded");
+    assert_eq!(s.info.student_spacing, Spacing::Linspace);
     // Its weights are the student's, not the body's.
     let w = |m: &unigesture_models::body::BodyDenoiser| m.out.weight.val().into_data().try_to_vec::<f32>().unwrap();
     assert_ne!(w(&s.model), w(&b.body));

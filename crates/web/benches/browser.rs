@@ -109,7 +109,7 @@ fn main() {
     // native, this process: the same take, options and files
     let (wav, _) = unigesture_audio::load_speech(&wav_path).unwrap();
     let g = embedded::demo_generator().unwrap();
-    let opts = GenerateOptions { seed: 0, sampler: Sampler::Ddim { steps, eta: 0.0 }, ..GenerateOptions::default() };
+    let opts = GenerateOptions { seed: 0, sampler: Sampler::ddim(steps, 0.0), ..GenerateOptions::default() };
     let run = || {
         let t0 = Instant::now();
         let gen = g.generate(&wav, &opts).unwrap();

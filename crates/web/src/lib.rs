@@ -123,7 +123,7 @@ impl Animator {
             return Err(js("sample rate 0"));
         }
         let style = self.g.resolve_style(style).map_err(js)?;
-        let opts = GenerateOptions { style, seed, sampler: Sampler::Ddim { steps, eta: 0.0 }, ..GenerateOptions::default() };
+        let opts = GenerateOptions { style, seed, sampler: Sampler::ddim(steps, 0.0), ..GenerateOptions::default() };
         let wav = Waveform::new(samples, rate);
         let total = unigesture_features::frames_for(wav.duration_s(), self.g.fps()) as u32;
         let gen = self
@@ -169,7 +169,7 @@ mod tests {
         assert_eq!((out.frames, out.fps), (60, 30.0));
         // The native path: the bundle written to its cache folder and loaded from disk.
         let native = embedded::demo_generator().unwrap();
-        let opts = GenerateOptions { seed: 3, sampler: Sampler::Ddim { steps: 2, eta: 0.0 }, ..GenerateOptions::default() };
+        let opts = GenerateOptions { seed: 3, sampler: Sampler::ddim(2, 0.0), ..GenerateOptions::default() };
         let gen = native.generate(&Waveform::new(speechy(2.0, 44_100), 44_100), &opts).unwrap();
         let wav16 = unigesture_audio::resample(&Waveform::new(speechy(2.0, 44_100), 44_100), 16_000).unwrap();
         let [bvh, face_json, csv, html, glb] = files(&gen, &wav16, "unigesture").unwrap();

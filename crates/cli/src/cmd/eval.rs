@@ -7,6 +7,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context};
 use unigesture_data::{Split, SplitScheme};
 use unigesture_eval::eval::run::{run as run_eval, EvalConfig, Progress};
+use unigesture_generate::DEFAULT_DDIM_STEPS;
+use unigesture_models::diffusion::{Sampler, Spacing};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -31,7 +33,8 @@ pub struct Args {
     /// DDIM stochasticity η: 0 deterministic (default), 1 the DDPM posterior variance.
     #[arg(long)]
     pub eta: Option<f64>,
-    /// Sampler: ddim (fast, --steps), ddim-K (K steps), ddpm (all T steps, the paper) or
+    /// Sampler: ddim (fast, --steps), ddim-K (K steps evenly respaced over 0…T−1),
+    /// ddim-K-trailing (K steps ending at T−1, the first one T/K long), ddpm (all T steps, the paper) or
     /// distilled (each bundle's distilled body student, its own steps). Repeat it or give a
     /// comma list (`ddpm,ddim-50,ddim-2,distilled`) for one row per sampler and bundle. Default:
     /// ddim.
@@ -71,21 +74,29 @@ pub struct Args {
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let samplers = if a.sampler.is_empty() {
-        vec![super::generate::sampler_choice(None, a.steps, a.eta, unigesture_generate::DEFAULT_DDIM_STEPS)?]
+        vec![super::generate::sampler_choice(None, a.steps, a.eta, DEFAULT_DDIM_STEPS, Sampler::ddim(DEFAULT_DDIM_STEPS, 0.0))?]
     } else {
         let mut v = Vec::new();
         for s in &a.sampler {
             let one = match s.strip_prefix("ddim-") {
                 Some(k) => {
-                    let k: usize = k.parse().with_context(|| format!("--sampler {s}: ddim-K needs a number of steps"))?;
-                    super::generate::sampler_choice(Some("ddim"), Some(k), a.eta, k)?
+                    let (k, spacing) = match k.strip_suffix("-trailing") {
+                        Some(k) => (k, Spacing::Trailing),
+                        None => (k, Spacing::Linspace),
+                    };
+                    let k: usize =
+                        k.parse().with_context(|| format!("--sampler {s}: ddim-K or ddim-K-trailing needs a number of steps"))?;
+                    match super::generate::sampler_choice(Some("ddim"), Some(k), a.eta, k, Sampler::ddim(k, 0.0))? {
+                        Sampler::Ddim { steps, eta, .. } => Sampler::Ddim { steps, eta, spacing },
+                        other => other,
+                    }
                 }
                 None if ["ddim", "ddpm", "distilled"].contains(&s.as_str()) => {
                     let steps = if s == "ddim" { a.steps } else { None };
                     let eta = if s == "ddpm" { None } else { a.eta };
-                    super::generate::sampler_choice(Some(s), steps, eta, unigesture_generate::DEFAULT_DDIM_STEPS)?
+                    super::generate::sampler_choice(Some(s), steps, eta, DEFAULT_DDIM_STEPS, Sampler::ddim(DEFAULT_DDIM_STEPS, 0.0))?
                 }
-                None => bail!("--sampler {s}: expected ddim, ddim-K, ddpm or distilled"),
+                None => bail!("--sampler {s}: expected ddim, ddim-K, ddim-K-trailing, ddpm or distilled"),
             };
             v.push(one);
         }

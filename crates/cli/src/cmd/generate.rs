@@ -77,17 +77,18 @@ pub struct GenArgs {
     /// Seed of the diffusion noise (same seed, same input, same model: identical output).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// DDIM steps (respaced). Default: the bundle's own (`train bundle --ddim-steps`; the demo
-    /// bundle's 10), else 50.
+    /// DDIM steps (respaced; chooses ddim when --sampler is not given). Default: the bundle's own
+    /// (`train bundle --ddim-steps`; the demo bundle's 10), else 50.
     #[arg(long)]
     pub steps: Option<usize>,
     /// DDIM stochasticity η: 0 deterministic (default), 1 the DDPM posterior variance.
     #[arg(long)]
     pub eta: Option<f64>,
-    /// Sampler: ddim (fast, --steps), ddpm (the paper's ancestral sampler over all T steps) or
+    /// Sampler: ddim (--steps), ddpm (the paper's ancestral sampler over all T steps) or
     /// distilled (the bundle's distilled body student with its own few DDIM steps, from
-    /// `train distill`; 2 network evaluations per chunk). Default: ddim (the student is not the
-    /// default: its FGD is not yet within 5 % of the full sampler's, issue 12).
+    /// `train distill`; 2 network evaluations per chunk). Default: distilled when the bundle has a
+    /// student (the demo bundle does: its fused output scores as DDIM-10's, assets/demo/README.md),
+    /// else ddim; --steps or --eta alone choose ddim.
     #[arg(long, value_parser = ["ddim", "ddpm", "distilled"])]
     pub sampler: Option<String>,
     /// Guidance scale γ of the paper's eq. 5 (1 = no extra unconditional pass).
@@ -100,10 +101,20 @@ pub struct GenArgs {
     pub device: super::device::DeviceArg,
 }
 
-/// The sampler of `--sampler`, `--steps` and `--eta` (`generate`, `demo`, `live`, `eval`);
-/// without `--sampler`, DDIM, on `default_steps` without `--steps` (the bundle's
-/// `Generator::default_ddim_steps`, or 50).
-pub fn sampler_choice(sampler: Option<&str>, steps: Option<usize>, eta: Option<f64>, default_steps: usize) -> anyhow::Result<Sampler> {
+/// The sampler of `--sampler`, `--steps` and `--eta` (`generate`, `demo`, `live`, `eval`,
+/// `train rollouts`): with none of them, `default` (the bundle's `Generator::default_sampler`:
+/// its distilled student when it has one); `--steps` / `--eta` alone choose DDIM, on
+/// `default_steps` without `--steps` (the bundle's `Generator::default_ddim_steps`, or 50).
+pub fn sampler_choice(
+    sampler: Option<&str>,
+    steps: Option<usize>,
+    eta: Option<f64>,
+    default_steps: usize,
+    default: Sampler,
+) -> anyhow::Result<Sampler> {
+    if (sampler, steps, eta) == (None, None, None) {
+        return Ok(default);
+    }
     let sampler = sampler.unwrap_or("ddim");
     match (sampler, steps, eta) {
         ("ddpm", Some(_), _) => bail!("--steps is for the DDIM sampler; --sampler ddpm runs all of the bundle's diffusion steps"),
@@ -113,7 +124,7 @@ pub fn sampler_choice(sampler: Option<&str>, steps: Option<usize>, eta: Option<f
         ("distilled", _, _) => bail!("--steps / --eta are for the DDIM sampler; --sampler distilled runs the student's own steps"),
         (_, Some(0), _) => bail!("--steps must be at least 1"),
         (_, _, Some(e)) if !(e >= 0.0 && e.is_finite()) => bail!("--eta must be a number ≥ 0 (got {e})"),
-        (_, steps, eta) => Ok(Sampler::Ddim { steps: steps.unwrap_or(default_steps), eta: eta.unwrap_or(0.0) }),
+        (_, steps, eta) => Ok(Sampler::ddim(steps.unwrap_or(default_steps), eta.unwrap_or(0.0))),
     }
 }
 
@@ -131,7 +142,7 @@ impl GenArgs {
             let how = if self.style.is_some() { "--style" } else { "default; choose with --style" };
             println!("style: {style} = {} ({how}; styles: {})", g.styles()[style], g.styles().join(", "));
         }
-        let sampler = sampler_choice(self.sampler.as_deref(), self.steps, self.eta, g.default_ddim_steps())?;
+        let sampler = sampler_choice(self.sampler.as_deref(), self.steps, self.eta, g.default_ddim_steps(), g.default_sampler())?;
         Ok(GenerateOptions {
             style,
             seed: self.seed,

@@ -133,9 +133,9 @@ struct RolloutArgs {
     /// Folder of the rollout cache to write.
     #[arg(long)]
     out: PathBuf,
-    /// Sampler of the body diffusion, as `generate`'s (ddim, ddpm, distilled); default ddim with
-    /// --steps, else the bundle's own DDIM steps (`train bundle --ddim-steps`; 50 without): what
-    /// `generate` runs with the bundle.
+    /// Sampler of the body diffusion, as `generate`'s (ddim, ddpm, distilled); default what
+    /// `generate` runs with the bundle: its distilled student when it has one, else ddim on the
+    /// bundle's own DDIM steps (`train bundle --ddim-steps`; 50 without); --steps alone: ddim.
     #[arg(long, value_parser = ["ddim", "ddpm", "distilled"])]
     sampler: Option<String>,
     #[arg(long)]
@@ -160,11 +160,14 @@ struct BundleArgs {
     vqvae: PathBuf,
     #[arg(long)]
     fgd: Option<PathBuf>,
-    /// A distilled student of the body run (`train distill --out`), stored as body_distilled/.
+    /// A distilled student of the body run (`train distill --out`), stored as body_distilled/;
+    /// `generate`, `demo`, `live` and `train rollouts` then run it unless --sampler, --steps or
+    /// --eta say otherwise.
     #[arg(long)]
     distilled: Option<PathBuf>,
-    /// The DDIM steps `generate`, `demo` and `live` run with this bundle when no --sampler or
-    /// --steps is given (default 50); choose it by `eval --sampler ddim-50,ddim-10,…`.
+    /// The DDIM steps `generate`, `demo` and `live` run with this bundle for `--sampler ddim`
+    /// without --steps, and by default when the bundle has no student (default 50); choose it by
+    /// `eval --sampler ddim-50,ddim-10,…`.
     #[arg(long)]
     ddim_steps: Option<usize>,
     /// Bundle folder to write.
@@ -413,7 +416,7 @@ fn rollouts(a: &RolloutArgs) -> anyhow::Result<()> {
             meta.fps
         );
     }
-    let sampler = super::generate::sampler_choice(a.sampler.as_deref(), a.steps, None, g.default_ddim_steps())?;
+    let sampler = super::generate::sampler_choice(a.sampler.as_deref(), a.steps, None, g.default_ddim_steps(), g.default_sampler())?;
     let names: Vec<&str> = meta.face_names.iter().map(String::as_str).collect();
     let t0 = std::time::Instant::now();
     let mut n = 0u64;

@@ -57,7 +57,7 @@ impl EvalConfig {
             split: Split::Test,
             scheme: SplitScheme::Beat,
             out: out.into(),
-            samplers: vec![Sampler::Ddim { steps: 50, eta: 0.0 }],
+            samplers: vec![Sampler::ddim(50, 0.0)],
             guidance: 1.0,
             seeds: 1,
             seed: 0,

@@ -20,7 +20,7 @@ fn rel_diff(a: &[f32], b: &[f32]) -> f32 {
 fn generate_on_wgpu_matches_cpu() {
     let Some(gpu) = crate::gpu(Adapter::Best) else { return };
     let wav = synth_take(&SynthRules::default(), &TakeId::new(2, "scott", 0, 1, 1), 2.5, 4).audio;
-    let opts = GenerateOptions { seed: 3, sampler: Sampler::Ddim { steps: 8, eta: 0.0 }, ..GenerateOptions::default() };
+    let opts = GenerateOptions { seed: 3, sampler: Sampler::ddim(8, 0.0), ..GenerateOptions::default() };
     let cpu_g = embedded::demo_generator_on(&Device::flex()).unwrap();
     let gpu_g = embedded::demo_generator_on(&gpu).unwrap();
     assert_eq!(gpu_g.device(), &gpu);

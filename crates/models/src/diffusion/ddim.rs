@@ -1,14 +1,50 @@
-//! DDIM (Song et al. 2021) on a respaced subsequence `τ_0 < … < τ_{S−1}` (evenly spaced over
-//! `0 … T−1`, rounded; `S = T` gives every step), visited from `τ_{S−1}` down:
+//! DDIM (Song et al. 2021) on a respaced subsequence `τ_0 < … < τ_{S−1}` of `0 … T−1` ([`Spacing`]),
+//! visited from `τ_{S−1}` down:
 //! `x_prev = √ᾱ_prev·x̂0 + √(1−ᾱ_prev−σ²)·ε̂ + σ z` ([`GaussianDiffusion::ddim_coefficients`]).
 //! With `S = T` and `η = 1`, `σ² = β̃_t` and the mean equals `μ̃` algebraically:
 //! DDIM(η=1, all steps) is the DDPM sampler.
 
 use burn::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use super::{GaussianDiffusion, Scheduler};
 
-/// `S` steps evenly spaced over `0 … T−1` (rounded), increasing; `S = T` gives `0 … T−1`.
+/// How `S` DDIM steps are placed on `0 … T−1`. Both give `0 … T−1` at `S = T` and `[T−1]` at
+/// `S = 1`; they differ at few steps.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Spacing {
+    /// Evenly over `0 … T−1`, both ends included (rounded): [`respaced_timesteps`]. The last visit
+    /// is `t = 0`, where `x_t` is all but clean, so at `S = 2` (`[999, 0]` of 1000) the sample is
+    /// one evaluation from pure noise and a near-identity second one.
+    #[default]
+    Linspace,
+    /// Evenly ending at `T−1`, the first step `T/S` long: `τ_i = round((i+1)·T/S) − 1` (the
+    /// "trailing" spacing of Lin et al. 2024, "Common diffusion noise schedules and sample steps
+    /// are flawed"). At `S = 2` of 1000: `[999, 499]`, so the second evaluation denoises from
+    /// half-way.
+    Trailing,
+}
+
+impl Spacing {
+    /// `steps` timesteps of `0 … t_total−1`, increasing, without repeats (`steps` clamped to
+    /// `1 ..= t_total`).
+    pub fn timesteps(self, t_total: usize, steps: usize) -> Vec<usize> {
+        match self {
+            Spacing::Linspace => respaced_timesteps(t_total, steps),
+            Spacing::Trailing => {
+                let steps = steps.clamp(1, t_total);
+                let stride = t_total as f64 / steps as f64;
+                let mut v: Vec<usize> = (1..=steps).map(|i| ((i as f64 * stride).round() as usize).max(1) - 1).collect();
+                v.dedup();
+                v
+            }
+        }
+    }
+}
+
+/// `S` steps evenly spaced over `0 … T−1` (rounded), increasing; `S = T` gives `0 … T−1`
+/// ([`Spacing::Linspace`]).
 pub fn respaced_timesteps(t_total: usize, steps: usize) -> Vec<usize> {
     let steps = steps.clamp(1, t_total);
     if steps == 1 {
@@ -29,9 +65,14 @@ pub struct Ddim<'a> {
 }
 
 impl<'a> Ddim<'a> {
-    /// `steps` respaced steps with stochasticity `eta` (0 = deterministic).
+    /// `steps` respaced steps ([`Spacing::Linspace`]) with stochasticity `eta` (0 = deterministic).
     pub fn new(diffusion: &'a GaussianDiffusion, steps: usize, eta: f64) -> Self {
-        let mut taus = respaced_timesteps(diffusion.num_steps(), steps);
+        Self::with_spacing(diffusion, steps, eta, Spacing::Linspace)
+    }
+
+    /// `steps` steps placed by `spacing`, stochasticity `eta`.
+    pub fn with_spacing(diffusion: &'a GaussianDiffusion, steps: usize, eta: f64, spacing: Spacing) -> Self {
+        let mut taus = spacing.timesteps(diffusion.num_steps(), steps);
         taus.reverse();
         Self { diffusion, eta, taus }
     }

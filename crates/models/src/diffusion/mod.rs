@@ -30,7 +30,7 @@ use burn::tensor::TensorData;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-pub use ddim::{respaced_timesteps, Ddim};
+pub use ddim::{respaced_timesteps, Ddim, Spacing};
 pub use ddpm::Ddpm;
 pub use guidance::{Guidable, Guided};
 pub use schedule::GaussianDiffusion;
@@ -61,8 +61,8 @@ pub trait Scheduler {
 pub enum Sampler {
     /// Ancestral DDPM over all `T` steps.
     Ddpm,
-    /// DDIM on `steps` respaced steps with stochasticity `eta` (0 = deterministic).
-    Ddim { steps: usize, eta: f64 },
+    /// DDIM on `steps` steps placed by `spacing`, stochasticity `eta` (0 = deterministic).
+    Ddim { steps: usize, eta: f64, spacing: Spacing },
     /// A bundle's distilled body student (`body_distilled/`) with its own `K` deterministic DDIM
     /// steps: the network and `K` come from the bundle, so this choice has no scheduler of its own
     /// until [`Sampler::distilled`] resolves it.
@@ -70,9 +70,15 @@ pub enum Sampler {
 }
 
 impl Sampler {
-    /// What the distilled student runs: DDIM on its `student_steps` with η = 0.
-    pub fn distilled(student_steps: usize) -> Self {
-        Sampler::Ddim { steps: student_steps, eta: 0.0 }
+    /// DDIM on `steps` evenly respaced steps ([`Spacing::Linspace`]).
+    pub fn ddim(steps: usize, eta: f64) -> Self {
+        Sampler::Ddim { steps, eta, spacing: Spacing::Linspace }
+    }
+
+    /// What the distilled student runs: DDIM on its `student_steps`, placed as it was trained,
+    /// with η = 0.
+    pub fn distilled(student_steps: usize, spacing: Spacing) -> Self {
+        Sampler::Ddim { steps: student_steps, eta: 0.0, spacing }
     }
 
     /// The scheduler of this choice on `diffusion`'s schedule; `None` for [`Sampler::Distilled`]
@@ -80,7 +86,7 @@ impl Sampler {
     pub fn scheduler<'a>(&self, diffusion: &'a GaussianDiffusion) -> Option<Box<dyn Scheduler + 'a>> {
         match *self {
             Sampler::Ddpm => Some(Box::new(Ddpm::new(diffusion))),
-            Sampler::Ddim { steps, eta } => Some(Box::new(Ddim::new(diffusion, steps, eta))),
+            Sampler::Ddim { steps, eta, spacing } => Some(Box::new(Ddim::with_spacing(diffusion, steps, eta, spacing))),
             Sampler::Distilled => None,
         }
     }

@@ -43,6 +43,22 @@ fn respacing() {
     assert_eq!(respaced_timesteps(1000, 1), vec![999]);
 }
 
+/// Trailing spacing ends at T−1 with equal steps of T/S: `[499, 999]` at S = 2 (linspace puts
+/// the second visit at t = 0), `[99, 199, …, 999]` at 10; every step at S = T; one step at S = 1.
+#[test]
+fn trailing_spacing() {
+    let tr = |s| Spacing::Trailing.timesteps(1000, s);
+    assert_eq!(tr(2), vec![499, 999]);
+    assert_eq!(Spacing::Linspace.timesteps(1000, 2), vec![0, 999]);
+    assert_eq!(tr(10), (1..=10).map(|i| 100 * i - 1).collect::<Vec<_>>());
+    assert_eq!(tr(1000), (0..1000).collect::<Vec<_>>());
+    assert_eq!((tr(1), tr(0)), (vec![999], vec![999]));
+    let r = Spacing::Trailing.timesteps(7, 3);
+    assert!(r.windows(2).all(|w| w[1] > w[0]) && r.last() == Some(&6), "{r:?}");
+    let visits = Ddim::with_spacing(&GaussianDiffusion::cosine(1000), 2, 0.0, Spacing::Trailing).timesteps().to_vec();
+    assert_eq!(visits, vec![999, 499], "visited from T−1 down");
+}
+
 /// DDIM(η = 1, all 1000 steps) equals DDPM: (a) per step, the DDIM update written in
 /// `(x̂0, x_t)` has exactly the posterior coefficients and `σ² = β̃_t` (f64, every t);
 /// (b) whole trajectories with a real (tiny, untrained) denoiser from the same `x_T`:

@@ -10,11 +10,13 @@
 //!   `cond_mask_prob` (so that guidance, eq. 5, still has both halves to mix);
 //! * `x_T ~ N(0, I)`, drawn after the mask from the same rng;
 //! * target `x̃0 = DDIM_N^teacher(x_T, c)` (η = 0, the mean path of [`sample`]), no gradient;
-//! * student `x^(K) = DDIM_K^student(x_T, c)` on `respaced_timesteps(T, K)` with η = 0, the
-//!   gradient flowing through all `K` evaluations; with η = 0 the last DDIM step returns that
-//!   evaluation's `x̂0` (`ᾱ_prev = 1`), so `x^(K)` is the student's final `x̂0`;
-//! * `L = Huber(x^(K), x̃0) + w₁·Huber(x̂0^(1), x̃0)` with `x̂0^(1)` the student's first
-//!   evaluation (`w₁ = first_step_weight`, 0 by default).
+//! * student `x^(K) = DDIM_K^student(x_T, c)` on `K` steps placed by `student_spacing` with
+//!   η = 0, the gradient flowing through all `K` evaluations; with η = 0 the last DDIM step
+//!   returns that evaluation's `x̂0` (`ᾱ_prev = 1`), so `x^(K)` is the student's final `x̂0`;
+//! * `L = Huber(x^(K), x̃0) + w_v·Huber(Δx^(K), Δx̃0) + w₁·Huber(x̂0^(1), x̃0)` with `Δ` the
+//!   frame-to-frame difference along time (`w_v = velocity_weight`, 0 by default: the
+//!   student's error in velocity, which a plain pose loss lets through as jitter), and `x̂0^(1)`
+//!   the student's first evaluation (`w₁ = first_step_weight`, 0 by default).
 //!
 //! The run folder has the body run format (`config.json`, `model.safetensors`, `data.json`,
 //! `stats/`, `train.json` with `task = "distill"` and the teacher's `model` / `data`) and
@@ -29,7 +31,7 @@ use serde::{Deserialize, Serialize};
 use unigesture_data::Split;
 use unigesture_models::body::{BodyCond, BodyDenoiser, BodyNetwork, CondMask, Memory};
 use unigesture_models::cpu::CpuDenoiser;
-use unigesture_models::diffusion::{gaussian, sample, Ddim, GaussianDiffusion, Scheduler};
+use unigesture_models::diffusion::{gaussian, sample, Ddim, GaussianDiffusion, Scheduler, Spacing};
 
 use super::body::{huber_loss, memory_pass, BodyBatch, BodyPairBatch, BodyTask, BodyTrainConfig};
 use super::TrainReport;
@@ -49,9 +51,16 @@ pub struct DistillTrainConfig {
     pub teacher_steps: usize,
     /// `K`: DDIM steps of the student.
     pub student_steps: usize,
+    /// Where the student's `K` steps lie ([`Spacing`]; the teacher's `N` are evenly respaced, as
+    /// `generate --steps N` runs them). Recorded in `distill.json` for the sampler.
+    #[serde(default)]
+    pub student_spacing: Spacing,
     /// `w₁`: weight of the extra loss on the student's first-evaluation `x̂0`.
     #[serde(default)]
     pub first_step_weight: f64,
+    /// `w_v`: weight of the loss on the frame-to-frame velocity of the student's sample.
+    #[serde(default)]
+    pub velocity_weight: f64,
     /// Dropout of the student's layers while it trains (`None`: the teacher's `dropout`). A
     /// setting of training only: the student's saved config is the teacher's.
     #[serde(default)]
@@ -63,13 +72,15 @@ pub struct DistillTrainConfig {
 }
 
 impl DistillTrainConfig {
-    /// The paper-size denoiser: N = 10 (the tiny preset's measured choice, not measured at this
-    /// size), K = 2, AdamW 1e-5, batch 64.
+    /// The paper-size denoiser: N = 50, K = 2 on trailing steps (the tiny preset's measured choice,
+    /// not measured at this size), AdamW 1e-5, batch 64.
     pub fn paper() -> Self {
         Self {
-            teacher_steps: 10,
+            teacher_steps: 50,
             student_steps: 2,
+            student_spacing: Spacing::Trailing,
             first_step_weight: 0.0,
+            velocity_weight: 0.0,
             student_dropout: None,
             optim: OptimConfig::adamw(1e-5),
             schedule: ScheduleConfig::constant(),
@@ -77,17 +88,37 @@ impl DistillTrainConfig {
         }
     }
 
-    /// The tiny denoiser on CPU: N = 10, K = 2, AdamW 1e-4, batch 16, 4000 steps (about 4 min at
-    /// 18 steps/s on 2 cores). Measured on the demo bundle's teacher (synthetic corpus, 8 test
-    /// takes): N = 10 is the teacher's best sampler by FGD of DDPM, DDIM-50 and DDIM-10 (fused FGD
-    /// 26.5, 17.8, 7.27 at 2 seeds); at 6 seeds the student after 2000 / 4000 steps has fused FGD
-    /// 7.79 / 5.74 against DDIM-10's 6.19 and plain DDIM-2's 20.97; `first_step_weight` 1 (7.26
-    /// at 2 seeds, against 3.09 without it) and `student_dropout` 0 (10.91 at 6 seeds) did worse.
+    /// The tiny denoiser on CPU: N = 50, K = 2 on trailing steps (`[999, 499]`), AdamW 1e-4,
+    /// batch 16, 4000 steps (about 9 min on 2 cores; 4.5 with N = 10). Measured on the demo
+    /// bundle's teacher and fusion, on voices it never heard (the test split of `synth --speakers 4
+    /// --takes 12 --seconds 30 --seed 1`, 16 takes × 2 seeds), fused FGD / the diffusion's own FGD /
+    /// B̂ jerk (the ground truth's 7461), against the teacher's DDIM-10 at 9.66 / 7.76 / 7631:
+    ///
+    /// | student (4000 steps unless said) | fused FGD | B̂ FGD | B̂ jerk |
+    /// |---|---|---|---|
+    /// | N = 10, linspace `[999, 0]` (the previous preset) | 13.48 | 10.92 | 12456 |
+    /// | the same, 8000 steps | 13.41 | 11.94 | 12672 |
+    /// | the same, `student_dropout` 0.25 | 13.15 | 13.35 | 12824 |
+    /// | the same, `velocity_weight` 2 | 14.57 | 11.59 | 11153 |
+    /// | N = 10, trailing | 12.21 | 10.27 | 18986 |
+    /// | N = 10, trailing, `velocity_weight` 4 | 15.23 | 13.02 | 14274 |
+    /// | **N = 50, trailing** | **9.95** | 9.91 | 19323 |
+    /// | plain DDIM-2 of the teacher, linspace / trailing | – / 18.73 | 15.7 / 15.99 | – / 21002 |
+    ///
+    /// At seeds 2 and 3 the N = 50 student has fused FGD 9.36 against DDIM-10's 11.85 (velocity
+    /// CCA 0.593 against 0.615; at seeds 0 and 1 0.608 against 0.623). With linspace steps the
+    /// second evaluation is at `t = 0` and changes little; trailing steps give it half the noise to
+    /// remove, and what it leaves is jitter (the B̂ jerk) that the fusion smooths. The student's
+    /// own output stays 1.3× the teacher's FGD: two evaluations of this 32-wide network do not
+    /// reach ten. Earlier (the teacher of session 10, its own test split, 8 takes): at 6 seeds
+    /// `first_step_weight` 1 and `student_dropout` 0 did worse.
     pub fn tiny() -> Self {
         Self {
-            teacher_steps: 10,
+            teacher_steps: 50,
             student_steps: 2,
+            student_spacing: Spacing::Trailing,
             first_step_weight: 0.0,
+            velocity_weight: 0.0,
             student_dropout: None,
             optim: OptimConfig::adamw(1e-4),
             schedule: ScheduleConfig::cosine(20, 0.1),
@@ -115,8 +146,10 @@ impl DistillTrainConfig {
         if let Some(p) = self.student_dropout.filter(|p| !(0.0..1.0).contains(p)) {
             return Err(TrainError::config(source, format!("student_dropout = {p} must be in [0, 1)")));
         }
-        if !(self.first_step_weight >= 0.0 && self.first_step_weight.is_finite()) {
-            return Err(TrainError::config(source, format!("first_step_weight = {} must be ≥ 0", self.first_step_weight)));
+        for (what, w) in [("first_step_weight", self.first_step_weight), ("velocity_weight", self.velocity_weight)] {
+            if !(w >= 0.0 && w.is_finite()) {
+                return Err(TrainError::config(source, format!("{what} = {w} must be ≥ 0")));
+            }
         }
         Ok(())
     }
@@ -163,17 +196,18 @@ pub fn teacher_sample<N: BodyNetwork + ?Sized>(
     sample(teacher, &Ddim::new(diffusion, steps, 0.0), &cond, x_t, None)
 }
 
-/// The student's deterministic `K`-step DDIM run from `x_t` through `forward` (differentiable):
-/// every evaluation's `x̂0` in visiting order and the final sample.
+/// The student's deterministic `K`-step DDIM run (steps placed by `spacing`) from `x_t` through
+/// `forward` (differentiable): every evaluation's `x̂0` in visiting order and the final sample.
 pub fn student_sample(
     student: &BodyDenoiser,
     diffusion: &GaussianDiffusion,
     steps: usize,
+    spacing: Spacing,
     cond: &BodyCond,
     mut x: Tensor<3>,
 ) -> (Vec<Tensor<3>>, Tensor<3>) {
     let b = x.dims()[0];
-    let ddim = Ddim::new(diffusion, steps, 0.0);
+    let ddim = Ddim::with_spacing(diffusion, steps, 0.0, spacing);
     let mut x0s = Vec::with_capacity(steps);
     for (k, &t) in ddim.timesteps().iter().enumerate() {
         let x0 = student.forward(x.clone(), &vec![t; b], cond).x0;
@@ -202,15 +236,23 @@ pub fn distill_loss<N: BodyNetwork + ?Sized>(
     let target = if device.is_autodiff() { Tensor::from_inner(target) } else { target };
     let memory: Option<Memory> = memory_pass(student, batch, &mask);
     let cond = BodyCond::new(batch.seed.clone(), batch.style.clone(), batch.audio.clone()).with_mask(mask.clone()).with_memory(memory);
-    let (x0s, out) = student_sample(student, diffusion, cfg.student_steps, &cond, x_t);
+    let (x0s, out) = student_sample(student, diffusion, cfg.student_steps, cfg.student_spacing, &cond, x_t);
     let final_term = huber_loss(out.clone(), target.clone());
     let final_loss: f32 = final_term.clone().detach().into_scalar();
-    let loss = if cfg.first_step_weight > 0.0 && x0s.len() > 1 {
-        final_term + huber_loss(x0s[0].clone(), target.clone()).mul_scalar(cfg.first_step_weight)
-    } else {
-        final_term
-    };
+    let mut loss = final_term;
+    if cfg.velocity_weight > 0.0 && dims[1] > 1 {
+        loss = loss + huber_loss(frame_diff(out.clone()), frame_diff(target.clone())).mul_scalar(cfg.velocity_weight);
+    }
+    if cfg.first_step_weight > 0.0 && x0s.len() > 1 {
+        loss = loss + huber_loss(x0s[0].clone(), target.clone()).mul_scalar(cfg.first_step_weight);
+    }
     DistillLoss { loss, final_loss, mask, student: out.detach(), target }
+}
+
+/// `x[:, 1:] − x[:, :−1]` of `[B, N, D]` motion: its velocity per frame.
+fn frame_diff(x: Tensor<3>) -> Tensor<3> {
+    let n = x.dims()[1];
+    x.clone().narrow(1, 1, n - 1) - x.narrow(1, 0, n - 1)
 }
 
 /// The frozen teacher: the network on the plain flex device and, there, its CPU engine.
@@ -314,7 +356,12 @@ pub fn train_distill(
     json["data"] = serde_json::to_value(&body_cfg.data).expect("config serialises");
     json["teacher"] = teacher.display().to_string().into();
     setup_run_dir(&opts.run_dir, &json, &info, &ds.stats, opts.resume)?;
-    let record = DistillInfo { student_steps: cfg.student_steps, teacher_steps: cfg.teacher_steps, teacher: teacher.to_path_buf() };
+    let record = DistillInfo {
+        student_steps: cfg.student_steps,
+        student_spacing: cfg.student_spacing,
+        teacher_steps: cfg.teacher_steps,
+        teacher: teacher.to_path_buf(),
+    };
     unigesture_io::write_atomic(&opts.run_dir.join(DISTILL_INFO), &serde_json::to_vec_pretty(&record).expect("json"))?;
     let out = trainer::train(&task, move |_| student, &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
     let model = out.model.valid();

@@ -125,6 +125,33 @@ fn distillation_brings_the_few_step_sample_to_the_teacher() {
     assert!(after * 10.0 <= before, "loss fell only from {before} to {after}");
 }
 
+/// `velocity_weight`: the loss grows by exactly `w_v · Huber(Δx^(K), Δx̃0)` of the returned
+/// sample and target (the same draw), and a student whose sample is the target plus a constant
+/// offset (the same velocity) pays nothing for it in that term.
+#[test]
+fn the_velocity_term_is_the_huber_loss_of_frame_differences() {
+    let device = Device::flex();
+    let cfg = test_config();
+    let student = cfg.init(&device);
+    let teacher = Teacher::new(cfg.init(&device));
+    let cpu = teacher.cpu.as_ref().expect("flex weights give the CPU engine");
+    let d = GaussianDiffusion::cosine(1000);
+    let b = batch(&cfg, 3, &device);
+    let run = |w: f64| {
+        let c = DistillTrainConfig { velocity_weight: w, ..steps(10, 2, 0.0) };
+        distill_loss(&student, cpu, &d, &c, &b, &mut ChaCha8Rng::seed_from_u64(5))
+    };
+    let (plain, with_v) = (run(0.0), run(2.0));
+    let vel = huber_loss(frame_diff(plain.student.clone()), frame_diff(plain.target.clone())).into_scalar::<f32>();
+    let (l0, l2): (f32, f32) = (plain.loss.into_scalar(), with_v.loss.into_scalar());
+    assert!(vel > 1e-4, "a random student's velocity differs from the teacher's ({vel})");
+    assert!((l2 - l0 - 2.0 * vel).abs() <= 1e-6 * l2.max(1.0), "loss {l0} -> {l2}, velocity term {vel}");
+    let shifted = plain.target.clone().add_scalar(0.3);
+    assert!(huber_loss(frame_diff(shifted), frame_diff(plain.target)).into_scalar::<f32>() < 1e-12);
+    let e = DistillTrainConfig { velocity_weight: f64::NAN, ..steps(10, 2, 0.0) }.check("tiny", 1000).unwrap_err().to_string();
+    assert!(e.contains("velocity_weight"), "{e}");
+}
+
 #[test]
 fn steps_outside_the_schedule_are_refused() {
     let e = steps(0, 2, 0.0).check("tiny", 1000).unwrap_err().to_string();
