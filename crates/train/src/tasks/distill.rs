@@ -103,7 +103,7 @@ impl DistillTrainConfig {
     /// | N = 10, trailing | 12.21 | 10.27 | 18986 |
     /// | N = 10, trailing, `velocity_weight` 4 | 15.23 | 13.02 | 14274 |
     /// | **N = 50, trailing** | **9.95** | 9.91 | 19323 |
-    /// | plain DDIM-2 of the teacher, linspace / trailing | – / 18.73 | 15.7 / 15.99 | – / 21002 |
+    /// | plain DDIM-2 of the teacher, linspace / trailing | 20.8 / 18.73 | 15.7 / 15.99 | – / 21002 |
     ///
     /// At seeds 2 and 3 the N = 50 student has fused FGD 9.36 against DDIM-10's 11.85 (velocity
     /// CCA 0.593 against 0.615; at seeds 0 and 1 0.608 against 0.623). With linspace steps the
