@@ -76,7 +76,8 @@ fn distill_loss_is_deterministic_for_a_seed() {
 }
 
 /// A student that is the teacher, sampling with the teacher's own steps, matches it: the loss is
-/// float rounding (CPU engine against burn's ops). With fewer student steps it is not.
+/// float rounding (CPU engine against burn's ops). With fewer student steps, or as many placed
+/// otherwise (the presets' trailing steps), it is not.
 #[test]
 fn a_student_equal_to_the_teacher_with_k_equal_n_has_zero_loss() {
     let device = Device::flex().autodiff();
@@ -86,11 +87,15 @@ fn a_student_equal_to_the_teacher_with_k_equal_n_has_zero_loss() {
     let cpu = teacher.cpu.as_ref().expect("flex weights give the CPU engine");
     let d = GaussianDiffusion::cosine(1000);
     let b = batch(&cfg, 4, &device);
-    let same = distill_loss(&student, cpu, &d, &steps(4, 4, 0.0), &b, &mut ChaCha8Rng::seed_from_u64(1));
-    let fewer = distill_loss(&student, cpu, &d, &steps(4, 1, 0.0), &b, &mut ChaCha8Rng::seed_from_u64(1));
-    let (l_same, l_fewer): (f32, f32) = (same.loss.into_scalar(), fewer.loss.into_scalar());
-    eprintln!("K = N: {l_same:.3e}; K = 1, N = 4: {l_fewer:.3e}");
+    // The teacher's steps are evenly respaced; the student's the same only with that spacing.
+    let linspace = |c: DistillTrainConfig| DistillTrainConfig { student_spacing: Spacing::Linspace, ..c };
+    let same = distill_loss(&student, cpu, &d, &linspace(steps(4, 4, 0.0)), &b, &mut ChaCha8Rng::seed_from_u64(1));
+    let trailing = distill_loss(&student, cpu, &d, &steps(4, 4, 0.0), &b, &mut ChaCha8Rng::seed_from_u64(1));
+    let fewer = distill_loss(&student, cpu, &d, &linspace(steps(4, 1, 0.0)), &b, &mut ChaCha8Rng::seed_from_u64(1));
+    let (l_same, l_trailing, l_fewer): (f32, f32, f32) = (same.loss.into_scalar(), trailing.loss.into_scalar(), fewer.loss.into_scalar());
+    eprintln!("K = N: {l_same:.3e}; K = N on trailing steps: {l_trailing:.3e}; K = 1, N = 4: {l_fewer:.3e}");
     assert!(l_same < 1e-9, "K = N loss {l_same}");
+    assert!(l_trailing > 1e-4, "K = N on other steps: loss {l_trailing}");
     assert!(l_fewer > 1e-4, "K < N loss {l_fewer}");
 }
 
