@@ -35,7 +35,8 @@
 //! deterministic DDIM sample matches the body's `N`-step one; `distill.json` ([`DistillInfo`])
 //! records `K` (`student_steps`), where they lie (`student_spacing`), `N` and the teacher run,
 //! `body_stats.json` / `audio_stats.json` the statistics it was trained with. A bundle with a
-//! student samples with it by default (`Generator::default_sampler` in unigesture-generate). [`Bundle::load`] loads it into [`Bundle::body_distilled`]
+//! student samples with it by default (`Generator::default_sampler` in unigesture-generate).
+//! [`Bundle::load`] loads it into [`Bundle::body_distilled`]
 //! when the folder exists and refuses a student whose config or statistics differ from the
 //! body's; without the folder a bundle loads exactly as before.
 

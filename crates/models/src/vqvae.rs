@@ -527,7 +527,8 @@ pub struct VqVae {
     rec_beta: f64,
 }
 
-fn diff(x: Tensor<3>) -> Tensor<3> {
+/// `x[:, 1:] − x[:, :−1]` of `[B, T, C]` motion: its velocity per frame.
+pub fn frame_diff(x: Tensor<3>) -> Tensor<3> {
     let [b, t, c] = x.dims();
     x.clone().slice([0..b, 1..t, 0..c]) - x.slice([0..b, 0..t - 1, 0..c])
 }
@@ -645,8 +646,9 @@ impl VqVae {
         let pred = out.motion.clone();
         let rec_pos = l1w(pred.clone(), target.clone());
         let t = target.dims()[1];
-        let rec_vel = if t > 1 { l1w(diff(pred.clone()), diff(target.clone())).mul_scalar(self.alpha_vel) } else { zero() };
-        let rec_acc = if t > 2 { l1w(diff(diff(pred)), diff(diff(target))).mul_scalar(self.alpha_acc) } else { zero() };
+        let rec_vel = if t > 1 { l1w(frame_diff(pred.clone()), frame_diff(target.clone())).mul_scalar(self.alpha_vel) } else { zero() };
+        let rec_acc =
+            if t > 2 { l1w(frame_diff(frame_diff(pred)), frame_diff(frame_diff(target))).mul_scalar(self.alpha_acc) } else { zero() };
         let vq = |terms: &Option<VqTerms>, beta: f64| match terms {
             Some(v) => v.codebook.clone() + v.commitment.clone().mul_scalar(beta),
             None => zero(),

@@ -86,10 +86,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
                     };
                     let k: usize =
                         k.parse().with_context(|| format!("--sampler {s}: ddim-K or ddim-K-trailing needs a number of steps"))?;
-                    match super::generate::sampler_choice(Some("ddim"), Some(k), a.eta, k, Sampler::ddim(k, 0.0))? {
-                        Sampler::Ddim { steps, eta, .. } => Sampler::Ddim { steps, eta, spacing },
-                        other => other,
+                    let mut one = super::generate::sampler_choice(Some("ddim"), Some(k), a.eta, k, Sampler::ddim(k, 0.0))?;
+                    if let Sampler::Ddim { spacing: placed, .. } = &mut one {
+                        *placed = spacing;
                     }
+                    one
                 }
                 None if ["ddim", "ddpm", "distilled"].contains(&s.as_str()) => {
                     let steps = if s == "ddim" { a.steps } else { None };

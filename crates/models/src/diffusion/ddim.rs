@@ -33,11 +33,10 @@ impl Spacing {
         match self {
             Spacing::Linspace => respaced_timesteps(t_total, steps),
             Spacing::Trailing => {
+                // stride ≥ 1, so the rounded points are ≥ 1 and strictly increasing.
                 let steps = steps.clamp(1, t_total);
                 let stride = t_total as f64 / steps as f64;
-                let mut v: Vec<usize> = (1..=steps).map(|i| ((i as f64 * stride).round() as usize).max(1) - 1).collect();
-                v.dedup();
-                v
+                (1..=steps).map(|i| (i as f64 * stride).round() as usize - 1).collect()
             }
         }
     }

@@ -32,6 +32,7 @@ use unigesture_data::Split;
 use unigesture_models::body::{BodyCond, BodyDenoiser, BodyNetwork, CondMask, Memory};
 use unigesture_models::cpu::CpuDenoiser;
 use unigesture_models::diffusion::{gaussian, sample, Ddim, GaussianDiffusion, Scheduler, Spacing};
+use unigesture_models::vqvae::frame_diff;
 
 use super::body::{huber_loss, memory_pass, BodyBatch, BodyPairBatch, BodyTask, BodyTrainConfig};
 use super::TrainReport;
@@ -247,12 +248,6 @@ pub fn distill_loss<N: BodyNetwork + ?Sized>(
         loss = loss + huber_loss(x0s[0].clone(), target.clone()).mul_scalar(cfg.first_step_weight);
     }
     DistillLoss { loss, final_loss, mask, student: out.detach(), target }
-}
-
-/// `x[:, 1:] − x[:, :−1]` of `[B, N, D]` motion: its velocity per frame.
-fn frame_diff(x: Tensor<3>) -> Tensor<3> {
-    let n = x.dims()[1];
-    x.clone().narrow(1, 1, n - 1) - x.narrow(1, 0, n - 1)
 }
 
 /// The frozen teacher: the network on the plain flex device and, there, its CPU engine.
