@@ -82,7 +82,9 @@ pub fn device() -> burn::prelude::Device {
 ///
 /// The `@LAYER` suffix is read only when what follows the last `@` is a number, so folders
 /// with `@` in their names still work. Any of them followed by `+cmvn` (e.g. `mel+cmvn`): its
-/// features normalised per utterance (`unigesture_features::cmvn`).
+/// features normalised per utterance (`unigesture_features::cmvn`); by `+ahead=S` (e.g.
+/// `mel+ahead=0.4`): each frame followed by the means of the next S seconds in blocks of 0.1 s
+/// (`unigesture_features::ahead`). The suffixes nest (`mel+cmvn+ahead=0.4`).
 pub fn from_spec(spec: &str) -> Result<Box<dyn AudioFeatures>, EncoderError> {
     from_spec_on(spec, &device())
 }
@@ -90,6 +92,13 @@ pub fn from_spec(spec: &str) -> Result<Box<dyn AudioFeatures>, EncoderError> {
 /// [`from_spec`] with the pretrained encoders on `dev` (the `mel` front end is host code).
 pub fn from_spec_on(spec: &str, dev: &burn::prelude::Device) -> Result<Box<dyn AudioFeatures>, EncoderError> {
     let spec_trim = spec.trim();
+    if let Some((inner, secs)) = spec_trim.rsplit_once(unigesture_features::AHEAD_SUFFIX) {
+        return match unigesture_features::Lookahead::parse(from_spec_on(inner, dev)?, secs) {
+            Ok(f) => Ok(Box::new(f)),
+            Err(FeatureError::BadSpec { spec, reason }) => Err(EncoderError::BadSpec { spec, reason }),
+            Err(e) => Err(e.into()),
+        };
+    }
     if let Some(inner) = spec_trim.strip_suffix(unigesture_features::CMVN_SUFFIX) {
         return Ok(Box::new(unigesture_features::UtteranceNorm::new(from_spec_on(inner, dev)?)));
     }

@@ -137,7 +137,17 @@ fn spec_strings_and_errors() {
     let mean = c0.iter().map(|&x| x as f64).sum::<f64>() / c0.len() as f64;
     assert!(mean.abs() < 1e-5, "normalised column mean {mean}");
 
+    // `+ahead=S`: each frame followed by S seconds ahead in 0.1 s blocks; nests with `+cmvn`
+    let ah = from_spec("mel+cmvn+ahead=0.40").unwrap();
+    assert_eq!((ah.name().as_str(), ah.dim()), ("mel+cmvn+ahead=0.4", 5 * 84));
+    let wah = from_spec(&format!("wavlm:{}@1+ahead=0.2", dir.display())).unwrap();
+    assert_eq!(wah.dim(), 3 * 32);
+    assert_eq!(wah.extract_native(&wav).unwrap().row(0)[..32], f.extract_native(&wav).unwrap().row(0)[..]);
+
     let err = |s: &str| from_spec(s).err().unwrap_or_else(|| panic!("{s} should fail"));
+    assert!(matches!(err("mel+ahead=0.25"), EncoderError::BadSpec { .. }));
+    assert!(matches!(err("mel+ahead="), EncoderError::BadSpec { .. }));
+    assert!(matches!(err("+ahead=0.1"), EncoderError::BadSpec { .. }));
     assert!(matches!(err(&format!("wavlm:{}@3", dir.display())), EncoderError::BadSpec { .. }));
     assert!(matches!(err("conformer:/x"), EncoderError::BadSpec { .. }));
     assert!(matches!(err("wavlm"), EncoderError::BadSpec { .. }));

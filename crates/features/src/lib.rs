@@ -8,6 +8,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod ahead;
 mod align;
 pub mod cache;
 pub mod cmvn;
@@ -15,6 +16,7 @@ mod matrix;
 pub mod mel;
 pub mod stream;
 
+pub use ahead::{Lookahead, AHEAD_SUFFIX};
 pub use align::{align_taps, align_to, frames_for};
 pub use cache::{read_features, write_features, FeatureCache};
 pub use cmvn::{UtteranceNorm, CMVN_SUFFIX};
