@@ -8,7 +8,7 @@
 #   BIN=target/release/unigesture scripts/train_demo.sh   # with a binary already built
 #   DISTILL=0 scripts/train_demo.sh    # without the 2-step student, the default sampler (DISTILL=N: N distillation steps, default 4000)
 #
-# Writes OUT/beat (corpus), OUT/cache, OUT/runs/{face,body,vqvae_gt,vqvae,fgd} (and
+# Writes OUT/beat (corpus), OUT/cache (mel), OUT/cache_body (mel+ahead=0.4), OUT/runs/{face,body,vqvae_gt,vqvae,fgd} (and
 # runs/body_distilled with DISTILL), OUT/bundle_gt (the paper's recipe: the VQ-VAE trained on the
 # ground truth only), OUT/rollouts (that bundle's own B̂, F̂ for the training takes) and the
 # bundle OUT/bundle (its VQ-VAE trained on the rollouts beside the ground truth).
@@ -33,9 +33,15 @@ fi
 # --voices take: every take in a new voice, so that the face and body follow speech, not a voice
 $BIN synth --out "$OUT/beat" --speakers "$SPK" --takes "$TAKES" --seconds "$SECS" --seed "$SEED" --voices take
 $BIN prepare --data "$OUT/beat" --out "$OUT/cache" --audio-features mel --split beat --fps 30
+# The body reads 0.4 s of audio ahead of every frame (features `mel+ahead=0.4`, its own cache) with
+# a 32-wide audio projection (scripts/demo_body.json: the tiny preset with audio_latent_dim 32;
+# widths 0 = the cache's): a chunk's attention sees no audio past its last frame, and gestures
+# start before their syllable (crates/features/src/ahead.rs has the ablation)
+$BIN prepare --data "$OUT/beat" --out "$OUT/cache_body" --audio-features mel+ahead=0.4 --split beat --fps 30
 common=(--cache "$OUT/cache" --config tiny --seed "$SEED")
+body=(--cache "$OUT/cache_body" --seed "$SEED")
 $BIN train face  "${common[@]}" --out "$OUT/runs/face"  --max-steps "$FACE"
-$BIN train body  "${common[@]}" --out "$OUT/runs/body"  --max-steps "$BODY"
+$BIN train body  "${body[@]}" --config scripts/demo_body.json --out "$OUT/runs/body"  --max-steps "$BODY"
 $BIN train vqvae "${common[@]}" --out "$OUT/runs/vqvae_gt" --max-steps "$VQ"
 $BIN train fgd   "${common[@]}" --out "$OUT/runs/fgd"   --max-steps "$FGD"
 # The fusion trained on what it reads at generation: the networks' own output for the training
@@ -46,7 +52,7 @@ $BIN train rollouts --model "$OUT/bundle_gt" --cache "$OUT/cache" --out "$OUT/ro
 $BIN train vqvae "${common[@]}" --rollouts "$OUT/rollouts" --out "$OUT/runs/vqvae" --max-steps "$VQ_RO"
 distilled=()
 if [[ -n "${DISTILL:-}" && "${DISTILL:-0}" != 0 ]]; then
-  $BIN train distill "${common[@]}" --teacher "$OUT/runs/body" --out "$OUT/runs/body_distilled" --max-steps "$DISTILL"
+  $BIN train distill "${body[@]}" --config tiny --teacher "$OUT/runs/body" --out "$OUT/runs/body_distilled" --max-steps "$DISTILL"
   distilled=(--distilled "$OUT/runs/body_distilled")
 fi
 # The student is the bundle's default sampler; --ddim-steps 10 is what `--sampler ddim` runs: the

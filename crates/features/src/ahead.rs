@@ -15,6 +15,34 @@
 //! clip); a local front end like `mel` does not, and this gives it the seconds ahead that the
 //! motion needs. It adds `S` to the front end's look-ahead in streaming (`unigesture live`).
 //! Written here: a prefix sum over the frames, nothing a crate provides.
+//!
+//! # Measured (2026-12-18)
+//! The tiny body (10000 steps, seed 0) on `synth --speakers 4 --takes 60 --seconds 30 --seed 0
+//! --voices take` (the demo corpus; "synchronous": the same with `--gesture-timing synchronous`),
+//! evaluated on the test split of `--takes 12 --seed 1` (new voices, the same timing), DDIM-10,
+//! 16 takes × 2 seeds, the diffusion's own output (`eval --ablate-vqvae`, "- VQVAE" row): FGD
+//! (mean pose 130.2 reactive, 118.1 synchronous) and PCA-8 velocity CCA (out of sync 0.136 / 0.119);
+//! "audio 32": `model.audio_latent_dim` 32 instead of the tiny preset's 8:
+//!
+//! | body features | reactive FGD / CCA | synchronous FGD / CCA |
+//! |---|---|---|
+//! | `mel`, audio 8 (the tiny preset) | 7.66 / 0.589 | 34.2 / 0.319 |
+//! | `mel`, audio 32 | 18.0 / 0.577 | 7.32 / 0.288 |
+//! | `mel+ahead=0.4`, audio 8 | 17.3 / 0.593 | 23.9 / 0.491 |
+//! | `mel+ahead=0.4`, audio 32 | **6.86 / 0.660** | 8.52 / **0.505** |
+//!
+//! | the same, training seed 1: `mel`, audio 8 / `mel+ahead=0.4`, audio 32 | 82.9 / 0.434 vs **5.26 / 0.607** | – |
+//!
+//! On the synchronous corpus the look-ahead is what lets the body follow the speech (velocity
+//! CCA 0.29-0.32 without it, 0.49-0.51 with it, either width); on the reactive one (strokes
+//! after their vowel) it adds CCA with the wider projection, and makes training steady: the
+//! tiny preset's body is good at seed 0 and fails at seed 1 (FGD 82.9), the look-ahead body with
+//! the 32-wide projection scores 6.86 and 5.26. Single runs otherwise: FGD moves by 2× between
+//! them; the velocity CCA, a paired measure of timing, is the steadier figure. The demo bundle's
+//! body is the last row's (scripts/train_demo.sh, scripts/demo_body.json).
+//! With the audio of another take every body's CCA falls to 0.04-0.06. The synchronous ground
+//! truth's beat consistency is 0.279 against the out-of-sync take's 0.246; no body here reaches
+//! the out-of-sync take's (0.218-0.251).
 
 use unigesture_audio::Waveform;
 

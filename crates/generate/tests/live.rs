@@ -96,7 +96,13 @@ fn frames_follow_the_audio_within_their_look_ahead() {
             assert!(body_done as f64 / fps >= heard - look.body_s - body_stride - slack, "body at {body_done} after {heard:.3} s");
         }
     }
-    assert!(look.face_s < 0.11 && look.body_s < 0.45, "{look:?}");
+    // the body also waits for its features' own look-ahead (the demo body's `mel+ahead=0.4`)
+    let feat = |spec: &str| unigesture_encoders::from_spec(spec).unwrap().receptive_field().after as f64 / 16_000.0;
+    let (face_feat, body_feat) = (feat(&g.bundle().face_audio.spec), feat(&g.bundle().body_audio.spec));
+    assert!(look.face_s < 0.11 && look.body_s < 0.42 + body_feat, "{look:?}");
+    let o = s.options();
+    let frames = (o.body_chunk.unwrap() + o.fusion_lookahead) as f64 - o.face_lookahead as f64;
+    assert!((look.body_s - look.face_s - (body_feat - face_feat) - frames / fps).abs() < 1e-9, "{look:?}");
 }
 
 #[test]

@@ -51,9 +51,10 @@ pub fn read_file<C: DeserializeOwned>(path: &Path) -> Result<C> {
     }
 }
 
-/// Set a data width from the cache (preset) or check it (file).
+/// Set a data width from the cache (a preset, or 0 in a file: "the cache's") or check it (a
+/// file's other values).
 pub(crate) fn fit_dim(field: &mut usize, cache: usize, what: &str, src: &ConfigSource) -> Result<()> {
-    if src.is_preset() {
+    if src.is_preset() || *field == 0 {
         *field = cache;
         Ok(())
     } else if *field != cache {
@@ -189,6 +190,11 @@ mod tests {
         std::fs::write(&json, preset_json("face", &ConfigSource::Paper).unwrap()).unwrap();
         let e = FaceTrainConfig::resolve(&ConfigSource::File(json.clone()), &info()).unwrap_err().to_string();
         assert!(e.contains("model.audio_dim is 768 in the config but 84 in the cache"), "{e}");
+        // A width of 0 in a file is the cache's (one file for caches of any widths).
+        let mut zero = c.clone();
+        (zero.model.audio_dim, zero.model.n_styles, zero.model.out_dim) = (0, 0, 0);
+        std::fs::write(&json, serde_json::to_string(&zero).unwrap()).unwrap();
+        assert_eq!(FaceTrainConfig::resolve(&ConfigSource::File(json.clone()), &info()).unwrap(), c);
         std::fs::write(&json, "{\"model\": 3}").unwrap();
         let e = FaceTrainConfig::resolve(&ConfigSource::File(json.clone()), &info()).unwrap_err().to_string();
         assert!(e.contains("face.json"), "{e}");
