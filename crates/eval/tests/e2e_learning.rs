@@ -225,7 +225,10 @@ fn e2e_trained_model_beats_the_baselines() {
     //   above out-of-sync); no tiny model learnt it within a test's budget (2026-12-14, this
     //   test's corpus: fused BC 0.18-0.22 against the out-of-sync 0.28, at 500-2000 body steps),
     //   nor the demo's 10000 steps on 88 takes (crates/data synth docs), so the test stays on the
-    //   reactive corpus.
+    //   reactive corpus. With 0.4 s of audio look-ahead (`mel+ahead=0.4`, the demo body's
+    //   features; crates/features/src/ahead.rs) a demo-size body follows the synchronous timing
+    //   (velocity CCA 0.51 against 0.32 without it) and its BC still stays below the out-of-sync
+    //   take's (0.228 against 0.246; 2026-12-18).
 
     // Every check, evaluated before any assertion so a failing run reports all of them.
     let mut checks: Vec<(bool, String)> = Vec::new();

@@ -32,6 +32,7 @@
 //! | `mel+ahead=0.4`, audio 32 | **6.86 / 0.660** | 8.52 / **0.505** |
 //!
 //! | the same, training seed 1: `mel`, audio 8 / `mel+ahead=0.4`, audio 32 | 82.9 / 0.434 vs **5.26 / 0.607** | – |
+//! | `mel+ahead=0.2`, audio 32, training seeds 0 / 1 | 10.5 / 0.638, 32.8 / 0.604 | – |
 //!
 //! On the synchronous corpus the look-ahead is what lets the body follow the speech (velocity
 //! CCA 0.29-0.32 without it, 0.49-0.51 with it, either width); on the reactive one (strokes
