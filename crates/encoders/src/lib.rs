@@ -92,15 +92,16 @@ pub fn from_spec(spec: &str) -> Result<Box<dyn AudioFeatures>, EncoderError> {
 /// [`from_spec`] with the pretrained encoders on `dev` (the `mel` front end is host code).
 pub fn from_spec_on(spec: &str, dev: &burn::prelude::Device) -> Result<Box<dyn AudioFeatures>, EncoderError> {
     let spec_trim = spec.trim();
+    if let Some(inner) = spec_trim.strip_suffix(unigesture_features::CMVN_SUFFIX) {
+        return Ok(Box::new(unigesture_features::UtteranceNorm::new(from_spec_on(inner, dev)?)));
+    }
+    // the last suffix is the outermost wrapper: `+cmvn` ends the spec, else `+ahead=S` is last
     if let Some((inner, secs)) = spec_trim.rsplit_once(unigesture_features::AHEAD_SUFFIX) {
         return match unigesture_features::Lookahead::parse(from_spec_on(inner, dev)?, secs) {
             Ok(f) => Ok(Box::new(f)),
             Err(FeatureError::BadSpec { spec, reason }) => Err(EncoderError::BadSpec { spec, reason }),
             Err(e) => Err(e.into()),
         };
-    }
-    if let Some(inner) = spec_trim.strip_suffix(unigesture_features::CMVN_SUFFIX) {
-        return Ok(Box::new(unigesture_features::UtteranceNorm::new(from_spec_on(inner, dev)?)));
     }
     if spec_trim == "mel" {
         return Ok(Box::new(unigesture_features::MelFeatures::default()));

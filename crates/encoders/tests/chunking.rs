@@ -140,6 +140,8 @@ fn spec_strings_and_errors() {
     // `+ahead=S`: each frame followed by S seconds ahead in 0.1 s blocks; nests with `+cmvn`
     let ah = from_spec("mel+cmvn+ahead=0.40").unwrap();
     assert_eq!((ah.name().as_str(), ah.dim()), ("mel+cmvn+ahead=0.4", 5 * 84));
+    let ahc = from_spec("mel+ahead=0.4+cmvn").unwrap();
+    assert_eq!((ahc.name().as_str(), ahc.dim()), ("mel+ahead=0.4+cmvn", 5 * 84));
     let wah = from_spec(&format!("wavlm:{}@1+ahead=0.2", dir.display())).unwrap();
     assert_eq!(wah.dim(), 3 * 32);
     assert_eq!(wah.extract_native(&wav).unwrap().row(0)[..32], f.extract_native(&wav).unwrap().row(0)[..]);
