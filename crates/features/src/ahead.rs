@@ -30,7 +30,6 @@
 //! | `mel`, audio 32 | 18.0 / 0.577 | 7.32 / 0.288 |
 //! | `mel+ahead=0.4`, audio 8 | 17.3 / 0.593 | 23.9 / 0.491 |
 //! | `mel+ahead=0.4`, audio 32 | **6.86 / 0.660** | 8.52 / **0.505** |
-//!
 //! | the same, training seed 1: `mel`, audio 8 / `mel+ahead=0.4`, audio 32 | 82.9 / 0.434 vs **5.26 / 0.607** | – |
 //! | `mel+ahead=0.2`, audio 32, training seeds 0 / 1 | 10.5 / 0.638, 32.8 / 0.604 | – |
 //!
@@ -40,8 +39,8 @@
 //! tiny preset's body is good at seed 0 and fails at seed 1 (FGD 82.9), the look-ahead body with
 //! the 32-wide projection scores 6.86 and 5.26. Single runs otherwise: FGD moves by 2× between
 //! them; the velocity CCA, a paired measure of timing, is the steadier figure. The demo bundle's
-//! body is the last row's (scripts/train_demo.sh, scripts/demo_body.json).
-//! With the audio of another take every body's CCA falls to 0.04-0.06. The synchronous ground
+//! body is the seed-0 `mel+ahead=0.4`, audio 32 one (scripts/train_demo.sh, scripts/demo_body.json).
+//! With the audio of another take every body's CCA falls to 0.03-0.06. The synchronous ground
 //! truth's beat consistency is 0.279 against the out-of-sync take's 0.246; no body here reaches
 //! the out-of-sync take's (0.218-0.251).
 
