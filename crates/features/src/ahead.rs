@@ -40,7 +40,7 @@
 //! the 32-wide projection scores 6.86 and 5.26. Single runs otherwise: FGD moves by 2× between
 //! them; the velocity CCA, a paired measure of timing, is the steadier figure. The demo bundle's
 //! body is the seed-0 `mel+ahead=0.4`, audio 32 one (scripts/train_demo.sh, scripts/demo_body.json).
-//! With the audio of another take every body's CCA falls to 0.03-0.06. The synchronous ground
+//! With the audio of another take the CCA falls to 0.03-0.06 (the first and third rows, both corpora). The synchronous ground
 //! truth's beat consistency is 0.279 against the out-of-sync take's 0.246; no body here reaches
 //! the out-of-sync take's (0.218-0.251).
 
