@@ -112,8 +112,8 @@ impl DistillTrainConfig {
     /// remove, and what it leaves is jitter (the B̂ jerk) that the fusion smooths. The student's
     /// own output stays 1.3× the teacher's FGD: two evaluations of this 32-wide network do not
     /// reach ten. The same preset against the look-ahead body of the session-14 demo bundle
-    /// (`mel+ahead=0.4`, audio 32; crates/features/src/ahead.rs), the same split and FGD
-    /// encoder's scale: fused / B̂ FGD 4.50 / 3.82 against that teacher's DDIM-10 7.94 / 6.86 and
+    /// (`mel+ahead=0.4`, audio 32; crates/features/src/ahead.rs), the same split, FGD by that
+    /// bundle's own encoder: fused / B̂ FGD 4.50 / 3.82 against that teacher's DDIM-10 7.94 / 6.86 and
     /// DDIM-50 11.53 / 7.51, B̂ jerk 20292 (DDIM-50 8292): with a teacher that follows the audio
     /// better the student beats it on FGD and stays as jittery. Earlier (the teacher of session 10,
     /// its own test split, 8 takes): at 6 seeds
