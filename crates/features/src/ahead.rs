@@ -40,9 +40,9 @@
 //! the 32-wide projection scores 6.86 and 5.26. Single runs otherwise: FGD moves by 2× between
 //! them; the velocity CCA, a paired measure of timing, is the steadier figure. The demo bundle's
 //! body is the seed-0 `mel+ahead=0.4`, audio 32 one (scripts/train_demo.sh, scripts/demo_body.json).
-//! With the audio of another take the CCA falls to 0.03-0.06 (the first and third rows, both corpora). The synchronous ground
-//! truth's beat consistency is 0.279 against the out-of-sync take's 0.246; no body here reaches
-//! the out-of-sync take's (0.218-0.251).
+//! With the audio of another take the CCA falls to 0.03-0.06 (the first and third rows, both
+//! corpora). The synchronous ground truth's beat consistency is 0.279 against the out-of-sync
+//! take's 0.246; no body here reaches the out-of-sync take's (0.218-0.251).
 
 use unigesture_audio::Waveform;
 
@@ -61,6 +61,8 @@ pub const MAX_BLOCKS: usize = 20;
 pub struct Lookahead {
     inner: Box<dyn AudioFeatures>,
     blocks: usize,
+    /// Native frames per block.
+    block: usize,
 }
 
 impl Lookahead {
@@ -71,11 +73,12 @@ impl Lookahead {
         if blocks == 0 || blocks > MAX_BLOCKS {
             return Err(FeatureError::BadSpec { spec: spec(), reason: format!("look-ahead must be 0.1 to {:.1} s", seconds(MAX_BLOCKS)) });
         }
-        if (BLOCK_S * inner.native_fps()).round() < 1.0 {
+        let block = (BLOCK_S * inner.native_fps()).round();
+        if !(block >= 1.0) {
             let reason = format!("a native rate of {} fps has no frame in a block of {BLOCK_S} s", inner.native_fps());
             return Err(FeatureError::BadSpec { spec: spec(), reason });
         }
-        Ok(Self { inner, blocks })
+        Ok(Self { inner, blocks, block: block as usize })
     }
 
     /// `inner` with the look-ahead a spec's seconds ask for (`"0.4"`: 4 blocks). The seconds
@@ -88,11 +91,6 @@ impl Lookahead {
             return Err(bad(format!("look-ahead must be a multiple of {BLOCK_S} s from 0.1 to {:.1} s, got {secs}", seconds(MAX_BLOCKS))));
         }
         Lookahead::new(inner, k as usize)
-    }
-
-    /// Native frames per block.
-    fn block_frames(&self) -> usize {
-        (BLOCK_S * self.inner.native_fps()).round() as usize
     }
 }
 
@@ -144,13 +142,13 @@ impl AudioFeatures for Lookahead {
     }
     fn extract_native(&self, wav: &Waveform) -> Result<FeatureMatrix, FeatureError> {
         let m = self.inner.extract_native(wav)?;
-        Ok(append_lookahead(&m, self.blocks, self.block_frames()))
+        Ok(append_lookahead(&m, self.blocks, self.block))
     }
     fn receptive_field(&self) -> ReceptiveField {
         let inner = self.inner.receptive_field();
         let rate = unigesture_audio::SPEECH_RATE as f64;
         let hop = rate / self.inner.native_fps();
-        let ahead = (self.blocks * self.block_frames()) as f64 * hop;
+        let ahead = (self.blocks * self.block) as f64 * hop;
         ReceptiveField { before: inner.before, after: inner.after + ahead.ceil() as usize, exact: inner.exact }
     }
 }
