@@ -71,7 +71,7 @@ impl Lookahead {
     pub fn new(inner: Box<dyn AudioFeatures>, blocks: usize) -> Result<Self, FeatureError> {
         let spec = || format!("{}{AHEAD_SUFFIX}{}", inner.name(), seconds(blocks));
         if blocks == 0 || blocks > MAX_BLOCKS {
-            return Err(FeatureError::BadSpec { spec: spec(), reason: format!("look-ahead must be 0.1 to {:.1} s", seconds(MAX_BLOCKS)) });
+            return Err(FeatureError::BadSpec { spec: spec(), reason: format!("look-ahead must be 0.1 to {} s", seconds(MAX_BLOCKS)) });
         }
         let block = (BLOCK_S * inner.native_fps()).round();
         if !(block >= 1.0) {
@@ -88,7 +88,7 @@ impl Lookahead {
         let s: f64 = secs.trim().parse().map_err(|_| bad(format!("{secs:?} is not a number of seconds")))?;
         let k = (s / BLOCK_S).round();
         if !s.is_finite() || (k * BLOCK_S - s).abs() > 1e-6 || k < 1.0 || k > MAX_BLOCKS as f64 {
-            return Err(bad(format!("look-ahead must be a multiple of {BLOCK_S} s from 0.1 to {:.1} s, got {secs}", seconds(MAX_BLOCKS))));
+            return Err(bad(format!("look-ahead must be a multiple of {BLOCK_S} s from 0.1 to {} s, got {secs}", seconds(MAX_BLOCKS))));
         }
         Lookahead::new(inner, k as usize)
     }
@@ -184,6 +184,7 @@ mod tests {
         for bad in ["0", "0.25", "-0.1", "2.1", "x", "NaN", "inf"] {
             let e = Lookahead::parse(Box::new(MelFeatures::default()), bad).err().unwrap_or_else(|| panic!("{bad} accepted"));
             assert!(e.to_string().contains(&format!("mel+ahead={bad}")), "{e}");
+            assert!(bad == "x" || e.to_string().contains("from 0.1 to 2.0 s"), "{e}");
         }
     }
 
