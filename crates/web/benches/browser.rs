@@ -7,7 +7,8 @@
 //! ```
 //!
 //! Prints: time until the page's model is ready; for one take (UG_BENCH_SECONDS, default 20 s of
-//! the synthetic corpus' speech; UG_BENCH_STEPS DDIM steps, default 10 as the page): the
+//! the synthetic corpus' speech; UG_BENCH_STEPS DDIM steps, default 0 as the page: the bundle's
+//! own sampler, the demo's distilled student): the
 //! worker's compute time and seconds of animation per second of compute, the time from choosing
 //! the file to the first progress and to the viewer showing the result (the page shows the whole
 //! clip once it is made: that is its time to first frame), the module's linear memory and the
@@ -70,9 +71,12 @@ fn main() {
         std::process::exit(2);
     };
     let seconds: f64 = env_or("UG_BENCH_SECONDS", 20.0);
-    let steps: usize = env_or("UG_BENCH_STEPS", 10);
+    let steps: usize = env_or("UG_BENCH_STEPS", 0);
     let wasm_bytes = std::fs::metadata(site.join("unigesture_web_bg.wasm")).unwrap().len();
-    println!("site {} (module {:.1} MB), {seconds} s take, DDIM-{steps}, seed 0, style 0", site.display(), wasm_bytes as f64 / 1e6);
+    let g = embedded::demo_generator().unwrap();
+    let sampler = if steps == 0 { g.default_sampler() } else { Sampler::ddim(steps, 0.0) };
+    let name = unigesture_generate::sampler_name(&sampler);
+    println!("site {} (module {:.1} MB), {seconds} s take, {name}, seed 0, style 0", site.display(), wasm_bytes as f64 / 1e6);
 
     let d = tempfile::tempdir().unwrap();
     let take = synth_take(&SynthRules::default(), &TakeId::new(2, "scott", 0, 1, 1), seconds, 0);
@@ -108,8 +112,7 @@ fn main() {
 
     // native, this process: the same take, options and files
     let (wav, _) = unigesture_audio::load_speech(&wav_path).unwrap();
-    let g = embedded::demo_generator().unwrap();
-    let opts = GenerateOptions { seed: 0, sampler: Sampler::ddim(steps, 0.0), ..GenerateOptions::default() };
+    let opts = GenerateOptions { seed: 0, sampler, ..GenerateOptions::default() };
     let run = || {
         let t0 = Instant::now();
         let gen = g.generate(&wav, &opts).unwrap();

@@ -1,5 +1,5 @@
 // The model runs here, off the page's thread: the page stays responsive while it works.
-// In: {bytes, name, style, seed, steps} (a file, decoded by unigesture's own decoders), or
+// In: {bytes, name, style, seed, steps (0: the model's own sampler)} (a file, decoded by unigesture's own decoders), or
 // {samples, rate, ...} (audio the page decoded with the browser's decoders).
 // Out: ready / progress / done (the files, the compute seconds, the module's memory in bytes) /
 // undecodable (the page should decode it) / error.
@@ -7,7 +7,7 @@ import init, { Animator } from "./unigesture_web.js";
 
 let animator = null, wasm = null;
 const ready = init()
-  .then((exports) => { wasm = exports; animator = new Animator(); postMessage({ type: "ready", styles: animator.styles() }); })
+  .then((exports) => { wasm = exports; animator = new Animator(); postMessage({ type: "ready", styles: animator.styles(), sampler: animator.default_sampler() }); })
   .catch((e) => postMessage({ type: "error", message: "loading the model failed: " + e }));
 
 onmessage = async (ev) => {

@@ -13,6 +13,9 @@
 //! - [`Animator::animate`]: mono samples at any rate (the page decodes the file with the
 //!   browser's own decoders) → the same `Generator::generate` as the native binary → the BVH
 //!   text, the BEAT face JSON and the ARKit CSV, as the native files would hold them.
+//! - `steps` 0 runs the bundle's own sampler ([`Animator::default_sampler`]: the demo bundle's
+//!   distilled 2-step student, as `unigesture generate` without `--steps`); `steps` K ≥ 1 runs
+//!   DDIM on K steps.
 
 #![forbid(unsafe_code)]
 
@@ -79,6 +82,12 @@ impl Animator {
         Ok(Animator { g })
     }
 
+    /// The sampler that `steps` 0 runs (the bundle's default, `unigesture generate`'s without
+    /// `--steps`), by its `--sampler` name: `distilled` for the demo bundle.
+    pub fn default_sampler(&self) -> String {
+        unigesture_generate::sampler_name(&self.g.default_sampler())
+    }
+
     /// The style table (speaker keys).
     pub fn styles(&self) -> Vec<String> {
         self.g.styles().to_vec()
@@ -108,7 +117,7 @@ impl Animator {
     }
 
     /// Animate `samples` (mono, `rate` Hz) with style `style` (an index, id or name), noise
-    /// seed `seed` and `steps` DDIM steps. `progress(done, total)` (optional) is called with the
+    /// seed `seed` and `steps` DDIM steps (0: the bundle's own sampler, [`Self::default_sampler`]). `progress(done, total)` (optional) is called with the
     /// body frames made so far after every diffusion chunk.
     pub fn animate(
         &self,
@@ -123,7 +132,8 @@ impl Animator {
             return Err(js("sample rate 0"));
         }
         let style = self.g.resolve_style(style).map_err(js)?;
-        let opts = GenerateOptions { style, seed, sampler: Sampler::ddim(steps, 0.0), ..GenerateOptions::default() };
+        let sampler = if steps == 0 { self.g.default_sampler() } else { Sampler::ddim(steps, 0.0) };
+        let opts = GenerateOptions { style, seed, sampler, ..GenerateOptions::default() };
         let wav = Waveform::new(samples, rate);
         let total = unigesture_features::frames_for(wav.duration_s(), self.g.fps()) as u32;
         let gen = self
@@ -181,5 +191,22 @@ mod tests {
         assert!(out.viewer_html.contains("data:audio/wav;base64,") && out.glb.starts_with(b"glTF"));
         let (parsed, _) = unigesture_motion::Bvh::parse(&out.bvh, "web.bvh").unwrap();
         assert_eq!(parsed.frames, 60);
+    }
+
+    #[test]
+    fn steps_zero_runs_the_bundles_own_sampler() {
+        let a = Animator::new().map_err(|_| "animator").unwrap();
+        let native = embedded::demo_generator().unwrap();
+        assert!(native.has_distilled(), "the demo bundle has its student");
+        assert_eq!(a.default_sampler(), "distilled");
+        let audio = || Waveform::new(speechy(2.0, 16_000), 16_000);
+        let out = a.animate(speechy(2.0, 16_000), 16_000, "0", 5, 0, None).map_err(|_| "animate").unwrap();
+        let bvh_of = |sampler| {
+            let opts = GenerateOptions { seed: 5, sampler, ..GenerateOptions::default() };
+            let gen = native.generate(&audio(), &opts).unwrap();
+            files(&gen, &audio(), "unigesture").unwrap()[0].clone()
+        };
+        assert!(out.bvh.as_bytes() == bvh_of(Sampler::Distilled), "steps 0 is not the student");
+        assert!(out.bvh.as_bytes() != bvh_of(Sampler::ddim(2, 0.0)), "the student's motion equals DDIM-2's");
     }
 }

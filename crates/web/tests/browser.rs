@@ -2,7 +2,8 @@
 //! a user meets it: the page loads the model, a WAV is chosen in the file input, the worker
 //! animates it while the page shows progress, the viewer plays the result (the figure moves,
 //! clocked by the audio), the download links hold the files, and the BVH behind its link equals
-//! native generation on the same audio, seed and steps. A file that is not audio gets a message.
+//! native generation on the same audio, seed and sampler (the page's default: the bundle's own, the
+//! demo's distilled student). A file that is not audio gets a message.
 //!
 //! Needs the built site (`UNIGESTURE_WEB_SITE=DIR` after `scripts/build_web.sh DIR`; .ci/run
 //! builds it) and Chromium: without them the test follows the skip rule (crates/testkit).
@@ -53,13 +54,16 @@ fn the_page_animates_a_chosen_wav_as_native_generate_does() {
     let take = synth_take(&SynthRules::default(), &TakeId::new(2, "scott", 0, 1, 1), 4.0, 11);
     let wav_path = d.path().join("speech.wav");
     unigesture_audio::write_wav(&wav_path, &take.audio, 16).unwrap();
-    let (seed, steps) = (7u64, 4usize);
+    let seed = 7u64;
 
     let mut b = Browser::open(&bin, &server.url("index.html"));
     let (state, text) = wait_state(&mut b, Duration::from_secs(60), &["ready", "error"]);
     assert_eq!(state, "ready", "the model did not load: {text}");
     assert!(text.contains("styles="), "{text}");
-    b.eval(&format!("document.getElementById('steps').value = {steps}; document.getElementById('seed').value = {seed}; 1"));
+    // the page's own sampler (steps 0): the bundle's default, its distilled student
+    let note = b.eval("document.getElementById('stepsnote').textContent");
+    assert_eq!(note.as_str(), Some("(0: the model's own sampler, distilled)"), "{note}");
+    b.eval(&format!("document.getElementById('seed').value = {seed}; 1"));
     b.set_files("#file", &[&wav_path]);
     // progress while it works: the bar's maximum becomes the clip's frame count
     let (state, text) = wait_state(&mut b, Duration::from_secs(120), &["done", "error"]);
@@ -82,10 +86,10 @@ fn the_page_animates_a_chosen_wav_as_native_generate_does() {
     );
     assert_eq!(glb_magic, serde_json::json!([103, 108, 84, 70]), "glb magic 'glTF'");
 
-    // native generation on the same file, seed and steps (style 0, the page's default)
+    // native generation on the same file and seed with its default sampler (style 0, the page's default)
     let (wav, _) = unigesture_audio::load_speech(&wav_path).unwrap();
     let g = embedded::demo_generator().unwrap();
-    let opts = GenerateOptions { seed, sampler: Sampler::ddim(steps, 0.0), ..GenerateOptions::default() };
+    let opts = GenerateOptions { seed, sampler: g.default_sampler(), ..GenerateOptions::default() };
     let gen = g.generate(&wav, &opts).unwrap();
     let [native_bvh, ..] = unigesture_web::files(&gen, &wav, "native").unwrap();
     let diff = bvh_max_diff(&bvh, std::str::from_utf8(&native_bvh).unwrap());
