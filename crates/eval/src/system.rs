@@ -65,6 +65,10 @@ pub struct MetricRow {
     /// BC in the plain BEAT form (every speed minimum, σ 0.3 s).
     #[serde(default)]
     pub bc_raw: Option<f64>,
+    /// Filtered motion beats per second (the beats [`Self::bc`] counts): BC's chance level rises
+    /// with it, so a BC is read beside the density of beats that produced it.
+    #[serde(default)]
+    pub beat_rate: Option<f64>,
     pub jerk: Option<f64>,
     pub jerk_gt: Option<f64>,
     pub l1div_pairwise: Option<f64>,
@@ -149,6 +153,7 @@ pub fn evaluate_system(system: &str, gt: &[TakeData], pred: &[TakeData], ctx: &E
         lvd_velocity: None,
         bc: None,
         bc_raw: None,
+        beat_rate: None,
         jerk: None,
         jerk_gt: None,
         l1div_pairwise: None,
@@ -237,6 +242,7 @@ pub fn evaluate_system(system: &str, gt: &[TakeData], pred: &[TakeData], ctx: &E
         }
         let ref_speed = if vn > 0 { vs / vn as f64 } else { 0.0 };
         let (mut bc_parts, mut raw_parts) = (Vec::new(), Vec::new());
+        let (mut n_beats, mut seconds) = (0usize, 0.0);
         for (g, p) in gt.iter().zip(pred) {
             if let (Some(on), Some(b)) = (&g.onsets, &p.body) {
                 if !on.is_empty() {
@@ -245,13 +251,17 @@ pub fn evaluate_system(system: &str, gt: &[TakeData], pred: &[TakeData], ctx: &E
                             .and_then(|m| metrics::beat_consistency(on, &m, ctx.beat.sigma_s))
                             .map(|v| (v, on.len())),
                     );
-                    bc_parts.push(
-                        metrics::motion_beats_filtered(b, &ctx.beat, ref_speed)
-                            .and_then(|m| metrics::beat_consistency(on, &m, ctx.beat.filtered_sigma_s))
-                            .map(|v| (v, on.len())),
-                    );
+                    let beats = metrics::motion_beats_filtered(b, &ctx.beat, ref_speed);
+                    if let Ok(m) = &beats {
+                        n_beats += m.len();
+                        seconds += b.frames() as f64 / b.fps;
+                    }
+                    bc_parts.push(beats.and_then(|m| metrics::beat_consistency(on, &m, ctx.beat.filtered_sigma_s)).map(|v| (v, on.len())));
                 }
             }
+        }
+        if seconds > 0.0 {
+            row.beat_rate = Some(n_beats as f64 / seconds);
         }
         if bc_parts.is_empty() {
             notes.push("BC: no audio onsets given".into());
@@ -308,7 +318,7 @@ fn pm(m: Option<f64>, s: Option<f64>) -> String {
 /// A plain-text table of rows, one system per line (columns with no value in any row dropped).
 pub fn format_table(rows: &[MetricRow]) -> String {
     type Col = (&'static str, fn(&MetricRow) -> String);
-    let cols: [Col; 16] = [
+    let cols: [Col; 17] = [
         ("FGD", |r| cell(r.fgd)),
         ("CCA", |r| cell(r.cca_global)),
         ("CCA/seq", |r| pm(r.cca_seq_mean, r.cca_seq_std)),
@@ -321,6 +331,7 @@ pub fn format_table(rows: &[MetricRow]) -> String {
         ("velLVD", |r| cell(r.lvd_velocity)),
         ("BC", |r| cell(r.bc)),
         ("BC(raw)", |r| cell(r.bc_raw)),
+        ("beats/s", |r| cell(r.beat_rate)),
         ("jerk", |r| cell(r.jerk)),
         ("jerk(GT)", |r| cell(r.jerk_gt)),
         ("L1div", |r| cell(r.l1div_pairwise)),

@@ -41,6 +41,7 @@ pub fn metrics(r: &MetricRow) -> Vec<(&'static str, Option<f64>)> {
         ("lvd_velocity", r.lvd_velocity),
         ("bc", r.bc),
         ("bc_raw", r.bc_raw),
+        ("beat_rate", r.beat_rate),
         ("jerk", r.jerk),
         ("jerk_gt", r.jerk_gt),
         ("l1div_pairwise", r.l1div_pairwise),
