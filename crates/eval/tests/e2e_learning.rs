@@ -527,10 +527,13 @@ fn synth_ground_truth_is_beat_consistent() {
     // plain 0.777 / 0.753, highest BC at a shift of +0.25 s (beats at rests and in pauses).
     let (g, o, shift) = synth_bc(&SynthRules::default());
     eprintln!("reactive: GT {g:.3}, out-of-sync {o:.3}, best shift {shift:+.2} s\n");
-    // Synchronous timing, measured 2026-12-14: filtered GT 0.306, out-of-sync 0.257, plain
-    // 0.883 / 0.864, highest BC at −0.05 s (0.313; 0 s: 0.306, ±0.15 s: 0.268 / 0.202).
-    let sync = SynthRules { gesture_timing: GestureTiming::Synchronous, ..SynthRules::default() };
+    // The synchronous corpus (`synth --gesture-timing synchronous`: that timing, hold 0.4 s, 45 %
+    // stressed, slower speech), measured 2026-12-23: filtered GT 0.371, out-of-sync 0.244 (1.53×;
+    // the synchronous timing on the default speech: 0.294 / 0.258, 1.14×), highest at 0 s
+    // (−0.1 s: 0.334, +0.1 s: 0.252).
+    let sync = SynthRules::synchronous_corpus();
+    assert_eq!(sync.gesture_timing, GestureTiming::Synchronous);
     let (g, o, shift) = synth_bc(&sync);
-    assert!(g > o + 0.03 && g > 1.1 * o, "synchronous ground truth BC {g:.3} not above the out-of-sync take's {o:.3}");
+    assert!(g > o + 0.08 && g > 1.35 * o, "synchronous ground truth BC {g:.3} not clearly above the out-of-sync take's {o:.3}");
     assert!(shift.abs() <= 0.05, "synchronous BC peaks at a shift of {shift:+.2} s, not at 0");
 }

@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use std::path::PathBuf;
-use unigesture_data::synth::{write_corpus, GestureTiming, SynthConfig, SynthRules, VoiceDraw};
+use unigesture_data::synth::{write_corpus, SynthConfig, SynthRules, VoiceDraw};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -24,7 +24,9 @@ pub struct Args {
     pub seed: u64,
     /// When arm strokes and head nods happen relative to their stressed syllable: `reactive`
     /// (pulses after the vowel starts; the default corpus) or `synchronous` (stroke, then a hold
-    /// centred on the stressed vowel: the ground truth's motion beats land on audio onsets).
+    /// centred on the stressed vowel: the ground truth's motion beats land on audio onsets; this
+    /// corpus also speaks more slowly with more stressed syllables, so that beat consistency can
+    /// read the sync: `SynthRules::synchronous_corpus` in crates/data).
     #[arg(long, value_enum, default_value_t = Timing::Reactive)]
     pub gesture_timing: Timing,
     /// Whose voice each take is spoken in: `speaker` (one voice per speaker and seed; another
@@ -49,15 +51,15 @@ pub enum Timing {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = SynthConfig { speakers: args.speakers, takes: args.takes, seconds: args.seconds, seed: args.seed };
     let t0 = std::time::Instant::now();
-    let gesture_timing = match args.gesture_timing {
-        Timing::Reactive => GestureTiming::Reactive,
-        Timing::Synchronous => GestureTiming::Synchronous,
+    let base = match args.gesture_timing {
+        Timing::Reactive => SynthRules::default(),
+        Timing::Synchronous => SynthRules::synchronous_corpus(),
     };
     let voices = match args.voices {
         Voices::Speaker => VoiceDraw::PerSpeaker,
         Voices::Take => VoiceDraw::PerTake,
     };
-    let rules = SynthRules { gesture_timing, voices, ..SynthRules::default() };
+    let rules = SynthRules { voices, ..base };
     let report =
         write_corpus(&args.out, &cfg, &rules).with_context(|| format!("writing the synthetic corpus to {}", args.out.display()))?;
     println!(

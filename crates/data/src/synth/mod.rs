@@ -65,7 +65,10 @@
 //!     vowel start, median +14 ms) and the arm starts moving `0.3 s / tempo` before the
 //!     vowel. A shorter hold does not survive the speed smoothing of the filtered BC (σ 5
 //!     frames at 30 fps; hold 0.2 s: GT 0.233 vs 0.215). Same corpus: GT 0.306 vs 0.257,
-//!     BC highest within ±0.05 s of zero shift;
+//!     BC highest within ±0.05 s of zero shift. The corpus `synth --gesture-timing synchronous` writes
+//!     ([`SynthRules::synchronous_corpus`]) also holds 0.4 s, stresses 45 % of the syllables
+//!     and speaks slower, so that BC, an average over audio onsets, reads the sync (GT 0.371 vs
+//!     0.244 out of sync; its doc has the table);
 //! - head nods (Head, Neck pitch) on stressed syllables: the same timing, reactive tp
 //!   `0.15 s / tempo`, synchronous stroke 0.1 s and hold 0.2 s (÷ tempo);
 //! - slow sway (Spine roll 1.5°, 0.15 Hz), breathing (Spine1 pitch 0.6°, 0.25 Hz);
@@ -242,6 +245,40 @@ impl Default for SynthRules {
             shift_tau_s: 0.8,
             shift_prob: 0.6,
             body_noise_deg: 0.6,
+        }
+    }
+}
+
+impl SynthRules {
+    /// The corpus whose sync the beat consistency can read (`unigesture synth --gesture-timing
+    /// synchronous`): [`GestureTiming::Synchronous`], a post-stroke hold of 0.4 s, 45 % of the
+    /// syllables stressed, and slower speech (vowels 0.135-0.27 s, pauses 0.5-1.2 s).
+    ///
+    /// BC averages over audio onsets, and librosa's detector fires ~1.5 times per syllable
+    /// (consonant and vowel): with the default speech 4.4 onsets/s against 1.0 stressed
+    /// syllables/s, most onsets have no stroke, so chance (beats of another take) stays close to
+    /// the ground truth. Measured (crates/eval e2e_learning `synth_ground_truth_is_beat_consistent`'s
+    /// takes, filtered BC, GT / another take of the speaker, onsets/s, motion beats/s):
+    ///
+    /// | rules | GT | out of sync | ratio | onsets/s | beats/s |
+    /// |---|---|---|---|---|---|
+    /// | synchronous timing, default speech | 0.294 | 0.258 | 1.14 | 4.41 | 0.95 |
+    /// | + hold 0.4 s | 0.297 | 0.252 | 1.18 | 4.41 | 0.93 |
+    /// | + 45 % stressed (hold 0.3) | 0.326 | 0.282 | 1.16 | 4.30 | 1.07 |
+    /// | + vowels × 1.5 (hold 0.3) | 0.304 | 0.233 | 1.31 | 3.55 | 0.89 |
+    /// | + vowels × 1.5, hold 0.4 | 0.328 | 0.237 | 1.38 | 3.55 | 0.90 |
+    /// | + vowels × 1.5, pauses 0.5-1.2 s, 45 % stressed | 0.341 | 0.242 | 1.41 | 3.09 | 0.93 |
+    /// | **these rules** (that + hold 0.4 s) | **0.371** | **0.244** | **1.53** | 3.09 | 0.94 |
+    /// | these with hold 0.5 s | 0.337 | 0.230 | 1.46 | 3.09 | 0.90 |
+    /// | reactive timing, default speech | 0.159 | 0.182 | 0.87 | 4.41 | 0.73 |
+    pub fn synchronous_corpus() -> Self {
+        SynthRules {
+            gesture_timing: GestureTiming::Synchronous,
+            stroke_hold_s: 0.4,
+            stress_prob: 0.45,
+            vowel_s: (0.135, 0.27),
+            pause_s: (0.5, 1.2),
+            ..SynthRules::default()
         }
     }
 }

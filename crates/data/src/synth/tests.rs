@@ -244,9 +244,11 @@ fn synchronous_strokes_hold_through_the_stressed_vowel() {
     assert_eq!(motion::stroke(0.31, r, h, r), 0.0);
     // Rendered: smooth, and the arm is moving before each isolated stressed vowel and still
     // (within the hold) at its start.
-    let rules = SynthRules { gesture_timing: GestureTiming::Synchronous, ..SynthRules::default() };
+    let rules = SynthRules::synchronous_corpus();
+    assert_eq!(rules.gesture_timing, GestureTiming::Synchronous);
     let t = synth_take(&rules, &TakeId::new(2, "scott", 0, 9, 9), 12.0, 11);
-    let reactive = synth_take(&SynthRules::default(), &TakeId::new(2, "scott", 0, 9, 9), 12.0, 11);
+    let reactive = SynthRules { gesture_timing: GestureTiming::Reactive, ..rules.clone() };
+    let reactive = synth_take(&reactive, &TakeId::new(2, "scott", 0, 9, 9), 12.0, 11);
     assert_eq!(t.face.weights, reactive.face.weights, "the face does not depend on the gesture timing");
     assert_eq!(t.audio.samples, reactive.audio.samples);
     let ry = |f: usize| t.body.local_rotations(f);
