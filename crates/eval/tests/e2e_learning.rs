@@ -523,14 +523,14 @@ fn synth_bc(rules: &SynthRules) -> (f64, f64, f64) {
 
 #[test]
 fn synth_ground_truth_is_beat_consistent() {
-    // Default (reactive) timing, measured 2026-12-14: filtered GT 0.171, out-of-sync 0.200,
-    // plain 0.777 / 0.753, highest BC at a shift of +0.25 s (beats at rests and in pauses).
+    // Default (reactive) timing, measured 2026-12-23: filtered GT 0.159, out-of-sync 0.182,
+    // plain 0.786 / 0.765, highest BC at a shift of +0.25 s (beats at rests and in pauses).
     let (g, o, shift) = synth_bc(&SynthRules::default());
     eprintln!("reactive: GT {g:.3}, out-of-sync {o:.3}, best shift {shift:+.2} s\n");
     // The synchronous corpus (`synth --gesture-timing synchronous`: that timing, hold 0.4 s, 45 %
     // stressed, slower speech), measured 2026-12-23: filtered GT 0.371, out-of-sync 0.244 (1.53×;
-    // the synchronous timing on the default speech: 0.294 / 0.258, 1.14×), highest at 0 s
-    // (−0.1 s: 0.334, +0.1 s: 0.252).
+    // the synchronous timing on the default speech: 0.294 / 0.258, 1.14×), plain 0.884 / 0.858,
+    // highest at −0.05 s (0.374; +0.05 s: 0.323).
     let sync = SynthRules::synchronous_corpus();
     assert_eq!(sync.gesture_timing, GestureTiming::Synchronous);
     let (g, o, shift) = synth_bc(&sync);
