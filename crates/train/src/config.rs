@@ -203,26 +203,6 @@ mod tests {
     }
 
     #[test]
-    fn body_loss_terms_default_to_the_papers_and_are_checked() {
-        use crate::tasks::body::BodyTrainConfig;
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("body.json");
-        // A config written before the `loss` section existed: eq. 6 alone.
-        let mut v = serde_json::to_value(BodyTrainConfig::resolve(&ConfigSource::Tiny, &info()).unwrap()).unwrap();
-        v.as_object_mut().unwrap().remove("loss");
-        std::fs::write(&p, v.to_string()).unwrap();
-        let c = BodyTrainConfig::resolve(&ConfigSource::File(p.clone()), &info()).unwrap();
-        assert_eq!(c.loss.velocity_weight, 0.0);
-        v["loss"] = serde_json::json!({"velocity_weight": 0.5});
-        std::fs::write(&p, v.to_string()).unwrap();
-        assert_eq!(BodyTrainConfig::resolve(&ConfigSource::File(p.clone()), &info()).unwrap().loss.velocity_weight, 0.5);
-        v["loss"] = serde_json::json!({"velocity_weight": -1.0});
-        std::fs::write(&p, v.to_string()).unwrap();
-        let e = BodyTrainConfig::resolve(&ConfigSource::File(p), &info()).unwrap_err().to_string();
-        assert!(e.contains("body.json") && e.contains("loss.velocity_weight"), "{e}");
-    }
-
-    #[test]
     fn vq_window_must_fit_the_downsampling() {
         let dir = tempfile::tempdir().unwrap();
         let mut c = VqTrainConfig::resolve(&ConfigSource::Tiny, &info()).unwrap();

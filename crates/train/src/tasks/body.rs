@@ -5,7 +5,7 @@
 
 pub mod loss;
 
-pub use loss::{body_loss, huber_loss, memory_pass, velocity_loss, BodyBatch, BodyLoss, PrevWindow};
+pub use loss::{body_loss, huber_loss, memory_pass, BodyBatch, BodyLoss, PrevWindow};
 
 use std::path::Path;
 
@@ -34,21 +34,10 @@ pub struct BodyData {
     pub diffusion_steps: usize,
 }
 
-/// Terms of the body objective beside eq. 6.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct BodyLossConfig {
-    /// Weight of [`velocity_loss`] (0, the paper's objective alone: the presets).
-    #[serde(default)]
-    pub velocity_weight: f64,
-}
-
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BodyTrainConfig {
     pub model: BodyDenoiserConfig,
     pub data: BodyData,
-    /// Extra loss terms (absent in older configs: none).
-    #[serde(default)]
-    pub loss: BodyLossConfig,
     pub optim: OptimConfig,
     pub schedule: ScheduleConfig,
     #[serde(rename = "loop")]
@@ -61,7 +50,6 @@ impl BodyTrainConfig {
         Self {
             model: BodyDenoiserConfig::paper(),
             data: BodyData { stride: 10, diffusion_steps: 1000 },
-            loss: BodyLossConfig::default(),
             optim: OptimConfig::adamw(3e-5),
             schedule: ScheduleConfig::constant(),
             train: LoopConfig { batch: 256, epochs: 400, max_steps: None, checkpoint_every: 1000, max_valid_batches: 20, seed: 0 },
@@ -73,7 +61,6 @@ impl BodyTrainConfig {
         Self {
             model: BodyDenoiserConfig::tiny(),
             data: BodyData { stride: 6, diffusion_steps: 1000 },
-            loss: BodyLossConfig::default(),
             optim: OptimConfig::adamw(1e-3),
             schedule: ScheduleConfig::cosine(20, 0.1),
             train: LoopConfig { batch: 16, epochs: 20, max_steps: None, checkpoint_every: 200, max_valid_batches: 8, seed: 0 },
@@ -92,10 +79,6 @@ impl BodyTrainConfig {
         c.model.validate().map_err(|e| TrainError::config_check(src.name(), e))?;
         if c.data.stride == 0 || c.data.diffusion_steps == 0 {
             return Err(TrainError::config(src.name(), "data.stride and data.diffusion_steps must be positive"));
-        }
-        let w = c.loss.velocity_weight;
-        if !(w.is_finite() && w >= 0.0) {
-            return Err(TrainError::config(src.name(), format!("loss.velocity_weight must be a finite number >= 0 (got {w})")));
         }
         Ok(c)
     }
@@ -160,14 +143,7 @@ impl Task for BodyTask<'_> {
     }
 
     fn loss(&self, model: &BodyDenoiser, b: &BodyPairBatch, device: &Device, rng: &mut ChaCha8Rng) -> Tensor<1> {
-        let batch = self.tensors(b, device);
-        let out = body_loss(model, &self.diffusion, &batch, rng);
-        let w = self.cfg.loss.velocity_weight;
-        if w == 0.0 {
-            out.loss
-        } else {
-            out.loss + velocity_loss(out.x0, batch.motion).mul_scalar(w)
-        }
+        body_loss(model, &self.diffusion, &self.tensors(b, device), rng).loss
     }
 }
 

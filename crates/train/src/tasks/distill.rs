@@ -32,8 +32,9 @@ use unigesture_data::Split;
 use unigesture_models::body::{BodyCond, BodyDenoiser, BodyNetwork, CondMask, Memory};
 use unigesture_models::cpu::CpuDenoiser;
 use unigesture_models::diffusion::{gaussian, sample, Ddim, GaussianDiffusion, Scheduler, Spacing};
+use unigesture_models::vqvae::frame_diff;
 
-use super::body::{huber_loss, memory_pass, velocity_loss, BodyBatch, BodyPairBatch, BodyTask, BodyTrainConfig};
+use super::body::{huber_loss, memory_pass, BodyBatch, BodyPairBatch, BodyTask, BodyTrainConfig};
 use super::TrainReport;
 use crate::cache::CacheStats;
 use crate::config::{read_file, ConfigSource};
@@ -246,7 +247,7 @@ pub fn distill_loss<N: BodyNetwork + ?Sized>(
     let final_loss: f32 = final_term.clone().detach().into_scalar();
     let mut loss = final_term;
     if cfg.velocity_weight > 0.0 && dims[1] > 1 {
-        loss = loss + velocity_loss(out.clone(), target.clone()).mul_scalar(cfg.velocity_weight);
+        loss = loss + huber_loss(frame_diff(out.clone()), frame_diff(target.clone())).mul_scalar(cfg.velocity_weight);
     }
     if cfg.first_step_weight > 0.0 && x0s.len() > 1 {
         loss = loss + huber_loss(x0s[0].clone(), target.clone()).mul_scalar(cfg.first_step_weight);

@@ -9,7 +9,6 @@ use rand_chacha::ChaCha8Rng;
 use unigesture_models::body::{BodyCond, BodyDenoiser, BodyNetwork, CondMask, GlobalAttention, Memory};
 use unigesture_models::cpu::CpuDenoiser;
 use unigesture_models::diffusion::{gaussian, GaussianDiffusion};
-use unigesture_models::vqvae::frame_diff;
 
 /// Smooth L1 (Huber, β = 1), mean over all elements: `0.5 d²` for `|d| < 1`, `|d| − 0.5` else.
 pub fn huber_loss<const D: usize>(pred: Tensor<D>, target: Tensor<D>) -> Tensor<1> {
@@ -54,9 +53,6 @@ pub struct BodyBatch {
 pub struct BodyLoss {
     /// Scalar loss (eq. 6), differentiable.
     pub loss: Tensor<1>,
-    /// The denoiser's prediction `x̂0: [B, N, D]` (differentiable), for terms beside eq. 6
-    /// ([`velocity_loss`]).
-    pub x0: Tensor<3>,
     pub t: Vec<usize>,
     pub mask: CondMask,
 }
@@ -78,16 +74,7 @@ pub fn body_loss(model: &BodyDenoiser, diffusion: &GaussianDiffusion, batch: &Bo
     let cond = BodyCond::new(batch.seed.clone(), batch.style.clone(), batch.audio.clone()).with_mask(mask.clone()).with_memory(memory);
     let x_t = diffusion.q_sample(batch.motion.clone(), &t, noise);
     let x0 = model.forward(x_t, &t, &cond).x0;
-    BodyLoss { loss: huber_loss(x0.clone(), batch.motion.clone()), x0, t, mask }
-}
-
-/// Huber (β = 1) between the frame-to-frame differences of `pred` and `target` `[B, N, D]`:
-/// `mean Huber(Δx̂0 − Δx0)`, `Δx_f = x_{f+1} − x_f`. Not in the paper: an optional term of the
-/// body trainer (`loss.velocity_weight`) and of distillation (its `velocity_weight`), since eq. 6 alone lets a small denoiser's strokes come
-/// out slower and blurrier in time than the data's (the synchronous corpus' stroke-hold-
-/// retraction speed profile at a third of its depth).
-pub fn velocity_loss(pred: Tensor<3>, target: Tensor<3>) -> Tensor<1> {
-    huber_loss(frame_diff(pred), frame_diff(target))
+    BodyLoss { loss: huber_loss(x0, batch.motion.clone()), t, mask }
 }
 
 /// The Transformer-XL memory of `batch` (its previous window's clean motion at `t = 0`, under
@@ -136,18 +123,6 @@ mod tests {
             Tensor::<2>::from_data(TensorData::new(style_v, [b, cfg.n_styles]), device),
             Tensor::<3>::random([b, t, cfg.audio_dim], n, device),
         )
-    }
-
-    #[test]
-    fn velocity_loss_compares_frame_differences() {
-        let device = Device::flex();
-        let x = |v: Vec<f32>| Tensor::<3>::from_data(TensorData::new(v, [1, 3, 1]), &device);
-        // a constant offset has the same differences: 0
-        let l: f32 = velocity_loss(x(vec![0.0, 1.0, 3.0]), x(vec![5.0, 6.0, 8.0])).into_scalar();
-        assert_eq!(l, 0.0);
-        // differences (1, 2) against (1.5, -1): Huber of 0.5 and 3 -> (0.125 + 2.5) / 2
-        let l: f32 = velocity_loss(x(vec![0.0, 1.0, 3.0]), x(vec![0.0, 1.5, 0.5])).into_scalar();
-        assert!((l - 1.3125).abs() < 1e-6, "{l}");
     }
 
     #[test]

@@ -5,7 +5,6 @@ use unigesture_models::body::{BodyDenoiserConfig, GlobalAttention};
 
 use super::*;
 use crate::tasks::body::PrevWindow;
-use unigesture_models::vqvae::frame_diff;
 
 /// The tiny preset with small data dimensions (3 styles), no dropout, for fast tests.
 fn test_config() -> BodyDenoiserConfig {
