@@ -43,6 +43,20 @@
 //! With the audio of another take the CCA falls to 0.03-0.06 (the first and third rows, both
 //! corpora). The synchronous ground truth's beat consistency is 0.279 against the out-of-sync
 //! take's 0.246; no body here reaches the out-of-sync take's (0.218-0.251).
+//!
+//! # Measured (2026-12-23): the synchronous corpus as `synth` writes it now
+//! (`SynthRules::synchronous_corpus` in crates/data: a 0.4 s hold, slower speech; the arm starts
+//! up to `0.35 s / 0.85` = 0.41 s before its vowel), the same protocol: diffusion FGD (mean pose
+//! 101.0), velocity CCA (out of sync 0.125) and BC (ground truth 0.385, out of sync 0.281; in
+//! brackets the same model given another take's audio):
+//!
+//! | body features (audio 32) | FGD | CCA | BC |
+//! |---|---|---|---|
+//! | `mel+ahead=0.4` | 17.4 | 0.507 | 0.239 (0.212) |
+//! | `mel+ahead=0.6` | **2.47** | **0.524** | **0.253** (0.233) |
+//!
+//! A look-ahead shorter than the gesture's lead costs the body its FGD; both follow the audio's
+//! timing (BC above their own audio-swapped run) and neither reaches the out-of-sync take's BC.
 
 use unigesture_audio::Waveform;
 
