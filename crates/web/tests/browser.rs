@@ -12,7 +12,7 @@ use std::time::Duration;
 
 use unigesture_data::synth::{synth_take, SynthRules};
 use unigesture_data::TakeId;
-use unigesture_generate::{embedded, GenerateOptions, Sampler};
+use unigesture_generate::{embedded, GenerateOptions};
 use unigesture_testkit::browser::{changed_pixels, chromium, Browser};
 use unigesture_testkit::serve::StaticServer;
 
