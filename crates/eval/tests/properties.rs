@@ -4,7 +4,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use unigesture_eval::baselines::{baseline, speaker_of, Baseline, TakeData};
 use unigesture_eval::metrics::*;
-use unigesture_eval::system::{evaluate_comparison, format_table, EvalContext, LatentEncoder};
+use unigesture_eval::system::{evaluate_comparison, evaluate_system, format_table, EvalContext, LatentEncoder};
 
 fn random_seq(rng: &mut ChaCha8Rng, frames: usize, dim: usize) -> Seq {
     Seq::new(30.0, dim, (0..frames * dim).map(|_| rng.random::<f64>() * 2.0 - 1.0).collect()).unwrap()
@@ -156,7 +156,8 @@ fn filtered_bc_does_not_reward_jitter() {
         let v = joint_speed(&clean).unwrap();
         v.iter().sum::<f64>() / v.len() as f64
     };
-    let filt = |m: &Seq| beat_consistency(&onsets, &motion_beats_filtered(m, &p, ref_speed).unwrap(), p.filtered_sigma_s).unwrap();
+    let filt_with = |m: &Seq, r: f64| beat_consistency(&onsets, &motion_beats_filtered(m, &p, r).unwrap(), p.filtered_sigma_s).unwrap();
+    let filt = |m: &Seq| filt_with(m, ref_speed);
     let (rc, rn, fc, fn_) = (raw(&clean), raw(&noisy), filt(&clean), filt(&noisy));
     println!("plain BC clean {rc:.3} jittered {rn:.3}; filtered clean {fc:.3} jittered {fn_:.3}");
     assert!(rn > rc + 0.1, "plain BC rewards jitter: clean {rc}, jittered {rn}");
@@ -169,6 +170,27 @@ fn filtered_bc_does_not_reward_jitter() {
     // a body at rest has no beats: the threshold drops the minima of a still pose's round-off
     let still = Seq::new(30.0, 3, (0..300).flat_map(|t| [1e-9 * (t % 3) as f64, 0.0, 0.0]).collect()).unwrap();
     assert!(motion_beats_filtered(&still, &p, ref_speed).unwrap().is_empty());
+    // The report's beats/s: the filtered beats BC counted, per second (the reference speed is
+    // the ground truth's), 0 for a body at rest.
+    let take = |body: &Seq| TakeData {
+        name: "t".into(),
+        speaker: "1".into(),
+        body: Some(body.clone()),
+        face: None,
+        onsets: Some(onsets.to_vec()),
+    };
+    let row = |pred: &Seq| evaluate_system("x", &[take(&aligned)], &[take(pred)], &EvalContext::default()).unwrap();
+    let gt_speed = {
+        let v = joint_speed(&aligned).unwrap();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let n = motion_beats_filtered(&aligned, &p, gt_speed).unwrap().len();
+    assert!(n >= onsets.len() / 2, "{n} beats");
+    let r = row(&aligned);
+    assert_eq!(r.beat_rate, Some(n as f64 / (aligned.frames() as f64 / 30.0)));
+    assert_eq!(r.bc, Some(filt_with(&aligned, gt_speed)));
+    let still = Seq::new(30.0, 3, vec![0.0; aligned.frames() * 3]).unwrap();
+    assert_eq!(row(&still).beat_rate, Some(0.0));
 }
 
 #[test]
