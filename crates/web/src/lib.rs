@@ -117,8 +117,9 @@ impl Animator {
     }
 
     /// Animate `samples` (mono, `rate` Hz) with style `style` (an index, id or name), noise
-    /// seed `seed` and `steps` DDIM steps (0: the bundle's own sampler, [`Self::default_sampler`]). `progress(done, total)` (optional) is called with the
-    /// body frames made so far after every diffusion chunk.
+    /// seed `seed` and `steps` DDIM steps (0: the bundle's own sampler, [`Self::default_sampler`]).
+    /// `progress(done, total)` (optional) is called with the body frames made so far after every
+    /// diffusion chunk.
     pub fn animate(
         &self,
         samples: Vec<f32>,

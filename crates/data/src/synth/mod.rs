@@ -65,10 +65,10 @@
 //!     vowel start, median +14 ms) and the arm starts moving `0.3 s / tempo` before the
 //!     vowel. A shorter hold does not survive the speed smoothing of the filtered BC (σ 5
 //!     frames at 30 fps; hold 0.2 s: GT 0.233 vs 0.215). Same corpus: GT 0.306 vs 0.257,
-//!     BC highest within ±0.05 s of zero shift. The corpus `synth --gesture-timing synchronous` writes
-//!     ([`SynthRules::synchronous_corpus`]) also holds 0.4 s, stresses 45 % of the syllables
-//!     and speaks slower, so that BC, an average over audio onsets, reads the sync (GT 0.371 vs
-//!     0.244 out of sync; its doc has the table);
+//!     BC highest within ±0.05 s of zero shift. The corpus that `synth --gesture-timing
+//!     synchronous` writes ([`SynthRules::synchronous_corpus`]) also holds 0.4 s, stresses 45 %
+//!     of the syllables and speaks slower, so that BC, an average over audio onsets, reads the
+//!     sync (GT 0.371 vs 0.244 out of sync; its doc has the table);
 //! - head nods (Head, Neck pitch) on stressed syllables: the same timing, reactive tp
 //!   `0.15 s / tempo`, synchronous stroke 0.1 s and hold 0.2 s (÷ tempo);
 //! - slow sway (Spine roll 1.5°, 0.15 Hz), breathing (Spine1 pitch 0.6°, 0.25 Hz);
