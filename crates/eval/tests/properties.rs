@@ -152,10 +152,11 @@ fn filtered_bc_does_not_reward_jitter() {
     let noisy = jitter(&clean, 1.5, &mut rng);
     let p = BeatParams::default();
     let raw = |m: &Seq| beat_consistency(&onsets, &motion_beats(m, p.order).unwrap(), p.sigma_s).unwrap();
-    let ref_speed = {
-        let v = joint_speed(&clean).unwrap();
+    let mean_speed = |m: &Seq| {
+        let v = joint_speed(m).unwrap();
         v.iter().sum::<f64>() / v.len() as f64
     };
+    let ref_speed = mean_speed(&clean);
     let filt_with = |m: &Seq, r: f64| beat_consistency(&onsets, &motion_beats_filtered(m, &p, r).unwrap(), p.filtered_sigma_s).unwrap();
     let filt = |m: &Seq| filt_with(m, ref_speed);
     let (rc, rn, fc, fn_) = (raw(&clean), raw(&noisy), filt(&clean), filt(&noisy));
@@ -180,10 +181,7 @@ fn filtered_bc_does_not_reward_jitter() {
         onsets: Some(onsets.to_vec()),
     };
     let row = |pred: &Seq| evaluate_system("x", &[take(&aligned)], &[take(pred)], &EvalContext::default()).unwrap();
-    let gt_speed = {
-        let v = joint_speed(&aligned).unwrap();
-        v.iter().sum::<f64>() / v.len() as f64
-    };
+    let gt_speed = mean_speed(&aligned);
     let n = motion_beats_filtered(&aligned, &p, gt_speed).unwrap().len();
     assert!(n >= onsets.len() / 2, "{n} beats");
     let r = row(&aligned);

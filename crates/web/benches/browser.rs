@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use unigesture_data::synth::{synth_take, SynthRules};
 use unigesture_data::TakeId;
-use unigesture_generate::{embedded, GenerateOptions, Sampler};
+use unigesture_generate::{embedded, GenerateOptions};
 use unigesture_testkit::browser::Browser;
 use unigesture_testkit::serve::StaticServer;
 
@@ -74,7 +74,7 @@ fn main() {
     let steps: usize = env_or("UG_BENCH_STEPS", 0);
     let wasm_bytes = std::fs::metadata(site.join("unigesture_web_bg.wasm")).unwrap().len();
     let g = embedded::demo_generator().unwrap();
-    let sampler = if steps == 0 { g.default_sampler() } else { Sampler::ddim(steps, 0.0) };
+    let sampler = unigesture_web::sampler_for_steps(&g, steps);
     let name = unigesture_generate::sampler_name(&sampler);
     println!("site {} (module {:.1} MB), {seconds} s take, {name}, seed 0, style 0", site.display(), wasm_bytes as f64 / 1e6);
 

@@ -70,6 +70,16 @@ pub fn files(gen: &Generated, audio: &Waveform, title: &str) -> Result<[Vec<u8>;
     Ok([bvh.into_bytes(), face_json.into_bytes(), arkit_csv.into_bytes(), html, glb])
 }
 
+/// The sampler the page's `steps` asks for: 0 the bundle's own ([`Generator::default_sampler`]),
+/// K ≥ 1 DDIM on K steps (η = 0). The browser bench runs its native side through it as well.
+pub fn sampler_for_steps(g: &Generator, steps: usize) -> Sampler {
+    if steps == 0 {
+        g.default_sampler()
+    } else {
+        Sampler::ddim(steps, 0.0)
+    }
+}
+
 #[wasm_bindgen]
 impl Animator {
     /// Load the embedded demo bundle.
@@ -133,8 +143,7 @@ impl Animator {
             return Err(js("sample rate 0"));
         }
         let style = self.g.resolve_style(style).map_err(js)?;
-        let sampler = if steps == 0 { self.g.default_sampler() } else { Sampler::ddim(steps, 0.0) };
-        let opts = GenerateOptions { style, seed, sampler, ..GenerateOptions::default() };
+        let opts = GenerateOptions { style, seed, sampler: sampler_for_steps(&self.g, steps), ..GenerateOptions::default() };
         let wav = Waveform::new(samples, rate);
         let total = unigesture_features::frames_for(wav.duration_s(), self.g.fps()) as u32;
         let gen = self
