@@ -3,7 +3,8 @@
 //!
 //! Layout under `RUN/checkpoint/`:
 //! - `step-00000123/model.bpk` (burnpack, keeps parameter ids so the optimiser state matches),
-//!   `optimizer.bpk`, `state.json` (step, seed, loss history) — each written atomically;
+//!   `optimizer.bpk`, `state.json` (step, seed, loss history) — each written atomically — and
+//!   `ema.bpk`, the moving average of the weights, when the run keeps one;
 //! - `latest.json` = `{"dir": "step-00000123", "step": 123}`, replaced atomically *after* the
 //!   three files are complete. A checkpoint exists exactly when `latest.json` names it; folders it
 //!   does not name are leftovers of an interrupted save and are removed by the next save.
@@ -60,12 +61,19 @@ pub enum StopAfter {
 }
 
 /// Save a checkpoint of `model`, `optim` and `state` into `ckpt_dir`.
-pub fn save<M: Module>(ckpt_dir: &Path, model: &M, optim: &ModuleOptimizer, state: &TrainState) -> Result<()> {
-    save_with(ckpt_dir, model, optim, state, StopAfter::Nothing)
+pub fn save<M: Module>(ckpt_dir: &Path, model: &M, ema: Option<&M>, optim: &ModuleOptimizer, state: &TrainState) -> Result<()> {
+    save_with(ckpt_dir, model, ema, optim, state, StopAfter::Nothing)
 }
 
 #[doc(hidden)]
-pub fn save_with<M: Module>(ckpt_dir: &Path, model: &M, optim: &ModuleOptimizer, state: &TrainState, stop: StopAfter) -> Result<()> {
+pub fn save_with<M: Module>(
+    ckpt_dir: &Path,
+    model: &M,
+    ema: Option<&M>,
+    optim: &ModuleOptimizer,
+    state: &TrainState,
+    stop: StopAfter,
+) -> Result<()> {
     let name = format!("step-{:08}", state.step);
     let dir = ckpt_dir.join(&name);
     if dir.exists() {
@@ -74,6 +82,11 @@ pub fn save_with<M: Module>(ckpt_dir: &Path, model: &M, optim: &ModuleOptimizer,
     let model_path = dir.join("model.bpk");
     let bytes = model.clone().into_record().into_bytes().map_err(|e| TrainError::record(&model_path, e))?;
     unigesture_io::write_atomic(&model_path, &bytes)?;
+    if let Some(ema) = ema {
+        let ema_path = dir.join("ema.bpk");
+        let bytes = ema.clone().into_record().into_bytes().map_err(|e| TrainError::record(&ema_path, e))?;
+        unigesture_io::write_atomic(&ema_path, &bytes)?;
+    }
     if stop == StopAfter::Model {
         return Ok(());
     }
@@ -107,6 +120,7 @@ pub fn save_with<M: Module>(ckpt_dir: &Path, model: &M, optim: &ModuleOptimizer,
 pub struct Loaded {
     pub state: TrainState,
     model: ModuleRecord,
+    ema: Option<ModuleRecord>,
     optim: OptimizerRecord,
     dir: PathBuf,
 }
@@ -128,15 +142,35 @@ pub fn load(ckpt_dir: &Path) -> Result<Loaded> {
     let model = ModuleRecord::from_bytes(Bytes::from_bytes_vec(unigesture_io::read(&mp)?)).map_err(|e| TrainError::record(&mp, e))?;
     let op = dir.join("optimizer.bpk");
     let optim = OptimizerRecord::from_bytes(Bytes::from_bytes_vec(unigesture_io::read(&op)?)).map_err(|e| TrainError::record(&op, e))?;
-    Ok(Loaded { state, model, optim, dir })
+    let ep = dir.join("ema.bpk");
+    let ema = match ep.is_file() {
+        true => Some(ModuleRecord::from_bytes(Bytes::from_bytes_vec(unigesture_io::read(&ep)?)).map_err(|e| TrainError::record(&ep, e))?),
+        false => None,
+    };
+    Ok(Loaded { state, model, ema, optim, dir })
 }
 
 impl Loaded {
-    /// Load the weights into `model` (built from the same config) and the moments into `optim`.
-    pub fn apply<M: Module>(self, model: M, optim: ModuleOptimizer) -> Result<(M, ModuleOptimizer, TrainState)> {
+    /// Load the weights into `model` (built from the same config), the moments into `optim` and,
+    /// when the run keeps a moving average (`ema`), the average (on `model`'s plain device).
+    pub fn apply<M: Module>(self, model: M, optim: ModuleOptimizer, ema: bool) -> Result<(M, ModuleOptimizer, Option<M>, TrainState)> {
         let path = self.dir.join("model.bpk");
         let model = model.try_load_record(self.model).map_err(|e| TrainError::fit(&path, e))?;
         let optim = optim.load_record(self.optim);
-        Ok((model, optim, self.state))
+        let ema_path = self.dir.join("ema.bpk");
+        let ema = match (ema, self.ema) {
+            (true, Some(r)) => Some(model.valid().try_load_record(r).map_err(|e| TrainError::fit(&ema_path, e))?),
+            (false, None) => None,
+            (true, None) => {
+                return Err(TrainError::checkpoint(
+                    &self.dir,
+                    "has no ema.bpk but the config sets train.ema_decay: resume with the config the run was started with",
+                ));
+            }
+            (false, Some(_)) => {
+                return Err(TrainError::checkpoint(&self.dir, "holds a moving average (ema.bpk) but the config sets no train.ema_decay: resume with the config the run was started with"));
+            }
+        };
+        Ok((model, optim, ema, self.state))
     }
 }

@@ -65,7 +65,7 @@ pub(crate) fn fit_dim(field: &mut usize, cache: usize, what: &str, src: &ConfigS
 }
 
 /// Command-line overrides of a training config (`--epochs`, `--max-steps`, `--batch`, `--lr`,
-/// `--seed`, `--checkpoint-every`).
+/// `--seed`, `--checkpoint-every`, `--ema-decay`).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Overrides {
     pub epochs: Option<u64>,
@@ -74,6 +74,7 @@ pub struct Overrides {
     pub lr: Option<f64>,
     pub seed: Option<u64>,
     pub checkpoint_every: Option<u64>,
+    pub ema_decay: Option<f64>,
 }
 
 /// The parts of every network's training config the overrides touch.
@@ -103,6 +104,9 @@ impl Overrides {
         }
         if let Some(k) = self.checkpoint_every {
             l.checkpoint_every = k;
+        }
+        if let Some(d) = self.ema_decay {
+            l.ema_decay = Some(d);
         }
         if let Some(lr) = self.lr {
             c.optim_mut().lr = lr;
@@ -219,8 +223,8 @@ mod tests {
         c.train.max_steps = Some(10);
         Overrides { epochs: Some(3), lr: Some(0.5), batch: Some(7), ..Default::default() }.apply(&mut c);
         assert_eq!((c.train.epochs, c.train.max_steps, c.train.batch, c.optim.lr), (3, None, 7, 0.5));
-        Overrides { max_steps: Some(4), seed: Some(9), ..Default::default() }.apply(&mut c);
-        assert_eq!((c.train.max_steps, c.train.seed), (Some(4), 9));
+        Overrides { max_steps: Some(4), seed: Some(9), ema_decay: Some(0.99), ..Default::default() }.apply(&mut c);
+        assert_eq!((c.train.max_steps, c.train.seed, c.train.ema_decay), (Some(4), 9, Some(0.99)));
         for t in ["face", "body", "vqvae", "fgd"] {
             for p in [ConfigSource::Paper, ConfigSource::Tiny] {
                 assert!(preset_json(t, &p).unwrap().contains("\"optim\""));

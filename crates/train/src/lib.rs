@@ -16,6 +16,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod curves;
 pub mod dataset;
+pub mod ema;
 pub mod error;
 pub mod optim;
 pub mod parallel;

@@ -13,7 +13,8 @@
 //! several devices each step is data-parallel ([`crate::parallel`]).
 //!
 //! Validation: at the end of each epoch, the mean loss over (up to `max_valid_batches`) batches
-//! of the validation split in order, with the model in `valid()` mode and fixed seeds.
+//! of the validation split in order, with the model in `valid()` mode and fixed seeds — the
+//! weights the run keeps: the moving average of [`crate::ema`] when `ema_decay` is set.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -79,6 +80,10 @@ pub struct LoopConfig {
     pub max_valid_batches: usize,
     #[serde(default)]
     pub seed: u64,
+    /// Keep an exponential moving average of the weights with this decay ([`crate::ema`]): the
+    /// run's validation and its saved model are then the average's. `None`: the last iterate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ema_decay: Option<f64>,
 }
 
 fn default_ckpt() -> u64 {
@@ -124,6 +129,8 @@ impl RunOptions {
 pub struct Outcome<M> {
     /// The trained model (on the autodiff device; call `.valid()` for inference).
     pub model: M,
+    /// The moving average of its weights, when the loop kept one (plain device).
+    pub ema: Option<M>,
     pub history: Vec<LossRow>,
     /// Steps completed in total (including those before a resume).
     pub step: u64,
@@ -132,6 +139,14 @@ pub struct Outcome<M> {
     /// Wall time and steps of this invocation (not counting resumed steps).
     pub seconds: f64,
     pub steps_this_run: u64,
+}
+
+impl<M: Module> Outcome<M> {
+    /// The weights the run keeps, for inference: the moving average when the loop kept one,
+    /// else the last iterate.
+    pub fn kept(&self) -> M {
+        self.ema.clone().unwrap_or_else(|| self.model.valid())
+    }
 }
 
 pub use unigesture_models::backend_rng_lock;
@@ -224,6 +239,9 @@ pub fn train<T: Task>(
     if cfg.batch == 0 {
         return Err(TrainError::config("training config", "batch must be at least 1"));
     }
+    if let Some(d) = cfg.ema_decay.filter(|d| !(0.0..1.0).contains(d)) {
+        return Err(TrainError::config("training config", format!("train.ema_decay must be in [0, 1), got {d}")));
+    }
     if cfg.epochs == 0 && cfg.max_steps.is_none_or(|m| m == 0) {
         return Err(TrainError::config("training config", "nothing to do: epochs and max_steps are 0"));
     }
@@ -246,7 +264,7 @@ pub fn train<T: Task>(
     let model = init(&host);
     let model = if host == ad { model } else { initialised_on_host(task, model, &host, cfg, n).fork(&ad) };
     let optim = optim_cfg.build();
-    let (mut model, mut optim, mut state) = if opts.resume && checkpoint::exists(&ckpt_dir) {
+    let (mut model, mut optim, mut ema, mut state) = if opts.resume && checkpoint::exists(&ckpt_dir) {
         let loaded = checkpoint::load(&ckpt_dir)?;
         if loaded.state.seed != cfg.seed {
             return Err(TrainError::checkpoint(
@@ -254,16 +272,18 @@ pub fn train<T: Task>(
                 format!("was trained with seed {}, asked to resume with seed {}", loaded.state.seed, cfg.seed),
             ));
         }
-        let (model, optim, state) = loaded.apply(model, optim)?;
+        let (model, optim, ema, state) = loaded.apply(model, optim, cfg.ema_decay.is_some())?;
         if let Some(task_state) = &state.task {
             task.restore(task_state).map_err(|source| TrainError::TaskState { path: ckpt_dir.clone(), source })?;
         }
-        (model, optim, state)
+        (model, optim, ema, state)
     } else {
         if checkpoint::exists(&ckpt_dir) {
             return Err(TrainError::checkpoint(&ckpt_dir, "already holds a checkpoint: pass --resume or choose a new run folder"));
         }
-        (model, optim, TrainState { step: 0, seed: cfg.seed, history: Vec::new(), task: None })
+        // The average starts at the first step's weights (burn draws the initial ones lazily,
+        // in the first forward pass: a copy taken here would draw its own).
+        (model, optim, None, TrainState { step: 0, seed: cfg.seed, history: Vec::new(), task: None })
     };
 
     let pb = if opts.show_progress { ProgressBar::new(total) } else { ProgressBar::hidden() };
@@ -309,10 +329,16 @@ pub fn train<T: Task>(
         let lr = schedule.lr_at(optim_cfg.lr, step, total);
         model = optim.step(lr, model, grads);
         model = task.after_step(model, step, &mut rng);
+        if let Some(d) = cfg.ema_decay {
+            ema = Some(match ema.take() {
+                Some(e) => crate::ema::update(e, &model, crate::ema::decay_at(d, step)),
+                None => model.valid(),
+            });
+        }
         state.step += 1;
         let mut row = LossRow { step, epoch, lr, train_loss: lv, grad_norm: gn as f32, valid_loss: None };
         if state.step % spe == 0 {
-            row.valid_loss = valid_loss(task, &model, cfg, &base);
+            row.valid_loss = valid_loss(task, ema.as_ref().unwrap_or(&model), cfg, &base);
             last_valid = row.valid_loss.or(last_valid);
         }
         state.history.push(row);
@@ -324,7 +350,7 @@ pub fn train<T: Task>(
         let stop = opts.stop.load(Ordering::SeqCst) || opts.pause_at_step.is_some_and(|p| state.step >= p);
         if stop || state.step % cfg.checkpoint_every.max(1) == 0 || state.step == total {
             state.task = task.state();
-            checkpoint::save(&ckpt_dir, &model, &optim, &state)?;
+            checkpoint::save(&ckpt_dir, &model, ema.as_ref(), &optim, &state)?;
             write_curves(&opts.run_dir, &state.history)?;
         }
         if stop && state.step < total {
@@ -338,6 +364,7 @@ pub fn train<T: Task>(
     pb.finish();
     Ok(Outcome {
         model,
+        ema,
         history: state.history,
         step: state.step,
         interrupted,
@@ -433,7 +460,15 @@ mod tests {
     }
 
     fn cfg(max_steps: u64) -> LoopConfig {
-        LoopConfig { batch: 8, epochs: 1000, max_steps: Some(max_steps), checkpoint_every: 7, max_valid_batches: 2, seed: 11 }
+        LoopConfig {
+            batch: 8,
+            epochs: 1000,
+            max_steps: Some(max_steps),
+            checkpoint_every: 7,
+            max_valid_batches: 2,
+            seed: 11,
+            ema_decay: None,
+        }
     }
 
     fn run(dir: &Path, max_steps: u64, resume: bool) -> Outcome<Toy> {
@@ -466,6 +501,47 @@ mod tests {
         let csv = std::fs::read_to_string(d2.path().join("losses.csv")).unwrap();
         assert_eq!(csv.lines().count(), 25);
         assert!(d2.path().join("loss.png").is_file());
+    }
+
+    fn run_ema(dir: &Path, max_steps: u64, resume: bool, pause: Option<u64>, ema: Option<f64>) -> Result<Outcome<Toy>> {
+        let mut o = RunOptions::new(dir);
+        o.resume = resume;
+        o.pause_at_step = pause;
+        let c = LoopConfig { ema_decay: ema, ..cfg(max_steps) };
+        train(&task(), Toy::new, &OptimConfig::adam(1e-2, 0.9, 0.999), &ScheduleConfig::cosine(3, 0.1), &c, &o)
+    }
+
+    fn flat(m: &Toy) -> Vec<f32> {
+        let mut v = m.a.weight.val().into_data().try_into_vec::<f32>().unwrap();
+        v.extend(m.b.weight.val().into_data().try_into_vec::<f32>().unwrap());
+        v
+    }
+
+    #[test]
+    fn moving_average_is_kept_validated_and_resumed_exactly() {
+        let (d1, d2, d3) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let plain = run_ema(d1.path(), 24, false, None, None).unwrap();
+        let full = run_ema(d2.path(), 24, false, None, Some(0.9)).unwrap();
+        // The same optimisation (the average does not feed back), another validation: the average's.
+        for (a, b) in plain.history.iter().zip(&full.history) {
+            assert_eq!(a.train_loss, b.train_loss, "step {}", a.step);
+        }
+        assert_ne!(plain.history[15].valid_loss, full.history[15].valid_loss);
+        let (last, avg) = (flat(&full.model.valid()), flat(full.ema.as_ref().unwrap()));
+        assert_ne!(last, avg);
+        assert_eq!(flat(&full.kept()), avg);
+        // Paused at 12 and resumed: the same losses and the same average, to the bit.
+        let half = run_ema(d3.path(), 24, false, Some(12), Some(0.9)).unwrap();
+        assert!(half.interrupted);
+        let e = run_ema(d3.path(), 24, true, None, None).err().unwrap().to_string();
+        assert!(e.contains("ema_decay") && e.contains("checkpoint"), "{e}");
+        let rest = run_ema(d3.path(), 24, true, None, Some(0.9)).unwrap();
+        assert_eq!(rest.history, full.history);
+        assert_eq!(flat(&rest.kept()), avg);
+        let e = run_ema(d1.path(), 24, true, None, Some(0.9)).err().unwrap().to_string();
+        assert!(e.contains("no ema.bpk"), "{e}");
+        let e = run_ema(tempfile::tempdir().unwrap().path(), 4, false, None, Some(1.0)).err().unwrap().to_string();
+        assert!(e.contains("ema_decay"), "{e}");
     }
 
     #[test]
@@ -505,12 +581,12 @@ mod tests {
         let optim = OptimConfig::adam(1e-2, 0.9, 0.999).build();
         let st = TrainState { step: 9, seed: 11, history: out.history.clone(), task: None };
         for stop in [checkpoint::StopAfter::Model, checkpoint::StopAfter::Optimizer, checkpoint::StopAfter::State] {
-            checkpoint::save_with(&ck, &out.model, &optim, &st, stop).unwrap();
+            checkpoint::save_with(&ck, &out.model, None, &optim, &st, stop).unwrap();
             let l = checkpoint::load(&ck).unwrap();
             assert_eq!(l.state.step, 7, "a half-written save at {stop:?} must not replace the checkpoint");
         }
         // The next complete save cleans the leftover folder.
-        checkpoint::save(&ck, &out.model, &optim, &st).unwrap();
+        checkpoint::save(&ck, &out.model, None, &optim, &st).unwrap();
         assert_eq!(checkpoint::load(&ck).unwrap().state.step, 9);
         let dirs: Vec<_> = std::fs::read_dir(&ck).unwrap().flatten().filter(|e| e.path().is_dir()).collect();
         assert_eq!(dirs.len(), 1);

@@ -83,6 +83,10 @@ struct TrainArgs {
     seed: Option<u64>,
     #[arg(long)]
     checkpoint_every: Option<u64>,
+    /// Keep an exponential moving average of the weights with this decay (e.g. 0.999) and save
+    /// it as the model (the config's `train.ema_decay`).
+    #[arg(long)]
+    ema_decay: Option<f64>,
     /// Face only: fine-tune this pretrained encoder end to end in front of the face generator,
     /// `wav2vec2:DIR[@LAYER]` (or hubert:/wavlm:) - the paper's setting; without it the face
     /// generator reads the cache's features. The conv feature extractor stays frozen.
@@ -204,6 +208,7 @@ impl TrainArgs {
             lr: self.lr,
             seed: self.seed,
             checkpoint_every: self.checkpoint_every,
+            ema_decay: self.ema_decay,
         }
     }
 

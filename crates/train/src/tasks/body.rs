@@ -52,7 +52,15 @@ impl BodyTrainConfig {
             data: BodyData { stride: 10, diffusion_steps: 1000 },
             optim: OptimConfig::adamw(3e-5),
             schedule: ScheduleConfig::constant(),
-            train: LoopConfig { batch: 256, epochs: 400, max_steps: None, checkpoint_every: 1000, max_valid_batches: 20, seed: 0 },
+            train: LoopConfig {
+                batch: 256,
+                epochs: 400,
+                max_steps: None,
+                checkpoint_every: 1000,
+                max_valid_batches: 20,
+                seed: 0,
+                ema_decay: None,
+            },
         }
     }
 
@@ -63,7 +71,15 @@ impl BodyTrainConfig {
             data: BodyData { stride: 6, diffusion_steps: 1000 },
             optim: OptimConfig::adamw(1e-3),
             schedule: ScheduleConfig::cosine(20, 0.1),
-            train: LoopConfig { batch: 16, epochs: 20, max_steps: None, checkpoint_every: 200, max_valid_batches: 8, seed: 0 },
+            train: LoopConfig {
+                batch: 16,
+                epochs: 20,
+                max_steps: None,
+                checkpoint_every: 200,
+                max_valid_batches: 8,
+                seed: 0,
+                ema_decay: None,
+            },
         }
     }
 
@@ -184,7 +200,7 @@ pub fn train_body(
     json["task"] = "body".into();
     setup_run_dir(&opts.run_dir, &json, &info, &ds.stats, opts.resume)?;
     let out = trainer::train(&task, |d| cfg.model.init(d), &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
-    let model = out.model.valid();
+    let model = out.kept();
     model.save(&opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
     Ok(TrainReport::new(opts.run_dir.clone(), &out, task.train.len(), task.valid.len()))
 }

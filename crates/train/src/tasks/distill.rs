@@ -85,7 +85,15 @@ impl DistillTrainConfig {
             student_dropout: None,
             optim: OptimConfig::adamw(1e-5),
             schedule: ScheduleConfig::constant(),
-            train: LoopConfig { batch: 64, epochs: 20, max_steps: None, checkpoint_every: 500, max_valid_batches: 8, seed: 0 },
+            train: LoopConfig {
+                batch: 64,
+                epochs: 20,
+                max_steps: None,
+                checkpoint_every: 500,
+                max_valid_batches: 8,
+                seed: 0,
+                ema_decay: None,
+            },
         }
     }
 
@@ -128,7 +136,15 @@ impl DistillTrainConfig {
             student_dropout: None,
             optim: OptimConfig::adamw(1e-4),
             schedule: ScheduleConfig::cosine(20, 0.1),
-            train: LoopConfig { batch: 16, epochs: 20, max_steps: Some(4000), checkpoint_every: 500, max_valid_batches: 4, seed: 0 },
+            train: LoopConfig {
+                batch: 16,
+                epochs: 20,
+                max_steps: Some(4000),
+                checkpoint_every: 500,
+                max_valid_batches: 4,
+                seed: 0,
+                ema_decay: None,
+            },
         }
     }
 
@@ -364,7 +380,7 @@ pub fn train_distill(
     };
     unigesture_io::write_atomic(&opts.run_dir.join(DISTILL_INFO), &serde_json::to_vec_pretty(&record).expect("json"))?;
     let out = trainer::train(&task, move |_| student, &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
-    let model = out.model.valid();
+    let model = out.kept();
     model.save(&opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
     Ok(TrainReport::new(opts.run_dir.clone(), &out, task.body.train.len(), task.body.valid.len()))
 }

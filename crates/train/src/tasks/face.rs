@@ -63,7 +63,15 @@ impl FaceTrainConfig {
             data: FaceData { window: 120, stride: 30 },
             optim: OptimConfig::adam(1e-4, 0.9, 0.999),
             schedule: ScheduleConfig::constant(),
-            train: LoopConfig { batch: 64, epochs: 100, max_steps: None, checkpoint_every: 1000, max_valid_batches: 50, seed: 0 },
+            train: LoopConfig {
+                batch: 64,
+                epochs: 100,
+                max_steps: None,
+                checkpoint_every: 1000,
+                max_valid_batches: 50,
+                seed: 0,
+                ema_decay: None,
+            },
             encoder: None,
         }
     }
@@ -87,7 +95,15 @@ impl FaceTrainConfig {
             data: FaceData { window: 48, stride: 8 },
             optim: OptimConfig::adam(2e-3, 0.9, 0.999),
             schedule: ScheduleConfig::cosine(20, 0.1),
-            train: LoopConfig { batch: 16, epochs: 20, max_steps: None, checkpoint_every: 200, max_valid_batches: 8, seed: 0 },
+            train: LoopConfig {
+                batch: 16,
+                epochs: 20,
+                max_steps: None,
+                checkpoint_every: 200,
+                max_valid_batches: 8,
+                seed: 0,
+                ema_decay: None,
+            },
             encoder: None,
         }
     }
@@ -218,7 +234,7 @@ pub fn train_face(
     let Some((enc, layer)) = pretrained else {
         let task = FaceTask::new(&ds, &cfg);
         let out = trainer::train(&task, |d| cfg.model.init(d), &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
-        out.model.valid().save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
+        out.kept().save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
         return Ok(TrainReport::new(opts.run_dir.clone(), &out, task.train.len(), task.valid.len()));
     };
     let task = encoder::EncodedFaceTask::new(&ds, &cfg, &enc, layer)?;
@@ -231,7 +247,7 @@ pub fn train_face(
         &cfg.train,
         opts,
     )?;
-    let m = out.model.valid();
+    let m = out.kept();
     m.face.save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
     let device = opts.devices.first().cloned().unwrap_or_else(Device::flex).inner();
     let tuned = unigesture_encoders::SpeechEncoder { model: m.encoder, device, ..enc };

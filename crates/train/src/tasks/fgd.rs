@@ -59,7 +59,15 @@ impl FgdTrainConfig {
             data: FgdData { stride: 10 },
             optim: OptimConfig::adam(1e-3, 0.9, 0.999),
             schedule: ScheduleConfig::constant(),
-            train: LoopConfig { batch: 128, epochs: 50, max_steps: None, checkpoint_every: 1000, max_valid_batches: 20, seed: 0 },
+            train: LoopConfig {
+                batch: 128,
+                epochs: 50,
+                max_steps: None,
+                checkpoint_every: 1000,
+                max_valid_batches: 20,
+                seed: 0,
+                ema_decay: None,
+            },
         }
     }
 
@@ -69,7 +77,15 @@ impl FgdTrainConfig {
             data: FgdData { stride: 6 },
             optim: OptimConfig::adam(2e-3, 0.9, 0.999),
             schedule: ScheduleConfig::cosine(20, 0.1),
-            train: LoopConfig { batch: 16, epochs: 20, max_steps: None, checkpoint_every: 200, max_valid_batches: 8, seed: 0 },
+            train: LoopConfig {
+                batch: 16,
+                epochs: 20,
+                max_steps: None,
+                checkpoint_every: 200,
+                max_valid_batches: 8,
+                seed: 0,
+                ema_decay: None,
+            },
         }
     }
 
@@ -176,6 +192,6 @@ pub fn train_fgd(cache: &Path, cfg_src: &ConfigSource, adjust: impl FnOnce(&mut 
     let sp = opts.run_dir.join(POSITION_STATS);
     task.stats.save(&sp).map_err(|e| TrainError::record(&sp, e))?;
     let out = trainer::train(&task, |d| cfg.model.init(d), &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
-    out.model.valid().save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
+    out.kept().save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
     Ok(TrainReport::new(opts.run_dir.clone(), &out, task.train.len(), task.valid.len()))
 }

@@ -144,7 +144,15 @@ impl VqTrainConfig {
             },
             optim: OptimConfig::adam(1e-4, 0.5, 0.98),
             schedule: ScheduleConfig::constant(),
-            train: LoopConfig { batch: 256, epochs: 200, max_steps: None, checkpoint_every: 1000, max_valid_batches: 20, seed: 0 },
+            train: LoopConfig {
+                batch: 256,
+                epochs: 200,
+                max_steps: None,
+                checkpoint_every: 1000,
+                max_valid_batches: 20,
+                seed: 0,
+                ema_decay: None,
+            },
         }
     }
 
@@ -214,7 +222,15 @@ impl VqTrainConfig {
             },
             optim: OptimConfig::adam(1e-3, 0.5, 0.98),
             schedule: ScheduleConfig::cosine(20, 0.1),
-            train: LoopConfig { batch: 16, epochs: 20, max_steps: None, checkpoint_every: 200, max_valid_batches: 8, seed: 0 },
+            train: LoopConfig {
+                batch: 16,
+                epochs: 20,
+                max_steps: None,
+                checkpoint_every: 200,
+                max_valid_batches: 8,
+                seed: 0,
+                ema_decay: None,
+            },
         }
     }
 
@@ -517,7 +533,7 @@ pub fn train_vqvae(
     json["task"] = "vqvae".into();
     setup_run_dir(&opts.run_dir, &json, &info, &ds.stats, opts.resume)?;
     let out = trainer::train(&task, |d| cfg.model.init(d), &cfg.optim, &cfg.schedule, &cfg.train, opts)?;
-    out.model.valid().save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
+    out.kept().save(&cfg.model, &opts.run_dir).map_err(|e| TrainError::record(&opts.run_dir, e))?;
     let report = task.codebook_report();
     let usage = serde_json::json!({
         "restarted_codes": *task.restarted.borrow(),
