@@ -86,6 +86,14 @@ pub struct LoopConfig {
     pub ema_decay: Option<f64>,
 }
 
+impl LoopConfig {
+    /// `epochs` epochs of `batch` samples (no step limit, seed 0, no moving average), a
+    /// checkpoint every `checkpoint_every` steps, validation on up to `max_valid_batches` batches.
+    pub fn new(batch: usize, epochs: u64, checkpoint_every: u64, max_valid_batches: usize) -> Self {
+        Self { batch, epochs, max_steps: None, checkpoint_every, max_valid_batches, seed: 0, ema_decay: None }
+    }
+}
+
 fn default_ckpt() -> u64 {
     500
 }
@@ -460,15 +468,7 @@ mod tests {
     }
 
     fn cfg(max_steps: u64) -> LoopConfig {
-        LoopConfig {
-            batch: 8,
-            epochs: 1000,
-            max_steps: Some(max_steps),
-            checkpoint_every: 7,
-            max_valid_batches: 2,
-            seed: 11,
-            ema_decay: None,
-        }
+        LoopConfig { max_steps: Some(max_steps), seed: 11, ..LoopConfig::new(8, 1000, 7, 2) }
     }
 
     fn run(dir: &Path, max_steps: u64, resume: bool) -> Outcome<Toy> {
@@ -476,10 +476,7 @@ mod tests {
     }
 
     fn run_paused(dir: &Path, max_steps: u64, resume: bool, pause: Option<u64>) -> Outcome<Toy> {
-        let mut o = RunOptions::new(dir);
-        o.resume = resume;
-        o.pause_at_step = pause;
-        train(&task(), Toy::new, &OptimConfig::adam(1e-2, 0.9, 0.999), &ScheduleConfig::cosine(3, 0.1), &cfg(max_steps), &o).unwrap()
+        run_ema(dir, max_steps, resume, pause, None).unwrap()
     }
 
     #[test]

@@ -52,15 +52,7 @@ impl BodyTrainConfig {
             data: BodyData { stride: 10, diffusion_steps: 1000 },
             optim: OptimConfig::adamw(3e-5),
             schedule: ScheduleConfig::constant(),
-            train: LoopConfig {
-                batch: 256,
-                epochs: 400,
-                max_steps: None,
-                checkpoint_every: 1000,
-                max_valid_batches: 20,
-                seed: 0,
-                ema_decay: None,
-            },
+            train: LoopConfig::new(256, 400, 1000, 20),
         }
     }
 
@@ -71,15 +63,7 @@ impl BodyTrainConfig {
             data: BodyData { stride: 6, diffusion_steps: 1000 },
             optim: OptimConfig::adamw(1e-3),
             schedule: ScheduleConfig::cosine(20, 0.1),
-            train: LoopConfig {
-                batch: 16,
-                epochs: 20,
-                max_steps: None,
-                checkpoint_every: 200,
-                max_valid_batches: 8,
-                seed: 0,
-                ema_decay: None,
-            },
+            train: LoopConfig::new(16, 20, 200, 8),
         }
     }
 

@@ -85,15 +85,7 @@ impl DistillTrainConfig {
             student_dropout: None,
             optim: OptimConfig::adamw(1e-5),
             schedule: ScheduleConfig::constant(),
-            train: LoopConfig {
-                batch: 64,
-                epochs: 20,
-                max_steps: None,
-                checkpoint_every: 500,
-                max_valid_batches: 8,
-                seed: 0,
-                ema_decay: None,
-            },
+            train: LoopConfig::new(64, 20, 500, 8),
         }
     }
 
@@ -136,15 +128,7 @@ impl DistillTrainConfig {
             student_dropout: None,
             optim: OptimConfig::adamw(1e-4),
             schedule: ScheduleConfig::cosine(20, 0.1),
-            train: LoopConfig {
-                batch: 16,
-                epochs: 20,
-                max_steps: Some(4000),
-                checkpoint_every: 500,
-                max_valid_batches: 4,
-                seed: 0,
-                ema_decay: None,
-            },
+            train: LoopConfig { max_steps: Some(4000), ..LoopConfig::new(16, 20, 500, 4) },
         }
     }
 

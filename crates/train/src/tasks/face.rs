@@ -63,15 +63,7 @@ impl FaceTrainConfig {
             data: FaceData { window: 120, stride: 30 },
             optim: OptimConfig::adam(1e-4, 0.9, 0.999),
             schedule: ScheduleConfig::constant(),
-            train: LoopConfig {
-                batch: 64,
-                epochs: 100,
-                max_steps: None,
-                checkpoint_every: 1000,
-                max_valid_batches: 50,
-                seed: 0,
-                ema_decay: None,
-            },
+            train: LoopConfig::new(64, 100, 1000, 50),
             encoder: None,
         }
     }
@@ -95,15 +87,7 @@ impl FaceTrainConfig {
             data: FaceData { window: 48, stride: 8 },
             optim: OptimConfig::adam(2e-3, 0.9, 0.999),
             schedule: ScheduleConfig::cosine(20, 0.1),
-            train: LoopConfig {
-                batch: 16,
-                epochs: 20,
-                max_steps: None,
-                checkpoint_every: 200,
-                max_valid_batches: 8,
-                seed: 0,
-                ema_decay: None,
-            },
+            train: LoopConfig::new(16, 20, 200, 8),
             encoder: None,
         }
     }

@@ -59,15 +59,7 @@ impl FgdTrainConfig {
             data: FgdData { stride: 10 },
             optim: OptimConfig::adam(1e-3, 0.9, 0.999),
             schedule: ScheduleConfig::constant(),
-            train: LoopConfig {
-                batch: 128,
-                epochs: 50,
-                max_steps: None,
-                checkpoint_every: 1000,
-                max_valid_batches: 20,
-                seed: 0,
-                ema_decay: None,
-            },
+            train: LoopConfig::new(128, 50, 1000, 20),
         }
     }
 
@@ -77,15 +69,7 @@ impl FgdTrainConfig {
             data: FgdData { stride: 6 },
             optim: OptimConfig::adam(2e-3, 0.9, 0.999),
             schedule: ScheduleConfig::cosine(20, 0.1),
-            train: LoopConfig {
-                batch: 16,
-                epochs: 20,
-                max_steps: None,
-                checkpoint_every: 200,
-                max_valid_batches: 8,
-                seed: 0,
-                ema_decay: None,
-            },
+            train: LoopConfig::new(16, 20, 200, 8),
         }
     }
 

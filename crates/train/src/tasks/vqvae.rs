@@ -144,15 +144,7 @@ impl VqTrainConfig {
             },
             optim: OptimConfig::adam(1e-4, 0.5, 0.98),
             schedule: ScheduleConfig::constant(),
-            train: LoopConfig {
-                batch: 256,
-                epochs: 200,
-                max_steps: None,
-                checkpoint_every: 1000,
-                max_valid_batches: 20,
-                seed: 0,
-                ema_decay: None,
-            },
+            train: LoopConfig::new(256, 200, 1000, 20),
         }
     }
 
@@ -222,15 +214,7 @@ impl VqTrainConfig {
             },
             optim: OptimConfig::adam(1e-3, 0.5, 0.98),
             schedule: ScheduleConfig::cosine(20, 0.1),
-            train: LoopConfig {
-                batch: 16,
-                epochs: 20,
-                max_steps: None,
-                checkpoint_every: 200,
-                max_valid_batches: 8,
-                seed: 0,
-                ema_decay: None,
-            },
+            train: LoopConfig::new(16, 20, 200, 8),
         }
     }
 
