@@ -130,6 +130,10 @@ pub struct GenerateOptions {
     pub sampler: Sampler,
     /// Guidance scale γ of eq. 5 (1 = reference, one network call per step).
     pub guidance: f64,
+    /// Audio guidance scale λ (0 = none; one more network call per step otherwise): needs a
+    /// body trained with `audio_mask_prob > 0` (see `unigesture_models::diffusion::guidance`).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub audio_guidance: f64,
     /// `false`: the "− VQVAE" ablation (F̂, B̂ are the output; no fusion network).
     pub fusion: bool,
     /// Face generator window and overlap, frames.
@@ -140,6 +144,10 @@ pub struct GenerateOptions {
     /// diffusion noise, one sampling). Not part of the metadata.
     #[serde(skip)]
     pub keep_unfused: bool,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn ser_sampler<S: serde::Serializer>(s: &Sampler, ser: S) -> std::result::Result<S::Ok, S::Error> {
@@ -172,6 +180,7 @@ impl Default for GenerateOptions {
             seed: 0,
             sampler: Sampler::ddim(DEFAULT_DDIM_STEPS, 0.0),
             guidance: 1.0,
+            audio_guidance: 0.0,
             fusion: true,
             face_chunk: 300,
             face_overlap: 30,
@@ -431,6 +440,15 @@ impl Generator {
         if !opts.guidance.is_finite() {
             return Err(GenerateError::Option(format!("--guidance {} is not a finite number", opts.guidance)));
         }
+        if !opts.audio_guidance.is_finite() {
+            return Err(GenerateError::Option(format!("--audio-guidance {} is not a finite number", opts.audio_guidance)));
+        }
+        if opts.audio_guidance != 0.0 && self.bundle.body_config.audio_drop() == 0.0 {
+            return Err(GenerateError::Option(format!(
+                "--audio-guidance {}: this bundle's body was trained without dropping the audio (audio_mask_prob 0), so it has no audio-free prediction to guide against",
+                opts.audio_guidance
+            )));
+        }
         if opts.face_overlap >= opts.face_chunk {
             return Err(GenerateError::Option("face window overlap must be smaller than the window".into()));
         }
@@ -541,7 +559,7 @@ impl Generator {
         let style_b = style_one_hot(&[opts.style], b.body_config.n_styles, dev).map_err(|e| stage("body diffusion", e))?;
         let seed = Tensor::<3>::zeros([1, b.body_config.n_seed, bd], dev); // normalised mean pose
         let (net, sampler) = self.body_network(opts.sampler)?;
-        let lopts = LongSampleOptions { sampler, gamma: opts.guidance, seed: opts.seed };
+        let lopts = LongSampleOptions { sampler, gamma: opts.guidance, audio_guidance: opts.audio_guidance, seed: opts.seed };
         let mut n_chunks = 1;
         let mut first_chunk: Option<f64> = None;
         let mut stream_err: Option<GenerateError> = None;

@@ -18,7 +18,7 @@ use burn::tensor::TensorData;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unigesture_models::body::{BodyCond, BodyModelError, BodyNetwork, Memory};
-use unigesture_models::diffusion::{gaussian, sample, GaussianDiffusion, Guidable, Guided, Sampler, Scheduler};
+use unigesture_models::diffusion::{gaussian, sample, Form, GaussianDiffusion, Guidable, Guided, Sampler, Scheduler};
 
 /// Options of [`sample_long`].
 #[derive(Clone, Debug)]
@@ -26,13 +26,15 @@ pub struct LongSampleOptions {
     pub sampler: Sampler,
     /// Guidance scale γ of eq. 5 (1 = reference).
     pub gamma: f64,
+    /// Audio guidance scale λ (0 = none; needs a network trained with `audio_mask_prob > 0`).
+    pub audio_guidance: f64,
     /// Seed of the noise stream.
     pub seed: u64,
 }
 
 impl Default for LongSampleOptions {
     fn default() -> Self {
-        Self { sampler: Sampler::Ddpm, gamma: 1.0, seed: 0 }
+        Self { sampler: Sampler::Ddpm, gamma: 1.0, audio_guidance: 0.0, seed: 0 }
     }
 }
 
@@ -93,15 +95,21 @@ impl<'a, N: BodyNetwork + ?Sized> ChunkSampler<'a, N> {
                 return bad(format!("DDIM needs steps ≥ 1 and eta ≥ 0 (got {steps}, {eta})"));
             }
         }
-        if !options.gamma.is_finite() {
+        if !options.gamma.is_finite() || !options.audio_guidance.is_finite() {
             return bad("guidance scale is not finite".into());
+        }
+        if options.audio_guidance != 0.0 && cfg.audio_drop() == 0.0 {
+            return bad(format!(
+                "audio guidance {} needs a body trained with the audio dropped at times (audio_mask_prob > 0); this one never saw it dropped",
+                options.audio_guidance
+            ));
         }
         let Some(scheduler) = options.sampler.scheduler(diffusion) else {
             return bad("the distilled sampler is a bundle's student: sample with its network and `Sampler::distilled(K, spacing)`".into());
         };
         Ok(Self {
             model,
-            guided: Guided::new(model, options.gamma),
+            guided: Guided::new(model, options.gamma).with_audio(options.audio_guidance),
             scheduler,
             rng: ChaCha8Rng::seed_from_u64(options.seed),
             style,
@@ -148,12 +156,13 @@ impl<'a, N: BodyNetwork + ?Sized> ChunkSampler<'a, N> {
         let x_t = gaussian([b, n, d], &mut self.rng, &device);
         let chunk = sample(&self.guided, self.scheduler.as_ref(), &cond, x_t, Some(&mut self.rng));
 
-        // The next chunk's seed and memory come from this chunk as generated (doubled batch
-        // under guidance: the c2 half with seed and style dropped).
+        // The next chunk's seed and memory come from this chunk as generated (a stacked batch
+        // under guidance: each form's memory under its own mask).
         let tail = chunk.clone().slice_dim(1, n - ns..n);
         let plain = cond.with_memory(None);
-        self.memory = if self.guided.doubled() {
-            self.model.memory(Tensor::cat(vec![chunk.clone(), chunk.clone()], 0), &plain.with_unconditional())
+        self.memory = if self.guided.stacks() {
+            let forms: Vec<Form> = self.guided.forms().into_iter().map(|(f, _)| f).collect();
+            self.model.memory(Tensor::cat(vec![chunk.clone(); forms.len()], 0), &plain.stacked(&forms))
         } else {
             self.model.memory(chunk.clone(), &plain)
         };
@@ -335,7 +344,7 @@ mod tests {
         let d = GaussianDiffusion::cosine(1000);
         let (n, ns) = (cfg.chunk_len, cfg.n_seed);
         let seed = whole.clone().slice_dim(1, 0..ns);
-        let opts = LongSampleOptions { sampler: Sampler::ddim(25, 0.0), gamma: 1.0, seed: 4 };
+        let opts = LongSampleOptions { sampler: Sampler::ddim(25, 0.0), seed: 4, ..LongSampleOptions::default() };
         let out = sample_long(&model, &d, audio, style, seed, &opts, |_, _| {}).unwrap();
         let err: f32 = (out.clone() - whole.clone()).abs().mean().into_scalar();
         let diffs = frame_diffs(&out);
@@ -365,7 +374,7 @@ mod tests {
         let audio = Tensor::<3>::random([1, total, cfg.audio_dim], Distribution::Normal(0.0, 1.0), &device);
         let style = Tensor::<2>::from_data(TensorData::new(vec![1.0f32, 0.0, 0.0], [1, 3]), &device);
         let seed = Tensor::<3>::zeros([1, ns, cfg.pose_dim], &device);
-        let opts = LongSampleOptions { sampler: Sampler::ddim(10, 0.5), gamma: 1.5, seed: 4 };
+        let opts = LongSampleOptions { sampler: Sampler::ddim(10, 0.5), gamma: 1.5, seed: 4, ..LongSampleOptions::default() };
         let mut runs: Vec<(ChunkInfo, Tensor<3>)> = Vec::new();
         let out = sample_long(&model, &d, audio.clone(), style.clone(), seed.clone(), &opts, |i, x| runs.push((i.clone(), x))).unwrap();
         assert_eq!(out.dims(), [1, total, cfg.pose_dim]);
@@ -391,5 +400,39 @@ mod tests {
         // Bad input is an error, not a panic.
         let bad = Tensor::<3>::zeros([1, total, cfg.audio_dim + 1], &device);
         assert!(sample_long(&model, &d, bad, style, seed, &opts, |_, _| {}).is_err());
+    }
+
+    #[test]
+    fn audio_guidance_stacks_three_forms_across_chunks() {
+        let device = Device::flex();
+        let (n, ns) = (test_config(GlobalAttention::TransformerXl).chunk_len, test_config(GlobalAttention::TransformerXl).n_seed);
+        let total = 3 * n;
+        let audio = Tensor::<3>::random([1, total, 6], Distribution::Normal(0.0, 1.0), &device);
+        let style = Tensor::<2>::from_data(TensorData::new(vec![0.0f32, 1.0, 0.0], [1, 3]), &device);
+        let seed = Tensor::<3>::zeros([1, ns, 12], &device);
+        let d = GaussianDiffusion::cosine(1000);
+        let opts = LongSampleOptions { sampler: Sampler::ddim(4, 0.0), gamma: 1.5, audio_guidance: 2.0, seed: 1 };
+        // A network that never saw the audio dropped has nothing to guide against: an error.
+        let plain = test_config(GlobalAttention::TransformerXl).init(&device);
+        let err = sample_long(&plain, &d, audio.clone(), style.clone(), seed.clone(), &opts, |_, _| {}).unwrap_err();
+        assert!(err.to_string().contains("audio_mask_prob"), "{err}");
+        // One that did: three forms per call (c1, c2, c3), the memory carried for each.
+        let model = test_config(GlobalAttention::TransformerXl).with_audio_mask_prob(Some(0.2)).init(&device);
+        let run = |o: &LongSampleOptions| sample_long(&model, &d, audio.clone(), style.clone(), seed.clone(), o, |_, _| {}).unwrap();
+        let guided = run(&opts);
+        assert_eq!(guided.dims(), [1, total, 12]);
+        assert!(guided.clone().into_data().try_to_vec::<f32>().unwrap().iter().all(|v| v.is_finite()));
+        assert_eq!(max_abs_diff(&guided, &run(&opts)), 0.0, "deterministic");
+        let without = run(&LongSampleOptions { audio_guidance: 0.0, ..opts.clone() });
+        assert!(max_abs_diff(&guided, &without) > 1e-3, "the audio term changes the sample");
+        // The first chunk is the guided DDIM of eq. 5 plus the audio term, by hand.
+        let chunk0 = guided.slice_dim(1, 0..n - ns);
+        let cond = BodyCond::new(seed.clone(), style.clone(), audio.clone().slice_dim(1, 0..n));
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let x_t = gaussian([1, n, 12], &mut rng, &device);
+        let scheduler = Sampler::ddim(4, 0.0).scheduler(&d).unwrap();
+        let g = Guided::new(&model, 1.5).with_audio(2.0);
+        let want = sample(&g, scheduler.as_ref(), &cond, x_t, Some(&mut rng)).slice_dim(1, 0..n - ns);
+        assert!(max_abs_diff(&chunk0, &want) < 1e-5, "{}", max_abs_diff(&chunk0, &want));
     }
 }

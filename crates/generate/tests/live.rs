@@ -126,7 +126,7 @@ fn with_the_offline_chunk_length_the_body_is_the_offline_sampler_on_the_streamed
     let audio = Tensor::<3>::from_data(TensorData::new(x, [1, t, st.dim()]), &dev);
     let style = style_one_hot(&[0], b.body_config.n_styles, &dev).unwrap();
     let seed = Tensor::<3>::zeros([1, b.body_config.n_seed, b.body_config.pose_dim], &dev);
-    let lopts = LongSampleOptions { sampler: Sampler::ddim(4, 0.0), gamma: 1.0, seed: 0 };
+    let lopts = LongSampleOptions { sampler: Sampler::ddim(4, 0.0), ..LongSampleOptions::default() };
     let off = sample_long(
         &b.body,
         &unigesture_models::diffusion::GaussianDiffusion::cosine(b.meta.diffusion_steps),

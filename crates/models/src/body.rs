@@ -14,7 +14,12 @@
 //! *embedding* (after its linear layer); a dropped seed zeroes the seed *input* (before its
 //! linear layer, so its bias stays). Masks are explicit inputs ([`CondMask`]); training draws
 //! them with [`CondMask::sample`] (each of seed and style with probability `cond_mask_prob`,
-//! independently; audio is never dropped); `c2 = [∅, ∅, a]` of eq. 5 is [`CondMask::drop_all`].
+//! independently); `c2 = [∅, ∅, a]` of eq. 5 is [`CondMask::drop_all`]. The paper and the
+//! reference never drop the audio (`audio_mask_prob = 0`, the default). With
+//! `audio_mask_prob > 0` (our extension) training also zeroes the audio *embedding* `A` (after
+//! its linear layer, like the style) with that probability, so that the network learns
+//! `D(x_t, t, [d, s, ∅])` as well and sampling can guide on the audio
+//! ([`crate::diffusion::guidance`], `c3 = [d, s, ∅]`).
 //!
 //! Global attention: [`GlobalAttention::TransformerXl`] (paper; relative encodings, `u`/`v`
 //! biases, segment memory) or [`GlobalAttention::Rotary`] (reference code = ablation
@@ -133,6 +138,12 @@ pub struct BodyDenoiserConfig {
     /// Classifier-free training: probability of dropping seed, and (independently) style.
     #[config(default = 0.1)]
     pub cond_mask_prob: f64,
+    /// Probability of dropping the audio embedding in training (independently of seed and
+    /// style), for audio guidance. `None` or 0 (paper, reference): the audio is never dropped.
+    /// An `Option` so that configs written before the field existed read as 0 (burn's `Config`
+    /// takes no serde attributes; a missing `Option` field reads as `None`). Read it with
+    /// [`Self::audio_drop`].
+    pub audio_mask_prob: Option<f64>,
     /// Diffusion steps `T` of the cosine schedule the network is trained on.
     #[config(default = 1000)]
     pub diffusion_steps: usize,
@@ -158,6 +169,11 @@ impl BodyDenoiserConfig {
             .with_n_layers(2)
             .with_ff_dim(64)
             .with_mem_len(24)
+    }
+
+    /// The probability of dropping the audio in training (`audio_mask_prob`, 0 when unset).
+    pub fn audio_drop(&self) -> f64 {
+        self.audio_mask_prob.unwrap_or(0.0)
     }
 
     /// The diffusion process this network belongs to (cosine schedule, `diffusion_steps`).
@@ -189,8 +205,8 @@ impl BodyDenoiserConfig {
         if self.local_window == 0 {
             return bad("local_window must be positive".into());
         }
-        if !(0.0..1.0).contains(&self.dropout) || !(0.0..=1.0).contains(&self.cond_mask_prob) {
-            return bad("dropout must be in [0, 1) and cond_mask_prob in [0, 1]".into());
+        if !(0.0..1.0).contains(&self.dropout) || !(0.0..=1.0).contains(&self.cond_mask_prob) || !(0.0..1.0).contains(&self.audio_drop()) {
+            return bad("dropout must be in [0, 1), cond_mask_prob in [0, 1] and audio_mask_prob in [0, 1)".into());
         }
         Ok(())
     }
@@ -237,31 +253,40 @@ impl burn::module::ModuleVisitor for Materialize {
     }
 }
 
-/// Which samples of a batch drop their seed / style (classifier-free guidance).
+/// Which samples of a batch drop their seed / style / audio (classifier-free guidance).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct CondMask {
     pub drop_seed: Vec<bool>,
     pub drop_style: Vec<bool>,
+    pub drop_audio: Vec<bool>,
 }
 
 impl CondMask {
     /// Every condition kept (`c1 = [d, s, a]`).
     pub fn keep_all(batch: usize) -> Self {
-        Self { drop_seed: vec![false; batch], drop_style: vec![false; batch] }
+        Self { drop_seed: vec![false; batch], drop_style: vec![false; batch], drop_audio: vec![false; batch] }
     }
 
     /// Seed and style dropped (`c2 = [∅, ∅, a]`).
     pub fn drop_all(batch: usize) -> Self {
-        Self { drop_seed: vec![true; batch], drop_style: vec![true; batch] }
+        Self { drop_seed: vec![true; batch], drop_style: vec![true; batch], drop_audio: vec![false; batch] }
     }
 
     /// Training draw: each sample drops its seed with probability `p` and, independently, its
-    /// style with probability `p` (two Bernoulli draws per sample, seed first).
-    pub fn sample<R: Rng>(batch: usize, p: f64, rng: &mut R) -> Self {
+    /// style with probability `p` (two Bernoulli draws per sample, seed first); then, only when
+    /// `p_audio > 0`, each sample drops its audio with probability `p_audio` (a third draw per
+    /// sample after the first two; with `p_audio = 0` the random stream is that of the
+    /// two-draw mask).
+    pub fn sample<R: Rng>(batch: usize, p: f64, p_audio: f64, rng: &mut R) -> Self {
         let mut m = Self::keep_all(batch);
         for i in 0..batch {
             m.drop_seed[i] = rng.random_bool(p);
             m.drop_style[i] = rng.random_bool(p);
+        }
+        if p_audio > 0.0 {
+            for d in &mut m.drop_audio {
+                *d = rng.random_bool(p_audio);
+            }
         }
         m
     }
@@ -270,11 +295,17 @@ impl CondMask {
         self.drop_seed.len()
     }
 
+    /// Whether the three lists have the same length.
+    fn is_consistent(&self) -> bool {
+        self.drop_style.len() == self.drop_seed.len() && self.drop_audio.len() == self.drop_seed.len()
+    }
+
     /// Samples of `self` followed by those of `other`.
     pub fn concat(&self, other: &Self) -> Self {
         let mut m = self.clone();
         m.drop_seed.extend_from_slice(&other.drop_seed);
         m.drop_style.extend_from_slice(&other.drop_style);
+        m.drop_audio.extend_from_slice(&other.drop_audio);
         m
     }
 
@@ -390,15 +421,33 @@ impl crate::diffusion::Guidable for BodyCond {
         BodyCond::batch(self)
     }
 
-    /// `[c1 ; c2]` with `c2 = [∅, ∅, a]` (eq. 5). The memory is kept as it is when it already
-    /// holds both halves (`2B` samples, as chunked sampling computes it); a `B`-sample memory
-    /// serves both halves.
-    fn with_unconditional(&self) -> Self {
+    /// The forms stacked: `c1` as is, `c2 = [∅, ∅, a]` (eq. 5), `c3 = [d, s, ∅]`. The memory is
+    /// kept as it is when it already holds every form (`k·B` samples, as chunked sampling
+    /// computes it); a `B`-sample memory serves every form.
+    fn stacked(&self, forms: &[crate::diffusion::Form]) -> Self {
+        use crate::diffusion::Form;
         let b = self.batch();
-        let memory = self.memory.clone().map(|m| if m.layers.first().is_some_and(|l| l.dims()[0] == b) { m.concat(&m) } else { m });
+        let k = forms.len();
+        let memory = self.memory.clone().map(|m| {
+            if k > 1 && m.layers.first().is_some_and(|l| l.dims()[0] == b) {
+                Memory { layers: m.layers.iter().map(|l| Tensor::cat(vec![l.clone(); k], 0)).collect() }
+            } else {
+                m
+            }
+        });
         let plain = self.clone().with_memory(None);
-        let uncond = plain.clone().with_mask(CondMask::drop_all(b));
-        plain.concat(&uncond).with_memory(memory)
+        let form = |f: &Form| {
+            let mask = match f {
+                Form::Conditional => self.mask.clone(),
+                Form::Unconditional => CondMask::drop_all(b),
+                Form::WithoutAudio => CondMask { drop_audio: vec![true; b], ..self.mask.clone() },
+            };
+            plain.clone().with_mask(mask)
+        };
+        let Some((first, rest)) = forms.split_first() else {
+            return self.clone();
+        };
+        rest.iter().fold(form(first), |acc, f| acc.concat(&form(f))).with_memory(memory)
     }
 }
 
@@ -498,7 +547,7 @@ impl BodyDenoiser {
         if cond.audio.dims() != [b, frames, c.audio_dim] {
             return err(format!("audio has shape {:?}, expected {:?}", cond.audio.dims(), [b, frames, c.audio_dim]));
         }
-        if cond.mask.batch() != b || cond.mask.drop_style.len() != b {
+        if cond.mask.batch() != b || !cond.mask.is_consistent() {
             return err(format!("condition mask for {} samples, batch is {b}", cond.mask.batch()));
         }
         if let Some(m) = &cond.memory {
@@ -551,7 +600,7 @@ impl BodyDenoiser {
                     .collect()
             }
         };
-        let cache = StepCache { z_static: self.z_static(cond), audio: self.audio.forward(cond.audio.clone()), layers };
+        let cache = StepCache { z_static: self.z_static(cond), audio: self.audio_embedding(cond), layers };
         BodyCond { cache: Some(Arc::new(cache)), ..cond.clone() }
     }
 
@@ -565,6 +614,16 @@ impl BodyDenoiser {
         let s = self.style.forward(cond.style.clone()) * keep_style;
         let d = self.seed.forward(cond.seed.clone().reshape([b, c.n_seed * c.pose_dim]) * keep_seed);
         Tensor::cat(vec![s, d], 1)
+    }
+
+    /// The audio embedding `A = Linear(a)`, zeroed for the samples whose mask drops the audio.
+    pub(crate) fn audio_embedding(&self, cond: &BodyCond) -> Tensor<3> {
+        let a = self.audio.forward(cond.audio.clone());
+        if !cond.mask.drop_audio.iter().any(|&d| d) {
+            return a;
+        }
+        let keep = CondMask::keep_tensor(&cond.mask.drop_audio, &cond.audio.device());
+        a * keep.unsqueeze_dim::<3>(2)
     }
 
     pub(crate) fn memory_from(&self, inputs: Vec<Tensor<3>>, old: Option<&Memory>) -> Option<Memory> {
@@ -610,7 +669,7 @@ impl BodyDenoiser {
         let g = self.pose.forward(x_t);
         let a = match cache {
             Some(k) => k.audio.clone(),
-            None => self.audio.forward(cond.audio.clone()),
+            None => self.audio_embedding(cond),
         };
         let zt = z.clone().unsqueeze_dim::<3>(1).expand([b, frames, c.latent_dim]);
         let h = self.fuse.forward(Tensor::cat(vec![zt, g, a], 2));
@@ -808,16 +867,25 @@ pub(crate) mod tests {
         assert!(max_abs_diff(&f(&c1, CondMask::drop_all(1)), &f(&c2, CondMask::drop_all(1))) < 1e-6);
         // Only the seed dropped: a different seed with the same style changes nothing.
         let c3 = BodyCond { seed: c2.seed.clone(), ..c1.clone() };
-        let seed_only = CondMask { drop_seed: vec![true], drop_style: vec![false] };
+        let seed_only = CondMask { drop_seed: vec![true], ..CondMask::keep_all(1) };
         assert!(max_abs_diff(&f(&c1, seed_only.clone()), &f(&c3, seed_only)) < 1e-6);
         assert!(max_abs_diff(&f(&c1, CondMask::keep_all(1)), &f(&c3, CondMask::keep_all(1))) > 1e-3);
+        // Only the audio dropped: other audio changes nothing, and the output is not c1's.
+        let c4 = BodyCond { audio: random_cond(&cfg, 1, t, &device).audio, ..c1.clone() };
+        let no_audio = CondMask { drop_audio: vec![true], ..CondMask::keep_all(1) };
+        assert!(max_abs_diff(&f(&c1, no_audio.clone()), &f(&c4, no_audio.clone())) < 1e-6);
+        assert!(max_abs_diff(&f(&c1, CondMask::keep_all(1)), &f(&c4, CondMask::keep_all(1))) > 1e-3);
+        assert!(max_abs_diff(&f(&c1, no_audio.clone()), &f(&c1, CondMask::keep_all(1))) > 1e-3);
+        // The prepared path (step cache) masks the same way.
+        let prepared = model.prepare(&c4.clone().with_mask(no_audio.clone()));
+        assert!(max_abs_diff(&model.forward(x.clone(), &[10], &prepared).x0, &f(&c1, no_audio)) < 1e-5);
     }
 
     #[test]
     fn masking_rate_is_about_the_configured_probability() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let n = 200_000;
-        let m = CondMask::sample(n, 0.1, &mut rng);
+        let m = CondMask::sample(n, 0.1, 0.0, &mut rng);
         let seed = m.drop_seed.iter().filter(|&&d| d).count() as f64 / n as f64;
         let style = m.drop_style.iter().filter(|&&d| d).count() as f64 / n as f64;
         let both = m.drop_seed.iter().zip(&m.drop_style).filter(|(a, b)| **a && **b).count() as f64 / n as f64;
@@ -825,6 +893,13 @@ pub(crate) mod tests {
         assert!((seed - 0.1).abs() < 0.003, "seed rate {seed}");
         assert!((style - 0.1).abs() < 0.003, "style rate {style}");
         assert!((both - 0.01).abs() < 0.001, "joint rate {both} (independence)");
+        assert!(m.drop_audio.iter().all(|&d| !d), "audio_mask_prob 0 never drops the audio");
+        // With an audio probability: the same seed/style draws, then the audio's (rate 0.2).
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let a = CondMask::sample(n, 0.1, 0.2, &mut rng);
+        assert_eq!((&a.drop_seed, &a.drop_style), (&m.drop_seed, &m.drop_style));
+        let audio = a.drop_audio.iter().filter(|&&d| d).count() as f64 / n as f64;
+        assert!((audio - 0.2).abs() < 0.004, "audio rate {audio}");
         // And the default config asks for 0.1.
         assert_eq!(BodyDenoiserConfig::paper().cond_mask_prob, 0.1);
     }

@@ -62,7 +62,8 @@ impl Io {
     /// The twin's keep factors (1 keep, 0 drop) as a mask.
     fn mask(&self) -> CondMask {
         let drop = |name: &str| self.raw(name).1.iter().map(|&k| k == 0.0).collect();
-        CondMask { drop_seed: drop("keep_seed"), drop_style: drop("keep_style") }
+        let (drop_seed, drop_style): (Vec<bool>, Vec<bool>) = (drop("keep_seed"), drop("keep_style"));
+        CondMask { drop_audio: vec![false; drop_seed.len()], drop_seed, drop_style }
     }
 }
 
@@ -81,7 +82,7 @@ fn model(kind: &str, device: &Device) -> BodyDenoiser {
 /// previous segment, and the forward with it.
 fn check_transformer_xl<N: BodyNetwork>(engine: &str, net: &N, io: &Io, device: &Device) {
     let mask = io.mask();
-    assert_eq!(mask, CondMask { drop_seed: vec![true, false], drop_style: vec![false, true] });
+    assert_eq!(mask, CondMask { drop_seed: vec![true, false], drop_style: vec![false, true], drop_audio: vec![false, false] });
     let cond = BodyCond::new(io.t3("seed", device), io.t2("style", device), io.t3("audio", device)).with_mask(mask.clone());
     let x_t = io.t3("x_t", device);
     let t = io.steps();

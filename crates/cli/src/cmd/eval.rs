@@ -49,6 +49,10 @@ pub struct Args {
     /// Guidance scale γ of eq. 5 (1 = reference).
     #[arg(long, default_value_t = 1.0)]
     pub guidance: f64,
+    /// Audio guidance scales λ (as `generate --audio-guidance`; 0 = off), comma-separated: each
+    /// sampler's rows once per scale.
+    #[arg(long, value_delimiter = ',', default_value = "0")]
+    pub audio_guidance: Vec<f64>,
     /// Also evaluate each model without the VQ-VAE fusion (the "- VQVAE" ablation rows, scored on
     /// the fused rows' own diffusion and face outputs), and the ground truth through each
     /// bundle's VQ-VAE alone (the row "GT through the VQ-VAE": the fusion's ceiling).
@@ -106,11 +110,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if !a.guidance.is_finite() {
         bail!("--guidance {} is not a number", a.guidance);
     }
+    if let Some(l) = a.audio_guidance.iter().find(|l| !l.is_finite()) {
+        bail!("--audio-guidance {l} is not a number");
+    }
     let mut cfg = EvalConfig::new(a.model, a.data, a.out);
     cfg.split = a.split;
     cfg.scheme = a.scheme;
     cfg.samplers = samplers;
     cfg.guidance = a.guidance;
+    cfg.audio_guidance = a.audio_guidance;
     cfg.seeds = a.seeds;
     cfg.seed = a.seed;
     cfg.ablate_vqvae = a.ablate_vqvae;

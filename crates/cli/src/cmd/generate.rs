@@ -94,6 +94,10 @@ pub struct GenArgs {
     /// Guidance scale γ of the paper's eq. 5 (1 = no extra unconditional pass).
     #[arg(long, default_value_t = 1.0)]
     pub guidance: f64,
+    /// Audio guidance scale λ: adds λ·(prediction with the audio − prediction without it), one
+    /// more network pass per step, for a body trained with `audio_mask_prob > 0` (0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    pub audio_guidance: f64,
     /// The paper's "- VQVAE" ablation: output the face and body generators' results directly.
     #[arg(long)]
     pub no_fusion: bool,
@@ -148,6 +152,7 @@ impl GenArgs {
             seed: self.seed,
             sampler,
             guidance: self.guidance,
+            audio_guidance: self.audio_guidance,
             fusion: !self.no_fusion,
             ..GenerateOptions::default()
         })

@@ -30,6 +30,9 @@ pub struct EvalConfig {
     /// The samplers to evaluate every bundle with (one row each; at least one).
     pub samplers: Vec<Sampler>,
     pub guidance: f64,
+    /// Audio guidance scales λ (`GenerateOptions::audio_guidance`): every sampler's rows once
+    /// per scale (at least one; `[0]` = off).
+    pub audio_guidance: Vec<f64>,
     /// Seeds per take (`seed, seed + 1, …`).
     pub seeds: usize,
     pub seed: u64,
@@ -59,6 +62,7 @@ impl EvalConfig {
             out: out.into(),
             samplers: vec![Sampler::ddim(50, 0.0)],
             guidance: 1.0,
+            audio_guidance: vec![0.0],
             seeds: 1,
             seed: 0,
             ablate_vqvae: false,
@@ -87,6 +91,9 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     }
     if cfg.samplers.is_empty() {
         return Err(EvalError::Invalid("no sampler given".into()));
+    }
+    if cfg.audio_guidance.is_empty() {
+        return Err(EvalError::Invalid("no audio guidance scale given (0 = off)".into()));
     }
     let bundle_err = |dir: &Path, e: &dyn std::fmt::Display| EvalError::File { path: dir.to_path_buf(), message: e.to_string() };
     let mut generators = Vec::new();
@@ -127,6 +134,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     let mut models = Vec::new();
     let mut ceilings = Vec::new();
     let several = cfg.samplers.len() > 1;
+    let several_audio = cfg.audio_guidance.len() > 1;
     for (dir, g) in generators {
         let g = Rc::new(g);
         // The fused row and (with the ablation) its "- VQVAE" twin of one sampler.
@@ -135,14 +143,17 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             let ablated = cfg.ablate_vqvae.then(|| fused.ablation_of());
             std::iter::once(fused).chain(ablated).collect::<Vec<_>>()
         };
-        for &sampler in &cfg.samplers {
-            let options = GenerateOptions { sampler, guidance: cfg.guidance, ..GenerateOptions::default() };
+        for (&sampler, &audio_guidance) in cfg.samplers.iter().flat_map(|s| cfg.audio_guidance.iter().map(move |a| (s, a))) {
+            let options = GenerateOptions { sampler, guidance: cfg.guidance, audio_guidance, ..GenerateOptions::default() };
             let swapped: Vec<Option<GeneratorSystem>> =
                 if cfg.audio_swapped { rows(&options).into_iter().map(Some).collect() } else { Vec::new() };
             let mut swapped = swapped.into_iter();
             for mut sys in rows(&options) {
                 if several {
                     sys.label = format!("{} · {}", sys.label, sampler_name(&sampler));
+                }
+                if several_audio {
+                    sys.label = format!("{} · audio guidance {audio_guidance}", sys.label);
                 }
                 models.push((sys, swapped.next().flatten(), dir.clone()));
             }
@@ -161,10 +172,11 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     }
     let description = |dir: &Path, sys: &GeneratorSystem| {
         format!(
-            "bundle `{}`, {}, guidance {}, {} seed(s) from {}{}",
+            "bundle `{}`, {}, guidance {}{}, {} seed(s) from {}{}",
             dir.display(),
             sampler_name(&sys.options.sampler),
             cfg.guidance,
+            if sys.options.audio_guidance == 0.0 { String::new() } else { format!(", audio guidance {}", sys.options.audio_guidance) },
             cfg.seeds,
             cfg.seed,
             if sys.options.fusion { "" } else { ", without the VQ-VAE fusion (B̂, F̂ of the fused row's generation)" }
@@ -235,6 +247,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             "models": cfg.models.iter().map(|m| m.display().to_string()).collect::<Vec<_>>(),
             "sampler": cfg.samplers.iter().map(sampler_name).collect::<Vec<_>>().join(","),
             "guidance": cfg.guidance,
+            "audio_guidance": cfg.audio_guidance,
             "seeds": cfg.seeds,
             "seed": cfg.seed,
             "ablate_vqvae": cfg.ablate_vqvae,

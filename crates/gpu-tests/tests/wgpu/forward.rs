@@ -72,7 +72,7 @@ fn body_denoiser_forward_matches_cpu_for_both_attention_kinds() {
         let x = normal([b, t, cfg.pose_dim], &mut rng, &cpu);
         let style = style_one_hot(&[1, 2], 3, &cpu).unwrap();
         // One sample conditioned, one with the condition dropped (classifier-free guidance).
-        let mask = CondMask::sample(b, 0.5, &mut ChaCha8Rng::seed_from_u64(7));
+        let mask = CondMask::sample(b, 0.5, 0.5, &mut ChaCha8Rng::seed_from_u64(7));
         let cond = |d: &Device| {
             BodyCond::new(seed.clone().to_device(d), style.clone().to_device(d), audio.clone().to_device(d)).with_mask(mask.clone())
         };

@@ -124,9 +124,12 @@ impl CpuDenoiser {
             None => m.z_static(cond),
         } + temb;
         // fuse(concat(Z, G, A)) without the concat, then cross-local attention.
-        let audio = match prepared {
-            Some(p) => AudioIn::Embedded(&p.audio),
-            None => AudioIn::Features(&cond.audio, &m.audio),
+        // A mask that drops the audio zeroes the embedding: embed first, then mask.
+        let masked = (prepared.is_none() && cond.mask.drop_audio.iter().any(|&d| d)).then(|| m.audio_embedding(cond));
+        let audio = match (prepared, &masked) {
+            (Some(p), _) => AudioIn::Embedded(&p.audio),
+            (None, Some(a)) => AudioIn::Embedded(a),
+            (None, None) => AudioIn::Features(&cond.audio, &m.audio),
         };
         let h = kernels::fused_input(&x_t, &m.pose, audio, &m.fuse, &z)?;
         let (cos, sin) = rotary_tables(frames, 0, c.latent_dim / m.local.heads, &device);
@@ -197,7 +200,7 @@ impl Denoise for CpuDenoiser {
                     .unwrap_or_default()
             }
         };
-        CpuPrepared { cond: cond.clone(), z_static: m.z_static(cond), audio: m.audio.forward(cond.audio.clone()), layers, mem_len }
+        CpuPrepared { cond: cond.clone(), z_static: m.z_static(cond), audio: m.audio_embedding(cond), layers, mem_len }
     }
 
     fn denoise(&self, x_t: Tensor<3>, t: &[usize], p: &CpuPrepared) -> Tensor<3> {

@@ -2,6 +2,7 @@ use super::*;
 use crate::attention::tests::{reference_xl_layer, with_random_norms};
 use crate::attention::{CrossLocalAttention, GlobalLayer, LayerKind};
 use crate::body::tests::{random_cond, test_config};
+use crate::body::CondMask;
 use burn::tensor::activation::softmax;
 use burn::tensor::Distribution;
 
@@ -100,8 +101,11 @@ fn cpu_denoiser_equals_burn_ops() {
             let cond = random_cond(&cfg, b, t, &plain);
             let x = Tensor::<3>::random([b, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &plain);
             let mem = model.memory(x.clone().flip([1]), &cond);
+            // The last sample drops its audio (audio guidance's c3), the memory pass too.
+            let no_audio = cond.clone().with_mask(CondMask { drop_audio: (0..b).map(|i| i + 1 == b).collect(), ..CondMask::keep_all(b) });
+            let mem_no_audio = model.memory(x.clone().flip([1]), &no_audio);
             let steps = [3usize, 700];
-            for c in [cond.clone(), cond.clone().with_memory(mem)] {
+            for c in [cond.clone(), cond.clone().with_memory(mem), no_audio.clone(), no_audio.with_memory(mem_no_audio)] {
                 let want = model_ad.forward(x.clone().to_device(&ad), &steps[..b], &to_device(&c, &ad)).x0.to_device(&plain);
                 let got = model.forward(x.clone(), &steps[..b], &c).x0;
                 let prepared = model.forward(x.clone(), &steps[..b], &model.prepare(&c)).x0;

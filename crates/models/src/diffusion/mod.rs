@@ -32,7 +32,7 @@ use rand_chacha::ChaCha8Rng;
 
 pub use ddim::{respaced_timesteps, Ddim, Spacing};
 pub use ddpm::Ddpm;
-pub use guidance::{Guidable, Guided};
+pub use guidance::{Form, Guidable, Guided};
 pub use schedule::GaussianDiffusion;
 
 /// A network that predicts clean data from noisy data (eq. 4).

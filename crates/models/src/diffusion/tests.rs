@@ -113,9 +113,36 @@ fn guidance_is_eq5() {
         assert!(max_abs_diff(&out, &want) < 1e-4, "gamma {gamma}");
     }
     // The doubled condition's c2 half drops seed and style, nothing else.
-    let both = cond.with_unconditional();
+    let both = cond.stacked(&[Form::Conditional, Form::Unconditional]);
     assert_eq!(both.batch(), 4);
     assert_eq!(both.mask, CondMask::keep_all(2).concat(&CondMask::drop_all(2)));
+}
+
+#[test]
+fn audio_guidance_adds_the_audio_difference() {
+    let device = Device::flex();
+    let cfg = test_config(GlobalAttention::TransformerXl).with_audio_mask_prob(Some(0.1));
+    let model = cfg.init(&device);
+    let t = cfg.chunk_len;
+    let cond = random_cond(&cfg, 2, t, &device);
+    let x = Tensor::<3>::random([2, t, cfg.pose_dim], Distribution::Normal(0.0, 1.0), &device);
+    let at = |mask: CondMask| model.denoise(x.clone(), &[50, 50], &cond.clone().with_mask(mask));
+    let c1 = at(CondMask::keep_all(2));
+    let c2 = at(CondMask::drop_all(2));
+    let c3 = at(CondMask { drop_audio: vec![true; 2], ..CondMask::keep_all(2) });
+    assert!(max_abs_diff(&c1, &c3) > 1e-3, "dropping the audio changes the output");
+    for (gamma, lambda) in [(1.0, 2.0), (1.5, 1.0), (0.0, -0.5)] {
+        let g = Guided::new(&model, gamma).with_audio(lambda);
+        assert_eq!(g.forms().len(), if gamma == 1.0 { 2 } else { 3 });
+        let out = g.denoise(x.clone(), &[50, 50], &g.prepare(&cond));
+        let want = c1.clone().mul_scalar(gamma + lambda) + c2.clone().mul_scalar(1.0 - gamma) - c3.clone().mul_scalar(lambda);
+        assert!(max_abs_diff(&out, &want) < 1e-4, "gamma {gamma} lambda {lambda}: {}", max_abs_diff(&out, &want));
+    }
+    // c3 keeps c1's seed and style and drops the audio only.
+    let three = cond.stacked(&[Form::Conditional, Form::Unconditional, Form::WithoutAudio]);
+    assert_eq!(three.batch(), 6);
+    let c3_mask = CondMask { drop_audio: vec![true; 2], ..CondMask::keep_all(2) };
+    assert_eq!(three.mask, CondMask::keep_all(2).concat(&CondMask::drop_all(2)).concat(&c3_mask));
 }
 
 /// The exact `x0`-predictor for data `x0 ~ N(m_k, s_k²)`, independent per feature `k` (the last

@@ -236,7 +236,7 @@ pub fn distill_loss<N: BodyNetwork + ?Sized>(
 ) -> DistillLoss {
     let device = batch.motion.device();
     let dims = batch.motion.dims();
-    let mask = CondMask::sample(dims[0], student.config().cond_mask_prob, rng);
+    let mask = CondMask::sample(dims[0], student.config().cond_mask_prob, student.config().audio_drop(), rng);
     let x_t = gaussian(dims, rng, &device);
     let target = teacher_sample(teacher, diffusion, cfg.teacher_steps, batch, &mask, plain(x_t.clone()));
     let target = if device.is_autodiff() { Tensor::from_inner(target) } else { target };

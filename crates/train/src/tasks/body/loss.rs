@@ -69,7 +69,7 @@ pub fn body_loss(model: &BodyDenoiser, diffusion: &GaussianDiffusion, batch: &Bo
     let b = dims[0];
     let t: Vec<usize> = (0..b).map(|_| rng.random_range(0..diffusion.num_steps())).collect();
     let noise = gaussian(dims, rng, &device);
-    let mask = CondMask::sample(b, model.config().cond_mask_prob, rng);
+    let mask = CondMask::sample(b, model.config().cond_mask_prob, model.config().audio_drop(), rng);
     let memory = memory_pass(model, batch, &mask);
     let cond = BodyCond::new(batch.seed.clone(), batch.style.clone(), batch.audio.clone()).with_mask(mask.clone()).with_memory(memory);
     let x_t = diffusion.q_sample(batch.motion.clone(), &t, noise);
@@ -184,6 +184,61 @@ mod tests {
         Tensor::<3>::from_data(TensorData::new(v, [b, frames, dim]), device)
     }
 
+    /// A batch of `b` window pairs (smooth motion, random audio, one style each) with the
+    /// previous window as memory source.
+    fn pair_batch(cfg: &BodyDenoiserConfig, b: usize, device: &Device) -> BodyBatch {
+        let (n, ns) = (cfg.chunk_len, cfg.n_seed);
+        let stride = n - ns;
+        let whole = smooth(b, n + stride, cfg.pose_dim, 0, device);
+        let audio = Tensor::<3>::random([b, n + stride, cfg.audio_dim], Distribution::Normal(0.0, 1.0), device);
+        let prev_m = whole.clone().slice_dim(1, 0..n);
+        let motion = whole.slice_dim(1, stride..stride + n);
+        let style_v: Vec<f32> = (0..b * 3).map(|i| if i % 3 == (i / 3) % 3 { 1.0 } else { 0.0 }).collect();
+        BodyBatch {
+            seed: motion.clone().slice_dim(1, 0..ns),
+            style: Tensor::<2>::from_data(TensorData::new(style_v, [b, 3]), device),
+            audio: audio.clone().slice_dim(1, stride..stride + n),
+            prev: Some(PrevWindow { seed: prev_m.clone().slice_dim(1, 0..ns), motion: prev_m, audio: audio.slice_dim(1, 0..n) }),
+            motion,
+        }
+    }
+
+    /// `audio_mask_prob` drops the audio of about that share of the training samples (and the
+    /// loss of a sample without audio does not depend on it); unset or 0 drops none and leaves
+    /// the random stream as it was (the same steps and seed/style masks).
+    #[test]
+    fn audio_is_dropped_at_the_configured_rate() {
+        let device = Device::flex();
+        let base = test_config(GlobalAttention::TransformerXl).with_dropout(0.0);
+        let d = GaussianDiffusion::cosine(1000);
+        let batch = pair_batch(&base, 8, &device);
+        let draws = |cfg: &BodyDenoiserConfig| {
+            let model = cfg.init(&device);
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            (0..25).map(|_| body_loss(&model, &d, &batch, &mut rng)).collect::<Vec<_>>()
+        };
+        let unset = draws(&base);
+        let zero = draws(&base.clone().with_audio_mask_prob(Some(0.0)));
+        for (a, b) in unset.iter().zip(&zero) {
+            assert_eq!((&a.t, &a.mask), (&b.t, &b.mask));
+            assert!(a.mask.drop_audio.iter().all(|&x| !x));
+        }
+        let half = draws(&base.clone().with_audio_mask_prob(Some(0.5)));
+        let dropped = half.iter().flat_map(|l| &l.mask.drop_audio).filter(|&&x| x).count();
+        // 200 samples at p = 0.5: std 7; 5 sigma.
+        assert!((65..=135).contains(&dropped), "{dropped} of 200 samples dropped their audio");
+        // The audio draws come after the step, noise and seed/style draws of the same call.
+        let (a, b) = (&unset[0], &half[0]);
+        assert_eq!((&a.t, &a.mask.drop_seed, &a.mask.drop_style), (&b.t, &b.mask.drop_seed, &b.mask.drop_style));
+        // All audio dropped: other audio gives the same loss.
+        let all = base.clone().with_audio_mask_prob(Some(0.999_999));
+        let model = all.init(&device);
+        let other = BodyBatch { audio: batch.audio.clone().flip([1]), prev: batch.prev.clone(), ..batch.clone() };
+        let loss = |b: &BodyBatch| body_loss(&model, &d, b, &mut ChaCha8Rng::seed_from_u64(5)).loss.into_scalar::<f32>();
+        let (l1, l2) = (loss(&batch), loss(&other));
+        assert!((l1 - l2).abs() <= 1e-6 * l1.abs().max(1.0), "{l1} vs {l2}");
+    }
+
     /// Learning test: the tiny model (dropout and condition dropping off) overfits one batch of
     /// window pairs; the loss on a fixed evaluation draw falls at least 10×.
     #[test]
@@ -193,20 +248,7 @@ mod tests {
         let cfg: BodyDenoiserConfig = test_config(GlobalAttention::TransformerXl).with_dropout(0.0).with_cond_mask_prob(0.0);
         let mut model = cfg.init(&device);
         let d = GaussianDiffusion::cosine(1000);
-        let (b, n, ns) = (4, cfg.chunk_len, cfg.n_seed);
-        let stride = n - ns;
-        let whole = smooth(b, n + stride, cfg.pose_dim, 0, &device);
-        let audio = Tensor::<3>::random([b, n + stride, cfg.audio_dim], Distribution::Normal(0.0, 1.0), &device);
-        let prev_m = whole.clone().slice_dim(1, 0..n);
-        let motion = whole.slice_dim(1, stride..stride + n);
-        let style_v: Vec<f32> = (0..b * 3).map(|i| if i % 3 == (i / 3) % 3 { 1.0 } else { 0.0 }).collect();
-        let batch = BodyBatch {
-            seed: motion.clone().slice_dim(1, 0..ns),
-            style: Tensor::<2>::from_data(TensorData::new(style_v, [b, 3]), &device),
-            audio: audio.clone().slice_dim(1, stride..stride + n),
-            prev: Some(PrevWindow { seed: prev_m.clone().slice_dim(1, 0..ns), motion: prev_m, audio: audio.slice_dim(1, 0..n) }),
-            motion,
-        };
+        let batch = pair_batch(&cfg, 4, &device);
         let eval = |m: &BodyDenoiser| -> f32 {
             let mut rng = ChaCha8Rng::seed_from_u64(99);
             (0..4).map(|_| body_loss(m, &d, &batch, &mut rng).loss.into_scalar::<f32>()).sum::<f32>() / 4.0
