@@ -427,6 +427,8 @@ fn demo_and_generate_write_every_output() {
         (vec!["--sampler", "ddpm", "--steps", "3"], "--steps is for the DDIM sampler"),
         (vec!["--sampler", "distilled", "--steps", "2"], "--sampler distilled runs the student's own steps"),
         (vec!["--start", "2", "--end", "1"], "--end 1 s must be after --start 2 s"),
+        // The demo's body never saw its audio dropped: nothing to guide against.
+        (vec!["--audio-guidance", "1"], "trained without dropping the audio"),
     ] {
         let mut a = vec!["generate", "--audio", s(&f.speech), "--out", s(&out)];
         a.extend(args);

@@ -142,6 +142,7 @@ fn e2e_trained_model_beats_the_baselines() {
         fgd: Some(d("fgd")),
         distilled: Some(d("distill")),
         ddim_steps: None,
+        audio_guidance: None,
     };
     assemble(&parts, &d("bundle"), &Device::flex()).unwrap();
 

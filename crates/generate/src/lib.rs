@@ -378,6 +378,12 @@ impl Generator {
         self.bundle.meta.ddim_steps.unwrap_or(DEFAULT_DDIM_STEPS)
     }
 
+    /// The audio guidance to sample with when none is asked for: the bundle's own choice
+    /// ([`unigesture_models::bundle::BundleMeta::audio_guidance`]), else 0 (off).
+    pub fn default_audio_guidance(&self) -> f64 {
+        self.bundle.meta.audio_guidance.unwrap_or(0.0)
+    }
+
     /// The sampler to run when the user names none: the bundle's distilled student when it has
     /// one (its few evaluations per chunk are what makes the bundle fast; the demo's fused output
     /// scores as its DDIM-10's, assets/demo/README.md), else DDIM on [`Self::default_ddim_steps`].
@@ -709,6 +715,7 @@ pub fn random_bundle_on(
         fgd: None,
         diffusion_steps,
         ddim_steps: None,
+        audio_guidance: None,
         face_encoder: None,
     };
     Ok(Bundle {

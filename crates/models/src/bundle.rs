@@ -165,6 +165,11 @@ pub struct BundleMeta {
     /// this bundle); `None`: 50.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ddim_steps: Option<usize>,
+    /// Audio guidance scale λ that `generate`, `demo` and `live` sample with when no
+    /// `--audio-guidance` is given (`train bundle --audio-guidance`, chosen by measuring this
+    /// bundle; needs a body trained with `audio_mask_prob > 0`); `None`: 0 (off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub audio_guidance: Option<f64>,
     /// The face part's fine-tuned encoder (in `face/encoder/`), if it was trained with one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub face_encoder: Option<FaceEncoderInfo>,
@@ -243,6 +248,9 @@ impl Bundle {
         if let Some(k) = meta.ddim_steps.filter(|&k| k == 0 || k > meta.diffusion_steps) {
             return Err(BundleError::part(&mp, format!("ddim_steps {k} must be 1..={} (diffusion_steps)", meta.diffusion_steps)));
         }
+        if let Some(l) = meta.audio_guidance.filter(|l| !l.is_finite()) {
+            return Err(BundleError::part(&mp, format!("audio_guidance {l} is not a finite number")));
+        }
         let body_stats = stats(&dir.join("stats/body.json"))?;
         let face_stats = stats(&dir.join("stats/face.json"))?;
         check_dim(dir, "body statistics width", body_stats.dim(), meta.body.dims.body)?;
@@ -293,6 +301,22 @@ impl Bundle {
         } else {
             None
         };
+        // A default audio guidance needs networks that learnt the audio-free prediction.
+        if meta.audio_guidance.is_some_and(|l| l != 0.0) {
+            let student = body_distilled.as_ref().map(|d| (ddir.as_path(), d.model.config()));
+            for (part, cfg) in std::iter::once((bdir.as_path(), &body_config)).chain(student) {
+                if cfg.audio_drop() == 0.0 {
+                    return Err(BundleError::part(
+                        &mp,
+                        format!(
+                            "audio_guidance {} but `{}` was trained without dropping the audio (audio_mask_prob 0)",
+                            meta.audio_guidance.unwrap_or(0.0),
+                            part.display()
+                        ),
+                    ));
+                }
+            }
+        }
 
         let vdir = dir.join("vqvae");
         let (vqvae, vqvae_config) = VqVae::load(&vdir, device).map_err(|e| BundleError::checkpoint(&vdir, e))?;

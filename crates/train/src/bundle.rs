@@ -34,6 +34,8 @@ pub struct BundleParts {
     pub distilled: Option<PathBuf>,
     /// The bundle's default DDIM steps (`BundleMeta::ddim_steps`; `None`: 50).
     pub ddim_steps: Option<usize>,
+    /// The bundle's default audio guidance (`BundleMeta::audio_guidance`; `None`: off).
+    pub audio_guidance: Option<f64>,
 }
 
 fn read_stats_of_run(run: &Path, which: &str) -> Result<NormStats> {
@@ -177,6 +179,7 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
         fgd,
         diffusion_steps: steps,
         ddim_steps: parts.ddim_steps,
+        audio_guidance: parts.audio_guidance,
         face_encoder,
     };
     // bundle.json goes last; if a part then fails to load, it is removed again.

@@ -214,7 +214,15 @@ fn e2e_bundle_from_all_runs() {
     assert!(fr.last_loss.unwrap() < fr.first_loss.unwrap(), "FGD AE loss falls: {:?} -> {:?}", fr.first_loss, fr.last_loss);
 
     let dev = Device::flex();
-    let parts = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: Some(d("fgd")), distilled: None, ddim_steps: None };
+    let parts = BundleParts {
+        face: d("face"),
+        body: d("body"),
+        vqvae: d("vq"),
+        fgd: Some(d("fgd")),
+        distilled: None,
+        ddim_steps: None,
+        audio_guidance: None,
+    };
     let b = assemble(&parts, &d("bundle"), &dev).unwrap();
     assert_eq!(b.meta.styles.len(), 2);
     assert_eq!(b.style_index("scott"), Some(1));
@@ -223,6 +231,22 @@ fn e2e_bundle_from_all_runs() {
     assert!(b.fgd.is_some());
     let again = Bundle::load(&d("bundle"), &dev).unwrap();
     assert_eq!(again.meta, b.meta);
+    // A default audio guidance needs a body that learnt the audio-free prediction.
+    let guided = BundleParts { audio_guidance: Some(0.5), ..parts.clone() };
+    let e = assemble(&guided, &d("bad_ag"), &dev).unwrap_err().to_string();
+    assert!(e.contains("audio_guidance 0.5") && e.contains("audio_mask_prob 0"), "{e}");
+    body::train_body(
+        &c.cache,
+        &ConfigSource::Tiny,
+        |cfg| {
+            cfg.train.max_steps = Some(3);
+            cfg.model.audio_mask_prob = Some(0.2);
+        },
+        &run_opts(&d("body_ag")),
+    )
+    .unwrap();
+    let b = assemble(&BundleParts { body: d("body_ag"), ..guided }, &d("bundle_ag"), &dev).unwrap();
+    assert_eq!((b.meta.audio_guidance, b.body_config.audio_drop()), (Some(0.5), 0.2));
 
     // Mismatches are named.
     let wrong = BundleParts { face: d("body"), ..parts.clone() };
@@ -307,7 +331,15 @@ fn e2e_distill_run_and_the_bundle_with_and_without_its_student() {
     assert!(e.contains("the teacher must be a `body` run"), "{e}");
 
     let dev = Device::flex();
-    let plain = BundleParts { face: d("face"), body: d("body"), vqvae: d("vq"), fgd: None, distilled: None, ddim_steps: None };
+    let plain = BundleParts {
+        face: d("face"),
+        body: d("body"),
+        vqvae: d("vq"),
+        fgd: None,
+        distilled: None,
+        ddim_steps: None,
+        audio_guidance: None,
+    };
     let b = assemble(&plain, &d("bundle"), &dev).unwrap();
     assert!(b.body_distilled.is_none() && !d("bundle/body_distilled").exists());
     let with = BundleParts { distilled: Some(d("student")), ..plain.clone() };

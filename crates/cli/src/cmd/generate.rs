@@ -96,8 +96,9 @@ pub struct GenArgs {
     pub guidance: f64,
     /// Audio guidance scale λ: adds λ·(prediction with the audio − prediction without it), one
     /// more network pass per step, for a body trained with `audio_mask_prob > 0` (0 = off).
-    #[arg(long, default_value_t = 0.0)]
-    pub audio_guidance: f64,
+    /// Default: the bundle's (`train bundle --audio-guidance`), else 0.
+    #[arg(long)]
+    pub audio_guidance: Option<f64>,
     /// The paper's "- VQVAE" ablation: output the face and body generators' results directly.
     #[arg(long)]
     pub no_fusion: bool,
@@ -152,7 +153,7 @@ impl GenArgs {
             seed: self.seed,
             sampler,
             guidance: self.guidance,
-            audio_guidance: self.audio_guidance,
+            audio_guidance: self.audio_guidance.unwrap_or_else(|| g.default_audio_guidance()),
             fusion: !self.no_fusion,
             ..GenerateOptions::default()
         })

@@ -174,6 +174,10 @@ struct BundleArgs {
     /// `eval --sampler ddim-50,ddim-10,…`.
     #[arg(long)]
     ddim_steps: Option<usize>,
+    /// The audio guidance scale λ `generate`, `demo` and `live` sample with by default (for a
+    /// body trained with `audio_mask_prob > 0`; choose it by `eval --audio-guidance 0,0.5,1`).
+    #[arg(long)]
+    audio_guidance: Option<f64>,
     /// Bundle folder to write.
     #[arg(long)]
     out: PathBuf,
@@ -382,6 +386,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 fgd: Some(a.out.join("fgd")),
                 distilled: None,
                 ddim_steps: None,
+                audio_guidance: None,
             };
             bundle(&parts, &a.out.join("bundle"))
         }
@@ -390,8 +395,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Ok(())
         }
         What::Bundle(b) => {
-            let parts =
-                BundleParts { face: b.face, body: b.body, vqvae: b.vqvae, fgd: b.fgd, distilled: b.distilled, ddim_steps: b.ddim_steps };
+            let parts = BundleParts {
+                face: b.face,
+                body: b.body,
+                vqvae: b.vqvae,
+                fgd: b.fgd,
+                distilled: b.distilled,
+                ddim_steps: b.ddim_steps,
+                audio_guidance: b.audio_guidance,
+            };
             bundle(&parts, &b.out)
         }
         What::Rollouts(r) => rollouts(&r),
@@ -427,7 +439,7 @@ fn rollouts(a: &RolloutArgs) -> anyhow::Result<()> {
     let mut n = 0u64;
     let about = serde_json::json!({
         "what": "rollouts: the bundle's B̂ and F̂ (no fusion)", "bundle": g.label,
-        "sampler": unigesture_generate::sampler_name(&sampler), "seed": a.seed,
+        "sampler": unigesture_generate::sampler_name(&sampler), "audio_guidance": g.default_audio_guidance(), "seed": a.seed,
     });
     let derived = unigesture_train::cache::write_derived(&a.cache, &a.out, &[Split::Train], about, |t, arrays| {
         let key = meta
@@ -435,7 +447,8 @@ fn rollouts(a: &RolloutArgs) -> anyhow::Result<()> {
             .get(t.style)
             .ok_or_else(|| format!("style {} is outside meta.json's style table ({} styles)", t.style, meta.styles.len()))?;
         let style = g.resolve_style(key)?;
-        let opts = GenerateOptions { style, seed: a.seed + n, sampler, fusion: false, ..GenerateOptions::default() };
+        let audio_guidance = g.default_audio_guidance();
+        let opts = GenerateOptions { style, seed: a.seed + n, sampler, audio_guidance, fusion: false, ..GenerateOptions::default() };
         n += 1;
         let wav = unigesture_audio::Waveform::new(arrays.wave.iter().map(|&v| i16_to_sample(v)).collect(), WAVE_RATE);
         let out = g.generate(&wav, &opts)?;
