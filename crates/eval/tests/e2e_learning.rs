@@ -135,15 +135,7 @@ fn e2e_trained_model_beats_the_baselines() {
     )
     .unwrap();
     eprintln!("distill: {} steps, loss {:?} -> {:?}, {:.1} s", dr.steps, dr.first_loss, dr.last_loss, t.elapsed().as_secs_f64());
-    let parts = BundleParts {
-        face: d("face"),
-        body: d("body"),
-        vqvae: d("vq"),
-        fgd: Some(d("fgd")),
-        distilled: Some(d("distill")),
-        ddim_steps: None,
-        audio_guidance: None,
-    };
+    let parts = BundleParts { fgd: Some(d("fgd")), distilled: Some(d("distill")), ..BundleParts::new(d("face"), d("body"), d("vq")) };
     assemble(&parts, &d("bundle"), &Device::flex()).unwrap();
 
     let t = Instant::now();

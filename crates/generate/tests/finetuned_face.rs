@@ -43,15 +43,7 @@ fn bundle(root: &Path) -> PathBuf {
     .unwrap();
     body::train_body(&cache, &ConfigSource::Tiny, |c| c.train.max_steps = Some(1), &RunOptions::new(d("body"))).unwrap();
     vqvae::train_vqvae(&cache, &ConfigSource::Tiny, |c| c.train.max_steps = Some(1), &RunOptions::new(d("vq"))).unwrap();
-    let parts = BundleParts {
-        face: d("face"),
-        body: d("body"),
-        vqvae: d("vq"),
-        fgd: None,
-        distilled: None,
-        ddim_steps: None,
-        audio_guidance: None,
-    };
+    let parts = BundleParts::new(d("face"), d("body"), d("vq"));
     assemble(&parts, &d("bundle"), &Device::flex()).unwrap();
     d("bundle")
 }

@@ -38,6 +38,21 @@ pub struct BundleParts {
     pub audio_guidance: Option<f64>,
 }
 
+impl BundleParts {
+    /// The three networks a bundle needs; no FGD encoder, student or sampling defaults.
+    pub fn new(face: impl Into<PathBuf>, body: impl Into<PathBuf>, vqvae: impl Into<PathBuf>) -> Self {
+        Self {
+            face: face.into(),
+            body: body.into(),
+            vqvae: vqvae.into(),
+            fgd: None,
+            distilled: None,
+            ddim_steps: None,
+            audio_guidance: None,
+        }
+    }
+}
+
 fn read_stats_of_run(run: &Path, which: &str) -> Result<NormStats> {
     stats(&run.join("stats").join(format!("{which}.json")))
 }

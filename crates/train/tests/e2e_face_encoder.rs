@@ -126,15 +126,7 @@ fn e2e_bundle_carries_the_finetuned_encoder() {
     body::train_body(&c.cache, &ConfigSource::Tiny, |cfg| cfg.train.max_steps = Some(1), &RunOptions::new(d("body"))).unwrap();
     vqvae::train_vqvae(&c.cache, &ConfigSource::Tiny, |cfg| cfg.train.max_steps = Some(1), &RunOptions::new(d("vq"))).unwrap();
     let dev = Device::flex();
-    let parts = BundleParts {
-        face: d("face"),
-        body: d("body"),
-        vqvae: d("vq"),
-        fgd: None,
-        distilled: None,
-        ddim_steps: None,
-        audio_guidance: None,
-    };
+    let parts = BundleParts::new(d("face"), d("body"), d("vq"));
     let b = assemble(&parts, &d("bundle"), &dev).unwrap();
     let info = b.meta.face_encoder.clone().expect("face_encoder in bundle.json");
     assert_eq!((info.family.as_str(), info.layer, info.freeze_feature_encoder), ("wav2vec2", None, true));

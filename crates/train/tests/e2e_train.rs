@@ -214,15 +214,7 @@ fn e2e_bundle_from_all_runs() {
     assert!(fr.last_loss.unwrap() < fr.first_loss.unwrap(), "FGD AE loss falls: {:?} -> {:?}", fr.first_loss, fr.last_loss);
 
     let dev = Device::flex();
-    let parts = BundleParts {
-        face: d("face"),
-        body: d("body"),
-        vqvae: d("vq"),
-        fgd: Some(d("fgd")),
-        distilled: None,
-        ddim_steps: None,
-        audio_guidance: None,
-    };
+    let parts = BundleParts { fgd: Some(d("fgd")), ..BundleParts::new(d("face"), d("body"), d("vq")) };
     let b = assemble(&parts, &d("bundle"), &dev).unwrap();
     assert_eq!(b.meta.styles.len(), 2);
     assert_eq!(b.style_index("scott"), Some(1));
@@ -331,15 +323,7 @@ fn e2e_distill_run_and_the_bundle_with_and_without_its_student() {
     assert!(e.contains("the teacher must be a `body` run"), "{e}");
 
     let dev = Device::flex();
-    let plain = BundleParts {
-        face: d("face"),
-        body: d("body"),
-        vqvae: d("vq"),
-        fgd: None,
-        distilled: None,
-        ddim_steps: None,
-        audio_guidance: None,
-    };
+    let plain = BundleParts::new(d("face"), d("body"), d("vq"));
     let b = assemble(&plain, &d("bundle"), &dev).unwrap();
     assert!(b.body_distilled.is_none() && !d("bundle/body_distilled").exists());
     let with = BundleParts { distilled: Some(d("student")), ..plain.clone() };

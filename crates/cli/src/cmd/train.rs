@@ -380,13 +380,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
             }
             let parts = BundleParts {
-                face: a.out.join("face"),
-                body: a.out.join("body"),
-                vqvae: a.out.join("vqvae"),
                 fgd: Some(a.out.join("fgd")),
-                distilled: None,
-                ddim_steps: None,
-                audio_guidance: None,
+                ..BundleParts::new(a.out.join("face"), a.out.join("body"), a.out.join("vqvae"))
             };
             bundle(&parts, &a.out.join("bundle"))
         }
