@@ -134,9 +134,6 @@ pub struct GenerateOptions {
     /// body trained with `audio_mask_prob > 0` (see `unigesture_models::diffusion::guidance`).
     #[serde(skip_serializing_if = "is_zero")]
     pub audio_guidance: f64,
-    /// The audio term applies at diffusion steps `t ≥ audio_guidance_from` only (0: every step).
-    #[serde(skip_serializing_if = "is_zero_step")]
-    pub audio_guidance_from: usize,
     /// `false`: the "− VQVAE" ablation (F̂, B̂ are the output; no fusion network).
     pub fusion: bool,
     /// Face generator window and overlap, frames.
@@ -151,10 +148,6 @@ pub struct GenerateOptions {
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
-}
-
-fn is_zero_step(v: &usize) -> bool {
-    *v == 0
 }
 
 fn ser_sampler<S: serde::Serializer>(s: &Sampler, ser: S) -> std::result::Result<S::Ok, S::Error> {
@@ -188,7 +181,6 @@ impl Default for GenerateOptions {
             sampler: Sampler::ddim(DEFAULT_DDIM_STEPS, 0.0),
             guidance: 1.0,
             audio_guidance: 0.0,
-            audio_guidance_from: 0,
             fusion: true,
             face_chunk: 300,
             face_overlap: 30,
@@ -573,13 +565,7 @@ impl Generator {
         let style_b = style_one_hot(&[opts.style], b.body_config.n_styles, dev).map_err(|e| stage("body diffusion", e))?;
         let seed = Tensor::<3>::zeros([1, b.body_config.n_seed, bd], dev); // normalised mean pose
         let (net, sampler) = self.body_network(opts.sampler)?;
-        let lopts = LongSampleOptions {
-            sampler,
-            gamma: opts.guidance,
-            audio_guidance: opts.audio_guidance,
-            audio_guidance_from: opts.audio_guidance_from,
-            seed: opts.seed,
-        };
+        let lopts = LongSampleOptions { sampler, gamma: opts.guidance, audio_guidance: opts.audio_guidance, seed: opts.seed };
         let mut n_chunks = 1;
         let mut first_chunk: Option<f64> = None;
         let mut stream_err: Option<GenerateError> = None;

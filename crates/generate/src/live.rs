@@ -216,13 +216,7 @@ impl Generator {
         let seed = Tensor::<3>::zeros([1, n_seed, b.body_config.pose_dim], dev); // normalised mean pose
         let o = &opts.generate;
         let (net, sampler) = self.body_network(o.sampler)?;
-        let lopts = LongSampleOptions {
-            sampler,
-            gamma: o.guidance,
-            audio_guidance: o.audio_guidance,
-            audio_guidance_from: o.audio_guidance_from,
-            seed: o.seed,
-        };
+        let lopts = LongSampleOptions { sampler, gamma: o.guidance, audio_guidance: o.audio_guidance, seed: o.seed };
         let body = match net {
             BodyNet::Cpu(cpu) => ChunkSampler::new(cpu, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Cpu),
             BodyNet::Burn(model) => ChunkSampler::new(model, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Burn),

@@ -28,15 +28,13 @@ pub struct LongSampleOptions {
     pub gamma: f64,
     /// Audio guidance scale λ (0 = none; needs a network trained with `audio_mask_prob > 0`).
     pub audio_guidance: f64,
-    /// The audio term applies at diffusion steps `t ≥ audio_guidance_from` (0: every step).
-    pub audio_guidance_from: usize,
     /// Seed of the noise stream.
     pub seed: u64,
 }
 
 impl Default for LongSampleOptions {
     fn default() -> Self {
-        Self { sampler: Sampler::Ddpm, gamma: 1.0, audio_guidance: 0.0, audio_guidance_from: 0, seed: 0 }
+        Self { sampler: Sampler::Ddpm, gamma: 1.0, audio_guidance: 0.0, seed: 0 }
     }
 }
 
@@ -111,7 +109,7 @@ impl<'a, N: BodyNetwork + ?Sized> ChunkSampler<'a, N> {
         };
         Ok(Self {
             model,
-            guided: Guided::new(model, options.gamma).with_audio(options.audio_guidance, options.audio_guidance_from),
+            guided: Guided::new(model, options.gamma).with_audio(options.audio_guidance),
             scheduler,
             rng: ChaCha8Rng::seed_from_u64(options.seed),
             style,
@@ -163,7 +161,7 @@ impl<'a, N: BodyNetwork + ?Sized> ChunkSampler<'a, N> {
         let tail = chunk.clone().slice_dim(1, n - ns..n);
         let plain = cond.with_memory(None);
         self.memory = if self.guided.stacks() {
-            let forms: Vec<Form> = self.guided.forms();
+            let forms: Vec<Form> = self.guided.forms().into_iter().map(|(f, _)| f).collect();
             self.model.memory(Tensor::cat(vec![chunk.clone(); forms.len()], 0), &plain.stacked(&forms))
         } else {
             self.model.memory(chunk.clone(), &plain)
@@ -413,7 +411,7 @@ mod tests {
         let style = Tensor::<2>::from_data(TensorData::new(vec![0.0f32, 1.0, 0.0], [1, 3]), &device);
         let seed = Tensor::<3>::zeros([1, ns, 12], &device);
         let d = GaussianDiffusion::cosine(1000);
-        let opts = LongSampleOptions { sampler: Sampler::ddim(4, 0.0), gamma: 1.5, audio_guidance: 2.0, audio_guidance_from: 0, seed: 1 };
+        let opts = LongSampleOptions { sampler: Sampler::ddim(4, 0.0), gamma: 1.5, audio_guidance: 2.0, seed: 1 };
         // A network that never saw the audio dropped has nothing to guide against: an error.
         let plain = test_config(GlobalAttention::TransformerXl).init(&device);
         let err = sample_long(&plain, &d, audio.clone(), style.clone(), seed.clone(), &opts, |_, _| {}).unwrap_err();
@@ -433,7 +431,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let x_t = gaussian([1, n, 12], &mut rng, &device);
         let scheduler = Sampler::ddim(4, 0.0).scheduler(&d).unwrap();
-        let g = Guided::new(&model, 1.5).with_audio(2.0, 0);
+        let g = Guided::new(&model, 1.5).with_audio(2.0);
         let want = sample(&g, scheduler.as_ref(), &cond, x_t, Some(&mut rng)).slice_dim(1, 0..n - ns);
         assert!(max_abs_diff(&chunk0, &want) < 1e-5, "{}", max_abs_diff(&chunk0, &want));
     }

@@ -53,9 +53,6 @@ pub struct Args {
     /// sampler's rows once per scale.
     #[arg(long, value_delimiter = ',', default_value = "0")]
     pub audio_guidance: Vec<f64>,
-    /// The audio guidance applies at diffusion steps t ≥ T only (as `generate`; 0 = every step).
-    #[arg(long, default_value_t = 0)]
-    pub audio_guidance_from: usize,
     /// Also evaluate each model without the VQ-VAE fusion (the "- VQVAE" ablation rows, scored on
     /// the fused rows' own diffusion and face outputs), and the ground truth through each
     /// bundle's VQ-VAE alone (the row "GT through the VQ-VAE": the fusion's ceiling).
@@ -122,7 +119,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     cfg.samplers = samplers;
     cfg.guidance = a.guidance;
     cfg.audio_guidance = a.audio_guidance;
-    cfg.audio_guidance_from = a.audio_guidance_from;
     cfg.seeds = a.seeds;
     cfg.seed = a.seed;
     cfg.ablate_vqvae = a.ablate_vqvae;

@@ -99,10 +99,6 @@ pub struct GenArgs {
     /// Default: the bundle's (`train bundle --audio-guidance`), else 0.
     #[arg(long)]
     pub audio_guidance: Option<f64>,
-    /// Apply the audio guidance only at the diffusion steps t ≥ T (of the bundle's 0…999; the
-    /// noisier steps, where the timing is decided); 0 = every step.
-    #[arg(long, default_value_t = 0)]
-    pub audio_guidance_from: usize,
     /// The paper's "- VQVAE" ablation: output the face and body generators' results directly.
     #[arg(long)]
     pub no_fusion: bool,
@@ -158,7 +154,6 @@ impl GenArgs {
             sampler,
             guidance: self.guidance,
             audio_guidance: self.audio_guidance.unwrap_or_else(|| g.default_audio_guidance()),
-            audio_guidance_from: self.audio_guidance_from,
             fusion: !self.no_fusion,
             ..GenerateOptions::default()
         })

@@ -33,8 +33,6 @@ pub struct EvalConfig {
     /// Audio guidance scales λ (`GenerateOptions::audio_guidance`): every sampler's rows once
     /// per scale (at least one; `[0]` = off).
     pub audio_guidance: Vec<f64>,
-    /// The audio term applies at diffusion steps `t ≥ audio_guidance_from` (0: every step).
-    pub audio_guidance_from: usize,
     /// Seeds per take (`seed, seed + 1, …`).
     pub seeds: usize,
     pub seed: u64,
@@ -65,7 +63,6 @@ impl EvalConfig {
             samplers: vec![Sampler::ddim(50, 0.0)],
             guidance: 1.0,
             audio_guidance: vec![0.0],
-            audio_guidance_from: 0,
             seeds: 1,
             seed: 0,
             ablate_vqvae: false,
@@ -147,13 +144,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             std::iter::once(fused).chain(ablated).collect::<Vec<_>>()
         };
         for (&sampler, &audio_guidance) in cfg.samplers.iter().flat_map(|s| cfg.audio_guidance.iter().map(move |a| (s, a))) {
-            let options = GenerateOptions {
-                sampler,
-                guidance: cfg.guidance,
-                audio_guidance,
-                audio_guidance_from: cfg.audio_guidance_from,
-                ..GenerateOptions::default()
-            };
+            let options = GenerateOptions { sampler, guidance: cfg.guidance, audio_guidance, ..GenerateOptions::default() };
             let swapped: Vec<Option<GeneratorSystem>> =
                 if cfg.audio_swapped { rows(&options).into_iter().map(Some).collect() } else { Vec::new() };
             let mut swapped = swapped.into_iter();
@@ -185,11 +176,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             dir.display(),
             sampler_name(&sys.options.sampler),
             cfg.guidance,
-            match (sys.options.audio_guidance, sys.options.audio_guidance_from) {
-                (0.0, _) => String::new(),
-                (l, 0) => format!(", audio guidance {l}"),
-                (l, from) => format!(", audio guidance {l} at steps ≥ {from}"),
-            },
+            if sys.options.audio_guidance == 0.0 { String::new() } else { format!(", audio guidance {}", sys.options.audio_guidance) },
             cfg.seeds,
             cfg.seed,
             if sys.options.fusion { "" } else { ", without the VQ-VAE fusion (B̂, F̂ of the fused row's generation)" }
@@ -261,7 +248,6 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             "sampler": cfg.samplers.iter().map(sampler_name).collect::<Vec<_>>().join(","),
             "guidance": cfg.guidance,
             "audio_guidance": cfg.audio_guidance,
-            "audio_guidance_from": cfg.audio_guidance_from,
             "seeds": cfg.seeds,
             "seed": cfg.seed,
             "ablate_vqvae": cfg.ablate_vqvae,

@@ -6,9 +6,6 @@
 //! `audio_mask_prob > 0`): `+ λ·(D(x_t, t, c1) − D(x_t, t, c3))` with `c3 = [d, s, ∅]`, the
 //! condition without its audio, which pushes the sample towards what the audio explains. Both
 //! together: `x̂0 = (γ+λ)·D(c1) + (1−γ)·D(c2) − λ·D(c3)`; `λ = 0` is eq. 5 as it stands.
-//! The audio term can be limited to the noisier steps `t ≥ t_from` ([`Guided::audio_from`]):
-//! the timing of a gesture is decided there, while at the last, least noisy steps the term
-//! mostly adds frame-to-frame jitter (measured: the README's status).
 //!
 //! Generic over any network whose condition is [`Guidable`]. One call runs on the stacked batch
 //! `[c1 ; c2 ; c3]` of the forms in use ([`Guided::forms`]), built and prepared once per
@@ -44,38 +41,28 @@ pub struct Guided<'a, M: ?Sized> {
     pub model: &'a M,
     pub gamma: f64,
     pub audio: f64,
-    /// The audio term applies at diffusion steps `t ≥ audio_from` only (0: at every step).
-    pub audio_from: usize,
 }
 
 impl<'a, M: ?Sized> Guided<'a, M> {
     /// Eq. 5 alone (no audio guidance).
     pub fn new(model: &'a M, gamma: f64) -> Self {
-        Self { model, gamma, audio: 0.0, audio_from: 0 }
+        Self { model, gamma, audio: 0.0 }
     }
 
-    /// With audio guidance of scale `audio` at the steps `t ≥ from`.
-    pub fn with_audio(self, audio: f64, from: usize) -> Self {
-        Self { audio, audio_from: from, ..self }
+    pub fn with_audio(self, audio: f64) -> Self {
+        Self { audio, ..self }
     }
 
-    /// The forms each call evaluates, in batch order, with their weights at step `t` (summing
-    /// to 1).
-    pub fn forms_at(&self, t: usize) -> Vec<(Form, f64)> {
-        let audio = if t >= self.audio_from { self.audio } else { 0.0 };
-        let mut f = vec![(Form::Conditional, self.gamma + audio)];
+    /// The forms each call evaluates, in batch order, with their weights (summing to 1).
+    pub fn forms(&self) -> Vec<(Form, f64)> {
+        let mut f = vec![(Form::Conditional, self.gamma + self.audio)];
         if self.gamma != 1.0 {
             f.push((Form::Unconditional, 1.0 - self.gamma));
         }
         if self.audio != 0.0 {
-            f.push((Form::WithoutAudio, -audio));
+            f.push((Form::WithoutAudio, -self.audio));
         }
         f
-    }
-
-    /// The forms each call evaluates, in batch order.
-    pub fn forms(&self) -> Vec<Form> {
-        self.forms_at(usize::MAX).into_iter().map(|(f, _)| f).collect()
     }
 
     /// Whether the network runs on a stacked batch (more than `c1` alone).
@@ -94,7 +81,8 @@ where
     /// `cond`, or its stacked forms, prepared once.
     fn prepare(&self, cond: &M::Cond) -> M::Prepared {
         if self.stacks() {
-            self.model.prepare(&cond.stacked(&self.forms()))
+            let forms: Vec<Form> = self.forms().into_iter().map(|(f, _)| f).collect();
+            self.model.prepare(&cond.stacked(&forms))
         } else {
             self.model.prepare(cond)
         }
@@ -104,19 +92,15 @@ where
         if !self.stacks() {
             return self.model.denoise(x_t, t, cond);
         }
-        let k = self.forms().len();
+        let forms = self.forms();
+        let k = forms.len();
         let b = x_t.dims()[0];
-        let device = x_t.device();
         let tt: Vec<usize> = (0..k).flat_map(|_| t.iter().copied()).collect();
         let out = self.model.denoise(Tensor::cat(vec![x_t; k], 0), &tt, cond);
-        // Per-sample weights (each sample's own step), `[B, 1, 1]` per form.
-        let w: Vec<Vec<(Form, f64)>> = t.iter().map(|&ti| self.forms_at(ti)).collect();
-        (0..k)
-            .map(|i| {
-                let wi: Vec<f32> = w.iter().map(|f| f[i].1 as f32).collect();
-                let wi = Tensor::<3>::from_data(burn::tensor::TensorData::new(wi, [b, 1, 1]), &device);
-                out.clone().slice_dim(0, i * b..(i + 1) * b) * wi
-            })
+        forms
+            .iter()
+            .enumerate()
+            .map(|(i, &(_, w))| out.clone().slice_dim(0, i * b..(i + 1) * b).mul_scalar(w))
             .reduce(|a, c| a + c)
             .expect("at least c1")
     }

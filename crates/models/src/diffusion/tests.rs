@@ -132,24 +132,12 @@ fn audio_guidance_adds_the_audio_difference() {
     let c3 = at(CondMask { drop_audio: vec![true; 2], ..CondMask::keep_all(2) });
     assert!(max_abs_diff(&c1, &c3) > 1e-3, "dropping the audio changes the output");
     for (gamma, lambda) in [(1.0, 2.0), (1.5, 1.0), (0.0, -0.5)] {
-        let g = Guided::new(&model, gamma).with_audio(lambda, 0);
+        let g = Guided::new(&model, gamma).with_audio(lambda);
         assert_eq!(g.forms().len(), if gamma == 1.0 { 2 } else { 3 });
         let out = g.denoise(x.clone(), &[50, 50], &g.prepare(&cond));
         let want = c1.clone().mul_scalar(gamma + lambda) + c2.clone().mul_scalar(1.0 - gamma) - c3.clone().mul_scalar(lambda);
         assert!(max_abs_diff(&out, &want) < 1e-4, "gamma {gamma} lambda {lambda}: {}", max_abs_diff(&out, &want));
     }
-    // Limited to the steps t ≥ 60: at t = 50 only eq. 5 remains (the batch keeps its three
-    // forms); per sample, each at its own step.
-    let g = Guided::new(&model, 1.5).with_audio(2.0, 60);
-    let out = g.denoise(x.clone(), &[50, 50], &g.prepare(&cond));
-    let want = c1.clone().mul_scalar(1.5) + c2.clone().mul_scalar(-0.5);
-    assert!(max_abs_diff(&out, &want) < 1e-4, "below the interval: {}", max_abs_diff(&out, &want));
-    let mixed = g.denoise(x.clone(), &[50, 60], &g.prepare(&cond));
-    let at = |t: usize, m: CondMask| model.denoise(x.clone(), &[t, t], &cond.clone().with_mask(m)).slice_dim(0, 1..2);
-    let no_audio = CondMask { drop_audio: vec![true; 2], ..CondMask::keep_all(2) };
-    let want1 = at(60, CondMask::keep_all(2)).mul_scalar(3.5) + at(60, CondMask::drop_all(2)).mul_scalar(-0.5) - at(60, no_audio).mul_scalar(2.0);
-    assert!(max_abs_diff(&mixed.clone().slice_dim(0, 0..1), &want.clone().slice_dim(0, 0..1)) < 1e-4);
-    assert!(max_abs_diff(&mixed.slice_dim(0, 1..2), &want1) < 1e-4);
     // c3 keeps c1's seed and style and drops the audio only.
     let three = cond.stacked(&[Form::Conditional, Form::Unconditional, Form::WithoutAudio]);
     assert_eq!(three.batch(), 6);
