@@ -156,9 +156,14 @@ fn fitted(donor: &Waveform, like: &Waveform) -> Waveform {
     Waveform::new(samples, like.sample_rate)
 }
 
+/// The label of `label`'s audio-swapped twin ([`SwappedAudio`]).
+pub fn swapped_label(label: &str) -> String {
+    format!("{label} (audio of another take)")
+}
+
 impl<S: System> System for SwappedAudio<S> {
     fn label(&self) -> String {
-        format!("{} (audio of another take)", self.inner.label())
+        swapped_label(&self.inner.label())
     }
     fn generate(&mut self, take: &EvalTake, seed: u64) -> Result<Motion, EvalError> {
         let Some(audio) = self.donors.get(&take.name) else {

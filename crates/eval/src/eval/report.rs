@@ -4,16 +4,20 @@
 //! per-sequence CCA, FGD), table 2 (face: LVD, L2), table 3 (ablations: LVD, L2, FGD, global CCA;
 //! only when several models are evaluated), each with the baseline rows under the models, then
 //! the metrics the paper does not report (CCA on PCA-8 positions and velocities, velocity LVD,
-//! BC filtered and plain, L1div, jerk) and the
-//! plots. `report.json` holds the same rows with every per-take score.
+//! BC filtered and plain, L1div, jerk), the sync checks (each model's BC and PCA-8 velocity
+//! CCA against the out-of-sync baseline and against its own audio-swapped run, as per-take
+//! paired differences with their standard error: whether a gap is beyond the spread between
+//! takes) and the plots. `report.json` holds the same rows with every per-take score.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use super::bundle::swapped_label;
 use super::plot;
 use super::{EvalError, Kind, SystemResult};
+use crate::baselines::Baseline;
 
 /// Velocity samples of one system for the histogram plot.
 #[derive(Debug, Clone, Serialize)]
@@ -97,12 +101,43 @@ fn per_take_values(s: &SystemResult, key: &str) -> Vec<f64> {
                 "lvd" => r.lvd,
                 "cca" => r.cca_global,
                 "cca_pca" => r.cca_pca_global,
+                "cca_pca_vel" => r.cca_pca_vel_global,
                 "bc" => r.bc,
                 _ => None,
             }
             .unwrap_or(f64::NAN)
         })
         .collect()
+}
+
+/// The per-take paired difference `a − b` of the per-take metric `key` (see
+/// [`per_take_values`]) over the takes both systems scored: `(mean, standard error of the mean,
+/// takes)`; `None` with fewer than two such takes.
+pub fn paired_difference(a: &SystemResult, b: &SystemResult, key: &str) -> Option<(f64, f64, usize)> {
+    let bv: std::collections::HashMap<&str, f64> =
+        b.takes.iter().map(|t| t.take.as_str()).zip(per_take_values(b, key)).filter(|(_, v)| v.is_finite()).collect();
+    let d: Vec<f64> = a
+        .takes
+        .iter()
+        .zip(per_take_values(a, key))
+        .filter_map(|(t, v)| bv.get(t.take.as_str()).map(|w| v - w))
+        .filter(|d| d.is_finite())
+        .collect();
+    let n = d.len();
+    if n < 2 {
+        return None;
+    }
+    let mean = d.iter().sum::<f64>() / n as f64;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    Some((mean, (var / n as f64).sqrt(), n))
+}
+
+/// `mean ± se (n takes)`, or `–`.
+fn pm(d: Option<(f64, f64, usize)>) -> String {
+    match d {
+        Some((m, se, n)) => format!("{m:+.3} ± {se:.3} ({n})"),
+        None => "–".into(),
+    }
 }
 
 /// The markdown report.
@@ -207,6 +242,37 @@ pub fn markdown(r: &Report) -> String {
         &rows,
     );
 
+    let oos = r.systems.iter().find(|x| x.label == Baseline::OtherTake.name());
+    let checked: Vec<&SystemResult> = models.iter().copied().filter(|m| !m.label.ends_with(&swapped_label(""))).collect();
+    if let (Some(oos), false) = (oos, checked.is_empty()) {
+        let _ = writeln!(s, "## Sync checks (paired per take)\n");
+        let _ = writeln!(
+            s,
+            "Each model's per-take BC and PCA-8 velocity CCA minus the same take's score of the \
+             out-of-sync baseline and of the model's own run on another take's audio (with \
+             `--audio-swapped`): mean ± standard error over the takes (their number). A model that \
+             follows the speech is above both by more than the error.\n"
+        );
+        let rows: Vec<Vec<String>> = checked
+            .iter()
+            .map(|m| {
+                let swapped = r.systems.iter().find(|x| x.label == swapped_label(&m.label));
+                vec![
+                    m.label.clone(),
+                    pm(paired_difference(m, oos, "bc")),
+                    pm(swapped.and_then(|w| paired_difference(m, w, "bc"))),
+                    pm(paired_difference(m, oos, "cca_pca_vel")),
+                    pm(swapped.and_then(|w| paired_difference(m, w, "cca_pca_vel"))),
+                ]
+            })
+            .collect();
+        table(
+            &mut s,
+            &["Model", "BC − out of sync", "BC − audio swapped", "Velocity CCA − out of sync", "Velocity CCA − audio swapped"],
+            &rows,
+        );
+    }
+
     let _ = writeln!(s, "## Systems\n");
     for (i, x) in r.systems.iter().enumerate() {
         let _ = writeln!(s, "- **{}** ({}; {} in the plots): {}", x.label, kind_name(x.kind), plot::colour_name(i), x.description);
@@ -281,4 +347,66 @@ pub fn write_report(dir: &Path, r: &Report) -> Result<Vec<PathBuf>, EvalError> {
     put("report.json", &json)?;
     put("report.md", markdown(r).as_bytes())?;
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::TakeScores;
+    use crate::system::MetricRow;
+
+    fn system(label: &str, kind: Kind, bc: &[(&str, f64)]) -> SystemResult {
+        let row = |v: Option<f64>| -> MetricRow {
+            serde_json::from_value(serde_json::json!({"system": label, "takes": 1, "frames": 30, "notes": [], "bc": v})).unwrap()
+        };
+        SystemResult {
+            label: label.into(),
+            kind,
+            description: String::new(),
+            summary: row(None),
+            takes: bc.iter().map(|&(t, v)| TakeScores { take: t.into(), seeds: 1, row: row(Some(v)) }).collect(),
+        }
+    }
+
+    #[test]
+    fn paired_differences_match_takes_by_name() {
+        // a − b per take: +0.1, +0.3 on the shared takes `x`, `y` (b's order differs; `z` only in a).
+        let a = system("m", Kind::Model, &[("x", 0.5), ("y", 0.6), ("z", 9.0)]);
+        let b = system("o", Kind::Baseline, &[("y", 0.3), ("x", 0.4)]);
+        let (mean, se, n) = paired_difference(&a, &b, "bc").unwrap();
+        assert_eq!(n, 2);
+        assert!((mean - 0.2).abs() < 1e-12, "{mean}");
+        // sd of {0.1, 0.3} = 0.1414; se = sd / √2 = 0.1.
+        assert!((se - 0.1).abs() < 1e-12, "{se}");
+        assert!(paired_difference(&a, &system("one", Kind::Baseline, &[("x", 0.0)]), "bc").is_none(), "one shared take: no error estimate");
+    }
+
+    #[test]
+    fn the_sync_table_pairs_each_model_with_its_swapped_run() {
+        let takes = ["t1", "t2", "t3"];
+        let with = |label: &str, kind, v: [f64; 3]| system(label, kind, &takes.iter().copied().zip(v).collect::<Vec<_>>());
+        let model = with("M", Kind::Model, [0.40, 0.42, 0.38]);
+        let swapped = with(&swapped_label("M"), Kind::Model, [0.30, 0.30, 0.30]);
+        let oos = with(Baseline::OtherTake.name(), Kind::Baseline, [0.35, 0.35, 0.35]);
+        let r = Report {
+            data: "d".into(),
+            split: "test".into(),
+            scheme: "beat".into(),
+            fps: 30.0,
+            settings: serde_json::json!({}),
+            takes: takes.iter().map(|t| t.to_string()).collect(),
+            skipped: Vec::new(),
+            pca_fit_takes: 0,
+            systems: vec![model, swapped, oos],
+            speeds: Vec::new(),
+            generation_seconds: Vec::new(),
+            notes: Vec::new(),
+        };
+        let md = markdown(&r);
+        let table = md.split("## Sync checks (paired per take)").nth(1).expect("a sync table").split("## Systems").next().unwrap();
+        let rows: Vec<&str> = table.lines().filter(|l| l.starts_with("| M |") || l.contains("(audio of another take) |")).collect();
+        assert_eq!(rows.len(), 1, "the swapped run is not a row of its own:\n{table}");
+        // BC − out of sync: +0.05 ± 0.012 (3); − audio swapped: +0.1 ± 0.012 (3).
+        assert!(rows[0].contains("+0.050 ± 0.012 (3)") && rows[0].contains("+0.100 ± 0.012 (3)"), "{}", rows[0]);
+    }
 }
