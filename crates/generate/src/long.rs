@@ -18,7 +18,7 @@ use burn::tensor::TensorData;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unigesture_models::body::{BodyCond, BodyModelError, BodyNetwork, Memory};
-use unigesture_models::diffusion::{gaussian, sample, Form, GaussianDiffusion, Guidable, Guided, Sampler, Scheduler};
+use unigesture_models::diffusion::{gaussian, sample, GaussianDiffusion, Guidable, Guided, Sampler, Scheduler};
 
 /// Options of [`sample_long`].
 #[derive(Clone, Debug)]
@@ -161,7 +161,7 @@ impl<'a, N: BodyNetwork + ?Sized> ChunkSampler<'a, N> {
         let tail = chunk.clone().slice_dim(1, n - ns..n);
         let plain = cond.with_memory(None);
         self.memory = if self.guided.stacks() {
-            let forms: Vec<Form> = self.guided.forms().into_iter().map(|(f, _)| f).collect();
+            let forms = self.guided.form_list();
             self.model.memory(Tensor::cat(vec![chunk.clone(); forms.len()], 0), &plain.stacked(&forms))
         } else {
             self.model.memory(chunk.clone(), &plain)

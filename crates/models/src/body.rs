@@ -295,6 +295,11 @@ impl CondMask {
         self.drop_seed.len()
     }
 
+    /// Whether any sample drops its audio.
+    pub fn drops_audio(&self) -> bool {
+        self.drop_audio.iter().any(|&d| d)
+    }
+
     /// Whether the three lists have the same length.
     fn is_consistent(&self) -> bool {
         self.drop_style.len() == self.drop_seed.len() && self.drop_audio.len() == self.drop_seed.len()
@@ -619,7 +624,7 @@ impl BodyDenoiser {
     /// The audio embedding `A = Linear(a)`, zeroed for the samples whose mask drops the audio.
     pub(crate) fn audio_embedding(&self, cond: &BodyCond) -> Tensor<3> {
         let a = self.audio.forward(cond.audio.clone());
-        if !cond.mask.drop_audio.iter().any(|&d| d) {
+        if !cond.mask.drops_audio() {
             return a;
         }
         let keep = CondMask::keep_tensor(&cond.mask.drop_audio, &cond.audio.device());

@@ -429,12 +429,13 @@ fn rollouts(a: &RolloutArgs) -> anyhow::Result<()> {
         );
     }
     let sampler = super::generate::sampler_choice(a.sampler.as_deref(), a.steps, None, g.default_ddim_steps(), g.default_sampler())?;
+    let audio_guidance = g.default_audio_guidance();
     let names: Vec<&str> = meta.face_names.iter().map(String::as_str).collect();
     let t0 = std::time::Instant::now();
     let mut n = 0u64;
     let about = serde_json::json!({
         "what": "rollouts: the bundle's B̂ and F̂ (no fusion)", "bundle": g.label,
-        "sampler": unigesture_generate::sampler_name(&sampler), "audio_guidance": g.default_audio_guidance(), "seed": a.seed,
+        "sampler": unigesture_generate::sampler_name(&sampler), "audio_guidance": audio_guidance, "seed": a.seed,
     });
     let derived = unigesture_train::cache::write_derived(&a.cache, &a.out, &[Split::Train], about, |t, arrays| {
         let key = meta
@@ -442,7 +443,6 @@ fn rollouts(a: &RolloutArgs) -> anyhow::Result<()> {
             .get(t.style)
             .ok_or_else(|| format!("style {} is outside meta.json's style table ({} styles)", t.style, meta.styles.len()))?;
         let style = g.resolve_style(key)?;
-        let audio_guidance = g.default_audio_guidance();
         let opts = GenerateOptions { style, seed: a.seed + n, sampler, audio_guidance, fusion: false, ..GenerateOptions::default() };
         n += 1;
         let wav = unigesture_audio::Waveform::new(arrays.wave.iter().map(|&v| i16_to_sample(v)).collect(), WAVE_RATE);

@@ -125,11 +125,14 @@ impl CpuDenoiser {
         } + temb;
         // fuse(concat(Z, G, A)) without the concat, then cross-local attention.
         // A mask that drops the audio zeroes the embedding: embed first, then mask.
-        let masked = (prepared.is_none() && cond.mask.drop_audio.iter().any(|&d| d)).then(|| m.audio_embedding(cond));
-        let audio = match (prepared, &masked) {
-            (Some(p), _) => AudioIn::Embedded(&p.audio),
-            (None, Some(a)) => AudioIn::Embedded(a),
-            (None, None) => AudioIn::Features(&cond.audio, &m.audio),
+        let embedded;
+        let audio = match prepared {
+            Some(p) => AudioIn::Embedded(&p.audio),
+            None if cond.mask.drops_audio() => {
+                embedded = m.audio_embedding(cond);
+                AudioIn::Embedded(&embedded)
+            }
+            None => AudioIn::Features(&cond.audio, &m.audio),
         };
         let h = kernels::fused_input(&x_t, &m.pose, audio, &m.fuse, &z)?;
         let (cos, sin) = rotary_tables(frames, 0, c.latent_dim / m.local.heads, &device);

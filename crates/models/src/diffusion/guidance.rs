@@ -65,6 +65,11 @@ impl<'a, M: ?Sized> Guided<'a, M> {
         f
     }
 
+    /// The forms of [`Self::forms`] alone, in batch order (what [`Guidable::stacked`] takes).
+    pub fn form_list(&self) -> Vec<Form> {
+        self.forms().into_iter().map(|(f, _)| f).collect()
+    }
+
     /// Whether the network runs on a stacked batch (more than `c1` alone).
     pub fn stacks(&self) -> bool {
         self.gamma != 1.0 || self.audio != 0.0
@@ -81,8 +86,7 @@ where
     /// `cond`, or its stacked forms, prepared once.
     fn prepare(&self, cond: &M::Cond) -> M::Prepared {
         if self.stacks() {
-            let forms: Vec<Form> = self.forms().into_iter().map(|(f, _)| f).collect();
-            self.model.prepare(&cond.stacked(&forms))
+            self.model.prepare(&cond.stacked(&self.form_list()))
         } else {
             self.model.prepare(cond)
         }
