@@ -384,6 +384,14 @@ impl Generator {
         self.bundle.meta.audio_guidance.unwrap_or(0.0)
     }
 
+    /// [`GenerateOptions::default`] with this bundle's own sampler and audio guidance
+    /// ([`Self::default_sampler`], [`Self::default_audio_guidance`]): what `generate` runs
+    /// without options. (`GenerateOptions::default()` alone is DDIM-50 without audio guidance,
+    /// whatever the bundle; a student that carries audio guidance refuses it.)
+    pub fn default_options(&self) -> GenerateOptions {
+        GenerateOptions { sampler: self.default_sampler(), audio_guidance: self.default_audio_guidance(), ..GenerateOptions::default() }
+    }
+
     /// The sampler to run when the user names none: the bundle's distilled student when it has
     /// one (its few evaluations per chunk are what makes the bundle fast; the demo's fused output
     /// scores as its DDIM-10's, assets/demo/README.md), else DDIM on [`Self::default_ddim_steps`].
@@ -400,10 +408,19 @@ impl Generator {
         self.bundle.body_distilled.is_some()
     }
 
-    /// The body network `sampler` runs and the scheduler choice it runs with:
-    /// [`Sampler::Distilled`] is the bundle's student with its `K`-step DDIM (η = 0), every other
-    /// sampler the body denoiser; on the flex device their CPU engine.
-    pub(crate) fn body_network(&self, sampler: Sampler) -> Result<(BodyNet<'_>, Sampler)> {
+    /// The audio guidance the bundle's distilled student carries in its samples
+    /// ([`unigesture_models::bundle::DistillInfo::audio_guidance`]; 0 without a student or for one
+    /// distilled from the plain teacher).
+    pub fn distilled_audio_guidance(&self) -> f64 {
+        self.bundle.body_distilled.as_ref().map_or(0.0, |d| d.info.audio_guidance)
+    }
+
+    /// The body network `sampler` runs at audio guidance `audio_guidance`, the scheduler choice
+    /// and the audio guidance it runs with: [`Sampler::Distilled`] is the bundle's student with
+    /// its `K`-step DDIM (η = 0), every other sampler the body denoiser; on the flex device their
+    /// CPU engine. A student that carries audio guidance λ gives samples at that λ alone, run
+    /// without guidance of its own; any other λ is refused.
+    pub(crate) fn body_network(&self, sampler: Sampler, audio_guidance: f64) -> Result<(BodyNet<'_>, Sampler, f64)> {
         match sampler {
             Sampler::Distilled => {
                 let d = self.bundle.body_distilled.as_ref().ok_or_else(|| GenerateError::Bundle {
@@ -416,7 +433,19 @@ impl Generator {
                     Some(cpu) => BodyNet::Cpu(cpu),
                     None => BodyNet::Burn(&d.model),
                 };
-                Ok((net, Sampler::distilled(d.steps, d.info.student_spacing)))
+                let carried = d.info.audio_guidance;
+                let own = if carried == 0.0 {
+                    audio_guidance
+                } else if carried == audio_guidance {
+                    0.0
+                } else {
+                    return Err(GenerateError::Option(format!(
+                        "--audio-guidance {audio_guidance}: this bundle's distilled student was trained on audio guidance {carried} \
+                         (body_distilled/distill.json) and samples at that scale only; use --audio-guidance {carried}, \
+                         or --sampler ddim for another scale"
+                    )));
+                };
+                Ok((net, Sampler::distilled(d.steps, d.info.student_spacing), own))
             }
             s => Ok((
                 match &self.cpu_body {
@@ -424,12 +453,13 @@ impl Generator {
                     None => BodyNet::Burn(&self.bundle.body),
                 },
                 s,
+                audio_guidance,
             )),
         }
     }
 
     fn check(&self, opts: &GenerateOptions) -> Result<()> {
-        self.body_network(opts.sampler)?;
+        let (_, _, audio_guidance) = self.body_network(opts.sampler, opts.audio_guidance)?;
         let ns = self.styles().len();
         if opts.style >= ns {
             return Err(GenerateError::Option(format!("style {} out of range: this bundle has {ns} styles", opts.style)));
@@ -449,10 +479,11 @@ impl Generator {
         if !opts.audio_guidance.is_finite() {
             return Err(GenerateError::Option(format!("--audio-guidance {} is not a finite number", opts.audio_guidance)));
         }
-        if opts.audio_guidance != 0.0 && self.bundle.body_config.audio_drop() == 0.0 {
+        // (the sampler's own guidance: a student that carries it runs without; the student's
+        // config is the body's)
+        if audio_guidance != 0.0 && self.bundle.body_config.audio_drop() == 0.0 {
             return Err(GenerateError::Option(format!(
-                "--audio-guidance {}: this bundle's body was trained without dropping the audio (audio_mask_prob 0), so it has no audio-free prediction to guide against",
-                opts.audio_guidance
+                "--audio-guidance {audio_guidance}: this bundle's body was trained without dropping the audio (audio_mask_prob 0), so it has no audio-free prediction to guide against"
             )));
         }
         if opts.face_overlap >= opts.face_chunk {
@@ -564,8 +595,8 @@ impl Generator {
         let t2 = Instant::now();
         let style_b = style_one_hot(&[opts.style], b.body_config.n_styles, dev).map_err(|e| stage("body diffusion", e))?;
         let seed = Tensor::<3>::zeros([1, b.body_config.n_seed, bd], dev); // normalised mean pose
-        let (net, sampler) = self.body_network(opts.sampler)?;
-        let lopts = LongSampleOptions { sampler, gamma: opts.guidance, audio_guidance: opts.audio_guidance, seed: opts.seed };
+        let (net, sampler, audio_guidance) = self.body_network(opts.sampler, opts.audio_guidance)?;
+        let lopts = LongSampleOptions { sampler, gamma: opts.guidance, audio_guidance, seed: opts.seed };
         let mut n_chunks = 1;
         let mut first_chunk: Option<f64> = None;
         let mut stream_err: Option<GenerateError> = None;

@@ -215,8 +215,8 @@ impl Generator {
         let style_b = style_one_hot(&[opts.generate.style], b.body_config.n_styles, dev).map_err(|e| stage("body diffusion", e))?;
         let seed = Tensor::<3>::zeros([1, n_seed, b.body_config.pose_dim], dev); // normalised mean pose
         let o = &opts.generate;
-        let (net, sampler) = self.body_network(o.sampler)?;
-        let lopts = LongSampleOptions { sampler, gamma: o.guidance, audio_guidance: o.audio_guidance, seed: o.seed };
+        let (net, sampler, audio_guidance) = self.body_network(o.sampler, o.audio_guidance)?;
+        let lopts = LongSampleOptions { sampler, gamma: o.guidance, audio_guidance, seed: o.seed };
         let body = match net {
             BodyNet::Cpu(cpu) => ChunkSampler::new(cpu, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Cpu),
             BodyNet::Burn(model) => ChunkSampler::new(model, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Burn),

@@ -300,7 +300,7 @@ fn the_distilled_sampler_runs_the_student_and_needs_one() {
     let student_at = |model, student_spacing| DistilledPart {
         model,
         steps: 2,
-        info: DistillInfo { student_steps: 2, student_spacing, teacher_steps: 50, teacher: "t".into() },
+        info: DistillInfo { student_steps: 2, student_spacing, teacher_steps: 50, teacher: "t".into(), audio_guidance: 0.0 },
     };
     let student = |model| student_at(model, Spacing::Linspace);
 
@@ -323,6 +323,23 @@ fn the_distilled_sampler_runs_the_student_and_needs_one() {
     let ddim2t = same.generate(&wav, &opts(Sampler::Ddim { steps: 2, eta: 0.0, spacing: Spacing::Trailing })).unwrap();
     assert_eq!(dt.body_features, ddim2t.body_features);
     assert_ne!(dt.body_features, ddim2.body_features);
+
+    // A student distilled from the audio-guided teacher carries that guidance: at its scale it
+    // runs plain (DDIM-2 of its weights, no audio-free form needed: this body never dropped its
+    // audio), at any other scale it is refused, naming the scale it has.
+    let mut carrying = student(base.body.clone());
+    carrying.info.audio_guidance = 0.5;
+    let guided = Generator::new(Bundle { body_distilled: Some(carrying), ..base.clone() }).unwrap();
+    assert_eq!(guided.distilled_audio_guidance(), 0.5);
+    let at = |audio_guidance| GenerateOptions { audio_guidance, ..opts(Sampler::Distilled) };
+    assert_eq!(guided.generate(&wav, &at(0.5)).unwrap().body_features, ddim2.body_features);
+    for other in [0.0, 1.0] {
+        let e = guided.generate(&wav, &at(other)).unwrap_err().to_string();
+        assert!(e.contains(&format!("--audio-guidance {other}")) && e.contains("trained on audio guidance 0.5"), "{e}");
+    }
+    // The teacher itself cannot be guided: this body never saw its audio dropped.
+    let e = guided.generate(&wav, &GenerateOptions { audio_guidance: 0.5, ..opts(Sampler::ddim(2, 0.0)) }).unwrap_err().to_string();
+    assert!(e.contains("--audio-guidance 0.5") && e.contains("trained without dropping the audio"), "{e}");
 
     let other = base.body_config.init(&burn::prelude::Device::flex());
     let g = Generator::new(Bundle { body_distilled: Some(student(other)), ..base }).unwrap();

@@ -33,8 +33,10 @@
 //! `body_distilled/` (optional) holds a distilled student of the body denoiser
 //! (`unigesture train distill`): the same network config, trained so that its `K`-step
 //! deterministic DDIM sample matches the body's `N`-step one; `distill.json` ([`DistillInfo`])
-//! records `K` (`student_steps`), where they lie (`student_spacing`), `N` and the teacher run,
-//! `body_stats.json` / `audio_stats.json` the statistics it was trained with. A bundle with a
+//! records `K` (`student_steps`), where they lie (`student_spacing`), `N`, the teacher run and
+//! the audio guidance its target was sampled at (`audio_guidance`; a student with one must sit in
+//! a bundle whose default `audio_guidance` is the same, so that the default sampler guides it
+//! neither twice nor not at all), `body_stats.json` / `audio_stats.json` the statistics it was trained with. A bundle with a
 //! student samples with it by default (`Generator::default_sampler` in unigesture-generate).
 //! [`Bundle::load`] loads it into [`Bundle::body_distilled`]
 //! when the folder exists and refuses a student whose config or statistics differ from the
@@ -114,6 +116,11 @@ pub struct DistillInfo {
     pub teacher_steps: usize,
     /// The teacher's run folder.
     pub teacher: PathBuf,
+    /// λ: the audio guidance the teacher's target was sampled at (`teacher_audio_guidance`;
+    /// absent in students made before it: 0). A student with λ > 0 carries that guidance in its
+    /// plain samples; it is sampled at that λ only, without guidance of its own.
+    #[serde(default)]
+    pub audio_guidance: f64,
 }
 
 /// The distilled student's folder in a bundle.
@@ -301,6 +308,21 @@ impl Bundle {
         } else {
             None
         };
+        // A student that carries audio guidance is the default sampler at that guidance only.
+        if let Some(d) = body_distilled.as_ref().filter(|d| d.info.audio_guidance != 0.0) {
+            let default = meta.audio_guidance.unwrap_or(0.0);
+            if default != d.info.audio_guidance {
+                return Err(BundleError::part(
+                    &mp,
+                    format!(
+                        "audio_guidance {default} but the distilled student carries audio guidance {} ({}): assemble it with `train bundle --audio-guidance {}`",
+                        d.info.audio_guidance,
+                        ddir.join(DISTILL_INFO).display(),
+                        d.info.audio_guidance
+                    ),
+                ));
+            }
+        }
         // A default audio guidance needs networks that learnt the audio-free prediction.
         if meta.audio_guidance.is_some_and(|l| l != 0.0) {
             let student = body_distilled.as_ref().map(|d| (ddir.as_path(), d.model.config()));
@@ -373,6 +395,9 @@ fn load_distilled(
         serde_json::from_slice(&unigesture_io::read(&ip)?).map_err(|source| BundleError::Parse { path: ip.clone(), source })?;
     if info.student_steps == 0 || info.student_steps > diffusion_steps {
         return Err(BundleError::part(&ip, format!("student_steps {} must be 1..={diffusion_steps}", info.student_steps)));
+    }
+    if !(info.audio_guidance >= 0.0 && info.audio_guidance.is_finite()) {
+        return Err(BundleError::part(&ip, format!("audio_guidance {} must be a finite number ≥ 0", info.audio_guidance)));
     }
     let model = BodyDenoiser::load(ddir, device).map_err(|e| BundleError::checkpoint(ddir, e))?;
     if model.config() != body_config {

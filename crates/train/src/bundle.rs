@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 use burn::prelude::*;
 pub use unigesture_models::bundle::Bundle;
 use unigesture_models::bundle::{
-    encoder_spec, BundleMeta, Dims, FaceEncoderInfo, PartInfo, BUNDLE_FILE, BUNDLE_VERSION, DISTILLED_DIR, DISTILL_INFO, ENCODER_DIR,
-    FGD_POSITIONS,
+    encoder_spec, BundleMeta, Dims, DistillInfo, FaceEncoderInfo, PartInfo, BUNDLE_FILE, BUNDLE_VERSION, DISTILLED_DIR, DISTILL_INFO,
+    ENCODER_DIR, FGD_POSITIONS,
 };
 use unigesture_models::face::FaceGeneratorConfig;
 use unigesture_models::stats::NormStats;
@@ -34,7 +34,8 @@ pub struct BundleParts {
     pub distilled: Option<PathBuf>,
     /// The bundle's default DDIM steps (`BundleMeta::ddim_steps`; `None`: 50).
     pub ddim_steps: Option<usize>,
-    /// The bundle's default audio guidance (`BundleMeta::audio_guidance`; `None`: off).
+    /// The bundle's default audio guidance (`BundleMeta::audio_guidance`; `None`: the audio
+    /// guidance `distilled` carries, else off).
     pub audio_guidance: Option<f64>,
 }
 
@@ -154,6 +155,7 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
     copy(&parts.body.join("stats/audio.json"), &out.join("body/audio_stats.json"))?;
     let ddir = out.join(DISTILLED_DIR);
     let _ = std::fs::remove_dir_all(&ddir);
+    let mut audio_guidance = parts.audio_guidance;
     if let Some(run) = &parts.distilled {
         let got = task_of(run)?;
         if got != "distill" {
@@ -162,6 +164,13 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
         let same_audio = read_stats_of_run(run, "audio")? == read_stats_of_run(&parts.body, "audio")?;
         if DataInfo::read(run)? != *bi || read_stats_of_run(run, "body")? != body_stats || !same_audio {
             return Err(TrainError::bundle(run, "the distilled run's data or statistics differ from the body run's: not its student"));
+        }
+        // A student that carries audio guidance sets the bundle's default to it (unless one is
+        // given: Bundle::load refuses one that differs).
+        let ip = run.join(DISTILL_INFO);
+        let info: DistillInfo = serde_json::from_slice(&unigesture_io::read(&ip)?).map_err(|e| TrainError::parse(&ip, e))?;
+        if audio_guidance.is_none() && info.audio_guidance != 0.0 {
+            audio_guidance = Some(info.audio_guidance);
         }
         for f in ["config.json", "model.safetensors", DISTILL_INFO] {
             copy(&run.join(f), &ddir.join(f))?;
@@ -194,7 +203,7 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
         fgd,
         diffusion_steps: steps,
         ddim_steps: parts.ddim_steps,
-        audio_guidance: parts.audio_guidance,
+        audio_guidance,
         face_encoder,
     };
     // bundle.json goes last; if a part then fails to load, it is removed again.

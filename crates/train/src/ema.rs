@@ -10,7 +10,7 @@
 //! the trained module's parameters and one map over the average's, matched by parameter id.
 //!
 //! Off by default (`train.ema_decay`, `--ema-decay`). Measured on the demo's tiny body
-//! (scripts/demo_body.json, 20000 steps, the synchronous corpus, DDIM-10 on the test split of
+//! (scripts/demo_body.json before its `audio_mask_prob`, 20000 steps, the synchronous corpus, DDIM-10 on the test split of
 //! another corpus seed): decay 0.999 gave valid loss 0.00726 against the last iterate's 0.00731,
 //! but diffusion FGD 23.4 against 14.9 and BC 0.280 against 0.280 — no gain at this size.
 

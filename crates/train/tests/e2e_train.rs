@@ -295,7 +295,7 @@ fn e2e_vqvae_resume_across_dead_code_restarts_repeats_the_uninterrupted_run() {
 
 /// `train distill` writes a body-format run folder with `distill.json`; the bundle takes it as
 /// `body_distilled/` (and loads as before without it); a student that is not the body's is
-/// refused, naming its folder.
+/// refused, naming its folder. A student of the audio-guided teacher sets the bundle's default.
 #[test]
 fn e2e_distill_run_and_the_bundle_with_and_without_its_student() {
     let c = corpus();
@@ -318,11 +318,33 @@ fn e2e_distill_run_and_the_bundle_with_and_without_its_student() {
     let info: distill::DistillInfo = serde_json::from_slice(&std::fs::read(d("student/distill.json")).unwrap()).unwrap();
     assert_eq!((info.student_steps, info.teacher_steps, info.teacher.as_path()), (2, 4, d("body").as_path()));
     assert_eq!(info.student_spacing, Spacing::Trailing);
+    assert_eq!(info.audio_guidance, 0.0, "the plain teacher");
     // Distilling a run that is not a body run is refused.
     let e = distill::train_distill(&c.cache, &d("face"), &ConfigSource::Tiny, few, &run_opts(&d("bad"))).unwrap_err().to_string();
     assert!(e.contains("the teacher must be a `body` run"), "{e}");
-
+    // The audio-guided teacher needs one trained with the audio dropped; its student records the
+    // scale, and the bundle takes it as its default (another default is refused).
+    let guided = |cfg: &mut distill::DistillTrainConfig| {
+        few(cfg);
+        cfg.teacher_audio_guidance = 0.5;
+    };
+    let e = distill::train_distill(&c.cache, &d("body"), &ConfigSource::Tiny, guided, &run_opts(&d("bad"))).unwrap_err().to_string();
+    assert!(e.contains("teacher_audio_guidance 0.5") && e.contains("audio_mask_prob 0"), "{e}");
+    let body_ag = |cfg: &mut body::BodyTrainConfig| {
+        cfg.train.max_steps = Some(2);
+        cfg.model.audio_mask_prob = Some(0.2);
+    };
+    body::train_body(&c.cache, &ConfigSource::Tiny, body_ag, &run_opts(&d("body_ag"))).unwrap();
+    distill::train_distill(&c.cache, &d("body_ag"), &ConfigSource::Tiny, guided, &run_opts(&d("student_ag"))).unwrap();
+    let info: distill::DistillInfo = serde_json::from_slice(&std::fs::read(d("student_ag/distill.json")).unwrap()).unwrap();
+    assert_eq!(info.audio_guidance, 0.5);
     let dev = Device::flex();
+    let parts_ag = BundleParts { distilled: Some(d("student_ag")), ..BundleParts::new(d("face"), d("body_ag"), d("vq")) };
+    let b = assemble(&parts_ag, &d("bundle_ag"), &dev).unwrap();
+    assert_eq!((b.meta.audio_guidance, b.body_distilled.as_ref().map(|s| s.info.audio_guidance)), (Some(0.5), Some(0.5)));
+    let e = assemble(&BundleParts { audio_guidance: Some(1.0), ..parts_ag }, &d("bad_bundle_ag"), &dev).unwrap_err().to_string();
+    assert!(e.contains("audio_guidance 1") && e.contains("carries audio guidance 0.5"), "{e}");
+
     let plain = BundleParts::new(d("face"), d("body"), d("vq"));
     let b = assemble(&plain, &d("bundle"), &dev).unwrap();
     assert!(b.body_distilled.is_none() && !d("bundle/body_distilled").exists());

@@ -112,7 +112,7 @@ fn main() {
 
     // native, this process: the same take, options and files
     let (wav, _) = unigesture_audio::load_speech(&wav_path).unwrap();
-    let opts = GenerateOptions { seed: 0, sampler, ..GenerateOptions::default() };
+    let opts = GenerateOptions { seed: 0, sampler, ..g.default_options() };
     let run = || {
         let t0 = Instant::now();
         let gen = g.generate(&wav, &opts).unwrap();

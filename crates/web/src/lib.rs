@@ -127,7 +127,8 @@ impl Animator {
     }
 
     /// Animate `samples` (mono, `rate` Hz) with style `style` (an index, id or name), noise
-    /// seed `seed` and `steps` DDIM steps (0: the bundle's own sampler, [`Self::default_sampler`]).
+    /// seed `seed` and `steps` DDIM steps (0: the bundle's own sampler, [`Self::default_sampler`]),
+    /// at the bundle's own audio guidance ([`Generator::default_options`]).
     /// `progress(done, total)` (optional) is called with the body frames made so far after every
     /// diffusion chunk.
     pub fn animate(
@@ -143,7 +144,7 @@ impl Animator {
             return Err(js("sample rate 0"));
         }
         let style = self.g.resolve_style(style).map_err(js)?;
-        let opts = GenerateOptions { style, seed, sampler: sampler_for_steps(&self.g, steps), ..GenerateOptions::default() };
+        let opts = GenerateOptions { style, seed, sampler: sampler_for_steps(&self.g, steps), ..self.g.default_options() };
         let wav = Waveform::new(samples, rate);
         let total = unigesture_features::frames_for(wav.duration_s(), self.g.fps()) as u32;
         let gen = self
@@ -189,7 +190,7 @@ mod tests {
         assert_eq!((out.frames, out.fps), (60, 30.0));
         // The native path: the bundle written to its cache folder and loaded from disk.
         let native = embedded::demo_generator().unwrap();
-        let opts = GenerateOptions { seed: 3, sampler: Sampler::ddim(2, 0.0), ..GenerateOptions::default() };
+        let opts = GenerateOptions { seed: 3, sampler: Sampler::ddim(2, 0.0), ..native.default_options() };
         let gen = native.generate(&Waveform::new(speechy(2.0, 44_100), 44_100), &opts).unwrap();
         let wav16 = unigesture_audio::resample(&Waveform::new(speechy(2.0, 44_100), 44_100), 16_000).unwrap();
         let [bvh, face_json, csv, html, glb] = files(&gen, &wav16, "unigesture").unwrap();
@@ -212,7 +213,7 @@ mod tests {
         let audio = || Waveform::new(speechy(2.0, 16_000), 16_000);
         let out = a.animate(speechy(2.0, 16_000), 16_000, "0", 5, 0, None).map_err(|_| "animate").unwrap();
         let bvh_of = |sampler| {
-            let opts = GenerateOptions { seed: 5, sampler, ..GenerateOptions::default() };
+            let opts = GenerateOptions { seed: 5, sampler, ..native.default_options() };
             let gen = native.generate(&audio(), &opts).unwrap();
             files(&gen, &audio(), "unigesture").unwrap()[0].clone()
         };

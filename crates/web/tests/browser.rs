@@ -89,7 +89,7 @@ fn the_page_animates_a_chosen_wav_as_native_generate_does() {
     // native generation on the same file and seed with its default sampler (style 0, the page's default)
     let (wav, _) = unigesture_audio::load_speech(&wav_path).unwrap();
     let g = embedded::demo_generator().unwrap();
-    let opts = GenerateOptions { seed, sampler: g.default_sampler(), ..GenerateOptions::default() };
+    let opts = GenerateOptions { seed, ..g.default_options() };
     let gen = g.generate(&wav, &opts).unwrap();
     let [native_bvh, ..] = unigesture_web::files(&gen, &wav, "native").unwrap();
     let diff = bvh_max_diff(&bvh, std::str::from_utf8(&native_bvh).unwrap());

@@ -122,6 +122,12 @@ struct DistillArgs {
     /// Student DDIM steps K (overrides the config's `student_steps`).
     #[arg(long)]
     student_steps: Option<usize>,
+    /// Audio guidance λ of the teacher's target (overrides the config's `teacher_audio_guidance`;
+    /// for a teacher trained with `audio_mask_prob > 0`): the student learns the guided sample and
+    /// gives it without guidance of its own, at that λ only (`train bundle` makes it the bundle's
+    /// default).
+    #[arg(long)]
+    audio_guidance: Option<f64>,
     #[command(flatten)]
     train: TrainArgs,
 }
@@ -176,6 +182,8 @@ struct BundleArgs {
     ddim_steps: Option<usize>,
     /// The audio guidance scale λ `generate`, `demo` and `live` sample with by default (for a
     /// body trained with `audio_mask_prob > 0`; choose it by `eval --audio-guidance 0,0.5,1`).
+    /// Default: the scale the --distilled student was trained on (`train distill
+    /// --audio-guidance`), else 0.
     #[arg(long)]
     audio_guidance: Option<f64>,
     /// Bundle folder to write.
@@ -324,6 +332,7 @@ fn train_network(
                 ov.apply(c);
                 c.teacher_steps = d.teacher_steps.unwrap_or(c.teacher_steps);
                 c.student_steps = d.student_steps.unwrap_or(c.student_steps);
+                c.teacher_audio_guidance = d.audio_guidance.unwrap_or(c.teacher_audio_guidance);
             };
             distill::train_distill(&a.cache, &d.teacher, src, adjust, o)?
         }

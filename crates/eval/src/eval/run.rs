@@ -31,7 +31,8 @@ pub struct EvalConfig {
     pub samplers: Vec<Sampler>,
     pub guidance: f64,
     /// Audio guidance scales λ (`GenerateOptions::audio_guidance`): every sampler's rows once
-    /// per scale (at least one; `[0]` = off).
+    /// per scale (at least one; `[0]` = off). A bundle's distilled student that carries audio
+    /// guidance (`train distill --audio-guidance`) gets its rows at that scale alone.
     pub audio_guidance: Vec<f64>,
     /// Seeds per take (`seed, seed + 1, …`).
     pub seeds: usize,
@@ -82,6 +83,19 @@ pub enum Progress<'a> {
 }
 
 /// Run the evaluation (module docs); returns the report and the files written into `cfg.out`.
+/// The (sampler, audio guidance) pairs of a bundle's rows: every sampler at every scale of
+/// `scales`, except the distilled student when it carries audio guidance (`carried` ≠ 0): it
+/// samples at that scale alone, so its rows are at it.
+fn sampler_scales(samplers: &[Sampler], scales: &[f64], carried: f64) -> Vec<(Sampler, f64)> {
+    samplers
+        .iter()
+        .flat_map(|&s| {
+            let at: Vec<f64> = if matches!(s, Sampler::Distilled) && carried != 0.0 { vec![carried] } else { scales.to_vec() };
+            at.into_iter().map(move |a| (s, a))
+        })
+        .collect()
+}
+
 pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Report, Vec<PathBuf>), EvalError> {
     if cfg.models.is_empty() {
         return Err(EvalError::Invalid("no model bundle given (--model DIR)".into()));
@@ -143,7 +157,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             let ablated = cfg.ablate_vqvae.then(|| fused.ablation_of());
             std::iter::once(fused).chain(ablated).collect::<Vec<_>>()
         };
-        for (&sampler, &audio_guidance) in cfg.samplers.iter().flat_map(|s| cfg.audio_guidance.iter().map(move |a| (s, a))) {
+        for (sampler, audio_guidance) in sampler_scales(&cfg.samplers, &cfg.audio_guidance, g.distilled_audio_guidance()) {
             let options = GenerateOptions { sampler, guidance: cfg.guidance, audio_guidance, ..GenerateOptions::default() };
             let swapped: Vec<Option<GeneratorSystem>> =
                 if cfg.audio_swapped { rows(&options).into_iter().map(Some).collect() } else { Vec::new() };
@@ -268,4 +282,20 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     };
     let files = write_report(&cfg.out, &report)?;
     Ok((report, files))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_student_that_carries_audio_guidance_gets_rows_at_its_scale_only() {
+        let samplers = [Sampler::ddim(10, 0.0), Sampler::Distilled];
+        let ddim10 = Sampler::ddim(10, 0.0);
+        assert_eq!(sampler_scales(&samplers, &[0.0, 1.0], 0.5), vec![(ddim10, 0.0), (ddim10, 1.0), (Sampler::Distilled, 0.5)]);
+        assert_eq!(
+            sampler_scales(&samplers, &[0.0, 1.0], 0.0),
+            vec![(ddim10, 0.0), (ddim10, 1.0), (Sampler::Distilled, 0.0), (Sampler::Distilled, 1.0)]
+        );
+    }
 }

@@ -10,6 +10,12 @@
 //!   `cond_mask_prob` (so that guidance, eq. 5, still has both halves to mix);
 //! * `x_T ~ N(0, I)`, drawn after the mask from the same rng;
 //! * target `x̃0 = DDIM_N^teacher(x_T, c)` (η = 0, the mean path of [`sample`]), no gradient;
+//!   with `teacher_audio_guidance` λ > 0 the teacher runs under audio guidance
+//!   ([`Guided`]`::new(teacher, 1).with_audio(λ)`: `(1+λ)·D(c) − λ·D(c without audio)` at every
+//!   step, each form with its own memory), so that the student learns the guided sample in its
+//!   `K` plain evaluations instead of `K` on a doubled batch. A sample whose mask already drops
+//!   the audio has `c = c without audio`: its target is the teacher's plain audio-free sample;
+//!   one whose mask drops seed and style gets the guided unconditional sample;
 //! * student `x^(K) = DDIM_K^student(x_T, c)` on `K` steps placed by `student_spacing` with
 //!   η = 0, the gradient flowing through all `K` evaluations; with η = 0 the last DDIM step
 //!   returns that evaluation's `x̂0` (`ᾱ_prev = 1`), so `x^(K)` is the student's final `x̂0`;
@@ -20,7 +26,9 @@
 //!
 //! The run folder has the body run format (`config.json`, `model.safetensors`, `data.json`,
 //! `stats/`, `train.json` with `task = "distill"` and the teacher's `model` / `data`) and
-//! `distill.json` ([`DistillInfo`]): the student's `K`, the teacher's path and `N`.
+//! `distill.json` ([`DistillInfo`]): the student's `K`, the teacher's path and `N`, and the audio
+//! guidance λ its samples carry (the sampler runs such a student without guidance of its own:
+//! `Generator` in unigesture-generate).
 
 use std::path::Path;
 
@@ -31,7 +39,7 @@ use serde::{Deserialize, Serialize};
 use unigesture_data::Split;
 use unigesture_models::body::{BodyCond, BodyDenoiser, BodyNetwork, CondMask, Memory};
 use unigesture_models::cpu::CpuDenoiser;
-use unigesture_models::diffusion::{gaussian, sample, Ddim, GaussianDiffusion, Scheduler, Spacing};
+use unigesture_models::diffusion::{gaussian, sample, Ddim, GaussianDiffusion, Guidable, Guided, Scheduler, Spacing};
 use unigesture_models::vqvae::frame_diff;
 
 use super::body::{huber_loss, memory_pass, BodyBatch, BodyPairBatch, BodyTask, BodyTrainConfig};
@@ -66,6 +74,10 @@ pub struct DistillTrainConfig {
     /// setting of training only: the student's saved config is the teacher's.
     #[serde(default)]
     pub student_dropout: Option<f64>,
+    /// λ: audio guidance of the teacher's target (module docs; 0: the plain teacher). Needs a
+    /// teacher trained with `audio_mask_prob > 0`; recorded in `distill.json`.
+    #[serde(default)]
+    pub teacher_audio_guidance: f64,
     pub optim: OptimConfig,
     pub schedule: ScheduleConfig,
     #[serde(rename = "loop")]
@@ -83,6 +95,7 @@ impl DistillTrainConfig {
             first_step_weight: 0.0,
             velocity_weight: 0.0,
             student_dropout: None,
+            teacher_audio_guidance: 0.0,
             optim: OptimConfig::adamw(1e-5),
             schedule: ScheduleConfig::constant(),
             train: LoopConfig::new(64, 20, 500, 8),
@@ -126,6 +139,7 @@ impl DistillTrainConfig {
             first_step_weight: 0.0,
             velocity_weight: 0.0,
             student_dropout: None,
+            teacher_audio_guidance: 0.0,
             optim: OptimConfig::adamw(1e-4),
             schedule: ScheduleConfig::cosine(20, 0.1),
             train: LoopConfig { max_steps: Some(4000), ..LoopConfig::new(16, 20, 500, 4) },
@@ -152,7 +166,11 @@ impl DistillTrainConfig {
         if let Some(p) = self.student_dropout.filter(|p| !(0.0..1.0).contains(p)) {
             return Err(TrainError::config(source, format!("student_dropout = {p} must be in [0, 1)")));
         }
-        for (what, w) in [("first_step_weight", self.first_step_weight), ("velocity_weight", self.velocity_weight)] {
+        for (what, w) in [
+            ("first_step_weight", self.first_step_weight),
+            ("velocity_weight", self.velocity_weight),
+            ("teacher_audio_guidance", self.teacher_audio_guidance),
+        ] {
             if !(w >= 0.0 && w.is_finite()) {
                 return Err(TrainError::config(source, format!("{what} = {w} must be ≥ 0")));
             }
@@ -184,22 +202,32 @@ fn plain<const D: usize>(t: Tensor<D>) -> Tensor<D> {
 }
 
 /// The teacher's deterministic `N`-step DDIM sample from `x_t` (plain device) under `batch`'s
-/// condition with `mask`; the memory is the teacher's own on the previous window.
+/// condition with `mask`, at audio guidance `audio_guidance` (0: the plain teacher); the memory
+/// is the teacher's own on the previous window (under guidance one per form, as chunked sampling
+/// carries it).
 pub fn teacher_sample<N: BodyNetwork + ?Sized>(
     teacher: &N,
     diffusion: &GaussianDiffusion,
     steps: usize,
+    audio_guidance: f64,
     batch: &BodyBatch,
     mask: &CondMask,
     x_t: Tensor<3>,
 ) -> Tensor<3> {
+    let guided = Guided::new(teacher, 1.0).with_audio(audio_guidance);
     let (seed, style, audio) = (plain(batch.seed.clone()), plain(batch.style.clone()), plain(batch.audio.clone()));
     let memory = batch.prev.as_ref().and_then(|p| {
         let c = BodyCond::new(plain(p.seed.clone()), style.clone(), plain(p.audio.clone())).with_mask(mask.clone());
-        teacher.memory(plain(p.motion.clone()), &c)
+        let motion = plain(p.motion.clone());
+        if guided.stacks() {
+            let forms = guided.form_list();
+            teacher.memory(Tensor::cat(vec![motion; forms.len()], 0), &c.stacked(&forms))
+        } else {
+            teacher.memory(motion, &c)
+        }
     });
     let cond = BodyCond::new(seed, style, audio).with_mask(mask.clone()).with_memory(memory);
-    sample(teacher, &Ddim::new(diffusion, steps, 0.0), &cond, x_t, None)
+    sample(&guided, &Ddim::new(diffusion, steps, 0.0), &cond, x_t, None)
 }
 
 /// The student's deterministic `K`-step DDIM run (steps placed by `spacing`) from `x_t` through
@@ -238,7 +266,7 @@ pub fn distill_loss<N: BodyNetwork + ?Sized>(
     let dims = batch.motion.dims();
     let mask = CondMask::sample(dims[0], student.config().cond_mask_prob, student.config().audio_drop(), rng);
     let x_t = gaussian(dims, rng, &device);
-    let target = teacher_sample(teacher, diffusion, cfg.teacher_steps, batch, &mask, plain(x_t.clone()));
+    let target = teacher_sample(teacher, diffusion, cfg.teacher_steps, cfg.teacher_audio_guidance, batch, &mask, plain(x_t.clone()));
     let target = if device.is_autodiff() { Tensor::from_inner(target) } else { target };
     let memory: Option<Memory> = memory_pass(student, batch, &mask);
     let cond = BodyCond::new(batch.seed.clone(), batch.style.clone(), batch.audio.clone()).with_mask(mask.clone()).with_memory(memory);
@@ -345,6 +373,15 @@ pub fn train_distill(
     if teacher_model.config() != &body_cfg.model {
         return Err(TrainError::config(teacher.display(), "config.json differs from train.json's model"));
     }
+    if cfg.teacher_audio_guidance != 0.0 && body_cfg.model.audio_drop() == 0.0 {
+        return Err(TrainError::config(
+            teacher.display(),
+            format!(
+                "teacher_audio_guidance {} but the teacher was trained without dropping the audio (audio_mask_prob 0): it has no audio-free prediction to guide against",
+                cfg.teacher_audio_guidance
+            ),
+        ));
+    }
     let student = match cfg.student_dropout {
         Some(p) => with_dropout(student, p),
         None => student,
@@ -361,6 +398,7 @@ pub fn train_distill(
         student_spacing: cfg.student_spacing,
         teacher_steps: cfg.teacher_steps,
         teacher: teacher.to_path_buf(),
+        audio_guidance: cfg.teacher_audio_guidance,
     };
     unigesture_io::write_atomic(&opts.run_dir.join(DISTILL_INFO), &serde_json::to_vec_pretty(&record).expect("json"))?;
     let out = trainer::train(&task, move |_| student, &cfg.optim, &cfg.schedule, &cfg.train, opts)?;

@@ -188,3 +188,47 @@ fn with_dropout_sets_the_layers_and_keeps_the_config() {
     assert!(diff(run(&off), Tensor::from_inner(plain)) < 1e-5);
     assert_eq!(off.config(), &cfg);
 }
+
+/// `teacher_audio_guidance`: the teacher's target is its audio-guided sample. Samples whose
+/// condition keeps the audio get another target than the plain teacher's; samples whose mask
+/// already drops the audio have `c = c without audio`, so their guided target is the plain one
+/// (float rounding). λ = 0 is the plain teacher exactly.
+#[test]
+fn an_audio_guided_teacher_changes_the_targets_that_keep_their_audio() {
+    let cfg = test_config().with_audio_mask_prob(Some(0.3));
+    let device = Device::flex();
+    device.seed(5);
+    let teacher = Teacher::new(cfg.init(&device));
+    let cpu = teacher.cpu.as_ref().expect("flex weights give the CPU engine");
+    let d = GaussianDiffusion::cosine(1000);
+    let b = batch(&cfg, 4, &device);
+    let mask = CondMask {
+        drop_seed: vec![false, true, false, false],
+        drop_style: vec![false, true, false, true],
+        drop_audio: vec![false, false, true, true],
+    };
+    let x_t = gaussian(b.motion.dims(), &mut ChaCha8Rng::seed_from_u64(3), &device);
+    let target = |l: f64| teacher_sample(cpu, &d, 4, l, &b, &mask, x_t.clone());
+    let (plain, zero, guided) = (target(0.0), target(0.0), target(1.5));
+    assert_eq!((plain.clone() - zero).abs().max().into_scalar::<f32>(), 0.0);
+    for i in 0..4 {
+        let diff: f32 = (plain.clone().slice_dim(0, i..i + 1) - guided.clone().slice_dim(0, i..i + 1)).abs().max().into_scalar();
+        eprintln!("sample {i} (drops audio: {}): guided − plain max |Δ| {diff:.2e}", mask.drop_audio[i]);
+        if mask.drop_audio[i] {
+            assert!(diff < 1e-4, "sample {i} drops its audio, yet its guided target moved by {diff}");
+        } else {
+            assert!(diff > 1e-2, "sample {i} keeps its audio, yet guidance moved its target by only {diff}");
+        }
+    }
+}
+
+/// A guided teacher must have learnt the audio-free prediction; guidance must be finite, ≥ 0.
+#[test]
+fn teacher_audio_guidance_is_checked() {
+    for bad in [-0.5, f64::NAN, f64::INFINITY] {
+        let c = DistillTrainConfig { teacher_audio_guidance: bad, ..DistillTrainConfig::tiny() };
+        let e = c.check("test", 1000).unwrap_err().to_string();
+        assert!(e.contains("teacher_audio_guidance"), "{e}");
+    }
+    assert!(DistillTrainConfig { teacher_audio_guidance: 0.5, ..DistillTrainConfig::tiny() }.check("test", 1000).is_ok());
+}
