@@ -1,17 +1,18 @@
 #!/usr/bin/env bash
 # Train the demo model bundle: tiny presets on a synthetic BEAT-format corpus.
-# About 27 minutes on 2 cores with a release binary (assets/demo/README.md has the parts), most of
-# it the body's 10000 steps, the rollouts and the student's 4000 distillation steps.
+# About 45 minutes on 2 cores with a release binary (assets/demo/README.md has the parts), most of
+# it the body's 20000 steps, the rollouts and the student's 4000 distillation steps.
 #
 #   scripts/train_demo.sh [OUT]        # default OUT = target/demo
 #   SMOKE=1 scripts/train_demo.sh      # a few steps each, to check the pipeline (seconds)
 #   BIN=target/release/unigesture scripts/train_demo.sh   # with a binary already built
 #   DISTILL=0 scripts/train_demo.sh    # without the 2-step student, the default sampler (DISTILL=N: N distillation steps, default 4000)
 #
-# Writes OUT/beat (corpus), OUT/cache (mel), OUT/cache_body (mel+ahead=0.4), OUT/runs/{face,body,vqvae_gt,vqvae,fgd} (and
+# Writes OUT/beat (corpus), OUT/cache (mel), OUT/cache_body (mel+ahead=0.6), OUT/runs/{face,body,vqvae_gt,vqvae,fgd} (and
 # runs/body_distilled with DISTILL), OUT/bundle_gt (the paper's recipe: the VQ-VAE trained on the
-# ground truth only), OUT/rollouts (that bundle's own B̂, F̂ for the training takes) and the
-# bundle OUT/bundle (its VQ-VAE trained on the rollouts beside the ground truth).
+# ground truth only), OUT/rollouts (that bundle's own B̂, F̂ for the training takes, from its
+# default sampler) and the bundle OUT/bundle (its VQ-VAE trained on the rollouts beside the
+# ground truth).
 # Deterministic: the same commit and seeds give the same bundle.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,37 +27,44 @@ if [[ "${SMOKE:-0}" == 1 ]]; then
   DISTILL="${DISTILL:+20}"
 else
   SPK=4 TAKES=60 SECS=30
-  FACE=3000 BODY=10000 VQ=1500 VQ_RO=3000 FGD=1000
+  FACE=3000 BODY=20000 VQ=1500 VQ_RO=3000 FGD=1000
   DISTILL="${DISTILL:-4000}"
 fi
 
-# --voices take: every take in a new voice, so that the face and body follow speech, not a voice
-$BIN synth --out "$OUT/beat" --speakers "$SPK" --takes "$TAKES" --seconds "$SECS" --seed "$SEED" --voices take
+# The audio guidance λ the bundle samples with (the body is trained with its audio dropped from 15 %
+# of the windows: scripts/demo_body.json's audio_mask_prob; eval --audio-guidance chose 0.5)
+AG="${AG:-0.5}"
+
+# --voices take: every take in a new voice, so that the face and body follow speech, not a voice;
+# --gesture-timing synchronous: strokes on their stressed vowel, which the beat-consistency score
+# can read (the ground truth's BC is above the out-of-sync take's; crates/data/src/synth/mod.rs)
+$BIN synth --out "$OUT/beat" --speakers "$SPK" --takes "$TAKES" --seconds "$SECS" --seed "$SEED" --voices take --gesture-timing synchronous
 $BIN prepare --data "$OUT/beat" --out "$OUT/cache" --audio-features mel --split beat --fps 30
-# The body reads 0.4 s of audio ahead of every frame (features `mel+ahead=0.4`, its own cache) with
-# a 32-wide audio projection (scripts/demo_body.json: the tiny preset with audio_latent_dim 32;
-# widths 0 = the cache's): a chunk's attention sees no audio past its last frame, and gestures
-# start before their syllable (crates/features/src/ahead.rs has the ablation)
-$BIN prepare --data "$OUT/beat" --out "$OUT/cache_body" --audio-features mel+ahead=0.4 --split beat --fps 30
+# The body reads 0.6 s of audio ahead of every frame (features `mel+ahead=0.6`, its own cache) with
+# a 32-wide audio projection (scripts/demo_body.json: the tiny preset with audio_latent_dim 32 and
+# audio_mask_prob 0.15; widths 0 = the cache's): a chunk's attention sees no audio past its last
+# frame, and gestures start before their syllable (crates/features/src/ahead.rs has the ablation)
+$BIN prepare --data "$OUT/beat" --out "$OUT/cache_body" --audio-features mel+ahead=0.6 --split beat --fps 30
 common=(--cache "$OUT/cache" --config tiny --seed "$SEED")
 body=(--cache "$OUT/cache_body" --seed "$SEED")
 $BIN train face  "${common[@]}" --out "$OUT/runs/face"  --max-steps "$FACE"
 $BIN train body  "${body[@]}" --config scripts/demo_body.json --out "$OUT/runs/body"  --max-steps "$BODY"
 $BIN train vqvae "${common[@]}" --out "$OUT/runs/vqvae_gt" --max-steps "$VQ"
 $BIN train fgd   "${common[@]}" --out "$OUT/runs/fgd"   --max-steps "$FGD"
-# The fusion trained on what it reads at generation: the networks' own output for the training
-# takes (DDIM-50, no fusion), reconstructed beside the ground truth (assets/demo/README.md).
-$BIN train bundle --face "$OUT/runs/face" --body "$OUT/runs/body" --vqvae "$OUT/runs/vqvae_gt" \
-  --fgd "$OUT/runs/fgd" --out "$OUT/bundle_gt"
-$BIN train rollouts --model "$OUT/bundle_gt" --cache "$OUT/cache" --out "$OUT/rollouts" --quiet
-$BIN train vqvae "${common[@]}" --rollouts "$OUT/rollouts" --out "$OUT/runs/vqvae" --max-steps "$VQ_RO"
 distilled=()
 if [[ -n "${DISTILL:-}" && "${DISTILL:-0}" != 0 ]]; then
-  $BIN train distill "${body[@]}" --config tiny --teacher "$OUT/runs/body" --out "$OUT/runs/body_distilled" --max-steps "$DISTILL"
+  # the student learns the teacher's audio-guided DDIM-50 sample (2 plain evaluations per chunk)
+  $BIN train distill "${body[@]}" --config tiny --teacher "$OUT/runs/body" --audio-guidance "$AG" \
+    --out "$OUT/runs/body_distilled" --max-steps "$DISTILL"
   distilled=(--distilled "$OUT/runs/body_distilled")
 fi
-# The student is the bundle's default sampler; --ddim-steps 10 is what `--sampler ddim` runs: the
-# fused output scores better there than at DDIM-50 (assets/demo/README.md)
-$BIN train bundle --face "$OUT/runs/face" --body "$OUT/runs/body" --vqvae "$OUT/runs/vqvae" \
-  --fgd "$OUT/runs/fgd" "${distilled[@]}" --ddim-steps 10 --out "$OUT/bundle"
+# The fusion trained on what it reads at generation: the networks' own output for the training
+# takes (the bundle's default sampler, the student when there is one, at audio guidance λ; no
+# fusion), reconstructed beside the ground truth (assets/demo/README.md).
+bundle=(--face "$OUT/runs/face" --body "$OUT/runs/body" --fgd "$OUT/runs/fgd" "${distilled[@]}" --ddim-steps 10 --audio-guidance "$AG")
+$BIN train bundle "${bundle[@]}" --vqvae "$OUT/runs/vqvae_gt" --out "$OUT/bundle_gt"
+$BIN train rollouts --model "$OUT/bundle_gt" --cache "$OUT/cache" --out "$OUT/rollouts" --quiet
+$BIN train vqvae "${common[@]}" --rollouts "$OUT/rollouts" --out "$OUT/runs/vqvae" --max-steps "$VQ_RO"
+# The student is the bundle's default sampler; --ddim-steps 10 is what `--sampler ddim` runs
+$BIN train bundle "${bundle[@]}" --vqvae "$OUT/runs/vqvae" --out "$OUT/bundle"
 echo "demo bundle: $OUT/bundle"

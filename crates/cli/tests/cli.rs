@@ -422,13 +422,17 @@ fn demo_and_generate_write_every_output() {
     let dflt = d.path().join("gen_default");
     ok(&cli(["generate", "--audio", s(&f.speech), "--out", s(&dflt)]));
     assert_eq!(sampler_in(&dflt), "distilled");
+    // ... at the bundle's audio guidance, which its student was distilled at (it gives that scale
+    // alone; DDIM takes any)
+    let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(dflt.join("2_scott_0_1_1_meta.json")).unwrap()).unwrap();
+    assert_eq!(meta["generation"]["options"]["audio_guidance"], 0.5, "{meta}");
+    ok(&cli(["generate", "--audio", s(&f.speech), "--out", s(&out), "--steps", "1", "--audio-guidance", "1"]));
     for (args, msg) in [
         (vec!["--fps", "0"], "--fps 0 must be a positive number"),
         (vec!["--sampler", "ddpm", "--steps", "3"], "--steps is for the DDIM sampler"),
         (vec!["--sampler", "distilled", "--steps", "2"], "--sampler distilled runs the student's own steps"),
         (vec!["--start", "2", "--end", "1"], "--end 1 s must be after --start 2 s"),
-        // The demo's body never saw its audio dropped: nothing to guide against.
-        (vec!["--audio-guidance", "1"], "trained without dropping the audio"),
+        (vec!["--audio-guidance", "1"], "distilled student was trained on audio guidance 0.5"),
     ] {
         let mut a = vec!["generate", "--audio", s(&f.speech), "--out", s(&out)];
         a.extend(args);
@@ -445,6 +449,18 @@ fn synth_index_inspect_and_features() {
     let d = tmp();
     fails(&cli(["synth", "--out", s(&d.path().join("c")), "--speakers", "0"]), &["--speakers 0 must be 1..=30"]);
     fails(&cli(["synth", "--out", s(&d.path().join("c")), "--seconds", "1"]), &["--seconds 1 must be in 2..=3600"]);
+    // The default gesture timing is the synchronous corpus (the demo bundle's): the fixture's
+    // corpus is what `--gesture-timing synchronous` writes, not the reactive one.
+    let one = |timing: Option<&str>, dir: &str| {
+        let out = d.path().join(dir);
+        let mut a = vec!["synth", "--out", s(&out), "--speakers", "2", "--takes", "6", "--seconds", "3"];
+        a.extend(timing.map(|t| ["--gesture-timing", t]).into_iter().flatten());
+        ok(&cli(&a));
+        std::fs::read(out.join("1/1_wayne_0_9_9.bvh")).unwrap()
+    };
+    let default = std::fs::read(f.corpus.join("1/1_wayne_0_9_9.bvh")).unwrap();
+    assert!(default == one(Some("synchronous"), "sync"), "synth's default timing is not the synchronous corpus");
+    assert!(default != one(Some("reactive"), "reactive"), "the reactive corpus writes the same motion");
     let r = cli(["index", s(&f.corpus)]);
     assert!(ok(&r).stdout.contains("12 takes (12 complete) from 2 speakers"), "{}", r.stdout);
     assert!(r.stdout.contains("no problems found"), "{}", r.stdout);

@@ -39,7 +39,8 @@
 //! tiny preset's body is good at seed 0 and fails at seed 1 (FGD 82.9), the look-ahead body with
 //! the 32-wide projection scores 6.86 and 5.26. Single runs otherwise: FGD moves by 2× between
 //! them; the velocity CCA, a paired measure of timing, is the steadier figure. The demo bundle's
-//! body is the seed-0 `mel+ahead=0.4`, audio 32 one (scripts/train_demo.sh, scripts/demo_body.json).
+//! body was the seed-0 `mel+ahead=0.4`, audio 32 one (sessions 14-17); since session 18 it reads
+//! `mel+ahead=0.6` on the synchronous corpus (below; scripts/train_demo.sh).
 //! With the audio of another take the CCA falls to 0.03-0.06 (the first and third rows, both
 //! corpora). The synchronous ground truth's beat consistency is 0.279 against the out-of-sync
 //! take's 0.246; no body here reaches the out-of-sync take's (0.218-0.251).
@@ -57,6 +58,9 @@
 //!
 //! A look-ahead shorter than the gesture's lead costs the body its FGD; both follow the audio's
 //! timing (BC above their own audio-swapped run) and neither reaches the out-of-sync take's BC.
+//! Trained 20000 steps with the audio dropped from 15 % of the windows and sampled with audio
+//! guidance (crates/models/src/diffusion/guidance.rs), the `mel+ahead=0.6` body does (the demo
+//! bundle's body: assets/demo/README.md).
 
 use unigesture_audio::Waveform;
 

@@ -394,7 +394,7 @@ impl Generator {
 
     /// The sampler to run when the user names none: the bundle's distilled student when it has
     /// one (its few evaluations per chunk are what makes the bundle fast; the demo's fused output
-    /// scores as its DDIM-10's, assets/demo/README.md), else DDIM on [`Self::default_ddim_steps`].
+    /// scores better than its DDIM-10, assets/demo/README.md), else DDIM on [`Self::default_ddim_steps`].
     pub fn default_sampler(&self) -> Sampler {
         if self.has_distilled() {
             Sampler::Distilled

@@ -325,11 +325,14 @@ fn the_distilled_sampler_runs_the_student_and_needs_one() {
     assert_ne!(dt.body_features, ddim2.body_features);
 
     // A student distilled from the audio-guided teacher carries that guidance: at its scale it
-    // runs plain (DDIM-2 of its weights, no audio-free form needed: this body never dropped its
-    // audio), at any other scale it is refused, naming the scale it has.
+    // runs plain (DDIM-2 of its weights, no audio-free form needed: the body here is configured
+    // as one that never dropped its audio, as the paper's), at any other scale it is refused,
+    // naming the scale it has.
     let mut carrying = student(base.body.clone());
     carrying.info.audio_guidance = 0.5;
-    let guided = Generator::new(Bundle { body_distilled: Some(carrying), ..base.clone() }).unwrap();
+    let mut never_dropped = base.clone();
+    never_dropped.body_config.audio_mask_prob = None;
+    let guided = Generator::new(Bundle { body_distilled: Some(carrying), ..never_dropped }).unwrap();
     assert_eq!(guided.distilled_audio_guidance(), 0.5);
     let at = |audio_guidance| GenerateOptions { audio_guidance, ..opts(Sampler::Distilled) };
     assert_eq!(guided.generate(&wav, &at(0.5)).unwrap().body_features, ddim2.body_features);
@@ -337,7 +340,7 @@ fn the_distilled_sampler_runs_the_student_and_needs_one() {
         let e = guided.generate(&wav, &at(other)).unwrap_err().to_string();
         assert!(e.contains(&format!("--audio-guidance {other}")) && e.contains("trained on audio guidance 0.5"), "{e}");
     }
-    // The teacher itself cannot be guided: this body never saw its audio dropped.
+    // The teacher itself cannot be guided: that body never saw its audio dropped.
     let e = guided.generate(&wav, &GenerateOptions { audio_guidance: 0.5, ..opts(Sampler::ddim(2, 0.0)) }).unwrap_err().to_string();
     assert!(e.contains("--audio-guidance 0.5") && e.contains("trained without dropping the audio"), "{e}");
 

@@ -96,7 +96,7 @@ fn frames_follow_the_audio_within_their_look_ahead() {
             assert!(body_done as f64 / fps >= heard - look.body_s - body_stride - slack, "body at {body_done} after {heard:.3} s");
         }
     }
-    // the body also waits for its features' own look-ahead (the demo body's `mel+ahead=0.4`)
+    // the body also waits for its features' own look-ahead (the demo body's `mel+ahead=0.6`)
     let feat = |spec: &str| unigesture_encoders::from_spec(spec).unwrap().receptive_field().after as f64 / 16_000.0;
     let (face_feat, body_feat) = (feat(&g.bundle().face_audio.spec), feat(&g.bundle().body_audio.spec));
     assert!(look.face_s < 0.11 && look.body_s < 0.42 + body_feat, "{look:?}");

@@ -87,7 +87,7 @@ pub struct GenArgs {
     /// Sampler: ddim (--steps), ddpm (the paper's ancestral sampler over all T steps) or
     /// distilled (the bundle's distilled body student with its own few DDIM steps, from
     /// `train distill`; 2 network evaluations per chunk). Default: distilled when the bundle has a
-    /// student (the demo bundle does: its fused output scores as DDIM-10's, assets/demo/README.md),
+    /// student (the demo bundle does: its fused output scores better than its DDIM-10, assets/demo/README.md),
     /// else ddim; --steps or --eta alone choose ddim.
     #[arg(long, value_parser = ["ddim", "ddpm", "distilled"])]
     pub sampler: Option<String>,
@@ -96,7 +96,9 @@ pub struct GenArgs {
     pub guidance: f64,
     /// Audio guidance scale λ: adds λ·(prediction with the audio − prediction without it), one
     /// more network pass per step, for a body trained with `audio_mask_prob > 0` (0 = off).
-    /// Default: the bundle's (`train bundle --audio-guidance`), else 0.
+    /// Default: the bundle's (`train bundle --audio-guidance`; the demo bundle's 0.5), else 0. A
+    /// student distilled from the guided sampler (`train distill --audio-guidance`, the demo's)
+    /// gives its scale in its plain evaluations and takes no other.
     #[arg(long)]
     pub audio_guidance: Option<f64>,
     /// The paper's "- VQVAE" ablation: output the face and body generators' results directly.

@@ -22,12 +22,14 @@ pub struct Args {
     /// Random seed: the same seed writes identical files.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// When arm strokes and head nods happen relative to their stressed syllable: `reactive`
-    /// (pulses after the vowel starts; the default corpus) or `synchronous` (stroke, then a hold
-    /// centred on the stressed vowel: the ground truth's motion beats land on audio onsets; this
-    /// corpus also speaks more slowly with more stressed syllables, so that beat consistency can
-    /// read the sync: `SynthRules::synchronous_corpus` in crates/data).
-    #[arg(long, value_enum, default_value_t = Timing::Reactive)]
+    /// When arm strokes and head nods happen relative to their stressed syllable: `synchronous`
+    /// (the default: stroke, then a hold centred on the stressed vowel, so that the ground truth's
+    /// motion beats land on audio onsets; this corpus also speaks more slowly with more stressed
+    /// syllables, so that beat consistency can read the sync: `SynthRules::synchronous_corpus` in
+    /// crates/data; the demo bundle is trained on it) or `reactive` (pulses after the vowel
+    /// starts: `SynthRules::default()`, the default before session 18, on which the ground truth's
+    /// beat consistency is no higher than an out-of-sync take's).
+    #[arg(long, value_enum, default_value_t = Timing::Synchronous)]
     pub gesture_timing: Timing,
     /// Whose voice each take is spoken in: `speaker` (one voice per speaker and seed; another
     /// seed gives the same speakers new voices) or `take` (a new voice for every take: training

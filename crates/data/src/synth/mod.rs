@@ -51,7 +51,8 @@
 //!   rotations ([`GestureAxes`]) times speaker amplitude (0.6-1.4) × emotion gesture scale
 //!   (capped at 1.6); dominant hand per speaker (right 50 %, left 30 %, both 20 %; off hand
 //!   0.3). The profile `g` depends on [`GestureTiming`]:
-//!   - `Reactive` (default): the causal pulse `g(τ) = h(τ)` with tp `0.25 s / tempo`,
+//!   - `Reactive` (`SynthRules::default()`'s; `unigesture synth` writes the synchronous
+//!     corpus unless `--gesture-timing reactive`): the causal pulse `g(τ) = h(τ)` with tp `0.25 s / tempo`,
 //!     `h(τ) = (τ/tp)²·e^(2(1−τ/tp))` ([`motion::pulse`]): the hand peaks 0.25 s after the
 //!     vowel starts, between syllable onsets. Its beat consistency is below chance: the
 //!     ground truth's speed minima fall at rests before strokes and in pauses (e2e corpus,
@@ -65,8 +66,7 @@
 //!     vowel start, median +14 ms) and the arm starts moving `0.3 s / tempo` before the
 //!     vowel. A shorter hold does not survive the speed smoothing of the filtered BC (σ 5
 //!     frames at 30 fps; hold 0.2 s: GT 0.233 vs 0.215). Same corpus: GT 0.306 vs 0.257,
-//!     BC highest within ±0.05 s of zero shift. The corpus that `synth --gesture-timing
-//!     synchronous` writes ([`SynthRules::synchronous_corpus`]) also holds 0.4 s, stresses 45 %
+//!     BC highest within ±0.05 s of zero shift. The corpus that `synth` writes by default ([`SynthRules::synchronous_corpus`]) also holds 0.4 s, stresses 45 %
 //!     of the syllables and speaks slower, so that BC, an average over audio onsets, reads the
 //!     sync (GT 0.371 vs 0.244 out of sync; its doc has the table);
 //! - head nods (Head, Neck pitch) on stressed syllables: the same timing, reactive tp
@@ -250,8 +250,8 @@ impl Default for SynthRules {
 }
 
 impl SynthRules {
-    /// The corpus whose sync the beat consistency can read (`unigesture synth --gesture-timing
-    /// synchronous`): [`GestureTiming::Synchronous`], a post-stroke hold of 0.4 s, 45 % of the
+    /// The corpus whose sync the beat consistency can read (what `unigesture synth` writes by
+    /// default; `SynthRules::default()` is the reactive base the library's tests build on): [`GestureTiming::Synchronous`], a post-stroke hold of 0.4 s, 45 % of the
     /// syllables stressed, and slower speech (vowels 0.135-0.27 s, pauses 0.5-1.2 s).
     ///
     /// BC averages over audio onsets, and librosa's detector fires ~1.5 times per syllable

@@ -131,6 +131,16 @@ impl DistillTrainConfig {
     /// better the student beats it on FGD and stays as jittery. Earlier (the teacher of session 10,
     /// its own test split, 8 takes): at 6 seeds
     /// `first_step_weight` 1 and `student_dropout` 0 did worse.
+    ///
+    /// With `teacher_audio_guidance` 0.5 (`train distill --audio-guidance 0.5`; 4000 steps, 18 min
+    /// beside other jobs: the teacher's steps run on two forms) against the session-18 demo body
+    /// (the synchronous corpus, `mel+ahead=0.6`, 20000 steps, `audio_mask_prob` 0.15), the same
+    /// protocol on that corpus's test split (mean pose FGD 101.0, BC out of sync 0.281): the
+    /// student's own output FGD 1.29 against its teacher's DDIM-10 at λ = 0.5 5.03, velocity CCA
+    /// 0.580 / 0.556, BC 0.323 / 0.316; fused with a VQ-VAE trained on the student's rollouts FGD
+    /// 1.79, CCA 0.602, BC 0.333 (assets/demo/README.md). A student of a *plain* teacher trained with
+    /// the audio dropped (session 17, a 10000-step body) did not take guidance at sampling (BC
+    /// 0.25-0.26 at λ 0-1): the guidance has to be in the target.
     pub fn tiny() -> Self {
         Self {
             teacher_steps: 50,
