@@ -18,7 +18,7 @@ use burn::tensor::TensorData;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use unigesture_models::body::{BodyCond, BodyModelError, BodyNetwork, Memory};
-use unigesture_models::diffusion::{gaussian, sample, GaussianDiffusion, Guidable, Guided, Sampler, Scheduler};
+use unigesture_models::diffusion::{gaussian, sample, GaussianDiffusion, Guided, Sampler, Scheduler};
 
 /// Options of [`sample_long`].
 #[derive(Clone, Debug)]
@@ -160,12 +160,7 @@ impl<'a, N: BodyNetwork + ?Sized> ChunkSampler<'a, N> {
         // under guidance: each form's memory under its own mask).
         let tail = chunk.clone().slice_dim(1, n - ns..n);
         let plain = cond.with_memory(None);
-        self.memory = if self.guided.stacks() {
-            let forms = self.guided.form_list();
-            self.model.memory(Tensor::cat(vec![chunk.clone(); forms.len()], 0), &plain.stacked(&forms))
-        } else {
-            self.model.memory(chunk.clone(), &plain)
-        };
+        self.memory = self.guided.memory(chunk.clone(), &plain);
         self.seed = tail;
 
         // Blend the overlap with the previous chunk's tail.

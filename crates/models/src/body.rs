@@ -465,6 +465,22 @@ pub trait BodyNetwork: crate::diffusion::Denoise<Cond = BodyCond> {
     fn memory(&self, x0: Tensor<3>, cond: &BodyCond) -> Option<Memory>;
 }
 
+impl<M: BodyNetwork + ?Sized> crate::diffusion::Guided<'_, M> {
+    /// The Transformer-XL memory of `x0` under `cond` for every form this guidance evaluates
+    /// (stacked in [`crate::diffusion::Guided::form_list`]'s order, each form's memory under its
+    /// own mask), or the plain memory when it evaluates `c1` alone: what the next segment's guided
+    /// call needs (chunked sampling, the distillation teacher).
+    pub fn memory(&self, x0: Tensor<3>, cond: &BodyCond) -> Option<Memory> {
+        use crate::diffusion::Guidable;
+        if self.stacks() {
+            let forms = self.form_list();
+            self.model.memory(Tensor::cat(vec![x0; forms.len()], 0), &cond.stacked(&forms))
+        } else {
+            self.model.memory(x0, cond)
+        }
+    }
+}
+
 impl crate::diffusion::Denoise for BodyDenoiser {
     type Cond = BodyCond;
     type Prepared = BodyCond;

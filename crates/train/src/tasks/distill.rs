@@ -39,7 +39,7 @@ use serde::{Deserialize, Serialize};
 use unigesture_data::Split;
 use unigesture_models::body::{BodyCond, BodyDenoiser, BodyNetwork, CondMask, Memory};
 use unigesture_models::cpu::CpuDenoiser;
-use unigesture_models::diffusion::{gaussian, sample, Ddim, GaussianDiffusion, Guidable, Guided, Scheduler, Spacing};
+use unigesture_models::diffusion::{gaussian, sample, Ddim, GaussianDiffusion, Guided, Scheduler, Spacing};
 use unigesture_models::vqvae::frame_diff;
 
 use super::body::{huber_loss, memory_pass, BodyBatch, BodyPairBatch, BodyTask, BodyTrainConfig};
@@ -228,13 +228,7 @@ pub fn teacher_sample<N: BodyNetwork + ?Sized>(
     let (seed, style, audio) = (plain(batch.seed.clone()), plain(batch.style.clone()), plain(batch.audio.clone()));
     let memory = batch.prev.as_ref().and_then(|p| {
         let c = BodyCond::new(plain(p.seed.clone()), style.clone(), plain(p.audio.clone())).with_mask(mask.clone());
-        let motion = plain(p.motion.clone());
-        if guided.stacks() {
-            let forms = guided.form_list();
-            teacher.memory(Tensor::cat(vec![motion; forms.len()], 0), &c.stacked(&forms))
-        } else {
-            teacher.memory(motion, &c)
-        }
+        guided.memory(plain(p.motion.clone()), &c)
     });
     let cond = BodyCond::new(seed, style, audio).with_mask(mask.clone()).with_memory(memory);
     sample(&guided, &Ddim::new(diffusion, steps, 0.0), &cond, x_t, None)
