@@ -800,8 +800,25 @@ fn live_sends_every_frame_to_each_sink_and_writes_what_it_made() {
     ]);
     ok(&r);
     let (vmc, ll) = (vmc.join().unwrap(), ll.join().unwrap());
-    // 3 s at 30 fps: one VMC bundle per face frame and per body frame, one Live Link packet per face frame.
-    assert_eq!((vmc.len(), ll.len()), (180, 90), "{}", r.stdout);
+    // 3 s at 30 fps: one VMC bundle per face frame and per body frame, one Live Link packet per
+    // face frame, every one sent (the sinks' own report: a send() that fails is counted)...
+    let reports = [
+        format!("vmc 127.0.0.1:{vmc_port}: 180 frames, 180 sent, 0 dropped, 0 send errors"),
+        format!("livelink 127.0.0.1:{ll_port}: 180 frames, 90 sent, 0 dropped, 0 send errors"),
+    ];
+    for line in reports {
+        assert!(r.stdout.contains(&line), "no {line:?} in:\n{}", r.stdout);
+    }
+    // ... and received: UDP on loopback drops a datagram now and then when the receiving thread
+    // is descheduled during a burst (the body's last second comes out at once when the input
+    // ends; seen once in CI beside a build: 179 of 180), so the receivers allow 2 % of them lost.
+    assert!(
+        vmc.len() <= 180 && vmc.len() >= 176 && ll.len() <= 90 && ll.len() >= 88,
+        "received {} / {}: {}",
+        vmc.len(),
+        ll.len(),
+        r.stdout
+    );
     assert!(vmc.iter().all(|p| p.starts_with(b"#bundle\0")), "VMC datagrams are OSC bundles");
     assert!(vmc.iter().any(|p| p.windows(19).any(|w| w == b"/VMC/Ext/Blend/Val\0")));
     assert!(vmc.iter().any(|p| p.windows(18).any(|w| w == b"/VMC/Ext/Bone/Pos\0")));

@@ -1,0 +1,104 @@
+//! The committed demo bundle (assets/demo/bundle, what `demo` and `generate` run without
+//! `--model`) keeps the quality its README states, on voices it never heard: the test split of
+//! the synchronous corpus of another seed (`unigesture synth --speakers 4 --takes 12 --seconds
+//! 30 --seed 1`, the default timing; the bundle was trained on seed 0), scored by `unigesture
+//! eval`'s library path with the bundle's default sampler (its 2-step student, at the audio
+//! guidance it carries), 2 noise seeds, the "- VQVAE" ablation and the audio-swapped run. A
+//! retrained demo that loses what it learnt fails here; so does a change of generation that
+//! breaks it. Margins from measurement (values in the comments), looser than the measured
+//! figures by a part of their spread, not by orders of magnitude.
+
+use unigesture_data::synth::{write_corpus, SynthConfig, SynthRules};
+use unigesture_eval::eval::bundle::swapped_label;
+use unigesture_eval::eval::report::paired_difference;
+use unigesture_eval::eval::run::{run, EvalConfig};
+use unigesture_eval::eval::SystemResult;
+use unigesture_generate::{embedded, Sampler};
+
+fn row<'a>(systems: &'a [SystemResult], label: &str) -> &'a SystemResult {
+    systems
+        .iter()
+        .find(|s| s.label == label)
+        .unwrap_or_else(|| panic!("no row {label:?}; rows: {:?}", systems.iter().map(|s| s.label.as_str()).collect::<Vec<_>>()))
+}
+
+fn v(x: Option<f64>, what: &str) -> f64 {
+    x.unwrap_or_else(|| panic!("{what} was not computed"))
+}
+
+#[test]
+fn the_demo_bundle_follows_new_voices_as_its_readme_says() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (bundle, data) = (tmp.path().join("bundle"), tmp.path().join("beat"));
+    embedded::write_bundle_to(&bundle).unwrap();
+    let cfg = SynthConfig { speakers: 4, takes: 12, seconds: 30.0, seed: 1 };
+    write_corpus(&data, &cfg, &SynthRules::synchronous_corpus()).unwrap();
+    let mut ec = EvalConfig::new(vec![bundle], data, tmp.path().join("report"));
+    ec.samplers = vec![Sampler::Distilled];
+    ec.seeds = 2;
+    ec.ablate_vqvae = true;
+    ec.audio_swapped = true;
+    let (report, _) = run(&ec, &mut |_| {}).unwrap();
+    eprintln!("{}", unigesture_eval::system::format_table(&report.systems.iter().map(|s| s.summary.clone()).collect::<Vec<_>>()));
+    assert_eq!(report.takes.len(), 16, "4 test takes per speaker");
+
+    // Measured 2026-12-24 (session 18's bundle; eval on 2 cores, 16 takes × 2 seeds):
+    //
+    //   row                                  FGD     PCA8v   BC      face L2  LVD
+    //   UnifiedGesture-F (fused, student)    1.785   0.602   0.333   0.394    0.090
+    //   - VQVAE (the student's own)          1.287   0.580   0.323   0.392    0.104
+    //   fused, audio of another take         1.785   0.062   0.263   0.707    0.414
+    //   mean pose / mean face              101.0     –       0.000   0.593    0.325
+    //   other take (out of sync)             0.0     0.125   0.281   0.887    0.437
+    //
+    // Paired per take, fused: BC − out of sync +0.057 ± 0.024, BC − audio swapped +0.071 ±
+    // 0.019; velocity CCA − audio swapped +0.461 ± 0.024.
+    let fused = row(&report.systems, "UnifiedGesture-F");
+    let own = row(&report.systems, "- VQVAE");
+    let swapped = row(&report.systems, &swapped_label("UnifiedGesture-F"));
+    let oos = row(&report.systems, "other take (out of sync)");
+    let mean = row(&report.systems, "mean pose");
+    let (f, o, m) = (&fused.summary, &own.summary, &mean.summary);
+    let mean_fgd = v(m.fgd, "mean pose FGD");
+
+    let mut checks: Vec<(bool, String)> = Vec::new();
+    let mut check = |ok: bool, msg: String| checks.push((ok, msg));
+    for (what, s, measured) in [("fused", f, "0.018×"), ("own", o, "0.013×")] {
+        let fgd = v(s.fgd, "FGD");
+        check(
+            fgd <= 0.04 * mean_fgd,
+            format!("{what} FGD {fgd:.2} not ≤ 0.04× the mean pose's {mean_fgd:.1} (measured {measured}; target 0.08×)"),
+        );
+    }
+    let vcca = v(f.cca_pca_vel_global, "fused velocity CCA");
+    check(vcca >= 0.57, format!("fused velocity CCA {vcca:.3} below 0.57 (measured 0.602; target 0.6)"));
+    let (bc, bc_oos) = (v(f.bc, "fused BC"), v(oos.summary.bc, "out-of-sync BC"));
+    check(bc > bc_oos + 0.03, format!("fused BC {bc:.3} not above out of sync {bc_oos:.3} + 0.03 (measured 0.333 vs 0.281)"));
+    let paired = paired_difference(fused, oos, "bc").expect("paired BC");
+    check(
+        paired.0 > paired.1,
+        format!("fused BC − out of sync {:+.3} ± {:.3} not beyond one error (measured +0.057 ± 0.024)", paired.0, paired.1),
+    );
+    let paired_sw = paired_difference(fused, swapped, "bc").expect("paired BC, swapped");
+    check(
+        paired_sw.0 > 2.0 * paired_sw.1,
+        format!("fused BC − audio swapped {:+.3} ± {:.3} not beyond two errors (measured +0.071 ± 0.019)", paired_sw.0, paired_sw.1),
+    );
+    let vcca_sw = v(swapped.summary.cca_pca_vel_global, "swapped velocity CCA");
+    check(
+        vcca > vcca_sw + 0.4,
+        format!("fused velocity CCA {vcca:.3} not above the audio-swapped {vcca_sw:.3} + 0.4 (measured 0.602 vs 0.062)"),
+    );
+    let (l2, l2_mean) = (v(f.face_l2, "fused face L2"), v(m.face_l2, "mean face L2"));
+    check(l2 <= 0.7 * l2_mean, format!("fused face L2 {l2:.3} not ≤ 0.7× the mean face's {l2_mean:.3} (measured 0.664×)"));
+    let (lvd, lvd_mean) = (v(f.lvd, "fused LVD"), v(m.lvd, "mean face LVD"));
+    check(lvd < 0.5 * lvd_mean, format!("fused LVD {lvd:.3} not below half the mean face's {lvd_mean:.3} (measured 0.28×)"));
+    let failed: Vec<&String> = checks.iter().filter(|(ok, _)| !ok).map(|(_, m)| m).collect();
+    assert!(
+        failed.is_empty(),
+        "{} of {} checks failed:\n{}",
+        failed.len(),
+        checks.len(),
+        failed.iter().map(|m| format!("  {m}")).collect::<Vec<_>>().join("\n")
+    );
+}
