@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Train the demo model bundle: tiny presets on a synthetic BEAT-format corpus.
-# About 45 minutes on 2 cores with a release binary (assets/demo/README.md has the parts), most of
-# it the body's 20000 steps, the rollouts and the student's 4000 distillation steps.
+# About 32 minutes on 2 cores with a release binary (assets/demo/README.md has the parts), most of
+# it the body's 20000 steps and the student's 4000 distillation steps.
 #
 #   scripts/train_demo.sh [OUT]        # default OUT = target/demo
 #   SMOKE=1 scripts/train_demo.sh      # a few steps each, to check the pipeline (seconds)
