@@ -36,8 +36,8 @@
 //! records `K` (`student_steps`), where they lie (`student_spacing`), `N`, the teacher run and
 //! the audio guidance its target was sampled at (`audio_guidance`; a student with one must sit in
 //! a bundle whose default `audio_guidance` is the same, so that the default sampler guides it
-//! neither twice nor not at all), `body_stats.json` / `audio_stats.json` the statistics it was trained with. A bundle with a
-//! student samples with it by default (`Generator::default_sampler` in unigesture-generate).
+//! neither twice nor not at all), `body_stats.json` / `audio_stats.json` the statistics it was
+//! trained with. A bundle with a student samples with it by default (`Generator::default_sampler` in unigesture-generate).
 //! [`Bundle::load`] loads it into [`Bundle::body_distilled`]
 //! when the folder exists and refuses a student whose config or statistics differ from the
 //! body's; without the folder a bundle loads exactly as before.

@@ -82,7 +82,6 @@ pub enum Progress<'a> {
     Generated { system: &'a str, done: usize, total: usize },
 }
 
-/// Run the evaluation (module docs); returns the report and the files written into `cfg.out`.
 /// The (sampler, audio guidance) pairs of a bundle's rows: every sampler at every scale of
 /// `scales`, except the distilled student when it carries audio guidance (`carried` ≠ 0): it
 /// samples at that scale alone, so its rows are at it.
@@ -96,6 +95,7 @@ fn sampler_scales(samplers: &[Sampler], scales: &[f64], carried: f64) -> Vec<(Sa
         .collect()
 }
 
+/// Run the evaluation (module docs); returns the report and the files written into `cfg.out`.
 pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Report, Vec<PathBuf>), EvalError> {
     if cfg.models.is_empty() {
         return Err(EvalError::Invalid("no model bundle given (--model DIR)".into()));
