@@ -323,21 +323,13 @@ impl Bundle {
                 ));
             }
         }
-        // A default audio guidance needs networks that learnt the audio-free prediction.
-        if meta.audio_guidance.is_some_and(|l| l != 0.0) {
-            let student = body_distilled.as_ref().map(|d| (ddir.as_path(), d.model.config()));
-            for (part, cfg) in std::iter::once((bdir.as_path(), &body_config)).chain(student) {
-                if cfg.audio_drop() == 0.0 {
-                    return Err(BundleError::part(
-                        &mp,
-                        format!(
-                            "audio_guidance {} but `{}` was trained without dropping the audio (audio_mask_prob 0)",
-                            meta.audio_guidance.unwrap_or(0.0),
-                            part.display()
-                        ),
-                    ));
-                }
-            }
+        // A default audio guidance needs a body that learnt the audio-free prediction (a student's
+        // config is the body's: load_distilled refuses any other).
+        if let Some(l) = meta.audio_guidance.filter(|&l| l != 0.0 && body_config.audio_drop() == 0.0) {
+            return Err(BundleError::part(
+                &mp,
+                format!("audio_guidance {l} but `{}` was trained without dropping the audio (audio_mask_prob 0)", bdir.display()),
+            ));
         }
 
         let vdir = dir.join("vqvae");
