@@ -263,6 +263,13 @@ impl TakeId {
         }
     }
 
+    /// The emotion class a style code gives this take (the networks' `n_emotions`): its
+    /// [`Self::emotion`]'s index, neutral for conversations (which BEAT does not label) and for
+    /// speech ids past the emotion blocks.
+    pub fn emotion_class(&self) -> usize {
+        self.emotion().unwrap_or(Emotion::Neutral).index()
+    }
+
     /// BEAT's own split of this take (module doc).
     pub fn beat_split(&self) -> Split {
         if self.kind() == TakeType::Conversation {

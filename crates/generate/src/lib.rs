@@ -68,7 +68,7 @@ pub use unigesture_models::bundle::Bundle;
 use unigesture_models::cpu::CpuDenoiser;
 use unigesture_models::diffusion::GaussianDiffusion;
 pub use unigesture_models::diffusion::{Sampler, Spacing};
-use unigesture_models::face::style_one_hot;
+use unigesture_models::face::style_code;
 use unigesture_models::vqvae::split_motion;
 use unigesture_motion::BodyMotion;
 
@@ -123,6 +123,11 @@ fn stage(stage: &'static str, e: impl Into<Box<dyn std::error::Error + Send + Sy
 pub struct GenerateOptions {
     /// Style (speaker) index into the bundle's style table.
     pub style: usize,
+    /// Emotion class (BEAT's order, `unigesture_data::Emotion::index`; 0 = neutral) for the
+    /// networks of a bundle trained with emotion styles ([`Generator::has_emotions`]); must be 0
+    /// for any other bundle (which has no emotion to take).
+    #[serde(skip_serializing_if = "is_zero_usize")]
+    pub emotion: usize,
     /// Seed of the diffusion noise stream.
     pub seed: u64,
     /// DDPM (all T steps, the paper) or DDIM on K respaced steps.
@@ -136,6 +141,11 @@ pub struct GenerateOptions {
     pub audio_guidance: f64,
     /// `false`: the "− VQVAE" ablation (F̂, B̂ are the output; no fusion network).
     pub fusion: bool,
+    /// With `fusion`: the output face is the fusion's (`true`, the paper's M̂) or the face
+    /// generator's F̂ (`false`: the fusion gives the body only). The bundle's choice is
+    /// [`Generator::default_options`]'s (`BundleMeta::fused_face`).
+    #[serde(skip_serializing_if = "is_true")]
+    pub fused_face: bool,
     /// Face generator window and overlap, frames.
     pub face_chunk: usize,
     pub face_overlap: usize,
@@ -148,6 +158,14 @@ pub struct GenerateOptions {
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
+}
+
+fn is_zero_usize(v: &usize) -> bool {
+    *v == 0
+}
+
+fn is_true(v: &bool) -> bool {
+    *v
 }
 
 fn ser_sampler<S: serde::Serializer>(s: &Sampler, ser: S) -> std::result::Result<S::Ok, S::Error> {
@@ -177,11 +195,13 @@ impl Default for GenerateOptions {
     fn default() -> Self {
         Self {
             style: 0,
+            emotion: 0,
             seed: 0,
             sampler: Sampler::ddim(DEFAULT_DDIM_STEPS, 0.0),
             guidance: 1.0,
             audio_guidance: 0.0,
             fusion: true,
+            fused_face: true,
             face_chunk: 300,
             face_overlap: 30,
             keep_unfused: false,
@@ -361,15 +381,45 @@ impl Generator {
         )))
     }
 
-    /// `--emotion`: the bundles this project trains condition on speaker style only (the
-    /// paper's one-hot s), so an emotion can only be honoured by a bundle whose style table
-    /// is emotion-conditioned. Always an error for such bundles, never silently ignored.
+    /// Whether a network of the bundle takes an emotion in its style code (trained with
+    /// `train face|body --emotion-styles`): then [`GenerateOptions::emotion`] picks it.
+    pub fn has_emotions(&self) -> bool {
+        self.bundle.face_config.n_emotions > 0 || self.bundle.body_config.emotions() > 0
+    }
+
+    /// `--emotion`: BEAT's emotion name (`neutral`, `happiness`, `anger`, `sadness`, `contempt`,
+    /// `surprise`, `fear`, `disgust`) or its class index, for a bundle with emotion styles
+    /// ([`Self::has_emotions`]). For a bundle whose networks condition on the speaker only (the
+    /// paper's one-hot s) any emotion is an error, never silently ignored.
     pub fn resolve_emotion(&self, emotion: &str) -> Result<usize> {
-        Err(GenerateError::Option(format!(
-            "--emotion {emotion:?}: this bundle has no emotion-conditioned style table (its styles are speakers only: {}); \
-             drop --emotion, or use a bundle trained with emotion styles",
-            self.styles().join(", ")
-        )))
+        if !self.has_emotions() {
+            return Err(GenerateError::Option(format!(
+                "--emotion {emotion:?}: this bundle has no emotion-conditioned style table (its styles are speakers only: {}); \
+                 drop --emotion, or use a bundle trained with emotion styles (`train face|body --emotion-styles`)",
+                self.styles().join(", ")
+            )));
+        }
+        let key = emotion.trim().to_ascii_lowercase();
+        let all = unigesture_data::Emotion::ALL;
+        all.iter().find(|e| e.name() == key).map(|e| e.index()).or_else(|| key.parse::<usize>().ok().filter(|&i| i < all.len())).ok_or_else(
+            || {
+                GenerateError::Option(format!(
+                    "unknown emotion {emotion:?}: the emotions are {}",
+                    all.iter().map(|e| format!("{}={}", e.index(), e.name())).collect::<Vec<_>>().join(", ")
+                ))
+            },
+        )
+    }
+
+    /// The style codes of the face generator and the body denoiser for `opts` (speaker, and the
+    /// emotion for a network that takes one: `unigesture_models::face::style_code`).
+    fn style_codes(&self, opts: &GenerateOptions) -> Result<(Tensor<2>, Tensor<2>)> {
+        let (b, dev) = (&self.bundle, &self.device);
+        let (s, e) = ([opts.style], [opts.emotion]);
+        let (fc, bc) = (&b.face_config, &b.body_config);
+        let face = style_code(&s, &e, fc.n_styles, fc.n_emotions, dev).map_err(|e| stage("face generator", e))?;
+        let body = style_code(&s, &e, bc.n_styles, bc.emotions(), dev).map_err(|e| stage("body diffusion", e))?;
+        Ok((face, body))
     }
 
     /// DDIM steps to run when none are asked for: the bundle's own choice
@@ -384,12 +434,17 @@ impl Generator {
         self.bundle.meta.audio_guidance.unwrap_or(0.0)
     }
 
-    /// [`GenerateOptions::default`] with this bundle's own sampler and audio guidance
-    /// ([`Self::default_sampler`], [`Self::default_audio_guidance`]): what `generate` runs
+    /// [`GenerateOptions::default`] with this bundle's own sampler, audio guidance and face
+    /// output ([`Self::default_sampler`], [`Self::default_audio_guidance`], `fused_face`): what `generate` runs
     /// without options. (`GenerateOptions::default()` alone is DDIM-50 without audio guidance,
     /// whatever the bundle; a student that carries audio guidance refuses it.)
     pub fn default_options(&self) -> GenerateOptions {
-        GenerateOptions { sampler: self.default_sampler(), audio_guidance: self.default_audio_guidance(), ..GenerateOptions::default() }
+        GenerateOptions {
+            sampler: self.default_sampler(),
+            audio_guidance: self.default_audio_guidance(),
+            fused_face: self.bundle.meta.fused_face.unwrap_or(true),
+            ..GenerateOptions::default()
+        }
     }
 
     /// The sampler to run when the user names none: the bundle's distilled student when it has
@@ -463,6 +518,19 @@ impl Generator {
         let ns = self.styles().len();
         if opts.style >= ns {
             return Err(GenerateError::Option(format!("style {} out of range: this bundle has {ns} styles", opts.style)));
+        }
+        if opts.emotion != 0 && !self.has_emotions() {
+            return Err(GenerateError::Option(format!(
+                "emotion {} asked of a bundle without emotion styles (its networks condition on the speaker only)",
+                opts.emotion
+            )));
+        }
+        if opts.emotion >= unigesture_data::Emotion::ALL.len() {
+            return Err(GenerateError::Option(format!(
+                "emotion {} out of range: BEAT has {} emotions",
+                opts.emotion,
+                unigesture_data::Emotion::ALL.len()
+            )));
         }
         if let Sampler::Ddim { steps, eta, .. } = opts.sampler {
             let t = self.diffusion.num_steps();
@@ -582,8 +650,10 @@ impl Generator {
 
         // 2. face generator
         let t1 = Instant::now();
-        let style_f = style_one_hot(&[opts.style], b.face_config.n_styles, dev).map_err(|e| stage("face generator", e))?;
-        b.face.check_inputs([1, frames, b.face_config.audio_dim], [1, b.face_config.n_styles]).map_err(|e| stage("face generator", e))?;
+        let (style_f, style_b) = self.style_codes(opts)?;
+        b.face
+            .check_inputs([1, frames, b.face_config.audio_dim], [1, b.face_config.style_width()])
+            .map_err(|e| stage("face generator", e))?;
         let face_hat = b.face.forward_chunked(face_audio, style_f, opts.face_chunk, opts.face_overlap);
         let face_hat_host = to_vec(face_hat.clone())?;
         let mut face_stream = face_hat_host.clone();
@@ -593,7 +663,6 @@ impl Generator {
 
         // 3. body diffusion, chunked
         let t2 = Instant::now();
-        let style_b = style_one_hot(&[opts.style], b.body_config.n_styles, dev).map_err(|e| stage("body diffusion", e))?;
         let seed = Tensor::<3>::zeros([1, b.body_config.n_seed, bd], dev); // normalised mean pose
         let (net, sampler, audio_guidance) = self.body_network(opts.sampler, opts.audio_guidance)?;
         let lopts = LongSampleOptions { sampler, gamma: opts.guidance, audio_guidance, seed: opts.seed };
@@ -648,7 +717,7 @@ impl Generator {
             }
             let m = b.vqvae.fuse(face_hat, body_hat);
             let (body, face) = split_motion(m, bd);
-            (to_vec(body)?, to_vec(face)?)
+            (to_vec(body)?, if opts.fused_face { to_vec(face)? } else { face_hat_host })
         } else {
             (to_vec(body_hat)?, face_hat_host)
         };
@@ -747,6 +816,7 @@ pub fn random_bundle_on(
         diffusion_steps,
         ddim_steps: None,
         audio_guidance: None,
+        fused_face: None,
         face_encoder: None,
     };
     Ok(Bundle {

@@ -46,7 +46,6 @@ use unigesture_face::FaceAnim;
 use unigesture_features::{AudioFeatures, FeatureStream};
 use unigesture_models::body::{BodyDenoiser, BodyModelError};
 use unigesture_models::cpu::CpuDenoiser;
-use unigesture_models::face::style_one_hot;
 use unigesture_models::vqvae::split_motion;
 use unigesture_motion::BodyMotion;
 
@@ -211,8 +210,7 @@ impl Generator {
             Some(f) => Some(stream(f.as_ref())?),
         };
         let dev = &self.device;
-        let style_f = style_one_hot(&[opts.generate.style], b.face_config.n_styles, dev).map_err(|e| stage("face generator", e))?;
-        let style_b = style_one_hot(&[opts.generate.style], b.body_config.n_styles, dev).map_err(|e| stage("body diffusion", e))?;
+        let (style_f, style_b) = self.style_codes(&opts.generate)?;
         let seed = Tensor::<3>::zeros([1, n_seed, b.body_config.pose_dim], dev); // normalised mean pose
         let o = &opts.generate;
         let (net, sampler, audio_guidance) = self.body_network(o.sampler, o.audio_guidance)?;

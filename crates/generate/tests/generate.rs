@@ -154,6 +154,13 @@ fn keep_unfused_gives_the_run_without_fusion_and_fuse_motion_is_its_fusion() {
     assert_eq!(body, without.body, "B̂ of the fused run = the run without fusion (same seed)");
     assert_eq!(face.weights, without.face.weights);
     assert_ne!(kept.face.weights, face.weights, "the fusion changes the face");
+    // the face generator's face with the fused body (`fused_face` false)
+    o.fusion = true;
+    o.fused_face = false;
+    let own_face = g.generate(&wav, &o).unwrap();
+    assert_eq!(own_face.body_features, plain.body_features, "the fusion's body");
+    assert_eq!(own_face.face.weights, without.face.weights, "the face generator's face");
+    o.fused_face = true;
 
     // the fusion alone on given motion: same frames and channels, deterministic, not the
     // identity, and the face read by name (the channels in another order give the same result)
@@ -174,6 +181,49 @@ fn keep_unfused_gives_the_run_without_fusion_and_fuse_motion_is_its_fusion() {
     assert!(e.contains("fusion input") && e.contains("frames"), "{e}");
 }
 
+/// A bundle of random networks (tiny configs, mel features, 2 styles) whose face takes
+/// `face_emotions` emotion classes in its style code.
+fn random_generator(face_emotions: usize) -> Generator {
+    use unigesture_models::{body::BodyDenoiserConfig, face::FaceGeneratorConfig, vqvae::VqVaeConfig};
+    let face = FaceGeneratorConfig { n_emotions: face_emotions, ..FaceGeneratorConfig::tiny() };
+    let body = BodyDenoiserConfig::tiny().with_pose_dim(453);
+    let vq = VqVaeConfig::tiny();
+    Generator::new(unigesture_generate::random_bundle("mel", face, body, vq, 2, 50).unwrap()).unwrap()
+}
+
+#[test]
+fn emotions_by_name_and_index_only_for_a_bundle_with_emotion_styles() {
+    let wav = speech(1.0, 4);
+    let opts = |emotion: usize| GenerateOptions { emotion, fusion: false, ..fast(0) };
+    // speaker-only networks (the paper's style code): any emotion is refused, never ignored
+    let plain = random_generator(0);
+    assert!(!plain.has_emotions());
+    let e = plain.resolve_emotion("happiness").unwrap_err().to_string();
+    assert!(e.contains("no emotion-conditioned style table") && e.contains("--emotion-styles"), "{e}");
+    let e = plain.generate(&wav, &opts(1)).unwrap_err().to_string();
+    assert!(e.contains("without emotion styles"), "{e}");
+    assert!(plain.generate(&wav, &opts(0)).is_ok());
+
+    // a face with BEAT's 8 emotions after the speaker one-hot
+    let g = random_generator(8);
+    assert!(g.has_emotions());
+    for (i, name) in ["neutral", "happiness", "anger", "sadness", "contempt", "surprise", "fear", "disgust"].iter().enumerate() {
+        assert_eq!(g.resolve_emotion(name).unwrap(), i);
+        assert_eq!(g.resolve_emotion(&name.to_uppercase()).unwrap(), i);
+        assert_eq!(g.resolve_emotion(&i.to_string()).unwrap(), i);
+    }
+    let e = g.resolve_emotion("joy").unwrap_err().to_string();
+    assert!(e.contains("unknown emotion") && e.contains("1=happiness") && e.contains("7=disgust"), "{e}");
+    assert!(g.resolve_emotion("8").is_err());
+    let e = g.generate(&wav, &opts(8)).unwrap_err().to_string();
+    assert!(e.contains("emotion 8 out of range"), "{e}");
+    // the emotion reaches the face, which takes it, and not the body, which does not
+    let (neutral, happy) = (g.generate(&wav, &opts(0)).unwrap(), g.generate(&wav, &opts(1)).unwrap());
+    assert_ne!(neutral.face.weights, happy.face.weights, "the emotion changes the face");
+    assert_eq!(neutral.body_features, happy.body_features, "the body takes no emotion: the same noise gives the same body");
+    assert_eq!(g.generate(&wav, &opts(1)).unwrap().face.weights, happy.face.weights, "deterministic");
+}
+
 #[test]
 fn styles_by_index_id_name_and_errors() {
     let g = generator();
@@ -189,8 +239,6 @@ fn styles_by_index_id_name_and_errors() {
     let e = g.resolve_style("nobody").unwrap_err().to_string();
     assert!(e.contains("unknown style") && e.contains(&styles[0]), "{e}");
     assert!(g.resolve_style("99").is_err());
-    let e = g.resolve_emotion("happiness").unwrap_err().to_string();
-    assert!(e.contains("no emotion-conditioned style table"), "{e}");
     // styles change the output; an out-of-range index is an error
     let wav = speech(1.5, 4);
     let a = g.generate(&wav, &GenerateOptions { style: 0, ..fast(0) }).unwrap();

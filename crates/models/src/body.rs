@@ -4,7 +4,7 @@
 //! # Network (B batch, T frames, D pose dim, widths of the paper preset)
 //! ```text
 //! t ─► sinusoidal(256) ─► Linear 256 ─► SiLU ─► Linear 256 ───────────────┐ T_emb
-//! s [B,S] ─► Linear 64 (× keep_style) ─┐                                   │
+//! s [B,S] ─► Linear 64 (× keep_style) ─┐  (S = speakers [+ emotions])        │
 //! d [B,n_seed·D] (× keep_seed) ─► Linear 192 ─┴─ concat ─► + T_emb = Z [B,256]
 //! x_t [B,T,D] ─► Linear 256 = G ; a [B,T,A] ─► Linear 64 = A
 //! concat(Z repeated, G, A) [B,T,576] ─► Linear 256 ─► cross-local attention (8×32, window 6)
@@ -101,6 +101,11 @@ pub struct BodyDenoiserConfig {
     /// Number of styles (speakers) of the one-hot.
     #[config(default = 30)]
     pub n_styles: usize,
+    /// Emotion classes whose one-hot follows the speaker's in the style code
+    /// (`face::style_code`): `None` or 0 (the paper: speaker only) or BEAT's 8. An `Option` so
+    /// that configs written before it read as `None` (burn's `Config` gives a missing field no
+    /// default); read it with [`Self::emotions`].
+    pub n_emotions: Option<usize>,
     /// Seed frames `N_seed`.
     #[config(default = 24)]
     pub n_seed: usize,
@@ -150,6 +155,16 @@ pub struct BodyDenoiserConfig {
 }
 
 impl BodyDenoiserConfig {
+    /// Emotion classes of the style code (`n_emotions`, `None` = 0).
+    pub fn emotions(&self) -> usize {
+        self.n_emotions.unwrap_or(0)
+    }
+
+    /// Width of the style code: `n_styles + n_emotions`.
+    pub fn style_width(&self) -> usize {
+        self.n_styles + self.emotions()
+    }
+
     /// The paper's setting (SPEC §6).
     pub fn paper() -> Self {
         Self::new()
@@ -225,7 +240,7 @@ impl BodyDenoiserConfig {
         let model = BodyDenoiser {
             time_mlp1: LinearConfig::new(c, c).init(device),
             time_mlp2: LinearConfig::new(c, c).init(device),
-            style: LinearConfig::new(self.n_styles, self.style_dim).init(device),
+            style: LinearConfig::new(self.style_width(), self.style_dim).init(device),
             seed: LinearConfig::new(self.n_seed * self.pose_dim, c - self.style_dim).init(device),
             pose: LinearConfig::new(self.pose_dim, c).init(device),
             audio: LinearConfig::new(self.audio_dim, self.audio_latent_dim).init(device),
@@ -347,7 +362,7 @@ impl Memory {
 pub struct BodyCond {
     /// Seed pose `d`: `[B, n_seed, D]`.
     pub seed: Tensor<3>,
-    /// Style one-hot `s`: `[B, n_styles]`.
+    /// Style code `s` (`face::style_code`): `[B, n_styles + n_emotions]`.
     pub style: Tensor<2>,
     /// Audio features `a`: `[B, T, audio_dim]`, aligned with the frames.
     pub audio: Tensor<3>,
@@ -562,8 +577,8 @@ impl BodyDenoiser {
         if cond.seed.dims() != [b, c.n_seed, c.pose_dim] {
             return err(format!("seed has shape {:?}, expected {:?}", cond.seed.dims(), [b, c.n_seed, c.pose_dim]));
         }
-        if cond.style.dims() != [b, c.n_styles] {
-            return err(format!("style has shape {:?}, expected {:?}", cond.style.dims(), [b, c.n_styles]));
+        if cond.style.dims() != [b, c.style_width()] {
+            return err(format!("style has shape {:?}, expected {:?}", cond.style.dims(), [b, c.style_width()]));
         }
         if cond.audio.dims() != [b, frames, c.audio_dim] {
             return err(format!("audio has shape {:?}, expected {:?}", cond.audio.dims(), [b, frames, c.audio_dim]));
@@ -997,5 +1012,13 @@ pub(crate) mod tests {
         assert_eq!((p.n_seed, p.chunk_len, p.pose_dim, p.style_dim, p.audio_latent_dim), (24, 144, 453, 64, 64));
         let json = serde_json::to_string(&p).unwrap();
         assert_eq!(serde_json::from_str::<BodyDenoiserConfig>(&json).unwrap(), p);
+        // A config written before the emotion styles (no `n_emotions`) reads as speaker only.
+        let mut old = serde_json::to_value(&p).unwrap();
+        old.as_object_mut().unwrap().remove("n_emotions");
+        let old: BodyDenoiserConfig = serde_json::from_value(old).unwrap();
+        assert_eq!((old.emotions(), old.style_width()), (0, 30));
+        let e = p.with_n_emotions(Some(8));
+        assert_eq!((e.emotions(), e.style_width()), (8, 38));
+        assert_eq!(e.init(&Device::flex()).style.weight.dims(), [38, e.style_dim], "the style layer takes the wider code");
     }
 }

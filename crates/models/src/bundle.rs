@@ -177,6 +177,12 @@ pub struct BundleMeta {
     /// bundle; needs a body trained with `audio_mask_prob > 0`); `None`: 0 (off).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub audio_guidance: Option<f64>,
+    /// Whether the output face is the VQ-VAE's (`None` or `true`: the paper's M̂) or the face
+    /// generator's F̂ (`false`: the fusion reads F̂ and B̂ and gives the body; `train bundle
+    /// --face-from-generator`, chosen by measuring this bundle: a fusion whose face
+    /// reconstruction is coarser than the face generator's own output only loses face detail).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fused_face: Option<bool>,
     /// The face part's fine-tuned encoder (in `face/encoder/`), if it was trained with one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub face_encoder: Option<FaceEncoderInfo>,

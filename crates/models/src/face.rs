@@ -3,6 +3,7 @@
 //! ```text
 //! F_a [B,T,A] ─┐
 //! E_s [B,S] ───┴─ concat at every frame (eq. 1) F'_a [B,T,A+S]
+//!   (S = speakers, or speakers + BEAT's 8 emotions: [`style_code`])
 //!   → linear A+S → H·d_h (8 × 64 = 512)                                  "projection"
 //!   → x = LayerNorm(x + Dropout(MHA(x, x, x)))  (H heads × d_h, post-norm residual)
 //!   → TCN: per layer l (dilation δ_l ∈ {1,2,4,8}):
@@ -32,6 +33,8 @@
 //!   (long takes in overlapping windows, linear cross-fade)
 //! - `FaceGenerator::check_inputs(&self, features_dims, style_dims) -> Result<(), ModelError>`
 //! - `style_one_hot(ids, n_styles, &device) -> Result<Tensor<2>, ModelError>`
+//! - `style_code(speakers, emotions, n_styles, n_emotions, &device) -> Result<Tensor<2>, ModelError>`
+//!   (the speaker one-hot followed by the emotion one-hot, for networks with `n_emotions > 0`)
 //! - `mse_loss(pred, target) -> Tensor<1>`
 //! - `FaceGenerator::save(&self, dir)`, `FaceGenerator::load(dir, &device) -> (FaceGenerator, config)`
 
@@ -63,6 +66,10 @@ pub struct FaceGeneratorConfig {
     pub audio_dim: usize,
     /// Number of style (speaker) classes of the one-hot code.
     pub n_styles: usize,
+    /// Emotion classes whose one-hot follows the speaker's in the style code ([`style_code`]):
+    /// 0 (the paper: speaker only) or BEAT's 8 ([`N_EMOTIONS`]).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub n_emotions: usize,
     /// Attention heads (paper 8).
     pub n_heads: usize,
     /// Width of each head (paper 64); the model width is `n_heads · head_dim`.
@@ -85,6 +92,7 @@ impl FaceGeneratorConfig {
         Self {
             audio_dim: 768,
             n_styles: 30,
+            n_emotions: 0,
             n_heads: 8,
             head_dim: 64,
             tcn_channels: 64,
@@ -100,6 +108,7 @@ impl FaceGeneratorConfig {
         Self {
             audio_dim: 16,
             n_styles: 4,
+            n_emotions: 0,
             n_heads: 2,
             head_dim: 8,
             tcn_channels: 16,
@@ -113,6 +122,11 @@ impl FaceGeneratorConfig {
     /// Model width `n_heads · head_dim`.
     pub fn d_model(&self) -> usize {
         self.n_heads * self.head_dim
+    }
+
+    /// Width of the style code: `n_styles + n_emotions`.
+    pub fn style_width(&self) -> usize {
+        self.n_styles + self.n_emotions
     }
 
     pub fn validate(&self) -> Result<(), ModelError> {
@@ -145,14 +159,14 @@ impl FaceGeneratorConfig {
             c_in = self.tcn_channels;
         }
         FaceGenerator {
-            input: LinearConfig::new(self.audio_dim + self.n_styles, d).init(device),
+            input: LinearConfig::new(self.audio_dim + self.style_width(), d).init(device),
             attention: MultiHeadAttentionConfig::new(d, self.n_heads).with_dropout(self.dropout).init(device),
             attention_norm: LayerNormConfig::new(d).init(device),
             attention_dropout: DropoutConfig::new(self.dropout).init(),
             tcn,
             output: LinearConfig::new(self.tcn_channels, self.out_dim).init(device),
             audio_dim: self.audio_dim,
-            n_styles: self.n_styles,
+            style_width: self.style_width(),
         }
     }
 }
@@ -204,11 +218,12 @@ pub struct FaceGenerator {
     pub tcn: Vec<TemporalBlock>,
     pub output: Linear,
     audio_dim: usize,
-    n_styles: usize,
+    /// `n_styles + n_emotions` of the config.
+    style_width: usize,
 }
 
 impl FaceGenerator {
-    /// Check input shapes: features `[B, T, audio_dim]` with `T ≥ 1`, style `[B, n_styles]`.
+    /// Check input shapes: features `[B, T, audio_dim]` with `T ≥ 1`, style `[B, n_styles + n_emotions]`.
     pub fn check_inputs(&self, features: [usize; 3], style: [usize; 2]) -> Result<(), ModelError> {
         let [b, t, a] = features;
         if a != self.audio_dim {
@@ -217,20 +232,20 @@ impl FaceGenerator {
         if t == 0 || b == 0 {
             return Err(ModelError::Shape("face generator got an empty batch or sequence".into()));
         }
-        if style != [b, self.n_styles] {
-            return Err(ModelError::Shape(format!("style must be [{b}, {}] (one-hot per sample), got {style:?}", self.n_styles)));
+        if style != [b, self.style_width] {
+            return Err(ModelError::Shape(format!("style must be [{b}, {}] (a style code per sample), got {style:?}", self.style_width)));
         }
         Ok(())
     }
 
-    /// `features [B,T,audio_dim]`, `style [B,n_styles]` (one-hot, or all zeros for "no style")
+    /// `features [B,T,audio_dim]`, `style [B,n_styles + n_emotions]` ([`style_code`], or all zeros for "no style")
     /// → normalised blendshapes `[B,T,out_dim]`. Panics on shapes [`Self::check_inputs`] refuses.
     pub fn forward(&self, features: Tensor<3>, style: Tensor<2>) -> Tensor<3> {
         if let Err(e) = self.check_inputs(features.dims(), style.dims()) {
             panic!("{e}");
         }
         let [b, t, _] = features.dims();
-        let style = style.unsqueeze_dim::<3>(1).expand([b, t, self.n_styles]);
+        let style = style.unsqueeze_dim::<3>(1).expand([b, t, self.style_width]);
         let x = self.input.forward(Tensor::cat(vec![features, style], 2)); // eq. 1
         let a = self.attention.forward(MhaInput::self_attn(x.clone())).context;
         let x = self.attention_norm.forward(x + self.attention_dropout.forward(a));
@@ -312,6 +327,48 @@ pub fn style_one_hot(ids: &[usize], n_styles: usize, device: &Device) -> Result<
         v[i * n_styles + id] = 1.0;
     }
     Ok(Tensor::<1>::from_floats(v.as_slice(), device).reshape([ids.len(), n_styles]))
+}
+
+/// BEAT's emotion classes (SPEC §2: neutral, happiness, anger, sadness, contempt, surprise, fear,
+/// disgust, in this order), the width of a style code's emotion part when a network has one.
+pub const N_EMOTIONS: usize = 8;
+
+/// Style codes `[speakers.len(), n_styles + n_emotions]`: the speaker one-hot
+/// ([`style_one_hot`]), followed, for a network with `n_emotions > 0`, by the one-hot of each
+/// sample's emotion class (`emotions[i]`, BEAT's class index; SPEC §2). Both parts are inputs of
+/// the same linear layer, so the embedding is the sum of a speaker's and an emotion's. An id out
+/// of range, or `emotions` of another length than `speakers` where the network has emotions, is
+/// an error; with `n_emotions == 0` `emotions` is not read (the paper's speaker-only code).
+pub fn style_code(
+    speakers: &[usize],
+    emotions: &[usize],
+    n_styles: usize,
+    n_emotions: usize,
+    device: &Device,
+) -> Result<Tensor<2>, ModelError> {
+    if n_emotions == 0 {
+        return style_one_hot(speakers, n_styles, device);
+    }
+    if emotions.len() != speakers.len() {
+        return Err(ModelError::Shape(format!("{} emotions for {} speakers", emotions.len(), speakers.len())));
+    }
+    let w = n_styles + n_emotions;
+    let mut v = vec![0f32; speakers.len() * w];
+    for (i, (&s, &e)) in speakers.iter().zip(emotions).enumerate() {
+        if s >= n_styles {
+            return Err(ModelError::Shape(format!("style id {s} out of range (the model has {n_styles} styles)")));
+        }
+        if e >= n_emotions {
+            return Err(ModelError::Shape(format!("emotion class {e} out of range (the model has {n_emotions} emotions)")));
+        }
+        v[i * w + s] = 1.0;
+        v[i * w + n_styles + e] = 1.0;
+    }
+    Ok(Tensor::<1>::from_floats(v.as_slice(), device).reshape([speakers.len(), w]))
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// Mean squared error over all elements.
@@ -439,6 +496,35 @@ pub(crate) mod tests {
             m = opt.step(3e-3, m, gp);
         }
         assert!(last < first / 10.0, "loss {first} -> {last}");
+    }
+
+    #[test]
+    fn style_code_is_the_speaker_one_hot_then_the_emotion_one_hot() {
+        let device = Device::flex();
+        let v = |t: Tensor<2>| t.into_data().try_to_vec::<f32>().unwrap();
+        // without emotions: exactly the one-hot (the paper's code), emotions not read
+        assert_eq!(v(style_code(&[1, 0], &[], 3, 0, &device).unwrap()), v(style_one_hot(&[1, 0], 3, &device).unwrap()));
+        let c = style_code(&[1, 0], &[7, 0], 3, N_EMOTIONS, &device).unwrap();
+        assert_eq!(c.dims(), [2, 11]);
+        let mut want = vec![0f32; 22];
+        (want[1], want[3 + 7], want[11], want[11 + 3]) = (1.0, 1.0, 1.0, 1.0);
+        assert_eq!(v(c), want);
+        let e = style_code(&[0], &[8], 3, N_EMOTIONS, &device).unwrap_err().to_string();
+        assert!(e.contains("emotion class 8 out of range"), "{e}");
+        assert!(style_code(&[3], &[0], 3, N_EMOTIONS, &device).is_err());
+        assert!(style_code(&[0, 1], &[0], 3, N_EMOTIONS, &device).unwrap_err().to_string().contains("1 emotions for 2 speakers"));
+        // a generator with emotions takes the wider code, and a config without the field reads as none
+        let cfg = FaceGeneratorConfig { n_emotions: N_EMOTIONS, ..FaceGeneratorConfig::tiny() };
+        let g = cfg.init(&device);
+        assert!(g.check_inputs([1, 4, cfg.audio_dim], [1, cfg.n_styles]).is_err());
+        let x = Tensor::<3>::zeros([1, 4, cfg.audio_dim], &device);
+        let s = |e: usize| style_code(&[0], &[e], cfg.n_styles, N_EMOTIONS, &device).unwrap();
+        let out = |e: usize| g.forward(x.clone(), s(e)).into_data().try_to_vec::<f32>().unwrap();
+        assert_ne!(out(0), out(1), "the emotion part reaches the output");
+        let mut json = serde_json::to_value(FaceGeneratorConfig::tiny()).unwrap();
+        assert!(json.get("n_emotions").is_none(), "a speaker-only config is written as before");
+        json["n_emotions"] = 8.into();
+        assert_eq!(serde_json::from_value::<FaceGeneratorConfig>(json).unwrap().n_emotions, 8);
     }
 
     #[test]

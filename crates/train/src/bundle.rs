@@ -37,6 +37,9 @@ pub struct BundleParts {
     /// The bundle's default audio guidance (`BundleMeta::audio_guidance`; `None`: the audio
     /// guidance `distilled` carries, else off).
     pub audio_guidance: Option<f64>,
+    /// `false`: the output face is the face generator's F̂, the fusion gives the body
+    /// (`BundleMeta::fused_face`; `true`: the paper's fused face, as `None` writes it).
+    pub fused_face: bool,
 }
 
 impl BundleParts {
@@ -50,6 +53,7 @@ impl BundleParts {
             distilled: None,
             ddim_steps: None,
             audio_guidance: None,
+            fused_face: true,
         }
     }
 }
@@ -204,6 +208,7 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
         diffusion_steps: steps,
         ddim_steps: parts.ddim_steps,
         audio_guidance,
+        fused_face: (!parts.fused_face).then_some(false),
         face_encoder,
     };
     // bundle.json goes last; if a part then fails to load, it is removed again.

@@ -24,6 +24,7 @@ use std::sync::Arc;
 use memmap2::Mmap;
 use safetensors::{Dtype, SafeTensors};
 use unigesture_data::Split;
+use unigesture_models::face::N_EMOTIONS;
 use unigesture_models::stats::NormStats;
 
 use crate::cache::{i16_to_sample, CacheMeta, CacheStats, META_SPEC, META_TAKE, WAVE_KEY, WAVE_RATE};
@@ -61,6 +62,9 @@ pub struct CachedTake {
     pub id: String,
     pub split: Split,
     pub style: usize,
+    /// BEAT emotion class of the take (SPEC §2; [`take_emotion`]), `None` where its name is not
+    /// a BEAT take name.
+    pub emotion: Option<usize>,
     pub frames: usize,
     map: Arc<Mmap>,
     /// Byte offset and width of each stream.
@@ -169,6 +173,12 @@ fn map_take(path: &Path, id: &str, spec: &str, frames: usize, samples: usize, di
     Ok((Arc::new(map), streams, wave))
 }
 
+/// The emotion class of a take name ([`unigesture_data::TakeId::emotion_class`]); `None` for a
+/// name that is not a BEAT take name.
+pub fn take_emotion(id: &str) -> Option<usize> {
+    unigesture_data::TakeId::parse(id).ok().map(|t| t.emotion_class())
+}
+
 impl CacheDataset {
     /// Open the cache at `dir` (meta, stats, every take's header checked).
     pub fn open(dir: &Path) -> Result<CacheDataset> {
@@ -185,7 +195,8 @@ impl CacheDataset {
         for t in meta.takes.iter().filter(|t| splits.contains(&t.split)) {
             let path = dir.join(&t.file);
             let (map, streams, wave) = map_take(&path, &t.id, &meta.audio_features, t.frames, t.samples, dims)?;
-            takes.push(CachedTake { id: t.id.clone(), split: t.split, style: t.style, frames: t.frames, map, streams, wave });
+            let emotion = take_emotion(&t.id);
+            takes.push(CachedTake { id: t.id.clone(), split: t.split, style: t.style, emotion, frames: t.frames, map, streams, wave });
         }
         Ok(CacheDataset { dir: dir.to_path_buf(), meta, stats, takes })
     }
@@ -263,6 +274,38 @@ impl CacheDataset {
     /// Style index of every window.
     pub fn styles(&self, windows: &[Window]) -> Vec<usize> {
         windows.iter().map(|w| self.takes[w.take].style).collect()
+    }
+
+    /// Emotion class of every window's take, for a network with emotions in its style code
+    /// (`model.n_emotions > 0`; call [`Self::check_emotions`] first: a take without one reads
+    /// as neutral here).
+    pub fn emotions(&self, windows: &[Window]) -> Vec<usize> {
+        windows.iter().map(|w| self.takes[w.take].emotion.unwrap_or(0)).collect()
+    }
+
+    /// For a network with `n_emotions` emotion classes in its style code: 0 (none) is always
+    /// fine; otherwise it must be BEAT's 8 and every take must have an emotion class (its name is
+    /// a BEAT take name), or an error naming the first that has none.
+    pub fn check_emotions(&self, n_emotions: usize) -> Result<()> {
+        if n_emotions == 0 {
+            return Ok(());
+        }
+        if n_emotions != N_EMOTIONS {
+            return Err(TrainError::Config {
+                source_name: "model.n_emotions".into(),
+                reason: format!("{n_emotions}: a style code's emotions are BEAT's {N_EMOTIONS} (or 0 for none)"),
+            });
+        }
+        match self.takes.iter().find(|t| t.emotion.is_none()) {
+            None => Ok(()),
+            Some(t) => Err(TrainError::Cache {
+                path: self.dir.clone(),
+                reason: format!(
+                    "take {:?} is not named as a BEAT take ({{spk}}_{{name}}_{{type}}_{{start}}_{{end}}), so it has no emotion class for a model with emotion styles",
+                    t.id
+                ),
+            }),
+        }
     }
 
     /// Number of frames of a split.
@@ -351,6 +394,32 @@ mod tests {
         assert_eq!(b, vec![11.0, 11.0, 11.5, 11.5]);
         assert_eq!(ds.takes[0].raw(Stream::Audio)[49], 49.0);
         assert_eq!(ds.styles(&p), vec![0, 0, 0]);
+    }
+
+    #[test]
+    fn emotion_classes_from_take_names() {
+        assert_eq!(N_EMOTIONS, unigesture_data::Emotion::ALL.len(), "a style code's emotions are BEAT's");
+        // speech ids by block (SPEC §2), conversations and ids past the blocks neutral
+        let cases = [("2_scott_0_9_9", 0), ("2_scott_0_66_66", 1), ("2_scott_0_73_73", 2), ("2_scott_0_86_86", 3)];
+        for (id, class) in cases.into_iter().chain([("2_scott_0_88_88", 4), ("2_scott_0_95_95", 5), ("2_scott_0_110_110", 6)]) {
+            assert_eq!(take_emotion(id), Some(class), "{id}");
+        }
+        assert_eq!(take_emotion("2_scott_0_118_118"), Some(7));
+        assert_eq!((take_emotion("2_scott_1_3_3"), take_emotion("2_scott_0_119_119")), (Some(0), Some(0)));
+        assert_eq!(take_emotion("my_recording"), None);
+
+        let dir = tempfile::tempdir().unwrap();
+        cache(dir.path(), 50);
+        let mut ds = CacheDataset::open(dir.path()).unwrap();
+        assert_eq!(ds.emotions(&[Window { take: 0, start: 0 }]), vec![0]);
+        ds.check_emotions(0).unwrap();
+        ds.check_emotions(N_EMOTIONS).unwrap();
+        let e = ds.check_emotions(3).unwrap_err().to_string();
+        assert!(e.contains("model.n_emotions") && e.contains("BEAT's 8"), "{e}");
+        ds.takes[0].emotion = None;
+        ds.check_emotions(0).unwrap();
+        let e = ds.check_emotions(N_EMOTIONS).unwrap_err().to_string();
+        assert!(e.contains("1_wayne_0_9_9") && e.contains("not named as a BEAT take"), "{e}");
     }
 
     #[test]

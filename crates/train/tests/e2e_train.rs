@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use burn::prelude::*;
-use unigesture_data::synth::{write_corpus, SynthConfig, SynthRules};
+use unigesture_data::synth::SynthConfig;
 use unigesture_data::Split;
 use unigesture_features::MelFeatures;
 use unigesture_models::diffusion::Spacing;
@@ -15,6 +15,8 @@ use unigesture_train::config::ConfigSource;
 use unigesture_train::prepare::{prepare, PrepareOptions};
 use unigesture_train::tasks::{body, distill, face, fgd, vqvae};
 use unigesture_train::trainer::RunOptions;
+
+mod common;
 
 struct Corpus {
     _tmp: tempfile::TempDir,
@@ -27,14 +29,8 @@ fn corpus() -> &'static Corpus {
     static C: OnceLock<Corpus> = OnceLock::new();
     C.get_or_init(|| {
         let tmp = tempfile::tempdir().unwrap();
-        let data = tmp.path().join("beat");
-        let cfg = SynthConfig { speakers: 2, takes: 4, seconds: 8.0, seed: 3 };
-        write_corpus(&data, &cfg, &SynthRules::default()).unwrap();
-        let cache = tmp.path().join("cache");
-        let mut o = PrepareOptions::new(&data, &cache);
-        o.jobs = 2;
-        prepare(&o, &MelFeatures::default()).unwrap();
-        Corpus { _tmp: tmp, data, cache }
+        let cache = common::prepared(tmp.path(), &SynthConfig { speakers: 2, takes: 4, seconds: 8.0, seed: 3 });
+        Corpus { data: tmp.path().join("beat"), _tmp: tmp, cache }
     })
 }
 
@@ -223,6 +219,12 @@ fn e2e_bundle_from_all_runs() {
     assert!(b.fgd.is_some());
     let again = Bundle::load(&d("bundle"), &dev).unwrap();
     assert_eq!(again.meta, b.meta);
+    // The paper's fused face unless asked otherwise; then bundle.json records it.
+    assert_eq!(b.meta.fused_face, None);
+    let own_face = assemble(&BundleParts { fused_face: false, ..parts.clone() }, &d("bundle_f"), &dev).unwrap();
+    assert_eq!(own_face.meta.fused_face, Some(false));
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(d("bundle_f/bundle.json")).unwrap()).unwrap();
+    assert_eq!(json["fused_face"], false);
     // A default audio guidance needs a body that learnt the audio-free prediction.
     let guided = BundleParts { audio_guidance: Some(0.5), ..parts.clone() };
     let e = assemble(&guided, &d("bad_ag"), &dev).unwrap_err().to_string();
@@ -475,4 +477,30 @@ fn e2e_vqvae_rollouts_reach_the_training_input_and_target() {
     let adjust = |cfg: &mut vqvae::VqTrainConfig| cfg.data.rollouts = ro(&shifted, RolloutTarget::Rollout, true);
     let e = vqvae::train_vqvae(&c.cache, &ConfigSource::Tiny, adjust, &run_opts(&tmp.path().join("bad"))).unwrap_err().to_string();
     assert!(e.contains("statistics") && e.contains("shifted"), "{e}");
+}
+
+#[test]
+fn e2e_face_with_emotion_styles_predicts_an_emotion_it_was_told() {
+    // 2 speakers × 8 takes × 8 s: per speaker train 0_9, happiness 0_66, anger 0_74, sadness
+    // 0_82; val 0_57 (neutral) and 0_86 (sadness, the emotion of a train take); test 0_1, 0_73.
+    // The synth's sadness raises the inner brows (0.3) and lowers the voice: from the audio alone
+    // a new take's emotion is a guess; with the take's label in the style code it is known.
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = common::prepared(tmp.path(), &SynthConfig { speakers: 2, takes: 8, seconds: 8.0, seed: 5 });
+    let train = |emotions: bool, run: &str| {
+        let adjust = |cfg: &mut face::FaceTrainConfig| {
+            cfg.use_small_generator();
+            cfg.train.max_steps = Some(1200);
+            cfg.model.n_emotions = if emotions { unigesture_models::face::N_EMOTIONS } else { 0 };
+        };
+        face::train_face(&cache, &ConfigSource::Tiny, adjust, &run_opts(&tmp.path().join(run))).unwrap()
+    };
+    let (plain, emo) = (train(false, "plain"), train(true, "emo"));
+    let (vp, ve) = (plain.last_valid_loss.unwrap(), emo.last_valid_loss.unwrap());
+    eprintln!("face valid loss: speaker only {vp:.4}, with emotion styles {ve:.4}");
+    // Measured 2026-12-24 (1200 steps each): 0.792 → 0.674 (0.85×); with corpus seeds 6 and 7
+    // 0.85× and 0.89×. A generator that ignored the emotion part would score as the other.
+    assert!(ve < 0.93 * vp, "valid loss with the emotion labels {ve:.4} not below 0.93× the speaker-only {vp:.4} (measured 0.85×)");
+    let (_, cfg) = unigesture_models::face::FaceGenerator::load(&tmp.path().join("emo"), &Device::flex()).unwrap();
+    assert_eq!((cfg.n_styles, cfg.n_emotions, cfg.style_width()), (2, 8, 10));
 }

@@ -51,7 +51,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let gen = g.generate(&wav, &opts)?;
     let mut meta = bundle_meta(&g);
     meta["input"] = json!({"path": wav_path.display().to_string(), "synthesised": true, "duration_s": wav.duration_s()});
-    meta["style"] = json!({"index": opts.style, "key": g.styles()[opts.style]});
+    super::generate::style_meta(&mut meta, &g, &opts);
     meta["seed"] = json!(opts.seed);
     let out_opts = OutputOptions { preview: Some(PreviewKind::Png), ..OutputOptions::default() };
     let written = write_result(&args.out, "demo_speech", &gen, Some(&wav), meta, &out_opts, None)?;

@@ -69,9 +69,10 @@ pub struct GenArgs {
     /// 2_scott), or else a table index. Default: style 0 (printed). Never taken from the file name.
     #[arg(long)]
     pub style: Option<String>,
-    /// Emotion: only for a bundle with an emotion-conditioned style table. The bundles this
-    /// project trains (and the demo) condition on the speaker only, so with them this is an
-    /// error, never silently ignored.
+    /// Emotion (BEAT's: neutral, happiness, anger, sadness, contempt, surprise, fear, disgust;
+    /// or its index), for a bundle trained with emotion styles (`train face|body
+    /// --emotion-styles`; the demo's face). Default: neutral. With a bundle whose networks take
+    /// the speaker only this is an error, never silently ignored.
     #[arg(long)]
     pub emotion: Option<String>,
     /// Seed of the diffusion noise (same seed, same input, same model: identical output).
@@ -135,12 +136,26 @@ pub fn sampler_choice(
     }
 }
 
+/// BEAT's name of an emotion class index.
+fn emotion_name(i: usize) -> &'static str {
+    unigesture_data::Emotion::ALL.get(i).map_or("?", |e| e.name())
+}
+
+/// The metadata's `style` (index, key) and, for a bundle with emotion styles, `emotion`.
+pub fn style_meta(meta: &mut serde_json::Value, g: &Generator, opts: &GenerateOptions) {
+    meta["style"] = json!({"index": opts.style, "key": g.styles()[opts.style]});
+    if g.has_emotions() {
+        meta["emotion"] = json!({"index": opts.emotion, "name": emotion_name(opts.emotion)});
+    }
+}
+
 impl GenArgs {
-    /// Options for `g`, printing the style choice.
+    /// Options for `g`, printing the style (and emotion) choice.
     pub fn options(&self, g: &Generator, quiet: bool) -> anyhow::Result<GenerateOptions> {
-        if let Some(e) = &self.emotion {
-            g.resolve_emotion(e)?;
-        }
+        let emotion = match &self.emotion {
+            Some(e) => g.resolve_emotion(e)?,
+            None => 0,
+        };
         let style = match &self.style {
             Some(s) => g.resolve_style(s)?,
             None => 0,
@@ -148,16 +163,21 @@ impl GenArgs {
         if !quiet {
             let how = if self.style.is_some() { "--style" } else { "default; choose with --style" };
             println!("style: {style} = {} ({how}; styles: {})", g.styles()[style], g.styles().join(", "));
+            if g.has_emotions() {
+                let how = if self.emotion.is_some() { "--emotion" } else { "default; choose with --emotion" };
+                println!("emotion: {} ({how})", emotion_name(emotion));
+            }
         }
         let sampler = sampler_choice(self.sampler.as_deref(), self.steps, self.eta, g.default_ddim_steps(), g.default_sampler())?;
         Ok(GenerateOptions {
             style,
+            emotion,
             seed: self.seed,
             sampler,
             guidance: self.guidance,
             audio_guidance: self.audio_guidance.unwrap_or_else(|| g.default_audio_guidance()),
             fusion: !self.no_fusion,
-            ..GenerateOptions::default()
+            ..g.default_options()
         })
     }
 }
@@ -322,7 +342,7 @@ fn one(g: &Generator, file: &Path, args: &Args, opts: &GenerateOptions, out_opts
         "sample_rate": dec.waveform.sample_rate, "channels": dec.channels, "duration_s": dec.waveform.duration_s(),
         "start_s": args.start, "end_s": args.end, "animated_s": wav.duration_s(),
     });
-    meta["style"] = json!({"index": opts.style, "key": g.styles()[opts.style]});
+    style_meta(&mut meta, g, opts);
     meta["seed"] = json!(opts.seed);
     let mut written = write_result(&args.out, &stem, &gen, Some(&wav), meta, out_opts, args.fps)?;
     written.extend(stream_path);

@@ -11,6 +11,7 @@ use std::sync::Arc;
 use anyhow::Context;
 use burn::prelude::Device;
 use unigesture_features::AudioFeatures;
+use unigesture_models::face::N_EMOTIONS;
 use unigesture_train::bundle::{assemble, BundleParts};
 use unigesture_train::config::{preset_json, ConfigSource, Overrides};
 use unigesture_train::tasks::{body, distill, face, fgd, vqvae, TrainReport};
@@ -101,6 +102,11 @@ struct TrainArgs {
     /// the ground truth's windows too: what the demo bundle was trained with).
     #[arg(long, value_name = "DIR")]
     rollouts: Option<PathBuf>,
+    /// Face and body: condition on each take's emotion as well as its speaker (BEAT's 8 emotion
+    /// classes, from the take's speech id; the model config's `n_emotions` = 8). `generate
+    /// --emotion` then picks one (default neutral); `eval` gives every take its own.
+    #[arg(long)]
+    emotion_styles: bool,
     /// Continue from the run folder's checkpoint.
     #[arg(long)]
     resume: bool,
@@ -186,6 +192,11 @@ struct BundleArgs {
     /// --audio-guidance`), else 0.
     #[arg(long)]
     audio_guidance: Option<f64>,
+    /// The output face is the face generator's F̂; the VQ-VAE reads F̂ and B̂ and gives the body
+    /// (default: the paper's fused face). For a fusion whose face reconstruction is coarser than
+    /// the face generator's own output: compare `eval --ablate-vqvae`'s face rows.
+    #[arg(long)]
+    face_from_generator: bool,
     /// Bundle folder to write.
     #[arg(long)]
     out: PathBuf,
@@ -317,6 +328,9 @@ fn train_network(
             src,
             |c| {
                 ov.apply(c);
+                if a.emotion_styles {
+                    c.model.n_emotions = N_EMOTIONS;
+                }
                 if let Some(spec) = &a.encoder {
                     let mut e = face::encoder::FaceEncoderConfig::new(spec.clone());
                     e.freeze_feature_encoder = !a.train_feature_encoder;
@@ -325,7 +339,17 @@ fn train_network(
             },
             o,
         )?,
-        "body" => body::train_body(&a.cache, src, |c| ov.apply(c), o)?,
+        "body" => body::train_body(
+            &a.cache,
+            src,
+            |c| {
+                ov.apply(c);
+                if a.emotion_styles {
+                    c.model.n_emotions = Some(N_EMOTIONS);
+                }
+            },
+            o,
+        )?,
         "distill" => {
             let Some(d) = distill else { anyhow::bail!("distill: no --teacher given") };
             let adjust = |c: &mut distill::DistillTrainConfig| {
@@ -368,6 +392,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             anyhow::bail!("--encoder fine-tunes the face generator's encoder: it applies to `train face` and `train all` only");
         }
     }
+    if let What::Vqvae(a) | What::Fgd(a) | What::Distill(DistillArgs { train: a, .. }) = &args.what {
+        if a.emotion_styles {
+            anyhow::bail!(
+                "--emotion-styles conditions the face and body networks: it applies to `train face`, `train body` and `train all` (a student takes its teacher's)"
+            );
+        }
+    }
     if let What::Face(a) | What::Body(a) | What::Fgd(a) | What::All(a) | What::Distill(DistillArgs { train: a, .. }) = &args.what {
         if a.rollouts.is_some() {
             anyhow::bail!("--rollouts is the VQ-VAE's training data: it applies to `train vqvae` only");
@@ -407,6 +438,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 distilled: b.distilled,
                 ddim_steps: b.ddim_steps,
                 audio_guidance: b.audio_guidance,
+                fused_face: !b.face_from_generator,
             };
             bundle(&parts, &b.out)
         }
@@ -452,7 +484,14 @@ fn rollouts(a: &RolloutArgs) -> anyhow::Result<()> {
             .get(t.style)
             .ok_or_else(|| format!("style {} is outside meta.json's style table ({} styles)", t.style, meta.styles.len()))?;
         let style = g.resolve_style(key)?;
-        let opts = GenerateOptions { style, seed: a.seed + n, sampler, audio_guidance, fusion: false, ..GenerateOptions::default() };
+        let emotion = match g.has_emotions() {
+            false => 0,
+            true => unigesture_train::dataset::take_emotion(&t.id).ok_or_else(|| {
+                format!("take {:?} is not named as a BEAT take, so it has no emotion for the bundle's emotion styles", t.id)
+            })?,
+        };
+        let opts =
+            GenerateOptions { style, emotion, seed: a.seed + n, sampler, audio_guidance, fusion: false, ..GenerateOptions::default() };
         n += 1;
         let wav = unigesture_audio::Waveform::new(arrays.wave.iter().map(|&v| i16_to_sample(v)).collect(), WAVE_RATE);
         let out = g.generate(&wav, &opts)?;
@@ -492,11 +531,14 @@ fn rollouts(a: &RolloutArgs) -> anyhow::Result<()> {
 fn bundle(parts: &BundleParts, out: &Path) -> anyhow::Result<()> {
     let b = assemble(parts, out, &Device::flex()).with_context(|| format!("assembling the bundle {}", out.display()))?;
     println!(
-        "bundle {}: face ({}), body ({}){}, vqvae{}; {} styles: {}",
+        "bundle {}: face ({}{}), body ({}{}){}, vqvae{}{}; {} styles: {}",
         out.display(),
         b.meta.face.audio_features,
+        if b.face_config.n_emotions > 0 { ", emotion styles" } else { "" },
         b.meta.body.audio_features,
+        if b.body_config.emotions() > 0 { ", emotion styles" } else { "" },
         b.body_distilled.as_ref().map(|d| format!(", distilled body ({} steps)", d.steps)).unwrap_or_default(),
+        if b.meta.fused_face == Some(false) { " (the body; the face is the face generator's)" } else { "" },
         if b.fgd.is_some() { ", fgd" } else { "" },
         b.meta.styles.len(),
         b.meta.styles.join(", ")

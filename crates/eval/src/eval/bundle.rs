@@ -102,7 +102,10 @@ impl System for GeneratorSystem {
         let style = style_index(self.generator.styles(), &id)
             .ok_or_else(|| err(format!("speaker {id} is not in the bundle's style table ({})", self.generator.styles().join(", "))))?;
         let keep_unfused = self.options.fusion && self.unfused.is_some();
-        let opts = GenerateOptions { style, seed, keep_unfused, ..self.options.clone() };
+        // BEAT labels every take's emotion (its speech id): a bundle with emotion styles gets
+        // the take's, as it gets the take's speaker.
+        let emotion = if self.generator.has_emotions() { take.take.id.emotion_class() } else { 0 };
+        let opts = GenerateOptions { style, emotion, seed, keep_unfused, ..self.options.clone() };
         let g = self.generator.generate(&take.take.audio, &opts).map_err(|source| EvalError::SystemFailed {
             system: self.label.clone(),
             take: take.name.clone(),

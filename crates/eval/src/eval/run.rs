@@ -158,7 +158,8 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
             std::iter::once(fused).chain(ablated).collect::<Vec<_>>()
         };
         for (sampler, audio_guidance) in sampler_scales(&cfg.samplers, &cfg.audio_guidance, g.distilled_audio_guidance()) {
-            let options = GenerateOptions { sampler, guidance: cfg.guidance, audio_guidance, ..GenerateOptions::default() };
+            // the bundle's face output (`fused_face`) with the sampler and scales of the row
+            let options = GenerateOptions { sampler, guidance: cfg.guidance, audio_guidance, ..g.default_options() };
             let swapped: Vec<Option<GeneratorSystem>> =
                 if cfg.audio_swapped { rows(&options).into_iter().map(Some).collect() } else { Vec::new() };
             let mut swapped = swapped.into_iter();

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use unigesture_data::Split;
 use unigesture_models::body::{BodyDenoiser, BodyDenoiserConfig, GlobalAttention};
 use unigesture_models::diffusion::GaussianDiffusion;
-use unigesture_models::face::style_one_hot;
+use unigesture_models::face::style_code;
 
 use super::{tensor3, TrainReport};
 use crate::config::{fit_dim, read_file, ConfigSource};
@@ -96,6 +96,8 @@ pub struct BodyPairBatch {
     pub motion: Vec<f32>,
     pub audio: Vec<f32>,
     pub style: Vec<usize>,
+    /// Emotion class per window (read only by a denoiser with `n_emotions > 0`).
+    pub emotion: Vec<usize>,
 }
 
 pub struct BodyTask<'a> {
@@ -139,6 +141,7 @@ impl Task for BodyTask<'_> {
             motion: self.ds.stack(&ws, n, h, Stream::Body),
             audio: self.ds.stack(&ws, n, h, Stream::Audio),
             style: self.ds.styles(&ws),
+            emotion: self.ds.emotions(&ws),
         }
     }
 
@@ -161,7 +164,8 @@ impl BodyTask<'_> {
         BodyBatch {
             seed: motion.clone().slice_dim(1, 0..ns),
             motion,
-            style: style_one_hot(&b.style, c.n_styles, device).expect("style ids come from the cache's table"),
+            style: style_code(&b.style, &b.emotion, c.n_styles, c.emotions(), device)
+                .expect("style ids come from the cache's table, emotions checked when the run starts"),
             audio: tensor3(b.audio.clone(), [b.b, n, a], device),
             prev,
         }
@@ -179,6 +183,7 @@ pub fn train_body(
     let info = DataInfo::from_meta(&ds.meta);
     let mut cfg = BodyTrainConfig::resolve(cfg_src, &info)?;
     adjust(&mut cfg);
+    ds.check_emotions(cfg.model.emotions())?;
     let task = BodyTask::new(&ds, &cfg);
     let mut json = serde_json::to_value(&cfg).expect("config serialises");
     json["task"] = "body".into();

@@ -369,6 +369,7 @@ pub fn train_distill(
     let mut cfg = DistillTrainConfig::resolve(cfg_src, body_cfg.data.diffusion_steps)?;
     adjust(&mut cfg);
     cfg.check(&cfg_src.name(), body_cfg.data.diffusion_steps)?;
+    ds.check_emotions(body_cfg.model.emotions())?;
     let (teacher_model, student) = {
         let _guard = trainer::backend_rng_lock();
         let load = |d: &Device| BodyDenoiser::load(teacher, d).map_err(|e| TrainError::record(teacher, e));

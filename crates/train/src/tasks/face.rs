@@ -20,7 +20,7 @@ use burn::prelude::*;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use unigesture_data::Split;
-use unigesture_models::face::{mse_loss, style_one_hot, FaceGenerator, FaceGeneratorConfig};
+use unigesture_models::face::{mse_loss, style_code, FaceGenerator, FaceGeneratorConfig};
 
 pub mod encoder;
 
@@ -128,6 +128,8 @@ pub struct FaceBatch {
     pub audio: Vec<f32>,
     pub face: Vec<f32>,
     pub style: Vec<usize>,
+    /// Emotion class per window (read only by a generator with `n_emotions > 0`).
+    pub emotion: Vec<usize>,
 }
 
 /// The face generator over cache windows.
@@ -161,6 +163,7 @@ impl Task for FaceTask<'_> {
             audio: self.ds.stack(&ws, t, 0, Stream::Audio),
             face: self.ds.stack(&ws, t, 0, Stream::Face),
             style: self.ds.styles(&ws),
+            emotion: self.ds.emotions(&ws),
         }
     }
 
@@ -168,7 +171,9 @@ impl Task for FaceTask<'_> {
         let [n, t, a] = b.shape;
         let x = tensor3(b.audio.clone(), [n, t, a], device);
         let y = tensor3(b.face.clone(), [n, t, self.ds.meta.dims.face], device);
-        let s = style_one_hot(&b.style, self.cfg.model.n_styles, device).expect("style ids come from the cache's table");
+        let m = &self.cfg.model;
+        let s = style_code(&b.style, &b.emotion, m.n_styles, m.n_emotions, device)
+            .expect("style ids come from the cache's table, emotions checked when the run starts");
         mse_loss(model.forward(x, s), y)
     }
 }
@@ -189,6 +194,7 @@ pub fn train_face(
     let info = DataInfo::from_meta(&ds.meta);
     let mut cfg = FaceTrainConfig::resolve(cfg_src, &info)?;
     adjust(&mut cfg);
+    ds.check_emotions(cfg.model.n_emotions)?;
     let pretrained = match &cfg.encoder {
         None => None,
         Some(e) => {

@@ -1,4 +1,4 @@
-//! What the device tests share: a small prepared corpus and the loss history of a run folder.
+//! What the training tests share: a small prepared corpus and the loss history of a run folder.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
@@ -18,14 +18,21 @@ pub fn corpus() -> &'static Corpus {
     static C: OnceLock<Corpus> = OnceLock::new();
     C.get_or_init(|| {
         let tmp = tempfile::tempdir().unwrap();
-        let data = tmp.path().join("beat");
-        write_corpus(&data, &SynthConfig { speakers: 2, takes: 3, seconds: 6.0, seed: 5 }, &SynthRules::default()).unwrap();
-        let cache = tmp.path().join("cache");
-        let mut o = PrepareOptions::new(&data, &cache);
-        o.jobs = 2;
-        prepare(&o, &MelFeatures::default()).unwrap();
+        let cache = prepared(tmp.path(), &SynthConfig { speakers: 2, takes: 3, seconds: 6.0, seed: 5 });
         Corpus { _tmp: tmp, cache }
     })
+}
+
+/// The synthetic corpus of `cfg` (default rules) written to `dir/beat` and prepared with the mel
+/// front end into `dir/cache`, which is returned.
+pub fn prepared(dir: &Path, cfg: &SynthConfig) -> PathBuf {
+    let data = dir.join("beat");
+    write_corpus(&data, cfg, &SynthRules::default()).unwrap();
+    let cache = dir.join("cache");
+    let mut o = PrepareOptions::new(&data, &cache);
+    o.jobs = 2;
+    prepare(&o, &MelFeatures::default()).unwrap();
+    cache
 }
 
 /// `(train_loss, grad_norm)` per step from a run folder's `losses.csv`.

@@ -42,7 +42,7 @@ use serde::{Deserialize, Serialize};
 use unigesture_data::Split;
 use unigesture_encoders::wav2vec2::{normalize, SpeechModel};
 use unigesture_encoders::{Family, SpeechEncoder};
-use unigesture_models::face::{mse_loss, style_one_hot, FaceGenerator};
+use unigesture_models::face::{mse_loss, style_code, FaceGenerator};
 
 use super::super::tensor3;
 use super::FaceTrainConfig;
@@ -153,6 +153,8 @@ pub struct EncodedFaceBatch {
     pub wave: Vec<f32>,
     pub face: Vec<f32>,
     pub style: Vec<usize>,
+    /// Emotion class per window (read only by a generator with `n_emotions > 0`).
+    pub emotion: Vec<usize>,
 }
 
 /// The fine-tuning task over cache windows.
@@ -213,7 +215,13 @@ impl Task for EncodedFaceTask<'_> {
                 row.copy_from_slice(&n);
             }
         }
-        EncodedFaceBatch { n: ws.len(), wave, face: self.ds.stack(&ws, t, 0, Stream::Face), style: self.ds.styles(&ws) }
+        EncodedFaceBatch {
+            n: ws.len(),
+            wave,
+            face: self.ds.stack(&ws, t, 0, Stream::Face),
+            style: self.ds.styles(&ws),
+            emotion: self.ds.emotions(&ws),
+        }
     }
 
     fn loss(&self, model: &EncodedFace, b: &EncodedFaceBatch, device: &Device, _rng: &mut ChaCha8Rng) -> Tensor<1> {
@@ -221,7 +229,9 @@ impl Task for EncodedFaceTask<'_> {
         let wave = Tensor::<2>::from_data(TensorData::new(b.wave.clone(), [b.n, self.samples]), device);
         let align = Tensor::<2>::from_data(TensorData::new(self.align.clone(), [t, self.enc_frames]), device);
         let y = tensor3(b.face.clone(), [b.n, t, self.ds.meta.dims.face], device);
-        let s = style_one_hot(&b.style, self.cfg.model.n_styles, device).expect("style ids come from the cache's table");
+        let m = &self.cfg.model;
+        let s = style_code(&b.style, &b.emotion, m.n_styles, m.n_emotions, device)
+            .expect("style ids come from the cache's table, emotions checked when the run starts");
         mse_loss(model.forward(wave, self.layer, align, s), y)
     }
 }
@@ -232,7 +242,7 @@ mod tests {
     use burn::module::{ModuleVisitor, Param};
     use burn::optim::GradientsParams;
     use unigesture_features::{align_to, FeatureMatrix};
-    use unigesture_models::face::FaceGeneratorConfig;
+    use unigesture_models::face::{style_one_hot, FaceGeneratorConfig};
 
     pub(crate) fn fixture() -> String {
         format!("wav2vec2:{}/../encoders/tests/fixtures/wav2vec2_base", env!("CARGO_MANIFEST_DIR"))
