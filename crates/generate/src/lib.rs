@@ -13,7 +13,9 @@
 //!     memory carried, γ guidance (eq. 5), DDPM over all T steps or DDIM on K respaced steps
 //!     (η = 0), noise from ChaCha8(seed)                                     → B̂ [1,T,D]
 //!  ─► VQ-VAE fusion M̂ = D_vq(q(E_f F̂), q(E_b B̂)), split → (B, F)       (skipped by
-//!     `fusion = false`: the paper's "− VQVAE" ablation uses B̂, F̂ directly)
+//!     `fusion = false`: the paper's "− VQVAE" ablation uses B̂, F̂ directly; with
+//!     `fused_face = false`, the bundle's choice where set, the output face is F̂ and M̂ gives
+//!     the body)
 //!  ─► denormalise with the bundle's motion stats; face weights clamped to [0, 1]
 //!  ─► BodyMotion (6D → rotations, Gram-Schmidt) + FaceAnim, at the bundle's fps
 //! ```

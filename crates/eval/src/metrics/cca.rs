@@ -66,10 +66,23 @@ fn center_scale(x: &mut [f64], d: usize) {
     }
 }
 
-/// Thin SVD truncated like sklearn's `_pinv2_old`: (U_r, s_r, V_r).
+/// Thin SVD truncated like sklearn's `_pinv2_old`: (U_r, s_r, V_r). A tall `x` (more rows than
+/// columns) is first factored `X = QR` (Householder), and the SVD runs on the small `R`:
+/// `U = Q U_R`, the same singular values and right vectors (LAPACK's route for tall matrices).
+/// nalgebra's SVD of the tall matrix itself applies every Givens rotation to all `n` rows of
+/// `U`: on 16 takes × 900 frames × 225 coordinates that took most of `eval`'s time.
 fn truncated_svd(x: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>, DMatrix<f64>) {
-    let svd = x.clone().svd(true, true);
+    let (q, svd) = if x.nrows() > x.ncols() {
+        let (q, r) = x.clone().qr().unpack();
+        (Some(q), r.svd(true, true))
+    } else {
+        (None, x.clone().svd(true, true))
+    };
     let u = svd.u.expect("u requested");
+    let u = match q {
+        Some(q) => q * u,
+        None => u,
+    };
     let vt = svd.v_t.expect("v requested");
     let s = svd.singular_values;
     let smax = s.iter().cloned().fold(0.0, f64::max);
