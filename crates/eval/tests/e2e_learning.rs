@@ -64,9 +64,10 @@ fn e2e_trained_model_beats_the_baselines() {
     let d = |n: &str| root.join(n);
 
     // 3 speakers × 7 neutral takes × 15 s; BEAT split: per speaker 4 train (0_9..12), 1 val
-    // (0_57), 2 test (0_1, 0_2). Neutral only: the bundles condition on the speaker, not the
-    // emotion, and BEAT's split puts each emotion's first take (e.g. anger, 0_73) in test with
-    // no other take of that emotion in train, so no model could predict its face offsets.
+    // (0_57), 2 test (0_1, 0_2). Neutral only: this test's networks condition on the speaker,
+    // not the emotion (no `--emotion-styles`; crates/train/tests/e2e_train.rs tests those), and
+    // BEAT's split puts each emotion's first take (e.g. anger, 0_73) in test with no other take
+    // of that emotion in train, so no speaker-only model could predict its face offsets.
     // Training audio: every take in a new voice (VoiceDraw::PerTake). Evaluation: corpus seed 12,
     // one voice per speaker, none of them heard in training ("beat-new").
     let train_rules = SynthRules { voices: VoiceDraw::PerTake, ..SynthRules::default() };

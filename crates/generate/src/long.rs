@@ -81,8 +81,8 @@ impl<'a, N: BodyNetwork + ?Sized> ChunkSampler<'a, N> {
         let cfg = BodyNetwork::config(model);
         let b = style.dims()[0];
         let bad = |m: String| Err(BodyModelError::Input(m));
-        if style.dims() != [b, cfg.n_styles] {
-            return bad(format!("style has shape {:?}, expected {:?}", style.dims(), [b, cfg.n_styles]));
+        if style.dims() != [b, cfg.style_width()] {
+            return bad(format!("style has shape {:?}, expected {:?}", style.dims(), [b, cfg.style_width()]));
         }
         if seed.dims() != [b, cfg.n_seed, cfg.pose_dim] {
             return bad(format!("seed has shape {:?}, expected {:?}", seed.dims(), [b, cfg.n_seed, cfg.pose_dim]));
@@ -208,7 +208,7 @@ where
         return Err(BodyModelError::Input(format!("audio has {a_dim} features per frame, the model expects {}", cfg.audio_dim)));
     }
     if style.dims()[0] != b {
-        return Err(BodyModelError::Input(format!("style has shape {:?}, expected {:?}", style.dims(), [b, cfg.n_styles])));
+        return Err(BodyModelError::Input(format!("style has shape {:?}, expected {:?}", style.dims(), [b, cfg.style_width()])));
     }
     let mut sampler = ChunkSampler::new(model, diffusion, style, seed, options, n)?;
     let stride = n - ns;

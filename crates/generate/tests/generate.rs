@@ -181,12 +181,12 @@ fn keep_unfused_gives_the_run_without_fusion_and_fuse_motion_is_its_fusion() {
     assert!(e.contains("fusion input") && e.contains("frames"), "{e}");
 }
 
-/// A bundle of random networks (tiny configs, mel features, 2 styles) whose face takes
-/// `face_emotions` emotion classes in its style code.
-fn random_generator(face_emotions: usize) -> Generator {
+/// A bundle of random networks (tiny configs, mel features, 2 styles) whose face and body take
+/// `face_emotions` / `body_emotions` emotion classes in their style codes.
+fn random_generator(face_emotions: usize, body_emotions: usize) -> Generator {
     use unigesture_models::{body::BodyDenoiserConfig, face::FaceGeneratorConfig, vqvae::VqVaeConfig};
     let face = FaceGeneratorConfig { n_emotions: face_emotions, ..FaceGeneratorConfig::tiny() };
-    let body = BodyDenoiserConfig::tiny().with_pose_dim(453);
+    let body = BodyDenoiserConfig::tiny().with_pose_dim(453).with_n_emotions(Some(body_emotions));
     let vq = VqVaeConfig::tiny();
     Generator::new(unigesture_generate::random_bundle("mel", face, body, vq, 2, 50).unwrap()).unwrap()
 }
@@ -196,7 +196,7 @@ fn emotions_by_name_and_index_only_for_a_bundle_with_emotion_styles() {
     let wav = speech(1.0, 4);
     let opts = |emotion: usize| GenerateOptions { emotion, fusion: false, ..fast(0) };
     // speaker-only networks (the paper's style code): any emotion is refused, never ignored
-    let plain = random_generator(0);
+    let plain = random_generator(0, 0);
     assert!(!plain.has_emotions());
     let e = plain.resolve_emotion("happiness").unwrap_err().to_string();
     assert!(e.contains("no emotion-conditioned style table") && e.contains("--emotion-styles"), "{e}");
@@ -205,7 +205,7 @@ fn emotions_by_name_and_index_only_for_a_bundle_with_emotion_styles() {
     assert!(plain.generate(&wav, &opts(0)).is_ok());
 
     // a face with BEAT's 8 emotions after the speaker one-hot
-    let g = random_generator(8);
+    let g = random_generator(8, 0);
     assert!(g.has_emotions());
     for (i, name) in ["neutral", "happiness", "anger", "sadness", "contempt", "surprise", "fear", "disgust"].iter().enumerate() {
         assert_eq!(g.resolve_emotion(name).unwrap(), i);
@@ -222,6 +222,12 @@ fn emotions_by_name_and_index_only_for_a_bundle_with_emotion_styles() {
     assert_ne!(neutral.face.weights, happy.face.weights, "the emotion changes the face");
     assert_eq!(neutral.body_features, happy.body_features, "the body takes no emotion: the same noise gives the same body");
     assert_eq!(g.generate(&wav, &opts(1)).unwrap().face.weights, happy.face.weights, "deterministic");
+    // a body with emotions: the emotion reaches the diffusion (chunked sampling takes the wider code)
+    let g = random_generator(0, 8);
+    assert!(g.has_emotions());
+    let (neutral, happy) = (g.generate(&wav, &opts(0)).unwrap(), g.generate(&wav, &opts(1)).unwrap());
+    assert_ne!(neutral.body_features, happy.body_features, "the emotion changes the body");
+    assert_eq!(neutral.face.weights, happy.face.weights, "the face takes no emotion");
 }
 
 #[test]
