@@ -47,7 +47,10 @@ $BIN prepare --data "$OUT/beat" --out "$OUT/cache" --audio-features mel --split 
 $BIN prepare --data "$OUT/beat" --out "$OUT/cache_body" --audio-features mel+ahead=0.6 --split beat --fps 30
 common=(--cache "$OUT/cache" --config tiny --seed "$SEED")
 body=(--cache "$OUT/cache_body" --seed "$SEED")
-$BIN train face  "${common[@]}" --out "$OUT/runs/face"  --max-steps "$FACE"
+# The face takes each take's emotion beside its speaker (BEAT's labels, from the speech id): the
+# synth's emotions set face offsets (a smile, raised or lowered brows) that a new voice's audio
+# does not tell (assets/demo/README.md); `generate --emotion` picks one, neutral by default
+$BIN train face  "${common[@]}" --emotion-styles --out "$OUT/runs/face"  --max-steps "$FACE"
 $BIN train body  "${body[@]}" --config scripts/demo_body.json --out "$OUT/runs/body"  --max-steps "$BODY"
 $BIN train vqvae "${common[@]}" --out "$OUT/runs/vqvae_gt" --max-steps "$VQ"
 $BIN train fgd   "${common[@]}" --out "$OUT/runs/fgd"   --max-steps "$FGD"
@@ -61,7 +64,9 @@ fi
 # The fusion trained on what it reads at generation: the networks' own output for the training
 # takes (the bundle's default sampler, the student when there is one, at audio guidance λ; no
 # fusion), reconstructed beside the ground truth (assets/demo/README.md).
-bundle=(--face "$OUT/runs/face" --body "$OUT/runs/body" --fgd "$OUT/runs/fgd" "${distilled[@]}" --ddim-steps 10 --audio-guidance "$AG")
+# --face-from-generator: the output face is the face generator's F̂ (the fusion gives the body):
+# the VQ-VAE's face reconstruction is coarser than F̂ (assets/demo/README.md)
+bundle=(--face "$OUT/runs/face" --body "$OUT/runs/body" --fgd "$OUT/runs/fgd" "${distilled[@]}" --ddim-steps 10 --audio-guidance "$AG" --face-from-generator)
 $BIN train bundle "${bundle[@]}" --vqvae "$OUT/runs/vqvae_gt" --out "$OUT/bundle_gt"
 $BIN train rollouts --model "$OUT/bundle_gt" --cache "$OUT/cache" --out "$OUT/rollouts" --quiet
 $BIN train vqvae "${common[@]}" --rollouts "$OUT/rollouts" --out "$OUT/runs/vqvae" --max-steps "$VQ_RO"

@@ -381,11 +381,29 @@ fn unknown_styles_and_emotions_are_refused() {
         );
     }
     fails(&cli(["demo", "--out", s(&out), "--seconds", "1", "--steps", "1", "--style", "nobody"]), &["unknown style \"nobody\"", styles]);
+    // The demo's face takes BEAT's emotions (README): by name or index; anything else is refused.
     fails(
-        &cli(["generate", "--audio", s(&f.speech), "--out", s(&out), "--emotion", "happiness", "--steps", "1"]),
-        &["--emotion \"happiness\"", "no emotion-conditioned style table"],
+        &cli(["generate", "--audio", s(&f.speech), "--out", s(&out), "--emotion", "joy", "--steps", "1"]),
+        &["unknown emotion \"joy\"", "0=neutral", "1=happiness", "7=disgust"],
     );
     assert!(!files_in(&out).iter().any(|n| n.ends_with(".bvh")), "{:?}", files_in(&out));
+    let emotion_of = |extra: &[&str], dir: &str| {
+        let out = d.path().join(dir);
+        let mut a = vec!["generate", "--audio", s(&f.speech), "--out", s(&out), "--steps", "1"];
+        a.extend_from_slice(extra);
+        let r = cli(a);
+        let meta: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("2_scott_0_1_1_meta.json")).unwrap()).unwrap();
+        let face = std::fs::read(out.join("2_scott_0_1_1_face.json")).unwrap();
+        (ok(&r).stdout.clone(), meta["emotion"].clone(), face)
+    };
+    let (stdout, meta, neutral) = emotion_of(&[], "neutral");
+    assert!(stdout.contains("emotion: neutral (default; choose with --emotion)"), "{stdout}");
+    assert_eq!(meta, serde_json::json!({"index": 0, "name": "neutral"}));
+    let (stdout, meta, happy) = emotion_of(&["--emotion", "Happiness"], "happy");
+    assert!(stdout.contains("emotion: happiness (--emotion)"), "{stdout}");
+    assert_eq!(meta, serde_json::json!({"index": 1, "name": "happiness"}));
+    assert_ne!(neutral, happy, "the emotion changes the face");
+    assert_eq!(emotion_of(&["--emotion", "1"], "happy1").2, happy, "by index");
     // A known style by name, id or key picks the same row of the table.
     for style in ["scott", "2", "2_scott"] {
         let r = cli(["generate", "--audio", s(&f.speech), "--out", s(&d.path().join(style)), "--style", style, "--steps", "1"]);
@@ -581,6 +599,33 @@ fn train_all_bundle_generate_and_eval() {
     }
     assert!(r.stdout.contains("2 styles: 1_wayne, 2_scott"), "{}", r.stdout);
     let bundle = runs.join("bundle");
+    // Its networks take the speaker only: an emotion is refused, never ignored.
+    fails(
+        &cli(["generate", "--audio", s(&f.speech), "--model", s(&bundle), "--out", s(&d.path().join("e")), "--emotion", "anger"]),
+        &["--emotion \"anger\"", "no emotion-conditioned style table", "--emotion-styles"],
+    );
+    // A face trained with emotion styles takes the take's emotion beside its speaker.
+    let r = cli([
+        "train",
+        "face",
+        "--cache",
+        s(&f.cache),
+        "--config",
+        "tiny",
+        "--out",
+        s(&runs.join("face-emo")),
+        "--max-steps",
+        "1",
+        "--quiet",
+        "--emotion-styles",
+    ]);
+    ok(&r);
+    let cfg: serde_json::Value = serde_json::from_slice(&std::fs::read(runs.join("face-emo/config.json")).unwrap()).unwrap();
+    assert_eq!((cfg["n_styles"].as_u64(), cfg["n_emotions"].as_u64()), (Some(2), Some(8)), "{cfg}");
+    fails(
+        &cli(["train", "vqvae", "--cache", s(&f.cache), "--out", s(&d.path().join("x")), "--emotion-styles"]),
+        &["--emotion-styles conditions the face and body networks"],
+    );
     // The bundle generates from speech.
     let out = d.path().join("gen");
     let r = cli(["generate", "--audio", s(&f.speech), "--model", s(&bundle), "--out", s(&out), "--steps", "1", "--style", "scott"]);
@@ -632,6 +677,20 @@ fn train_all_bundle_generate_and_eval() {
         ])
     };
     ok(&rb(&runs.join("face")));
+    let r = cli([
+        "train",
+        "bundle",
+        "--face",
+        s(&runs.join("face")),
+        "--body",
+        s(&runs.join("body")),
+        "--vqvae",
+        s(&runs.join("vqvae")),
+        "--face-from-generator",
+        "--out",
+        s(&d.path().join("bf")),
+    ]);
+    assert!(ok(&r).stdout.contains("vqvae (the body; the face is the face generator's)"), "{}", r.stdout);
     // A bundle's own default DDIM steps: what generate runs without --steps (and --steps wins).
     let part_dirs = [runs.join("face"), runs.join("body"), runs.join("vqvae")];
     let parts = [s(&part_dirs[0]), s(&part_dirs[1]), s(&part_dirs[2])];
@@ -663,7 +722,19 @@ fn train_all_bundle_generate_and_eval() {
     // eval: the demo bundle on the corpus's test split (2 takes per speaker), one DDIM step,
     // with the audio-sensitivity rows.
     let report = d.path().join("report");
-    let r = cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--steps", "1", "--audio-swapped"]);
+    let r = cli([
+        "eval",
+        "--model",
+        s(&f.bundle),
+        "--data",
+        s(&f.corpus),
+        "--out",
+        s(&report),
+        "--steps",
+        "1",
+        "--audio-swapped",
+        "--ablate-vqvae",
+    ]);
     ok(&r);
     assert!(r.stderr.contains("4 takes of the test split (0 skipped)"), "{}", r.stderr);
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
@@ -674,12 +745,16 @@ fn train_all_bundle_generate_and_eval() {
         let row = j["systems"].as_array().unwrap().iter().find(|s| s["label"] == label);
         row.unwrap_or_else(|| panic!("no row {label}: {j}"))["summary"].clone()
     };
-    let (own, swapped) = (summary("UnifiedGesture-F"), summary("UnifiedGesture-F (audio of another take)"));
-    // each speaker's two takes swap audio: the same motions in the other order, so the pooled
-    // FGD is the same and the per-take face error is not
+    let (own, swapped) = (summary("- VQVAE"), summary("- VQVAE (audio of another take)"));
+    // each speaker's two takes swap audio: the diffusion's own body (speaker style only) makes
+    // the same motions in the other order, so the pooled FGD is the same and the per-take face
+    // error is not. (The fused body is not a permutation: the fusion reads F̂, and the demo's face
+    // takes each take's own emotion label, neutral or anger here, with the other take's audio.)
     let fgd = |s: &serde_json::Value| s["fgd"].as_f64().unwrap();
     assert!((fgd(&own) - fgd(&swapped)).abs() < 1e-6 * fgd(&own).max(1.0), "{own} / {swapped}");
     assert!(own["face_l2"] != swapped["face_l2"], "the swapped row generated from the take's own audio: {own} / {swapped}");
+    let (fused, fused_sw) = (summary("UnifiedGesture-F"), summary("UnifiedGesture-F (audio of another take)"));
+    assert!(fused["face_l2"].as_f64() < fused_sw["face_l2"].as_f64(), "{fused} / {fused_sw}");
     fails(
         &cli(["eval", "--model", s(&f.bundle), "--data", s(&f.corpus), "--out", s(&report), "--steps", "0"]),
         &["--steps must be at least 1"],

@@ -3,7 +3,8 @@
 //! the synchronous corpus of another seed (`unigesture synth --speakers 4 --takes 12 --seconds
 //! 30 --seed 1`, the default timing; the bundle was trained on seed 0), scored by `unigesture
 //! eval`'s library path with the bundle's default sampler (its 2-step student, at the audio
-//! guidance it carries), 2 noise seeds, the "- VQVAE" ablation and the audio-swapped run. A
+//! guidance it carries, each take's emotion label for its emotion-style face, the face
+//! generator's face as its output), 2 noise seeds, the "- VQVAE" ablation and the audio-swapped run. A
 //! retrained demo that loses what it learnt fails here; so does a change of generation that
 //! breaks it. Margins from measurement (values in the comments), looser than the measured
 //! figures by a part of their spread, not by orders of magnitude.
@@ -42,17 +43,21 @@ fn the_demo_bundle_follows_new_voices_as_its_readme_says() {
     eprintln!("{}", unigesture_eval::system::format_table(&report.systems.iter().map(|s| s.summary.clone()).collect::<Vec<_>>()));
     assert_eq!(report.takes.len(), 16, "4 test takes per speaker");
 
-    // Measured 2026-12-24 (session 18's bundle; eval on 2 cores, 16 takes × 2 seeds):
+    // Measured 2026-12-24 (session 19's bundle: session 18's body, student and fusion, the face
+    // generator trained with emotion styles and the output face its own, `fused_face` false;
+    // eval on 2 cores, 16 takes × 2 seeds; eval gives each take its emotion label):
     //
     //   row                                  FGD     PCA8v   BC      face L2  LVD
-    //   UnifiedGesture-F (fused, student)    1.785   0.602   0.333   0.394    0.090
-    //   - VQVAE (the student's own)          1.287   0.580   0.323   0.392    0.104
-    //   fused, audio of another take         1.785   0.062   0.263   0.707    0.414
+    //   UnifiedGesture-F (fused body, F̂)     1.687   0.607   0.330   0.113    0.054
+    //   - VQVAE (the student's own)          1.287   0.580   0.323   0.113    0.054
+    //   fused, audio of another take         1.833   0.059   0.270   0.532    0.416
     //   mean pose / mean face              101.0     –       0.000   0.593    0.325
     //   other take (out of sync)             0.0     0.125   0.281   0.887    0.437
     //
-    // Paired per take, fused: BC − out of sync +0.057 ± 0.024, BC − audio swapped +0.071 ±
-    // 0.019; velocity CCA − audio swapped +0.461 ± 0.024.
+    // Paired per take, fused: BC − out of sync +0.054 ± 0.024, BC − audio swapped +0.061 ±
+    // 0.019; velocity CCA − audio swapped +0.462 ± 0.023. (Session 18's bundle, its face speaker
+    // only and fused: face L2 0.394, LVD 0.090; the same face of this bundle fused by the VQ-VAE:
+    // 0.306, 0.102.)
     let fused = row(&report.systems, "UnifiedGesture-F");
     let own = row(&report.systems, "- VQVAE");
     let swapped = row(&report.systems, &swapped_label("UnifiedGesture-F"));
@@ -63,7 +68,7 @@ fn the_demo_bundle_follows_new_voices_as_its_readme_says() {
 
     let mut checks: Vec<(bool, String)> = Vec::new();
     let mut check = |ok: bool, msg: String| checks.push((ok, msg));
-    for (what, s, measured) in [("fused", f, "0.018×"), ("own", o, "0.013×")] {
+    for (what, s, measured) in [("fused", f, "0.017×"), ("own", o, "0.013×")] {
         let fgd = v(s.fgd, "FGD");
         check(
             fgd <= 0.04 * mean_fgd,
@@ -71,28 +76,30 @@ fn the_demo_bundle_follows_new_voices_as_its_readme_says() {
         );
     }
     let vcca = v(f.cca_pca_vel_global, "fused velocity CCA");
-    check(vcca >= 0.57, format!("fused velocity CCA {vcca:.3} below 0.57 (measured 0.602; target 0.6)"));
+    check(vcca >= 0.57, format!("fused velocity CCA {vcca:.3} below 0.57 (measured 0.607; target 0.6)"));
     let (bc, bc_oos) = (v(f.bc, "fused BC"), v(oos.summary.bc, "out-of-sync BC"));
-    check(bc > bc_oos + 0.03, format!("fused BC {bc:.3} not above out of sync {bc_oos:.3} + 0.03 (measured 0.333 vs 0.281)"));
+    check(bc > bc_oos + 0.03, format!("fused BC {bc:.3} not above out of sync {bc_oos:.3} + 0.03 (measured 0.330 vs 0.281)"));
     let paired = paired_difference(fused, oos, "bc").expect("paired BC");
     check(
         paired.0 > paired.1,
-        format!("fused BC − out of sync {:+.3} ± {:.3} not beyond one error (measured +0.057 ± 0.024)", paired.0, paired.1),
+        format!("fused BC − out of sync {:+.3} ± {:.3} not beyond one error (measured +0.054 ± 0.024)", paired.0, paired.1),
     );
     let paired_sw = paired_difference(fused, swapped, "bc").expect("paired BC, swapped");
     check(
         paired_sw.0 > 2.0 * paired_sw.1,
-        format!("fused BC − audio swapped {:+.3} ± {:.3} not beyond two errors (measured +0.071 ± 0.019)", paired_sw.0, paired_sw.1),
+        format!("fused BC − audio swapped {:+.3} ± {:.3} not beyond two errors (measured +0.061 ± 0.019)", paired_sw.0, paired_sw.1),
     );
     let vcca_sw = v(swapped.summary.cca_pca_vel_global, "swapped velocity CCA");
     check(
         vcca > vcca_sw + 0.4,
-        format!("fused velocity CCA {vcca:.3} not above the audio-swapped {vcca_sw:.3} + 0.4 (measured 0.602 vs 0.062)"),
+        format!("fused velocity CCA {vcca:.3} not above the audio-swapped {vcca_sw:.3} + 0.4 (measured 0.607 vs 0.059)"),
     );
-    let (l2, l2_mean) = (v(f.face_l2, "fused face L2"), v(m.face_l2, "mean face L2"));
-    check(l2 <= 0.7 * l2_mean, format!("fused face L2 {l2:.3} not ≤ 0.7× the mean face's {l2_mean:.3} (measured 0.664×)"));
-    let (lvd, lvd_mean) = (v(f.lvd, "fused LVD"), v(m.lvd, "mean face LVD"));
-    check(lvd < 0.5 * lvd_mean, format!("fused LVD {lvd:.3} not below half the mean face's {lvd_mean:.3} (measured 0.28×)"));
+    let (l2, l2_mean) = (v(f.face_l2, "face L2"), v(m.face_l2, "mean face L2"));
+    check(l2 <= 0.35 * l2_mean, format!("face L2 {l2:.3} not ≤ 0.35× the mean face's {l2_mean:.3} (measured 0.19×; target 0.7×)"));
+    let (lvd, lvd_mean) = (v(f.lvd, "LVD"), v(m.lvd, "mean face LVD"));
+    check(lvd < 0.3 * lvd_mean, format!("LVD {lvd:.3} not below 0.3× the mean face's {lvd_mean:.3} (measured 0.17×)"));
+    let l2_sw = v(swapped.summary.face_l2, "swapped face L2");
+    check(l2 < 0.4 * l2_sw, format!("face L2 {l2:.3} not below 0.4× the audio-swapped run's {l2_sw:.3} (measured 0.21×)"));
     let failed: Vec<&String> = checks.iter().filter(|(ok, _)| !ok).map(|(_, m)| m).collect();
     assert!(
         failed.is_empty(),
