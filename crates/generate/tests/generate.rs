@@ -155,12 +155,9 @@ fn keep_unfused_gives_the_run_without_fusion_and_fuse_motion_is_its_fusion() {
     assert_eq!(face.weights, without.face.weights);
     assert_ne!(kept.face.weights, face.weights, "the fusion changes the face");
     // the face generator's face with the fused body (`fused_face` false)
-    o.fusion = true;
-    o.fused_face = false;
-    let own_face = g.generate(&wav, &o).unwrap();
+    let own_face = g.generate(&wav, &GenerateOptions { fusion: true, fused_face: false, ..o }).unwrap();
     assert_eq!(own_face.body_features, plain.body_features, "the fusion's body");
     assert_eq!(own_face.face.weights, without.face.weights, "the face generator's face");
-    o.fused_face = true;
 
     // the fusion alone on given motion: same frames and channels, deterministic, not the
     // identity, and the face read by name (the channels in another order give the same result)
