@@ -44,6 +44,8 @@ enum Command {
     Eval(cmd::eval::Args),
     /// Score predicted motion files against ground truth.
     Metrics(cmd::metrics::Args),
+    /// Score faces against the phone tiers of recordings: lip closure, vowels, blinks, channels.
+    Lipsync(cmd::lipsync::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -61,6 +63,7 @@ fn main() -> std::process::ExitCode {
         Command::Train(a) => cmd::train::run(a),
         Command::Eval(a) => cmd::eval::run(a),
         Command::Metrics(a) => cmd::metrics::run(a),
+        Command::Lipsync(a) => cmd::lipsync::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-const SUBCOMMANDS: [&str; 11] =
-    ["demo", "generate", "live", "index", "synth", "inspect", "features", "prepare", "train", "eval", "metrics"];
+const SUBCOMMANDS: [&str; 12] =
+    ["demo", "generate", "live", "index", "synth", "inspect", "features", "prepare", "train", "eval", "metrics", "lipsync"];
 const TRAIN_SUBCOMMANDS: [&str; 8] = ["face", "body", "vqvae", "fgd", "all", "bundle", "rollouts", "config"];
 
 /// What one run of the binary did.
@@ -824,6 +824,48 @@ fn metrics_of_ground_truth_against_itself() {
     let stray = d.path().join("stray.bvh");
     std::fs::copy(&gt[0], &stray).unwrap();
     fails(&cli(["metrics", "--gt", s(&gt[0]), "--pred", s(&stray)]), &[s(&stray), "no ground truth named 'stray'"]);
+}
+
+#[test]
+fn lipsync_scores_faces_against_phone_tiers() {
+    let f = fixture();
+    let d = tmp();
+    let out = d.path().join("lips");
+    let spk = f.corpus.join("2");
+    // speaker 2's recordings with their TextGrids beside them: the demo bundle (with and without
+    // its sampled eyes), the corpus's own faces (60 fps) and the loudness-only face
+    let r = cli(["lipsync", "--audio", s(&spk), "--model", s(&f.bundle), "--ablate-eyes", "--faces", s(&spk), "--out", s(&out)]);
+    ok(&r);
+    assert!(r.stdout.contains("6 recordings, 18.0 s"), "{}", r.stdout);
+    let j: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let rows = j["rows"].as_array().unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r["system"].as_str().unwrap()).collect();
+    assert_eq!(names.len(), 4, "{names:?}");
+    assert!(names[1].ends_with("(no eyes)") && names[2].starts_with("faces ") && names[3] == "loudness only", "{names:?}");
+    let sc = |k: usize, key: &str| rows[k]["scores"][key].as_f64().unwrap_or_else(|| panic!("{}: no {key}: {}", names[k], rows[k]));
+    for k in 0..4 {
+        assert!(sc(k, "bilabials") >= 10.0 && sc(k, "open_vowels") >= 10.0 && sc(k, "close_vowels") >= 10.0, "{}", rows[k]);
+    }
+    // the corpus's faces close the lips on p and m (mouthClose 0.7 over a closing jaw) and open
+    // its /a/ more than its /i/ and /u/
+    assert!(sc(2, "bilabial_closure") > 0.9 && sc(2, "open_close_auc") > 0.9, "{}", rows[2]);
+    // the loudness face never blinks and moves one channel; the bundle's face blinks with its eyes
+    // and not without them, and moves more channels with them
+    assert_eq!((sc(3, "blinks"), sc(3, "active_channels")), (0.0, 1.0), "{}", rows[3]);
+    assert!((8.0..=40.0).contains(&sc(0, "blinks_per_min")) && sc(1, "blinks") == 0.0, "{}\n{}", rows[0], rows[1]);
+    assert!(sc(0, "active_channels") >= sc(1, "active_channels") + 6.0, "{}\n{}", rows[0], rows[1]);
+    assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("| loudness only |"));
+
+    // a recording without its TextGrid, and a TextGrid without a phone tier
+    let lone = d.path().join("lone");
+    std::fs::create_dir(&lone).unwrap();
+    std::fs::copy(&f.speech, lone.join("a.wav")).unwrap();
+    fails(&cli(["lipsync", "--audio", s(&lone.join("a.wav"))]), &[s(&lone.join("a.wav")), "no phone alignment", "a.TextGrid"]);
+    let grid = std::fs::read_to_string(f.speech.with_extension("TextGrid")).unwrap();
+    std::fs::write(lone.join("a.TextGrid"), grid.replace("\"phones\"", "\"syllables\"")).unwrap();
+    fails(&cli(["lipsync", "--audio", s(&lone)]), &[s(&lone.join("a.TextGrid")), "no phone tier", "words, syllables"]);
+    std::fs::write(lone.join("a.TextGrid"), &grid[..grid.len() / 2]).unwrap();
+    fails(&cli(["lipsync", "--audio", s(&lone)]), &[s(&lone.join("a.TextGrid")), "not a Praat TextGrid"]);
 }
 
 /// UDP datagrams arriving on a loopback port until `quiet` passes without one (bounded).

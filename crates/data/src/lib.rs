@@ -7,6 +7,7 @@
 //!   report missing parts and stray files.
 //! - [`take`]: load a take's body, face and audio at the model rate, truncated to the
 //!   common duration.
+//! - [`textgrid`]: Praat TextGrid files (word and phone alignments), read and written.
 //! - [`synth`]: a synthetic corpus in BEAT's exact layout and formats whose motion is
 //!   a learnable function of its audio (the learning tests of later crates train on it).
 
@@ -16,10 +17,12 @@ pub mod beat;
 pub mod index;
 pub mod synth;
 pub mod take;
+pub mod textgrid;
 
 pub use beat::{Emotion, Language, Speaker, Split, SplitScheme, TakeId, TakeNameError, TakeType, SPEAKERS};
 pub use index::{index_dir, Index, Part, Problem, TakeFiles};
 pub use take::{load_take, Take};
+pub use textgrid::{read_textgrid, TextGrid, TextGridError};
 
 use std::path::PathBuf;
 

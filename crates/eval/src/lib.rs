@@ -9,6 +9,8 @@
 //!   metric for a named system and returns a serde [`system::MetricRow`].
 //! - [`align`]: loading two sets of motion files, pairing them by take name and aligning their
 //!   lengths (used by `unigesture metrics`).
+//! - [`lipsync`]: a face against a phone tier (bilabial closure, vowel opening and rounding
+//!   AUCs, mouth closed in pauses, blinks, active channels) and the loudness-only face.
 //! - [`fgd_encoder`]: the trained FGD autoencoder (burn, crates/models) behind the
 //!   [`system::LatentEncoder`] trait, loaded from a bundle or an FGD training run.
 //!
@@ -21,6 +23,7 @@ pub mod align;
 pub mod baselines;
 pub mod eval;
 pub mod fgd_encoder;
+pub mod lipsync;
 pub mod metrics;
 pub mod system;
 

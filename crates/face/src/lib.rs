@@ -15,11 +15,16 @@
 //!   the animation's rate rounded to an integer. Shapes missing from the animation
 //!   (TongueOut for BEAT) are written as 0; eye rotations are written as 0 (BEAT has none).
 //!
+//! - [`eyes`]: blinks and gaze sampled from a seed, which generation adds to a face (no audio
+//!   decides them, so a regression network averages them away).
+//!
 //! Bad input is an error naming the file and the problem (wrong name count, a frame with
 //! the wrong number of weights, NaN); weights outside [0, 1] are accepted with a warning
 //! (solvers overshoot slightly), see [`read_beat_json_checked`].
 
 #![forbid(unsafe_code)]
+
+pub mod eyes;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

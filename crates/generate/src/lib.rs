@@ -17,11 +17,13 @@
 //!     `fused_face = false`, the bundle's choice where set, the output face is F̂ and M̂ gives
 //!     the body)
 //!  ─► denormalise with the bundle's motion stats; face weights clamped to [0, 1]
+//!  ─► blinks and gaze sampled from the seed and the audio's pauses added to the face
+//!     (`eyes`, unigesture_face::eyes; the streamed F̂ gets the same)
 //!  ─► BodyMotion (6D → rotations, Gram-Schmidt) + FaceAnim, at the bundle's fps
 //! ```
 //! Everything runs without autodiff on the device the bundle was loaded on ([`Generator::load_on`];
 //! the flex CPU backend by default), so dropout is inactive and the only randomness is the
-//! diffusion noise, drawn on the host: the same bundle, audio, options, seed and device give
+//! diffusion noise and the eyes' process, both drawn on the host: the same bundle, audio, options, seed and device give
 //! bit-identical output, and another device the same output up to its floating-point rounding.
 //!
 //! # Streaming ([`Generator::generate_streaming`])
@@ -64,6 +66,7 @@ use burn::tensor::TensorData;
 use long::{sample_long, LongSampleOptions};
 use serde::Serialize;
 use unigesture_audio::Waveform;
+use unigesture_face::eyes::{eyes_for_audio, EyeChannels, EyeFrame};
 use unigesture_face::FaceAnim;
 use unigesture_features::AudioFeatures;
 pub use unigesture_models::bundle::Bundle;
@@ -148,6 +151,10 @@ pub struct GenerateOptions {
     /// [`Generator::default_options`]'s (`BundleMeta::fused_face`).
     #[serde(skip_serializing_if = "is_true")]
     pub fused_face: bool,
+    /// Blinks and gaze sampled from `seed` added to the output face
+    /// ([`unigesture_face::eyes`]: no audio decides them, so the face generator's regression
+    /// leaves the eyes still); `false`: the networks' face alone.
+    pub eyes: bool,
     /// Face generator window and overlap, frames.
     pub face_chunk: usize,
     pub face_overlap: usize,
@@ -204,6 +211,7 @@ impl Default for GenerateOptions {
             audio_guidance: 0.0,
             fusion: true,
             fused_face: true,
+            eyes: true,
             face_chunk: 300,
             face_overlap: 30,
             keep_unfused: false,
@@ -661,6 +669,12 @@ impl Generator {
         let mut face_stream = face_hat_host.clone();
         b.face_stats.denormalise(&mut face_stream).map_err(|e| stage("face", e))?;
         clamp01(&mut face_stream);
+        let eyes = opts
+            .eyes
+            .then(|| (EyeChannels::new(&b.meta.face_names), eyes_for_audio(opts.seed, fps, &wav.samples, wav.sample_rate, frames)));
+        if let Some((channels, frames)) = &eyes {
+            add_eyes(channels, frames, &mut face_stream, fd);
+        }
         timings.face_s = t1.elapsed().as_secs_f64();
 
         // 3. body diffusion, chunked
@@ -726,6 +740,9 @@ impl Generator {
         b.body_stats.denormalise(&mut body_v).map_err(|e| stage("body", e))?;
         b.face_stats.denormalise(&mut face_v).map_err(|e| stage("face", e))?;
         clamp01(&mut face_v);
+        if let Some((channels, frames)) = &eyes {
+            add_eyes(channels, frames, &mut face_v, fd);
+        }
         timings.fusion_s = t3.elapsed().as_secs_f64();
 
         if body_v.len() != frames * bd || face_v.len() != frames * fd {
@@ -741,6 +758,13 @@ impl Generator {
 
 fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
     t.into_data().try_to_vec::<f32>().map_err(|e| stage("tensor to host", e))
+}
+
+/// `eyes[k]` onto frame `k` of `face` (`width` weights a frame).
+fn add_eyes(channels: &EyeChannels, eyes: &[EyeFrame], face: &mut [f32], width: usize) {
+    for (e, frame) in eyes.iter().zip(face.chunks_exact_mut(width)) {
+        channels.apply(e, frame);
+    }
 }
 
 fn clamp01(v: &mut [f32]) {

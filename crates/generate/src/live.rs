@@ -7,6 +7,7 @@
 //! audio pieces ─► FeatureStream (per part: exact for "mel", 32 ms look-ahead)
 //!   face: every `face_hop` frames, the face generator on the window
 //!         [e − face_context, e + face_lookahead) → frames [face_next, e) final     F̂
+//!         (with `eyes`, the blinks and gaze of offline generation, frame for frame)
 //!   body: whenever N_live frames of features past the chunk start exist, ChunkSampler (seed
 //!         frames and Transformer-XL memory carried, as offline) → N_live − N_seed frames final B̂
 //!   fusion: the VQ-VAE on [b − fusion_context − run, b) of (F̂, B̂) as each body run is final,
@@ -42,6 +43,7 @@ use std::time::{Duration, Instant};
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use unigesture_audio::live::AudioBlocks;
+use unigesture_face::eyes::{EyeChannels, Eyes};
 use unigesture_face::FaceAnim;
 use unigesture_features::{AudioFeatures, FeatureStream};
 use unigesture_models::body::{BodyDenoiser, BodyModelError};
@@ -174,6 +176,8 @@ pub struct LiveSession<'g> {
     face_next: usize,
     /// F̂ (normalised), kept for the fusion window.
     face_hat: History,
+    /// The eyes' process (`GenerateOptions::eyes`), stepped once per face frame made final.
+    eyes: Option<(EyeChannels, Eyes)>,
     /// Start of the next body chunk = the first body frame not yet final.
     body_next: usize,
     /// The last chunk sampled (blended), its start: its tail is final when no chunk follows.
@@ -215,6 +219,7 @@ impl Generator {
         let o = &opts.generate;
         let (net, sampler, audio_guidance) = self.body_network(o.sampler, o.audio_guidance)?;
         let lopts = LongSampleOptions { sampler, gamma: o.guidance, audio_guidance, seed: o.seed };
+        let eyes = o.eyes.then(|| (EyeChannels::new(&b.meta.face_names), Eyes::new(o.seed, self.fps(), SPEECH_RATE)));
         let body = match net {
             BodyNet::Cpu(cpu) => ChunkSampler::new(cpu, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Cpu),
             BodyNet::Burn(model) => ChunkSampler::new(model, &self.diffusion, style_b, seed, &lopts, n_live).map(BodySampler::Burn),
@@ -231,6 +236,7 @@ impl Generator {
             n_seed,
             face_next: 0,
             face_hat: History::new(b.face_config.out_dim),
+            eyes,
             body_next: 0,
             last_chunk: None,
             body_hat: History::new(b.body_config.pose_dim),
@@ -269,6 +275,9 @@ impl<'g> LiveSession<'g> {
         self.face_stream.push(g.face_front.as_ref(), samples).map_err(|e| stage("audio features", e))?;
         if let (Some(s), Some(f)) = (self.body_stream.as_mut(), g.body_front.as_ref()) {
             s.push(f.as_ref(), samples).map_err(|e| stage("audio features", e))?;
+        }
+        if let Some((_, eyes)) = self.eyes.as_mut() {
+            eyes.push_audio(samples);
         }
         self.step(false)
     }
@@ -341,7 +350,11 @@ impl<'g> LiveSession<'g> {
             let mut w = hat.to_vec();
             b.face_stats.denormalise(&mut w).map_err(|e| stage("face", e))?;
             for (k, frame) in w.chunks_exact(fd).enumerate() {
-                out.face.push(LiveFace { index: f + k, weights: frame.iter().map(|v| v.clamp(0.0, 1.0)).collect() });
+                let mut weights: Vec<f32> = frame.iter().map(|v| v.clamp(0.0, 1.0)).collect();
+                if let Some((channels, eyes)) = self.eyes.as_mut() {
+                    channels.apply(&eyes.step(), &mut weights);
+                }
+                out.face.push(LiveFace { index: f + k, weights });
             }
             self.face_next = e;
         }

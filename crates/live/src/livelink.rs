@@ -112,8 +112,7 @@ pub const LIVE_LINK_61: [&str; 61] = [
 /// Index of the first rotation (`HeadYaw`) in [`LIVE_LINK_61`].
 pub const ROTATIONS_AT: usize = 52;
 
-/// The eye rotation at an eyeLook* weight of 1 (30°).
-pub const EYE_MAX_RAD: f64 = std::f64::consts::PI / 6.0;
+pub use unigesture_face::eyes::EYE_MAX_RAD;
 
 /// Streams face frames to Unreal's Live Link as the Live Link Face app does.
 pub struct LiveLinkSink {

@@ -105,6 +105,10 @@ pub struct GenArgs {
     /// The paper's "- VQVAE" ablation: output the face and body generators' results directly.
     #[arg(long)]
     pub no_fusion: bool,
+    /// Leave the eyes as the face network made them: no blinks and gaze sampled from --seed
+    /// (by default they are added: no audio decides them, so the network's own eyes stay still).
+    #[arg(long)]
+    pub no_eyes: bool,
     #[command(flatten)]
     pub device: super::device::DeviceArg,
 }
@@ -177,6 +181,7 @@ impl GenArgs {
             guidance: self.guidance,
             audio_guidance: self.audio_guidance.unwrap_or_else(|| g.default_audio_guidance()),
             fusion: !self.no_fusion,
+            eyes: !self.no_eyes,
             ..g.default_options()
         })
     }

@@ -5,6 +5,7 @@ pub mod features;
 pub mod generate;
 pub mod index;
 pub mod inspect;
+pub mod lipsync;
 pub mod live;
 pub mod metrics;
 pub mod prepare;

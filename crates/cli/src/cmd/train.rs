@@ -490,8 +490,18 @@ fn rollouts(a: &RolloutArgs) -> anyhow::Result<()> {
                 format!("take {:?} is not named as a BEAT take, so it has no emotion for the bundle's emotion styles", t.id)
             })?,
         };
-        let opts =
-            GenerateOptions { style, emotion, seed: a.seed + n, sampler, audio_guidance, fusion: false, ..GenerateOptions::default() };
+        // the networks' own F̂ and B̂, as the fusion reads them at generation (no eyes: they are
+        // added to the output face after the fusion)
+        let opts = GenerateOptions {
+            style,
+            emotion,
+            seed: a.seed + n,
+            sampler,
+            audio_guidance,
+            fusion: false,
+            eyes: false,
+            ..GenerateOptions::default()
+        };
         n += 1;
         let wav = unigesture_audio::Waveform::new(arrays.wave.iter().map(|&v| i16_to_sample(v)).collect(), WAVE_RATE);
         let out = g.generate(&wav, &opts)?;

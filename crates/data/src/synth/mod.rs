@@ -91,6 +91,7 @@ mod rng;
 pub mod voice;
 
 use crate::beat::{fnv1a64, Emotion, TakeId, SPEAKERS};
+use crate::textgrid::{Interval, TextGrid, Tier};
 use crate::DataError;
 use plan::{Manner, Plan, Voice};
 use rng::Rng;
@@ -398,7 +399,8 @@ pub fn synth_take(rules: &SynthRules, id: &TakeId, seconds: f64, seed: u64) -> S
     SynthTake { id: id.clone(), emotion, plan, audio: Waveform::new(samples, rules.sample_rate), body, face }
 }
 
-/// Praat long-format TextGrid with `words` and `phones` tiers (pauses are empty intervals).
+/// Praat long-format TextGrid with `words` and `phones` tiers (pauses are empty intervals;
+/// phones in ARPAbet, as BEAT's).
 pub fn textgrid(plan: &Plan) -> String {
     let words: Vec<(f64, f64, String)> = plan.words.iter().map(|w| (w.start, w.end, w.text.clone())).collect();
     let mut phones = Vec::new();
@@ -406,33 +408,14 @@ pub fn textgrid(plan: &Plan) -> String {
         if s.vowel_start > s.onset {
             phones.push((s.onset, s.vowel_start, s.consonant.letters().to_uppercase()));
         }
-        phones.push((s.vowel_start, s.vowel_end, s.vowel.letter().to_ascii_uppercase().to_string()));
+        phones.push((s.vowel_start, s.vowel_end, s.vowel.arpabet().to_string()));
     }
-    let tiers = [("words", fill_gaps(&words, plan.seconds)), ("phones", fill_gaps(&phones, plan.seconds))];
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        "File type = \"ooTextFile\"\nObject class = \"TextGrid\"\n\nxmin = 0 \nxmax = {} \ntiers? <exists> \nsize = {} \nitem []: \n",
-        plan.seconds,
-        tiers.len()
-    );
-    for (ti, (name, iv)) in tiers.iter().enumerate() {
-        let _ = write!(
-            s,
-            "    item [{}]:\n        class = \"IntervalTier\" \n        name = \"{name}\" \n        xmin = 0 \n        xmax = {} \n        intervals: size = {} \n",
-            ti + 1,
-            plan.seconds,
-            iv.len()
-        );
-        for (k, (a, b, text)) in iv.iter().enumerate() {
-            let _ = write!(
-                s,
-                "        intervals [{}]:\n            xmin = {a:.3} \n            xmax = {b:.3} \n            text = \"{text}\" \n",
-                k + 1
-            );
-        }
-    }
-    s
+    let end = (plan.seconds * 1000.0).round() / 1000.0;
+    let tier = |name: &str, iv: &[(f64, f64, String)]| {
+        let intervals = fill_gaps(iv, plan.seconds).into_iter().map(|(xmin, xmax, text)| Interval { xmin, xmax, text }).collect();
+        Tier::intervals(name, 0.0, end, intervals)
+    };
+    TextGrid { xmin: 0.0, xmax: end, tiers: vec![tier("words", &words), tier("phones", &phones)] }.to_long_string()
 }
 
 /// Intervals covering `[0, end]`: the labelled ones (rounded to ms) with empty ones between.

@@ -51,6 +51,11 @@ impl Vowel {
     pub fn letter(self) -> char {
         ['a', 'e', 'i', 'o', 'u'][self as usize]
     }
+    /// The ARPAbet vowel of the formants (Peterson & Barney's ɑ ɛ i ɔ u), as BEAT's aligner
+    /// labels phones.
+    pub fn arpabet(self) -> &'static str {
+        ["AA", "EH", "IY", "AO", "UW"][self as usize]
+    }
 }
 
 /// Syllable onsets.

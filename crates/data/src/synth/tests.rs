@@ -96,6 +96,10 @@ fn synth_files_read_back_with_the_readers() {
         assert!(peak > 0.2 && peak < 1.0, "peak {peak}");
         let tg = std::fs::read_to_string(t.textgrid.as_ref().unwrap()).unwrap();
         assert!(tg.starts_with("File type = \"ooTextFile\"") && tg.contains("name = \"words\""));
+        let grid = crate::read_textgrid(t.textgrid.as_ref().unwrap()).unwrap();
+        assert_eq!((grid.xmin, grid.xmax), (0.0, 3.0));
+        let phones = grid.phones(t.textgrid.as_ref().unwrap()).unwrap();
+        assert!(phones.iter().any(|p| !p.text.is_empty()) && phones.last().unwrap().xmax == 3.0, "{phones:?}");
         let take = crate::load_take(t, 30.0).unwrap();
         assert!(take.warnings.is_empty(), "{:?}", take.warnings);
         assert_eq!(take.frames(), 90);
