@@ -853,7 +853,13 @@ fn lipsync_scores_faces_against_phone_tiers() {
     // and not without them, and moves more channels with them
     assert_eq!((sc(3, "blinks"), sc(3, "active_channels")), (0.0, 1.0), "{}", rows[3]);
     assert!((8.0..=40.0).contains(&sc(0, "blinks_per_min")) && sc(1, "blinks") == 0.0, "{}\n{}", rows[0], rows[1]);
-    assert!(sc(0, "active_channels") >= sc(1, "active_channels") + 6.0, "{}\n{}", rows[0], rows[1]);
+    let active = |k: usize| -> Vec<String> { serde_json::from_value(rows[k]["scores"]["active"].clone()).unwrap() };
+    let (with, without) = (active(0), active(1));
+    assert!(without.iter().all(|c| with.contains(c)), "{with:?} {without:?}");
+    for c in ["eyeBlinkLeft", "eyeBlinkRight"] {
+        assert!(with.iter().any(|x| x == c) && !without.iter().any(|x| x == c), "{c}: {with:?} {without:?}");
+    }
+    assert!(with.iter().any(|x| x.starts_with("eyeLook")), "no gaze channel moves: {with:?}");
     assert!(std::fs::read_to_string(out.join("report.md")).unwrap().contains("| loudness only |"));
 
     // a recording without its TextGrid, and a TextGrid without a phone tier

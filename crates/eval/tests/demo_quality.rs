@@ -8,6 +8,10 @@
 //! retrained demo that loses what it learnt fails here; so does a change of generation that
 //! breaks it. Margins from measurement (values in the comments), looser than the measured
 //! figures by a part of their spread, not by orders of magnitude.
+//!
+//! On real speech: the demo's faces on the recordings of Debian's `pocketsphinx-testdata`
+//! against their phone tiers (tests/fixtures/lipsync, made by scripts/align_testdata.sh), beside
+//! the loudness-only face.
 
 use unigesture_data::synth::{write_corpus, SynthConfig, SynthRules};
 use unigesture_eval::eval::bundle::swapped_label;
@@ -39,6 +43,11 @@ fn the_demo_bundle_follows_new_voices_as_its_readme_says() {
     ec.seeds = 2;
     ec.ablate_vqvae = true;
     ec.audio_swapped = true;
+    // the networks' own face, as the figures below were measured: the corpus's blinks are a
+    // Poisson process of their own, and sampled blinks and glances (on by default; measured
+    // 2026-12-25: face L2 0.372, 0.63x the mean face's) are what no audio decides. The eyes are
+    // checked on real recordings below.
+    ec.eyes = false;
     let (report, _) = run(&ec, &mut |_| {}).unwrap();
     eprintln!("{}", unigesture_eval::system::format_table(&report.systems.iter().map(|s| s.summary.clone()).collect::<Vec<_>>()));
     assert_eq!(report.takes.len(), 16, "4 test takes per speaker");
@@ -108,4 +117,80 @@ fn the_demo_bundle_follows_new_voices_as_its_readme_says() {
         checks.len(),
         failed.iter().map(|m| format!("  {m}")).collect::<Vec<_>>().join("\n")
     );
+}
+
+/// The recordings of tests/fixtures/lipsync/SOURCES.md, checked against its sha256, with their
+/// phone tiers: (name, audio, phones). `None` when pocketsphinx-testdata is not installed.
+fn real_recordings() -> Option<Vec<(String, unigesture_audio::Waveform, Vec<unigesture_data::textgrid::Interval>)>> {
+    use sha2::Digest;
+    let data = std::path::Path::new("/usr/share/pocketsphinx/test/data");
+    unigesture_testkit::file(data.join("librivox"), "apt-get install pocketsphinx-testdata")?;
+    let fixtures = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/lipsync");
+    let manifest = std::fs::read_to_string(fixtures.join("SOURCES.md")).unwrap();
+    let mut out = Vec::new();
+    for line in manifest.lines().filter(|l| l.starts_with("| `")) {
+        let cells: Vec<&str> = line.split('|').map(|c| c.trim().trim_matches('`')).collect();
+        let (sum, file) = (cells[1], cells[2]);
+        let path = data.join(file);
+        let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let got = format!("{:x}", sha2::Sha256::digest(&bytes));
+        assert_eq!(got, sum, "{} is not the recording its phone tier was made from", path.display());
+        let (wav, _) = unigesture_audio::load_speech(&path).unwrap();
+        let name = path.file_stem().unwrap().to_string_lossy().into_owned();
+        let grid_path = fixtures.join(format!("{name}.TextGrid"));
+        let grid = unigesture_data::read_textgrid(&grid_path).unwrap();
+        out.push((name, wav, grid.phones(&grid_path).unwrap().to_vec()));
+    }
+    assert_eq!(out.len(), 10, "SOURCES.md lists the 10 recordings");
+    Some(out)
+}
+
+#[test]
+fn the_demo_bundle_on_real_recordings_against_their_phones() {
+    use unigesture_eval::lipsync::{format_table, loudness_face, score, take_tokens, LipSyncRow};
+    let Some(recs) = real_recordings() else { return };
+    let g = embedded::demo_generator().unwrap();
+    let mut rows = Vec::new();
+    for eyes in [true, false] {
+        let opts = unigesture_generate::GenerateOptions { eyes, ..g.default_options() };
+        // seed k for recording k, as `unigesture lipsync` does
+        let gen = |k: usize, wav| g.generate(wav, &unigesture_generate::GenerateOptions { seed: k as u64, ..opts.clone() }).unwrap().face;
+        let t: Vec<_> = recs.iter().enumerate().map(|(k, (n, wav, ph))| take_tokens(n, &gen(k, wav), ph).unwrap()).collect();
+        rows.push(LipSyncRow { system: format!("demo, eyes {eyes}"), scores: score(&t) });
+    }
+    let t: Vec<_> = recs
+        .iter()
+        .map(|(n, wav, ph)| take_tokens(n, &loudness_face(wav, unigesture_features::frames_for(wav.duration_s(), 30.0), 30.0), ph).unwrap())
+        .collect();
+    rows.push(LipSyncRow { system: "loudness only".into(), scores: score(&t) });
+    eprintln!("{}", format_table(&rows));
+    let (demo, no_eyes, loud) = (&rows[0].scores, &rows[1].scores, &rows[2].scores);
+    assert!(
+        demo.bilabials >= 30 && demo.open_vowels + demo.close_vowels >= 90 && demo.rounded_vowels + demo.spread_vowels >= 60,
+        "{demo:?}"
+    );
+
+    // Measured 2026-12-25 (34.4 s, 10 recordings; seed 0, the demo's default sampler):
+    //
+    //   system          closure  seal   open/close AUC  rounding AUC  blinks/min  active
+    //   demo, eyes      1.000    0.824  0.724           0.918         22.8        21
+    //   demo, no eyes   1.000    0.824  0.724           0.918          0.0        13
+    //   loudness only   0.971    0.471  0.547           0.500          0.0         1
+    let mut checks = Vec::new();
+    let mut check = |ok: bool, what: String| checks.push((ok, what));
+    let (seal, seal_l) = (v(demo.bilabial_seal, "seal"), v(loud.bilabial_seal, "loudness seal"));
+    check(seal > seal_l + 0.2, format!("bilabial seal {seal:.3} not above the loudness face's {seal_l:.3} + 0.2 (measured 0.82 vs 0.47)"));
+    let (oc, oc_l) = (v(demo.open_close_auc, "open/close AUC"), v(loud.open_close_auc, "loudness open/close AUC"));
+    check(oc > oc_l + 0.1, format!("open/close vowel AUC {oc:.3} not above the loudness face's {oc_l:.3} + 0.1 (measured 0.72 vs 0.55)"));
+    let (ro, ro_l) = (v(demo.rounding_auc, "rounding AUC"), v(loud.rounding_auc, "loudness rounding AUC"));
+    check(ro > ro_l + 0.25, format!("rounding AUC {ro:.3} not above the loudness face's {ro_l:.3} + 0.25 (measured 0.92 vs 0.50)"));
+    let bpm = demo.blinks_per_min;
+    check((8.0..=30.0).contains(&bpm), format!("{bpm:.1} blinks a minute, not 8-30 (measured 22.8)"));
+    check(no_eyes.blinks == 0, format!("{} blinks without the sampled eyes (measured 0: the network's eyes stay still)", no_eyes.blinks));
+    check(
+        demo.active_channels >= no_eyes.active_channels + 6 && demo.active_channels >= 18,
+        format!("{} active channels with eyes, {} without (measured 21, 13)", demo.active_channels, no_eyes.active_channels),
+    );
+    let failed: Vec<&String> = checks.iter().filter(|(ok, _)| !ok).map(|(_, m)| m).collect();
+    assert!(failed.is_empty(), "{} checks failed:\n  {}", failed.len(), failed.iter().map(|s| s.as_str()).collect::<Vec<_>>().join("\n  "));
 }

@@ -13,10 +13,10 @@
 //! - **Speech activity**: the RMS level of the 50 ms of audio before each frame against a
 //!   noise floor that follows the quietest level down at once and up by 3 dB a second;
 //!   speaking when 12 dB above the floor and above −50 dBFS.
-//! - **Blinks**: spontaneous blinks as a Poisson process of 12 a minute with 0.5 s refractory
+//! - **Blinks**: spontaneous blinks as a Poisson process of 14 a minute with 0.5 s refractory
 //!   time (adults blink 10–26 times a minute in conversation: Bentivoglio et al. 1997, Mov.
 //!   Disord. 12(6)); a pause of 0.2 s after at least 1 s of speech adds a blink with
-//!   probability 0.4 (blinks cluster at pauses and phrase ends: Cummins 2012, "Gaze and
+//!   probability 0.35 (blinks cluster at pauses and phrase ends: Cummins 2012, "Gaze and
 //!   blinking in dyadic conversation", J. Eye Mov. Res.; Nakano & Kitazawa 2010). A blink closes
 //!   in 70–110 ms, stays shut 0–40 ms and opens in 130–230 ms (the lid opens slower than it
 //!   closes: Evinger, Manning & Sibony 1991, Invest. Ophthalmol. Vis. Sci. 32(2)), 200–380 ms in
@@ -27,7 +27,7 @@
 //!   listener less than listeners do: Kendon 1967, Acta Psychol. 26; Argyle & Cook 1976),
 //!   else a glance away (yaw σ 10°, pitch mean 3° down, σ 5°; at most 25° and 15°). A saccade
 //!   lasts 21 ms + 2.2 ms per degree (the main sequence: Carpenter 1988), at least one frame;
-//!   one of more than 15° brings a blink with probability 0.4 (gaze-evoked blinks: Evinger et
+//!   one of more than 15° brings a blink with probability 0.3 (gaze-evoked blinks: Evinger et
 //!   al. 1994, Exp. Brain Res. 100).
 //! - **Lids follow gaze**: looking down lowers the upper lid (eyeBlink + 0.35 · eyeLookDown),
 //!   looking up widens it (eyeWide + 0.25 · eyeLookUp); a blink narrows the lower lid
@@ -62,9 +62,9 @@ pub struct EyeRules {
 impl Default for EyeRules {
     fn default() -> Self {
         Self {
-            blinks_per_min: 12.0,
+            blinks_per_min: 14.0,
             blink_refractory_s: 0.5,
-            pause_blink_prob: 0.4,
+            pause_blink_prob: 0.35,
             pause_after_speech_s: 1.0,
             pause_s: 0.2,
             fixation_median_speaking_s: 1.1,
@@ -72,7 +72,7 @@ impl Default for EyeRules {
             listener_prob_speaking: 0.45,
             listener_prob_silent: 0.7,
             saccade_blink_deg: 15.0,
-            saccade_blink_prob: 0.4,
+            saccade_blink_prob: 0.3,
         }
     }
 }
@@ -151,7 +151,8 @@ impl Eyes {
         // a stream of its own: the same seed as the diffusion noise must not draw the same numbers
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x4579_6573_2062_6c6b);
         let first_blink = exp(&mut rng, 60.0 / rules.blinks_per_min);
-        let fixation_end = lognormal(&mut rng, rules.fixation_median_silent_s);
+        // the time left of the fixation the face starts in (the process as if it had been going)
+        let fixation_end = rng.random::<f64>() * lognormal(&mut rng, rules.fixation_median_silent_s);
         Self {
             rules,
             fps,

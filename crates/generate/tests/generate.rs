@@ -76,15 +76,24 @@ fn same_seed_same_output_other_seed_differs() {
     assert_eq!(a.body_features, b.body_features);
     assert_eq!(a.face.weights, b.face.weights);
     assert_ne!(a.body_features, c.body_features);
-    // the face generator is not stochastic: only the body depends on the seed before fusion
+    // the face generator is not stochastic: before fusion only the body and the sampled eyes
+    // depend on the seed
     let mut o = fast(7);
     o.fusion = false;
     let d = g.generate(&wav, &o).unwrap();
     let mut o2 = fast(8);
     o2.fusion = false;
     let e = g.generate(&wav, &o2).unwrap();
-    assert_eq!(d.face.weights, e.face.weights);
     assert_ne!(d.body_features, e.body_features);
+    let eye = |k: usize| d.face.names[k % d.face.width()].starts_with("eye");
+    let moved: Vec<usize> = (0..d.face.weights.len()).filter(|&k| d.face.weights[k] != e.face.weights[k]).collect();
+    assert!(!moved.is_empty() && moved.iter().all(|&k| eye(k)), "another seed moved {} weights, not all of the eyes", moved.len());
+    let (d0, e0) = (
+        g.generate(&wav, &GenerateOptions { eyes: false, ..o }).unwrap(),
+        g.generate(&wav, &GenerateOptions { eyes: false, ..o2 }).unwrap(),
+    );
+    assert_eq!(d0.face.weights, e0.face.weights);
+    assert!((0..d.face.weights.len()).all(|k| eye(k) || d.face.weights[k] == d0.face.weights[k]), "the eyes moved other channels");
     // fusion changes the result (the "- VQVAE" ablation is a different output)
     assert_ne!(a.body_features, d.body_features);
 }

@@ -68,10 +68,18 @@ fn every_frame_once_in_order_and_the_same_for_any_cut_of_the_audio() {
         assert!(a.face == b.face, "face differs with pieces of {piece} samples");
         assert!(a.body == b.body, "body differs with pieces of {piece} samples");
     }
-    // Another seed moves the body, not the face.
+    // Another seed moves the body and the sampled eyes, not the rest of the face.
     let c = run(&g, with(|o| o.seed = 9), &wav, 1600);
-    assert!(a.face == c.face, "the seed changed the face");
+    let names = &g.bundle().meta.face_names;
+    let eyes_only = |f: &[unigesture_generate::live::LiveFace], h: &[unigesture_generate::live::LiveFace]| {
+        f.iter().zip(h).all(|(x, y)| x.weights.iter().zip(&y.weights).zip(names).all(|((p, q), n)| p == q || n.starts_with("eye")))
+    };
+    assert!(eyes_only(&a.face, &c.face), "the seed changed the face beyond the eyes");
+    assert!(a.face != c.face, "the seed did not change the eyes");
     assert!(a.body != c.body, "the seed did not change the body");
+    let (a0, c0) = (run(&g, with(|o| o.eyes = false), &wav, 1600), run(&g, with(|o| (o.seed, o.eyes) = (9, false)), &wav, 1600));
+    assert!(a0.face == c0.face, "without eyes the seed changed the face");
+    assert!(eyes_only(&a.face, &a0.face), "the eyes changed other channels");
 }
 
 #[test]

@@ -58,6 +58,10 @@ pub struct Args {
     /// bundle's VQ-VAE alone (the row "GT through the VQ-VAE": the fusion's ceiling).
     #[arg(long)]
     pub ablate_vqvae: bool,
+    /// Score the networks' face without the blinks and gaze `generate` samples onto it (the
+    /// paper's setting; face L2 and LVD otherwise count blinks and glances that no audio decides).
+    #[arg(long)]
+    pub no_eyes: bool,
     /// Also evaluate every model row with each take's audio replaced by the next take of its
     /// speaker's (the audio-sensitivity check: a model that follows the speech loses its sync
     /// scores there).
@@ -122,6 +126,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     cfg.seeds = a.seeds;
     cfg.seed = a.seed;
     cfg.ablate_vqvae = a.ablate_vqvae;
+    cfg.eyes = !a.no_eyes;
     cfg.audio_swapped = a.audio_swapped;
     cfg.limit = a.limit;
     cfg.pca_takes = a.pca_takes;

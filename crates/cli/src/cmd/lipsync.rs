@@ -2,7 +2,8 @@
 //! [--out DIR]`: scores faces against the phone tier of each recording's TextGrid (bilabial
 //! closure, open/close vowel AUC, rounding AUC, mouth closed in pauses, blinks per minute,
 //! active channels; `unigesture_eval::lipsync` defines each), for every model given (what
-//! `generate` runs with it: its default sampler and guidance, `--seed`), for face JSON files
+//! `generate` runs with it: its default sampler and guidance; recording k at `--seed` + k, so
+//! the sampled eyes of short recordings do not all start alike), for face JSON files
 //! written earlier (`--faces`), and for the loudness-only face, in one table.
 //!
 //! Each recording `X.wav` (or any audio format) is paired with `X.TextGrid` in `--phones`, or
@@ -33,7 +34,8 @@ pub struct Args {
     /// scored as a system of its own.
     #[arg(long)]
     faces: Vec<PathBuf>,
-    /// Seed of each model's generation (its diffusion noise and eyes).
+    /// Seed of the first recording's generation (its diffusion noise and eyes); the k-th
+    /// recording (in the order listed) takes seed + k.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Also score each model without its sampled eyes (`generate --no-eyes`).
@@ -116,7 +118,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             .collect();
         for (label, opts) in variants {
             let mut t = Vec::new();
-            for (name, wav, phones) in &takes {
+            for (k, (name, wav, phones)) in takes.iter().enumerate() {
+                let opts = GenerateOptions { seed: a.seed + k as u64, ..opts.clone() };
                 let out = g.generate(wav, &opts).with_context(|| format!("{label}: generating {name}"))?;
                 t.push(tokens(name, &out.face, phones)?);
             }
@@ -145,7 +148,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         std::fs::create_dir_all(out).with_context(|| format!("--out {}", out.display()))?;
         let list: Vec<String> = recs.iter().map(|(w, g)| format!("- `{}` with `{}`", w.display(), g.display())).collect();
         let md = format!(
-            "# Lip-sync against phone tiers\n\n{} recordings, {seconds:.1} s; models run as `generate` runs them (seed {}). \
+            "# Lip-sync against phone tiers\n\n{} recordings, {seconds:.1} s; models run as `generate` runs them (seed {} + the recording's index). \
              Definitions: unigesture_eval::lipsync.\n\n{table}\n## Recordings\n{}\n",
             takes.len(),
             a.seed,

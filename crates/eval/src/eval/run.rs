@@ -40,6 +40,10 @@ pub struct EvalConfig {
     /// Also evaluate every model without the VQ-VAE fusion (the "- VQVAE" rows, on the fused
     /// rows' own B̂, F̂) and the ground truth through each bundle's VQ-VAE (its ceiling).
     pub ablate_vqvae: bool,
+    /// Blinks and gaze sampled onto the face (`GenerateOptions::eyes`, what `generate` does);
+    /// `false`: the networks' face alone (the paper's setting: face L2 and LVD then score no
+    /// blink or glance that the audio does not decide).
+    pub eyes: bool,
     /// Also evaluate every model row with each take's audio replaced by another take's
     /// ([`SwappedAudio`]: the audio-sensitivity check).
     pub audio_swapped: bool,
@@ -67,6 +71,7 @@ impl EvalConfig {
             seeds: 1,
             seed: 0,
             ablate_vqvae: false,
+            eyes: true,
             audio_swapped: false,
             limit: None,
             pca_takes: 40,
@@ -159,7 +164,7 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
         };
         for (sampler, audio_guidance) in sampler_scales(&cfg.samplers, &cfg.audio_guidance, g.distilled_audio_guidance()) {
             // the bundle's face output (`fused_face`) with the sampler and scales of the row
-            let options = GenerateOptions { sampler, guidance: cfg.guidance, audio_guidance, ..g.default_options() };
+            let options = GenerateOptions { sampler, guidance: cfg.guidance, audio_guidance, eyes: cfg.eyes, ..g.default_options() };
             let swapped: Vec<Option<GeneratorSystem>> =
                 if cfg.audio_swapped { rows(&options).into_iter().map(Some).collect() } else { Vec::new() };
             let mut swapped = swapped.into_iter();
@@ -187,14 +192,15 @@ pub fn run(cfg: &EvalConfig, progress: &mut dyn FnMut(Progress)) -> Result<(Repo
     }
     let description = |dir: &Path, sys: &GeneratorSystem| {
         format!(
-            "bundle `{}`, {}, guidance {}{}, {} seed(s) from {}{}",
+            "bundle `{}`, {}, guidance {}{}, {} seed(s) from {}{}{}",
             dir.display(),
             sampler_name(&sys.options.sampler),
             cfg.guidance,
             if sys.options.audio_guidance == 0.0 { String::new() } else { format!(", audio guidance {}", sys.options.audio_guidance) },
             cfg.seeds,
             cfg.seed,
-            if sys.options.fusion { "" } else { ", without the VQ-VAE fusion (B̂, F̂ of the fused row's generation)" }
+            if sys.options.fusion { "" } else { ", without the VQ-VAE fusion (B̂, F̂ of the fused row's generation)" },
+            if sys.options.eyes { ", blinks and gaze sampled from the seed" } else { ", the networks' eyes (no sampled blinks or gaze)" }
         )
     };
     // With `audio_swapped`: the same rows again (their own fused/ablation pairs), after all rows.
