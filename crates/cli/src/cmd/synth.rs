@@ -36,6 +36,15 @@ pub struct Args {
     /// audio in many voices).
     #[arg(long, value_enum, default_value_t = Voices::Speaker)]
     pub voices: Voices,
+    /// Build the corpus from speech with phone tiers instead of formant speech: SRC/{speaker
+    /// id}/NAME.wav with NAME.TextGrid (scripts/speech_corpus.sh writes such a folder), each
+    /// given a face from its phones and a body from its prosody (`unigesture_data::synth::speech`).
+    #[arg(long, value_name = "SRC", conflicts_with_all = ["speakers", "takes", "seconds", "voices"])]
+    pub speech: Option<PathBuf>,
+    /// With --speech: the voices share N speaker slots (SRC speaker k becomes speaker
+    /// (k - 1) mod N + 1), so that a model with N styles learns from every voice.
+    #[arg(long, value_name = "N", requires = "speech")]
+    pub fold_speakers: Option<u32>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -62,6 +71,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Voices::Take => VoiceDraw::PerTake,
     };
     let rules = SynthRules { voices, ..base };
+    if let Some(src) = &args.speech {
+        let report = unigesture_data::synth::speech::write_speech_corpus(src, &args.out, &rules, args.seed, args.fold_speakers)
+            .with_context(|| format!("writing the corpus of {} to {}", src.display(), args.out.display()))?;
+        for (path, why) in &report.skipped {
+            eprintln!("skipped {}: {why}", path.display());
+        }
+        println!(
+            "wrote {} takes ({:.1} min of speech, {} skipped) in {:.2} s to {}",
+            report.takes.len(),
+            report.seconds / 60.0,
+            report.skipped.len(),
+            t0.elapsed().as_secs_f64(),
+            args.out.display()
+        );
+        return Ok(());
+    }
     let report =
         write_corpus(&args.out, &cfg, &rules).with_context(|| format!("writing the synthetic corpus to {}", args.out.display()))?;
     println!(

@@ -1,6 +1,10 @@
 //! A synthetic corpus in BEAT v0.2.1's exact layout and formats, whose motion is a
 //! causal, learnable function of its audio plus noise.
 //!
+//! Two sources of audio: formant speech rendered from a plan (this module, [`voice`]), or
+//! recorded or synthesised speech with phone tiers ([`speech`], `unigesture synth --speech`),
+//! whose face comes from its phones ([`visemes`]) and whose body from its prosody.
+//!
 //! Layout: `OUT/{spk}/{take}.bvh|.json|.wav|.TextGrid|.csv|.txt` (BEAT's folders per
 //! speaker id, e.g. `OUT/2/2_scott_0_1_1.bvh`). Formats: BVH on the embedded BEAT
 //! skeleton at 120 fps; face JSON at 60 fps with the 51 ARKit names; 16 kHz 16-bit mono
@@ -88,6 +92,8 @@
 pub mod motion;
 pub mod plan;
 mod rng;
+pub mod speech;
+pub mod visemes;
 pub mod voice;
 
 use crate::beat::{fnv1a64, Emotion, TakeId, SPEAKERS};
@@ -367,6 +373,9 @@ pub struct SynthTake {
     pub audio: Waveform,
     pub body: Bvh,
     pub face: FaceAnim,
+    /// The take's word and phone alignment when it comes from elsewhere (a speech corpus's
+    /// aligner, [`speech`]); `None`: the plan's own ([`textgrid`]).
+    pub alignment: Option<TextGrid>,
 }
 
 /// The voice of speaker `speaker` under corpus seed `seed`.
@@ -396,7 +405,7 @@ pub fn synth_take(rules: &SynthRules, id: &TakeId, seconds: f64, seed: u64) -> S
     let samples = voice::render(&plan, rules, &mut Rng::new(take_seed, 2));
     let face = motion::render_face(&plan, rules, &mut Rng::new(take_seed, 3));
     let body = motion::render_body(&plan, rules, &mut Rng::new(take_seed, 4));
-    SynthTake { id: id.clone(), emotion, plan, audio: Waveform::new(samples, rules.sample_rate), body, face }
+    SynthTake { id: id.clone(), emotion, plan, audio: Waveform::new(samples, rules.sample_rate), body, face, alignment: None }
 }
 
 /// Praat long-format TextGrid with `words` and `phones` tiers (pauses are empty intervals;
@@ -487,7 +496,7 @@ pub fn write_take(dir: &Path, take: &SynthTake, rules: &SynthRules) -> Result<u6
         ("bvh", bvh.into_bytes()),
         ("json", json.into_bytes()),
         ("wav", wav),
-        ("TextGrid", textgrid(&take.plan).into_bytes()),
+        ("TextGrid", take.alignment.as_ref().map_or_else(|| textgrid(&take.plan), TextGrid::to_long_string).into_bytes()),
         ("csv", emotion_csv(&take.plan).into_bytes()),
         ("txt", semantic_txt(&take.plan, rules).into_bytes()),
     ];
