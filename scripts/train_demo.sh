@@ -7,8 +7,9 @@
 #   SMOKE=1 scripts/train_demo.sh      # a few steps each, to check the pipeline (seconds)
 #   BIN=target/release/unigesture scripts/train_demo.sh   # with a binary already built
 #   DISTILL=0 scripts/train_demo.sh    # without the 2-step student, the default sampler (DISTILL=N: N distillation steps, default 4000)
+#   SPEECH=DIR scripts/train_demo.sh   # also on a speech corpus (scripts/speech_corpus.sh DIR): the embedded bundle's recipe
 #
-# Writes OUT/beat (corpus), OUT/cache (mel), OUT/cache_body (mel+ahead=0.6), OUT/runs/{face,body,vqvae_gt,vqvae,fgd} (and
+# Writes OUT/beat (corpus; with SPEECH also OUT/speech_beat and OUT/mix, both), OUT/cache (mel), OUT/cache_body (mel+ahead=0.6), OUT/runs/{face,body,vqvae_gt,vqvae,fgd} (and
 # runs/body_distilled with DISTILL), OUT/bundle_gt (the paper's recipe: the VQ-VAE trained on the
 # ground truth only), OUT/rollouts (that bundle's own B̂, F̂ for the training takes, from its
 # default sampler) and the bundle OUT/bundle (its VQ-VAE trained on the rollouts beside the
@@ -39,12 +40,27 @@ AG="${AG:-0.5}"
 # --gesture-timing synchronous: strokes on their stressed vowel, which the beat-consistency score
 # can read (the ground truth's BC is above the out-of-sync take's; crates/data/src/synth/mod.rs)
 $BIN synth --out "$OUT/beat" --speakers "$SPK" --takes "$TAKES" --seconds "$SECS" --seed "$SEED" --voices take --gesture-timing synchronous
-$BIN prepare --data "$OUT/beat" --out "$OUT/cache" --audio-features mel --split beat --fps 30
+corpus="$OUT/beat"
+if [[ -n "${SPEECH:-}" ]]; then
+  # Speech with phone timings (scripts/speech_corpus.sh): faces from the phones, bodies from the
+  # prosody, its voices on the formant corpus's speaker slots; both corpora in one folder of
+  # links (their take ids never collide up to 73 formant takes a speaker: crates/data/src/synth/speech.rs)
+  $BIN synth --speech "$SPEECH" --fold-speakers "$SPK" --out "$OUT/speech_beat" --seed "$SEED" --gesture-timing synchronous
+  rm -rf "$OUT/mix"
+  for part in beat speech_beat; do
+    for d in "$OUT/$part"/*/; do
+      mkdir -p "$OUT/mix/$(basename "$d")"
+      for f in "$d"*; do ln -s "$(realpath "$f")" "$OUT/mix/$(basename "$d")/"; done
+    done
+  done
+  corpus="$OUT/mix"
+fi
+$BIN prepare --data "$corpus" --out "$OUT/cache" --audio-features mel --split beat --fps 30
 # The body reads 0.6 s of audio ahead of every frame (features `mel+ahead=0.6`, its own cache) with
 # a 32-wide audio projection (scripts/demo_body.json: the tiny preset with audio_latent_dim 32 and
 # audio_mask_prob 0.15; widths 0 = the cache's): a chunk's attention sees no audio past its last
 # frame, and gestures start before their syllable (crates/features/src/ahead.rs has the ablation)
-$BIN prepare --data "$OUT/beat" --out "$OUT/cache_body" --audio-features mel+ahead=0.6 --split beat --fps 30
+$BIN prepare --data "$corpus" --out "$OUT/cache_body" --audio-features mel+ahead=0.6 --split beat --fps 30
 common=(--cache "$OUT/cache" --config tiny --seed "$SEED")
 body=(--cache "$OUT/cache_body" --seed "$SEED")
 # The face takes each take's emotion beside its speaker (BEAT's labels, from the speech id): the

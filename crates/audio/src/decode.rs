@@ -14,6 +14,9 @@
 //! case what is there is returned with a warning. Packets the codec rejects mid-stream are
 //! skipped and reported in one warning (count and first reason). A panic inside the
 //! third-party decoder on malformed input is caught and returned as [`AudioError::Corrupt`].
+//! A sample rate outside [`SAMPLE_RATES`] is refused before decoding starts: a WAV's from its
+//! `fmt ` chunk before the decoder sees the file (symphonia's reader panics on 0 Hz, and 1 Hz
+//! would be resampled for ever), every container's from its stream parameters.
 
 use std::io::Cursor;
 use std::path::Path;
@@ -45,6 +48,37 @@ pub struct Decoded {
     pub bits_per_sample: Option<u32>,
     /// Problems found that did not stop decoding (name/content mismatch, skipped packets, ...).
     pub warnings: Vec<String>,
+}
+
+/// The sample rates audio is recorded at (telephone speech's 4 kHz to studio's 768 kHz); a file
+/// or stream declaring another is refused with [`AudioError::BadSampleRate`].
+pub const SAMPLE_RATES: std::ops::RangeInclusive<u32> = 4_000..=768_000;
+
+/// `Err(BadSampleRate)` naming `name` when `rate` is outside [`SAMPLE_RATES`].
+pub fn check_sample_rate(name: &str, rate: u32) -> Result<(), AudioError> {
+    if SAMPLE_RATES.contains(&rate) {
+        Ok(())
+    } else {
+        Err(AudioError::BadSampleRate { name: name.to_string(), rate })
+    }
+}
+
+/// The sample rate a RIFF/RF64 WAVE file's `fmt ` chunk declares, if the bytes hold one.
+fn wav_declared_rate(b: &[u8]) -> Option<u32> {
+    if b.len() < 12 || !(b.starts_with(b"RIFF") || b.starts_with(b"RF64")) || &b[8..12] != b"WAVE" {
+        return None;
+    }
+    let mut at = 12usize;
+    while at + 8 <= b.len() {
+        let size = u32::from_le_bytes(b[at + 4..at + 8].try_into().ok()?) as usize;
+        if &b[at..at + 4] == b"fmt " {
+            let rate = b.get(at + 12..at + 16)?;
+            return Some(u32::from_le_bytes(rate.try_into().ok()?));
+        }
+        // chunks are padded to an even size
+        at = at.checked_add(8)?.checked_add(size)?.checked_add(size & 1)?;
+    }
+    None
 }
 
 /// Decoding options; the default is strict.
@@ -84,6 +118,9 @@ fn decode_inner(bytes: Vec<u8>, source_name: &str, opts: DecodeOptions) -> Resul
         return Err(AudioError::Empty { name });
     }
     let container = sniff_container(&bytes).to_string();
+    if let Some(rate) = wav_declared_rate(&bytes) {
+        check_sample_rate(&name, rate)?;
+    }
     let mut warnings = Vec::new();
     if let Some(ext_kind) = extension_kind(source_name) {
         if container != "unknown" && ext_kind != container {
@@ -124,6 +161,9 @@ fn decode_inner(bytes: Vec<u8>, source_name: &str, opts: DecodeOptions) -> Resul
         .make(params, &DecoderOptions::default())
         .map_err(|e| AudioError::Unsupported { name: name.clone(), reason: format!("codec {codec}: {e}") })?;
     let declared_frames = params.n_frames;
+    if let Some(rate) = params.sample_rate {
+        check_sample_rate(&name, rate)?;
+    }
     let mut sample_rate = params.sample_rate.unwrap_or(0);
     let mut channels = params.channels.map(|c| c.count()).unwrap_or(0);
     let bits_per_sample = params.bits_per_sample;
@@ -157,6 +197,7 @@ fn decode_inner(bytes: Vec<u8>, source_name: &str, opts: DecodeOptions) -> Resul
                 if buf.frames() == 0 {
                     continue;
                 }
+                check_sample_rate(&name, spec.rate)?;
                 sample_rate = spec.rate;
                 let ch = spec.channels.count().max(1);
                 if channels == 0 {

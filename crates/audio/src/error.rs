@@ -23,8 +23,9 @@ pub enum AudioError {
     /// The stream decodes to no samples at all.
     #[error("{name}: no audio samples (zero-length stream)")]
     NoSamples { name: String },
-    /// A sample rate of 0 or one the resampler cannot handle.
-    #[error("{name}: bad sample rate {rate} Hz")]
+    /// A sample rate outside [`crate::SAMPLE_RATES`] (checked before any decoding) or one the
+    /// resampler cannot handle.
+    #[error("{name}: sample rate {rate} Hz: audio is recorded at {} to {} Hz", crate::SAMPLE_RATES.start(), crate::SAMPLE_RATES.end())]
     BadSampleRate { name: String, rate: u32 },
     /// The resampler refused its parameters or failed.
     #[error("resampling {from} Hz -> {to} Hz: {reason}")]

@@ -21,7 +21,10 @@ mod write;
 
 use std::path::Path;
 
-pub use decode::{decode_bytes, decode_bytes_with, decode_file, decode_file_with, sniff_container, DecodeOptions, Decoded};
+pub use decode::{
+    check_sample_rate, decode_bytes, decode_bytes_with, decode_file, decode_file_with, sniff_container, DecodeOptions, Decoded,
+    SAMPLE_RATES,
+};
 pub use error::AudioError;
 pub use resample::resample;
 pub use waveform::{Waveform, SPEECH_RATE};

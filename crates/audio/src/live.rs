@@ -70,12 +70,16 @@ pub fn paced_file(wav: &Waveform, speed: f64) -> Result<AudioBlocks, AudioError>
     Ok(rx)
 }
 
+/// The most interleaved channels a raw PCM stream may declare (multichannel recorders stay far below).
+pub const MAX_CHANNELS: usize = 64;
+
 /// Raw s16le PCM at `rate` Hz with `channels` interleaved channels from `reader` (e.g. stdin),
 /// mixed to mono, resampled to 16 kHz, sent as it is read. `name` names the stream in errors.
 pub fn pcm_reader(mut reader: impl Read + Send + 'static, rate: u32, channels: usize, name: &str) -> Result<AudioBlocks, AudioError> {
-    if channels == 0 {
-        return Err(AudioError::Unsupported { name: name.into(), reason: "0 channels".into() });
+    if channels == 0 || channels > MAX_CHANNELS {
+        return Err(AudioError::Unsupported { name: name.into(), reason: format!("{channels} channels (1 to {MAX_CHANNELS})") });
     }
+    crate::check_sample_rate(name, rate)?;
     let mut rs = StreamResampler::new(rate, SPEECH_RATE).map_err(|_| AudioError::BadSampleRate { name: name.into(), rate })?;
     let (tx, rx) = sync_channel(QUEUE);
     let name = name.to_string();

@@ -207,6 +207,35 @@ fn bad_input_gives_errors_naming_the_file() {
     assert!(e.to_string().contains("/nonexistent/dir/take.wav"), "{e}");
 }
 
+#[test]
+fn sample_rates_no_audio_uses_are_refused_before_decoding() {
+    let good = std::fs::read(fixture("speech_16k.wav")).unwrap();
+    // the fmt chunk's sample rate (offset 24 in this file) and byte rate (28) rewritten
+    let fmt = good.windows(4).position(|w| w == b"fmt ").unwrap();
+    for rate in [0u32, 1, 3_999, 768_001, 4_000_000_000] {
+        let mut b = good.clone();
+        b[fmt + 12..fmt + 16].copy_from_slice(&rate.to_le_bytes());
+        b[fmt + 16..fmt + 20].copy_from_slice(&rate.wrapping_mul(2).to_le_bytes());
+        let t0 = std::time::Instant::now();
+        let e = decode_bytes(b, "rate.wav").unwrap_err();
+        assert!(matches!(e, AudioError::BadSampleRate { rate: r, .. } if r == rate), "{rate} Hz: {e}");
+        let msg = e.to_string();
+        assert!(msg.contains("rate.wav") && msg.contains(&format!("{rate} Hz")) && msg.contains("4000 to 768000 Hz"), "{msg}");
+        assert!(t0.elapsed() < std::time::Duration::from_secs(5), "{rate} Hz took {:?}", t0.elapsed());
+    }
+    // the edges of the range decode
+    for rate in [4_000u32, 768_000] {
+        let spec = hound::WavSpec { channels: 1, sample_rate: rate, bits_per_sample: 16, sample_format: hound::SampleFormat::Int };
+        let d = decode_bytes(wav_bytes(spec, &signal(400, 1, rate)), "edge.wav").unwrap();
+        assert_eq!(d.waveform.sample_rate, rate);
+    }
+    // raw PCM streams: the rate and the channel count are bounded before anything is read
+    for (rate, ch) in [(0u32, 1usize), (1, 1), (4_000_000_000, 1), (16_000, 0), (16_000, 1 << 20)] {
+        let e = unigesture_audio::live::pcm_reader(std::io::empty(), rate, ch, "stdin").unwrap_err();
+        assert!(e.to_string().contains("stdin"), "{e}");
+    }
+}
+
 /// Least-squares fit of `a sin + b cos` at frequency `f`; returns (amplitude, residual RMS).
 fn sine_fit(x: &[f32], rate: u32, f: f64, offset: usize) -> (f64, f64) {
     let (mut ss, mut cc, mut sc, mut xs, mut xc) = (0.0, 0.0, 0.0, 0.0, 0.0);

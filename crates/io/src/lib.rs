@@ -111,9 +111,105 @@ impl Drop for AtomicFile {
     }
 }
 
+/// A folder being written; it replaces its destination only on [`AtomicDir::commit`], so a
+/// failure or a kill at any point leaves what was there before whole. Written beside the
+/// destination (`.NAME.partial-PID-N`, the same file system, so the renames are atomic);
+/// dropped without commit, the partial folder is removed.
+pub struct AtomicDir {
+    dest: PathBuf,
+    staging: PathBuf,
+    committed: bool,
+}
+
+impl AtomicDir {
+    /// A new empty staging folder for `dest`. A `dest` that exists and is not a folder is an error.
+    pub fn create(dest: &Path) -> Result<Self, IoError> {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        static NEXT: AtomicUsize = AtomicUsize::new(0);
+        if dest.exists() && !dest.is_dir() {
+            return Err(IoError::new(dest, io::Error::new(io::ErrorKind::AlreadyExists, "exists and is not a folder")));
+        }
+        let name = dest.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+        let staging = dest.with_file_name(format!(".{name}.partial-{}-{}", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed)));
+        let _ = fs::remove_dir_all(&staging);
+        fs::create_dir_all(&staging).map_err(|e| IoError::new(&staging, e))?;
+        Ok(Self { dest: dest.to_path_buf(), staging, committed: false })
+    }
+
+    /// Where to write the folder's contents until commit.
+    pub fn path(&self) -> &Path {
+        &self.staging
+    }
+
+    /// The final destination.
+    pub fn dest(&self) -> &Path {
+        &self.dest
+    }
+
+    /// Move the staging folder into place; an earlier folder at the destination is moved aside
+    /// first and removed after (put back if the move fails).
+    pub fn commit(mut self) -> Result<(), IoError> {
+        let old = self
+            .staging
+            .with_file_name(format!("{}.old", self.staging.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()));
+        let had_old = self.dest.exists();
+        if had_old {
+            fs::rename(&self.dest, &old).map_err(|e| IoError::new(&self.dest, e))?;
+        }
+        if let Err(e) = fs::rename(&self.staging, &self.dest) {
+            if had_old {
+                let _ = fs::rename(&old, &self.dest);
+            }
+            return Err(IoError::new(&self.dest, e));
+        }
+        self.committed = true;
+        if had_old {
+            fs::remove_dir_all(&old).map_err(|e| IoError::new(&old, e))?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for AtomicDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = fs::remove_dir_all(&self.staging);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_folder_replaces_its_destination_only_on_commit() {
+        let dir = tempfile::tempdir().unwrap();
+        let dest = dir.path().join("bundle");
+        write_atomic(&dest.join("a.json"), b"old").unwrap();
+        {
+            let d = AtomicDir::create(&dest).unwrap();
+            write_atomic(&d.path().join("a.json"), b"new but abandoned").unwrap();
+            write_atomic(&d.path().join("part/b.bin"), b"x").unwrap();
+        }
+        assert_eq!(fs::read(dest.join("a.json")).unwrap(), b"old");
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1, "partial folder removed");
+        let d = AtomicDir::create(&dest).unwrap();
+        write_atomic(&d.path().join("c.json"), b"new").unwrap();
+        assert_eq!(d.dest(), dest);
+        d.commit().unwrap();
+        assert_eq!(fs::read(dest.join("c.json")).unwrap(), b"new");
+        assert!(!dest.join("a.json").exists(), "the old folder's files are gone, not merged");
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1, "old folder removed");
+        // a new destination; a destination that is a file is refused
+        let fresh = dir.path().join("deep/new");
+        let d = AtomicDir::create(&fresh).unwrap();
+        write_atomic(&d.path().join("x"), b"1").unwrap();
+        d.commit().unwrap();
+        assert_eq!(fs::read(fresh.join("x")).unwrap(), b"1");
+        write_atomic(&dir.path().join("file"), b"f").unwrap();
+        assert!(AtomicDir::create(&dir.path().join("file")).is_err());
+    }
 
     #[test]
     fn uncommitted_write_leaves_old_file() {

@@ -61,7 +61,7 @@ pub enum BundleError {
     Io(#[from] unigesture_io::IoError),
     /// `bundle.json` that does not parse.
     #[error("{path}: {source}")]
-    Parse { path: PathBuf, source: serde_json::Error },
+    Parse { path: PathBuf, source: Box<dyn std::error::Error + Send + Sync> },
     /// A part that is missing, does not load, or does not fit the rest of the bundle.
     #[error("bundle {path}: {reason}")]
     Part { path: PathBuf, reason: String },
@@ -253,8 +253,8 @@ impl Bundle {
         if !unigesture_io::is_file(&mp) {
             return Err(BundleError::part(dir, "no bundle.json: not a model bundle (see `unigesture train bundle`)"));
         }
-        let meta: BundleMeta =
-            serde_json::from_slice(&unigesture_io::read(&mp)?).map_err(|source| BundleError::Parse { path: mp.clone(), source })?;
+        let meta: BundleMeta = crate::strict::from_json(&unigesture_io::read_to_string(&mp)?)
+            .map_err(|source| BundleError::Parse { path: mp.clone(), source: source.into() })?;
         if meta.version != BUNDLE_VERSION {
             return Err(BundleError::part(dir, format!("bundle version {} (this build reads {BUNDLE_VERSION})", meta.version)));
         }
@@ -389,8 +389,8 @@ fn load_distilled(
     diffusion_steps: usize,
 ) -> Result<DistilledPart> {
     let ip = ddir.join(DISTILL_INFO);
-    let info: DistillInfo =
-        serde_json::from_slice(&unigesture_io::read(&ip)?).map_err(|source| BundleError::Parse { path: ip.clone(), source })?;
+    let info: DistillInfo = crate::strict::from_json(&unigesture_io::read_to_string(&ip)?)
+        .map_err(|source| BundleError::Parse { path: ip.clone(), source: source.into() })?;
     if info.student_steps == 0 || info.student_steps > diffusion_steps {
         return Err(BundleError::part(&ip, format!("student_steps {} must be 1..={diffusion_steps}", info.student_steps)));
     }

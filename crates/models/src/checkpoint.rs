@@ -45,10 +45,10 @@ pub fn save<C: Serialize, M: Module>(dir: &Path, config: &C, module: &M) -> Resu
 }
 
 /// Read `dir/config.json`.
-pub fn load_config<C: DeserializeOwned>(dir: &Path) -> Result<C, CheckpointError> {
+pub fn load_config<C: DeserializeOwned + Serialize>(dir: &Path) -> Result<C, CheckpointError> {
     let path = dir.join(CONFIG_FILE);
     let text = unigesture_io::read_to_string(&path)?;
-    serde_json::from_str(&text).map_err(|e| CheckpointError::Config { path, source: e.into() })
+    crate::strict::from_json(&text).map_err(|e| CheckpointError::Config { path, source: e.into() })
 }
 
 /// Apply `dir/model.safetensors` to a freshly built `module`. Every tensor of the module must

@@ -12,6 +12,7 @@ pub mod diffusion;
 pub mod face;
 pub mod fgd;
 pub mod stats;
+pub mod strict;
 pub mod vqvae;
 
 use std::sync::{Mutex, MutexGuard};

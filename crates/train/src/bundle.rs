@@ -1,7 +1,7 @@
 //! Assembling a model bundle (the format: [`unigesture_models::bundle`]) from finished
 //! training runs: [`assemble`] checks that the runs fit together (same fps, style table and
-//! motion statistics), copies their networks and statistics into the bundle's layout, writes
-//! `bundle.json` last and loads the result to prove it complete.
+//! motion statistics), copies their networks and statistics into the bundle's layout in a new
+//! folder, loads the result to prove it complete and only then moves it into place.
 
 use std::path::{Path, PathBuf};
 
@@ -80,8 +80,18 @@ fn task_of(run: &Path) -> Result<String> {
 }
 
 /// Assemble a bundle at `out` from finished runs; checks that they fit together and that every
-/// network loads, then returns the loaded bundle.
+/// network loads, then returns the loaded bundle. The bundle is written to a new folder beside
+/// `out` and renamed into place once it loads ([`unigesture_io::AtomicDir`]): a bundle already
+/// at `out` stays whole until then, and whole if anything fails.
 pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bundle> {
+    let dir = unigesture_io::AtomicDir::create(out)?;
+    write_bundle(parts, dir.path(), device)?;
+    dir.commit()?;
+    Ok(Bundle::load(out, device)?)
+}
+
+/// The bundle's files in the empty folder `out`, checked by loading them.
+fn write_bundle(parts: &BundleParts, out: &Path, device: &Device) -> Result<()> {
     let mut runs = vec![("face", &parts.face), ("body", &parts.body), ("vqvae", &parts.vqvae)];
     if let Some(f) = &parts.fgd {
         runs.push(("fgd", f));
@@ -134,7 +144,6 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
         }
         Some(info)
     } else {
-        let _ = std::fs::remove_dir_all(out.join("face").join(ENCODER_DIR));
         copy(&parts.face.join("stats/audio.json"), &out.join("face/audio_stats.json"))?;
         None
     };
@@ -158,7 +167,6 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
     copy(&parts.body.join("config.json"), &out.join("body/config.json"))?;
     copy(&parts.body.join("stats/audio.json"), &out.join("body/audio_stats.json"))?;
     let ddir = out.join(DISTILLED_DIR);
-    let _ = std::fs::remove_dir_all(&ddir);
     let mut audio_guidance = parts.audio_guidance;
     if let Some(run) = &parts.distilled {
         let got = task_of(run)?;
@@ -211,13 +219,7 @@ pub fn assemble(parts: &BundleParts, out: &Path, device: &Device) -> Result<Bund
         fused_face: (!parts.fused_face).then_some(false),
         face_encoder,
     };
-    // bundle.json goes last; if a part then fails to load, it is removed again.
     unigesture_io::write_atomic(&out.join(BUNDLE_FILE), &serde_json::to_vec_pretty(&meta).expect("json"))?;
-    match Bundle::load(out, device) {
-        Ok(b) => Ok(b),
-        Err(e) => {
-            let _ = std::fs::remove_file(out.join(BUNDLE_FILE));
-            Err(e.into())
-        }
-    }
+    Bundle::load(out, device)?;
+    Ok(())
 }

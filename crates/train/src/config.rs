@@ -7,6 +7,8 @@
 use std::path::Path;
 
 use serde::de::DeserializeOwned;
+use serde::Serialize;
+use unigesture_models::strict;
 
 use crate::error::{Result, TrainError};
 
@@ -42,11 +44,13 @@ impl ConfigSource {
 }
 
 /// Read a config file (`.json` or `.toml`).
-pub fn read_file<C: DeserializeOwned>(path: &Path) -> Result<C> {
+/// A key the config does not have is an error naming it and the closest one it has
+/// ([`unigesture_models::strict`]).
+pub fn read_file<C: DeserializeOwned + Serialize>(path: &Path) -> Result<C> {
     let text = unigesture_io::read_to_string(path)?;
     match path.extension().and_then(|e| e.to_str()) {
-        Some("toml") => toml::from_str(&text).map_err(|e| TrainError::parse(path, e)),
-        Some("json") => serde_json::from_str(&text).map_err(|e| TrainError::parse(path, e)),
+        Some("toml") => strict::from_toml(&text).map_err(|e| TrainError::parse(path, e)),
+        Some("json") => strict::from_json(&text).map_err(|e| TrainError::parse(path, e)),
         _ => Err(TrainError::config(path.display(), "config files end in .json or .toml (or use the presets `paper`, `tiny`)")),
     }
 }
@@ -204,6 +208,38 @@ mod tests {
         assert!(e.contains("face.json"), "{e}");
         let e = FaceTrainConfig::resolve(&ConfigSource::File(dir.path().join("x.yaml")), &info()).unwrap_err().to_string();
         assert!(e.contains("x.yaml"), "{e}");
+    }
+
+    #[test]
+    fn every_preset_reads_back_and_a_misspelt_key_is_refused() {
+        use crate::tasks::{body::BodyTrainConfig, distill::DistillTrainConfig, fgd::FgdTrainConfig};
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.json");
+        for preset in [ConfigSource::Paper, ConfigSource::Tiny] {
+            for task in ["face", "body", "distill", "vqvae", "fgd"] {
+                std::fs::write(&p, preset_json(task, &preset).unwrap()).unwrap();
+                let r = match task {
+                    "face" => read_file::<FaceTrainConfig>(&p).map(|_| ()),
+                    "body" => read_file::<BodyTrainConfig>(&p).map(|_| ()),
+                    "distill" => read_file::<DistillTrainConfig>(&p).map(|_| ()),
+                    "vqvae" => read_file::<VqTrainConfig>(&p).map(|_| ()),
+                    _ => read_file::<FgdTrainConfig>(&p).map(|_| ()),
+                };
+                r.unwrap_or_else(|e| panic!("{task} {}: {e}", preset.name()));
+            }
+        }
+        // the body's audio_mask_prob misspelt, and a key at the top: both named, with the file
+        let json = preset_json("body", &ConfigSource::Tiny).unwrap().replace("\"audio_mask_prob\"", "\"audio_mask_probb\"");
+        let json = json.replacen('{', "{\"shedule\": 1, ", 1);
+        std::fs::write(&p, json).unwrap();
+        let e = read_file::<BodyTrainConfig>(&p).unwrap_err().to_string();
+        assert!(e.contains("c.json"), "{e}");
+        assert!(e.contains("unknown key `model.audio_mask_probb` (did you mean `audio_mask_prob`?)"), "{e}");
+        assert!(e.contains("unknown key `shedule` (did you mean `schedule`?)"), "{e}");
+        let toml_path = dir.path().join("c.toml");
+        std::fs::write(&toml_path, toml::to_string(&FgdTrainConfig::tiny()).unwrap().replace("[loop]", "[loop]\nbacth = 3")).unwrap();
+        let e = read_file::<FgdTrainConfig>(&toml_path).unwrap_err().to_string();
+        assert!(e.contains("c.toml") && e.contains("unknown key `loop.bacth` (did you mean `batch`?)"), "{e}");
     }
 
     #[test]

@@ -246,6 +246,13 @@ fn e2e_bundle_from_all_runs() {
     let wrong = BundleParts { face: d("body"), ..parts.clone() };
     let e = assemble(&wrong, &d("bad"), &dev).unwrap_err().to_string();
     assert!(e.contains("is a `body` run, expected a `face` run"), "{e}");
+    // A failed assembly leaves nothing behind, and an existing bundle whole.
+    assert!(!d("bad").exists());
+    let before = std::fs::read(d("bundle/bundle.json")).unwrap();
+    // (it fails after the face and body are copied: a body run is not a student)
+    assert!(assemble(&BundleParts { distilled: Some(d("body")), ..parts.clone() }, &d("bundle"), &dev).is_err());
+    assert_eq!(std::fs::read(d("bundle/bundle.json")).unwrap(), before);
+    Bundle::load(&d("bundle"), &dev).unwrap();
     // A face config whose style count disagrees with its weights.
     let cfg_path = d("bundle/face/config.json");
     let good_cfg = std::fs::read(&cfg_path).unwrap();

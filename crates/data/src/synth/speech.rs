@@ -5,8 +5,9 @@
 //! Input: `SRC/{speaker id}/{name}.wav` with `SRC/{speaker id}/{name}.TextGrid` (a `phones`
 //! tier in ARPAbet; `words` used when present), speaker ids 1..=30 (BEAT's English speakers,
 //! whose style slots the networks learn). Each speaker's recordings, sorted by name, become its
-//! takes `{spk}_{name}_0_{id}_{id}` on BEAT's neutral speech ids (the first three in BEAT's
-//! test, val and train split, then train ids), so no take is named with an emotion its voice
+//! takes `{spk}_{name}_0_{id}_{id}` on neutral speech ids, a tenth in BEAT's test split, a tenth
+//! in its val split ([`speech_id`]: ids the formant corpus never uses, so both can be trained on
+//! together), so no take is named with an emotion its voice
 //! does not act; folded onto fewer speaker slots ([`write_speech_corpus`]'s `fold`), the voices
 //! share them. A recording whose TextGrid is missing, unreadable or holds a label that is not
 //! ARPAbet is skipped and reported, never guessed.
@@ -152,15 +153,23 @@ pub fn plan_from_phones(
     }
 }
 
-/// The k-th neutral speech id of a speaker (module doc): BEAT test, val, train, then train.
-fn neutral_slot(k: usize) -> u32 {
-    match k {
-        0 => 1,
-        1 => 57,
-        2 => 9,
-        k if k < 3 + 48 => 10 + (k as u32 - 3),
-        k => 119 + (k as u32 - 51),
+/// The speech id of a speaker's k-th take (module doc): the first of every ten in BEAT's test
+/// split (ids 2..=8), the sixth in its val split (58..=64), while those last; the rest train ids
+/// from 119 on (past the emotion blocks: neutral). None of them is an id the formant corpus's
+/// takes use up to 73 takes a speaker ([`super::take_ids`]; beyond, it takes 119 on too), so the
+/// two corpora can share speaker folders.
+fn speech_id(k: usize) -> u32 {
+    const HELD_BLOCKS: usize = 7;
+    let (block, r) = (k / 10, k % 10);
+    if block < HELD_BLOCKS && r == 0 {
+        return 2 + block as u32;
     }
+    if block < HELD_BLOCKS && r == 5 {
+        return 58 + block as u32;
+    }
+    // the takes before k that went to test or val
+    let held = 2 * block.min(HELD_BLOCKS) + if block < HELD_BLOCKS { usize::from(r > 0) + usize::from(r > 5) } else { 0 };
+    119 + (k - held) as u32
 }
 
 /// What [`write_speech_corpus`] did.
@@ -249,7 +258,7 @@ pub fn write_speech_corpus(
                 continue;
             }
         };
-        let id = TakeId::new(speaker.id, speaker.name, 0, neutral_slot(*k), neutral_slot(*k));
+        let id = TakeId::new(speaker.id, speaker.name, 0, speech_id(*k), speech_id(*k));
         match speech_take(&id, &wav, &grid, &grid_path, rules, seed) {
             Ok(take) => {
                 write_take(&out.join(speaker.id.to_string()), &take, rules)?;
@@ -297,7 +306,7 @@ mod tests {
         std::fs::write(src.join("2/d.TextGrid"), bad.to_long_string()).unwrap();
         let r = write_speech_corpus(&src, &out, &SynthRules::synchronous_corpus(), 0, None).unwrap();
         let names: Vec<String> = r.takes.iter().map(|t| t.to_string()).collect();
-        assert_eq!(names, ["2_scott_0_1_1", "2_scott_0_57_57"]);
+        assert_eq!(names, ["2_scott_0_2_2", "2_scott_0_119_119"]);
         assert_eq!(r.skipped.len(), 2, "{:?}", r.skipped);
         assert!(r.skipped[0].0.ends_with("c.wav") && r.skipped[1].1.contains("\"XQ\""), "{:?}", r.skipped);
         let idx = crate::index_dir(&out).unwrap();
@@ -322,8 +331,17 @@ mod tests {
         }
         let r = write_speech_corpus(&src2, &out2, &SynthRules::default(), 0, Some(2)).unwrap();
         let names: Vec<String> = r.takes.iter().map(|t| t.to_string()).collect();
-        assert_eq!(names, ["2_scott_0_1_1", "2_scott_0_57_57", "2_scott_0_9_9"]);
+        assert_eq!(names, ["2_scott_0_2_2", "2_scott_0_119_119", "2_scott_0_120_120"]);
         assert!(write_speech_corpus(&src2, &out2, &SynthRules::default(), 0, Some(0)).is_err());
+        // a tenth of the takes in test, a tenth in val, no id twice, none of the formant corpus's
+        let ids: Vec<u32> = (0..100).map(speech_id).collect();
+        let split = |id: u32| TakeId::new(2, "scott", 0, id, id).beat_split();
+        assert_eq!(ids[..12], [2, 119, 120, 121, 122, 58, 123, 124, 125, 126, 3, 127]);
+        assert_eq!(ids.iter().filter(|&&i| split(i) == crate::Split::Test).count(), 7);
+        assert_eq!(ids.iter().filter(|&&i| split(i) == crate::Split::Val).count(), 7);
+        assert_eq!(ids.iter().collect::<std::collections::BTreeSet<_>>().len(), 100);
+        let formant: Vec<u32> = super::super::take_ids(1, 73).iter().filter(|t| t.take_type == 0).map(|t| t.start).collect();
+        assert!(ids.iter().all(|i| !formant.contains(i)));
         // speaker folders must be BEAT ids
         std::fs::create_dir_all(src.join("x")).unwrap();
         assert!(write_speech_corpus(&src, &out, &SynthRules::default(), 0, None).unwrap_err().to_string().contains("\"x\""));
