@@ -44,9 +44,9 @@ fn the_demo_bundle_follows_new_voices_as_its_readme_says() {
     ec.ablate_vqvae = true;
     ec.audio_swapped = true;
     // the networks' own face, as the figures below were measured: the corpus's blinks are a
-    // Poisson process of their own, and sampled blinks and glances (on by default; measured
-    // 2026-12-25: face L2 0.372, 0.63x the mean face's) are what no audio decides. The eyes are
-    // checked on real recordings below.
+    // Poisson process of their own, and sampled blinks and glances (on by default: face L2
+    // 0.372, 0.63x the mean face's) are what no audio decides. The eyes are checked on real
+    // recordings below.
     ec.eyes = false;
     let (report, _) = run(&ec, &mut |_| {}).unwrap();
     eprintln!("{}", unigesture_eval::system::format_table(&report.systems.iter().map(|s| s.summary.clone()).collect::<Vec<_>>()));

@@ -144,6 +144,8 @@ fn e2e_trained_model_beats_the_baselines() {
     ec.samplers = vec![Sampler::ddim(10, 0.0), Sampler::ddim(2, 0.0), Sampler::Distilled];
     ec.ablate_vqvae = true;
     ec.audio_swapped = true;
+    // the networks' own face: the sampled blinks and glances are what no audio decides
+    ec.eyes = false;
     let (report, files) = run(&ec, &mut |_| {}).unwrap();
     eprintln!("eval: {:.1} s; total {:.1} s", t.elapsed().as_secs_f64(), t0.elapsed().as_secs_f64());
     eprintln!("{}", unigesture_eval::system::format_table(&report.systems.iter().map(|s| s.summary.clone()).collect::<Vec<_>>()));

@@ -55,7 +55,8 @@ fn finetuned_face_encoder_bundle_generates_with_its_encoder() {
     let g = Generator::load(&dir).unwrap();
     assert!(g.bundle().face_encoder.is_some());
     let wav = synth_take(&SynthRules::default(), &TakeId::new(2, "scott", 0, 1, 1), 2.0, 4).audio;
-    let opts = GenerateOptions { sampler: Sampler::ddim(2, 0.0), fusion: false, ..GenerateOptions::default() };
+    // the networks' face alone (no sampled eyes), to compare with the generator's own output
+    let opts = GenerateOptions { sampler: Sampler::ddim(2, 0.0), fusion: false, eyes: false, ..GenerateOptions::default() };
     let out = g.generate(&wav, &opts).unwrap();
     assert_eq!((out.frames, out.face.frames, out.body.frames()), (60, 60, 60));
     assert!(out.face.weights.iter().all(|w| (0.0..=1.0).contains(w)));

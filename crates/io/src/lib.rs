@@ -118,6 +118,9 @@ impl Drop for AtomicFile {
 pub struct AtomicDir {
     dest: PathBuf,
     staging: PathBuf,
+    /// The outermost folder `create` made (the staging folder or a parent of it): removed when
+    /// dropped without commit, so a failed write leaves no empty folders behind.
+    created: PathBuf,
     committed: bool,
 }
 
@@ -132,8 +135,9 @@ impl AtomicDir {
         let name = dest.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
         let staging = dest.with_file_name(format!(".{name}.partial-{}-{}", std::process::id(), NEXT.fetch_add(1, Ordering::Relaxed)));
         let _ = fs::remove_dir_all(&staging);
+        let created = staging.ancestors().take_while(|p| !p.as_os_str().is_empty() && !p.exists()).last().unwrap_or(&staging).to_path_buf();
         fs::create_dir_all(&staging).map_err(|e| IoError::new(&staging, e))?;
-        Ok(Self { dest: dest.to_path_buf(), staging, committed: false })
+        Ok(Self { dest: dest.to_path_buf(), staging, created, committed: false })
     }
 
     /// Where to write the folder's contents until commit.
@@ -173,7 +177,7 @@ impl AtomicDir {
 impl Drop for AtomicDir {
     fn drop(&mut self) {
         if !self.committed {
-            let _ = fs::remove_dir_all(&self.staging);
+            let _ = fs::remove_dir_all(&self.created);
         }
     }
 }
@@ -201,6 +205,9 @@ mod tests {
         assert_eq!(fs::read(dest.join("c.json")).unwrap(), b"new");
         assert!(!dest.join("a.json").exists(), "the old folder's files are gone, not merged");
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1, "old folder removed");
+        // abandoned under folders it made: they go too
+        drop(AtomicDir::create(&dir.path().join("made/for/it")).unwrap());
+        assert!(!dir.path().join("made").exists());
         // a new destination; a destination that is a file is refused
         let fresh = dir.path().join("deep/new");
         let d = AtomicDir::create(&fresh).unwrap();

@@ -163,6 +163,13 @@ pub fn resolve_addr(sink: &str, spec: Option<&str>, default: &str) -> Result<Soc
     addrs.next().ok_or_else(|| err(&full, "the name resolves to no address".into()))
 }
 
+/// For a server bound at `addr`: the warning to print at start when other machines can reach it
+/// (any address but loopback), `None` on loopback.
+pub fn exposure_warning(sink: &str, addr: SocketAddr) -> Option<String> {
+    (!addr.ip().is_loopback())
+        .then(|| format!("{sink} server on {addr} is not on loopback: other machines on the network can connect and receive the stream"))
+}
+
 /// A face weight as sent: clamped to [0, 1] (solvers and generators overshoot slightly),
 /// NaN as 0, so no receiver sees a weight it does not accept.
 pub fn clamp_weight(w: f32) -> f32 {
@@ -181,6 +188,17 @@ pub(crate) fn round4(x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn servers_off_loopback_are_named_at_start() {
+        for a in ["127.0.0.1:39540", "[::1]:39540", "127.3.2.1:1"] {
+            assert_eq!(exposure_warning("ws", a.parse().unwrap()), None, "{a}");
+        }
+        for a in ["0.0.0.0:39540", "192.168.1.5:80", "[::]:39540"] {
+            let w = exposure_warning("ws", a.parse().unwrap()).unwrap();
+            assert!(w.contains(a) && w.contains("not on loopback"), "{w}");
+        }
+    }
 
     #[test]
     fn addresses_resolve_with_defaults() {

@@ -20,7 +20,7 @@ pub mod livelink;
 pub mod vmc;
 pub mod ws;
 
-pub use frame::{clamp_weight, resolve_addr, BodyFrame, FaceFrame, LiveError, LiveInfo, Sink, SinkStats};
+pub use frame::{clamp_weight, exposure_warning, resolve_addr, BodyFrame, FaceFrame, LiveError, LiveInfo, Sink, SinkStats};
 pub use latency::{LatencyRecorder, LatencySummary, Part};
 pub use livelink::{LiveLinkSink, LIVELINK_DEFAULT};
 pub use vmc::{VmcSink, VMC_DEFAULT};

@@ -186,6 +186,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 ws.start(&info)?;
                 let bound = ws.local_addr().unwrap_or(addr);
                 println!("sending: ws://{bound} (WebSocket JSON)");
+                if let Some(w) = unigesture_live::exposure_warning("WebSocket", bound) {
+                    eprintln!("warning: {w}");
+                }
                 ws_addr.get_or_insert(bound);
                 sinks.push(Box::new(ws));
                 continue;

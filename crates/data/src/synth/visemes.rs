@@ -8,8 +8,8 @@
 //! dominance-weighted mean of the targets of the phones around t (Cohen & Massaro 1993,
 //! "Modeling coarticulation in synthetic visual speech"): a phone's dominance is its strength
 //! inside its own interval and decays as `exp(−d / τ)` with the distance d outside it, τ = 70 ms
-//! after the phone and 90 ms before it (anticipation is longer than carry-over), 160 ms before
-//! it for rounding (lip rounding starts over the consonants before a rounded vowel: Benguerel &
+//! after a vowel or pause and 90 ms before it (anticipation is longer than carry-over), 35 and
+//! 45 ms for a consonant, 70 and 120 ms for every phone's rounding (lip rounding starts over the consonants before a rounded vowel: Benguerel &
 //! Cowan 1974, Phonetica 30). Pauses are phones of the rest pose with their own dominance, so the
 //! mouth closes in silences and not inside words.
 //! - Strengths: vowels 1; p b m 6 on the closure group and 2 on the jaw (the lips must meet: a
