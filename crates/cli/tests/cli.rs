@@ -843,8 +843,8 @@ fn lipsync_scores_faces_against_phone_tiers() {
     assert_eq!(names.len(), 4, "{names:?}");
     assert!(names[1].ends_with("(no eyes)") && names[2].starts_with("faces ") && names[3] == "loudness only", "{names:?}");
     let sc = |k: usize, key: &str| rows[k]["scores"][key].as_f64().unwrap_or_else(|| panic!("{}: no {key}: {}", names[k], rows[k]));
-    for k in 0..4 {
-        assert!(sc(k, "bilabials") >= 10.0 && sc(k, "open_vowels") >= 10.0 && sc(k, "close_vowels") >= 10.0, "{}", rows[k]);
+    for (k, row) in rows.iter().enumerate() {
+        assert!(sc(k, "bilabials") >= 10.0 && sc(k, "open_vowels") >= 10.0 && sc(k, "close_vowels") >= 10.0, "{row}");
     }
     // the corpus's faces close the lips on p and m (mouthClose 0.7 over a closing jaw) and open
     // its /a/ more than its /i/ and /u/

@@ -168,7 +168,7 @@ pub fn parse_textgrid(bytes: &[u8], path: &Path) -> Result<TextGrid, TextGridErr
 fn decode_text(bytes: &[u8]) -> Result<String, String> {
     let utf16 = |be: bool| -> Result<String, String> {
         let body = &bytes[2..];
-        if body.len() % 2 != 0 {
+        if !body.len().is_multiple_of(2) {
             return Err("UTF-16 text of an odd number of bytes".into());
         }
         let units = body.chunks_exact(2).map(|c| if be { u16::from_be_bytes([c[0], c[1]]) } else { u16::from_le_bytes([c[0], c[1]]) });

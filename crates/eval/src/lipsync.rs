@@ -456,7 +456,7 @@ mod tests {
                 if (0.2..0.4).contains(&t) || (1.2..1.4).contains(&t) {
                     0.9
                 } else if (1.4..1.8).contains(&t) {
-                    if ((t * 100.0) as usize) % 2 == 0 {
+                    if ((t * 100.0) as usize).is_multiple_of(2) {
                         0.55
                     } else {
                         0.45

@@ -136,8 +136,17 @@ pub struct Eyes {
     last_blink: f64,
     blink: Option<Blink>,
     gaze: (f64, f64),
-    saccade: Option<((f64, f64), (f64, f64), f64, f64)>,
+    saccade: Option<Saccade>,
     fixation_end: f64,
+}
+
+/// A gaze movement under way: from and to (yaw, pitch in degrees), its start and duration (s).
+#[derive(Debug, Clone, Copy)]
+struct Saccade {
+    from: (f64, f64),
+    to: (f64, f64),
+    start: f64,
+    duration: f64,
 }
 
 const WINDOW_S: f64 = 0.05;
@@ -247,14 +256,14 @@ impl Eyes {
             };
             let amp = ((target.0 - self.gaze.0).powi(2) + (target.1 - self.gaze.1).powi(2)).sqrt() / deg;
             let duration = (0.021 + 0.0022 * amp).max(dt);
-            self.saccade = Some((self.gaze, target, t, duration));
+            self.saccade = Some(Saccade { from: self.gaze, to: target, start: t, duration });
             if amp > r.saccade_blink_deg && self.rng.random::<f64>() < r.saccade_blink_prob {
                 want_blink = true;
             }
             let median = if speaking { r.fixation_median_speaking_s } else { r.fixation_median_silent_s };
             self.fixation_end = t + duration + lognormal(&mut self.rng, median);
         }
-        if let Some((from, to, start, duration)) = self.saccade {
+        if let Some(Saccade { from, to, start, duration }) = self.saccade {
             let u = ((t + dt - start) / duration).min(1.0);
             self.gaze = (from.0 + u * (to.0 - from.0), from.1 + u * (to.1 - from.1));
             if u >= 1.0 {

@@ -333,10 +333,10 @@ pub fn face_from_phones(phones: &[Interval], wav: &Waveform, fps: f64, frames: u
         }
     }
     // backward pass of the same one-pole: zero phase overall
-    for k in 0..MOUTH.len() {
-        let mut s = face.weights[(frames.saturating_sub(1)) * w + mouth[k]];
+    for &c in &mouth {
+        let mut s = face.weights[(frames.saturating_sub(1)) * w + c];
         for f in (0..frames).rev() {
-            let v = &mut face.weights[f * w + mouth[k]];
+            let v = &mut face.weights[f * w + c];
             s += a_smooth * (*v - s);
             *v = s;
         }
