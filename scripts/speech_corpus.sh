@@ -3,7 +3,7 @@
 # and festival voices reading Debian's fortunes, relabelled by one aligner (pocketsphinx 5.1.1),
 # augmented (room, microphone, noise, level). scripts/speech_corpus.py says how.
 #
-#   scripts/speech_corpus.sh OUT [MINUTES]     # default 180 minutes; about 7x real time on 2 cores
+#   scripts/speech_corpus.sh OUT [MINUTES]     # default 180 minutes; about 10x real time on 2 cores
 #   unigesture synth --speech OUT --out BEAT   # then: faces and bodies in BEAT's layout
 #
 # Every source is pinned: a Debian package whose version or installed files differ from the
