@@ -221,6 +221,9 @@ def recording(job):
             except RuntimeError as e:
                 skipped.append(f"{text!r}: the aligner failed ({e})")
                 continue
+            if al is None:
+                skipped.append(f"{text!r}: the aligner returned no alignment")
+                continue
             n = len(x)
             dur = n / SR
             t = lambda fr: t0 + min(fr / frate, dur)
