@@ -7,7 +7,7 @@
 #   SMOKE=1 scripts/train_demo.sh      # a few steps each, to check the pipeline (seconds)
 #   BIN=target/release/unigesture scripts/train_demo.sh   # with a binary already built
 #   DISTILL=0 scripts/train_demo.sh    # without the 2-step student, the default sampler (DISTILL=N: N distillation steps, default 4000)
-#   SPEECH=DIR scripts/train_demo.sh   # also on a speech corpus (scripts/speech_corpus.sh DIR): the embedded bundle's recipe
+#   SPEECH=DIR scripts/train_demo.sh   # also on a speech corpus (scripts/speech_corpus.sh DIR; docs/experiments/real-voices.md)
 #
 # Writes OUT/beat (corpus; with SPEECH also OUT/speech_beat and OUT/mix, both), OUT/cache (mel), OUT/cache_body (mel+ahead=0.6), OUT/runs/{face,body,vqvae_gt,vqvae,fgd} (and
 # runs/body_distilled with DISTILL), OUT/bundle_gt (the paper's recipe: the VQ-VAE trained on the

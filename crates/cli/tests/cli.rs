@@ -827,6 +827,48 @@ fn metrics_of_ground_truth_against_itself() {
 }
 
 #[test]
+fn synth_speech_builds_a_corpus_from_recordings_with_phone_tiers() {
+    let f = fixture();
+    let d = tmp();
+    // the corpus's own recordings and TextGrids as "speech": speaker folders of WAVs with tiers
+    let src = d.path().join("src");
+    std::fs::create_dir_all(src.join("2")).unwrap();
+    std::fs::create_dir_all(src.join("5")).unwrap();
+    let wavs: Vec<PathBuf> = std::fs::read_dir(f.corpus.join("2"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "wav"))
+        .take(2)
+        .collect();
+    for (k, w) in wavs.iter().enumerate() {
+        let spk = if k == 0 { "2" } else { "5" };
+        std::fs::copy(w, src.join(spk).join("a.wav")).unwrap();
+        std::fs::copy(w.with_extension("TextGrid"), src.join(spk).join("a.TextGrid")).unwrap();
+    }
+    // one recording without its tier: reported, skipped
+    std::fs::copy(&wavs[0], src.join("2/b.wav")).unwrap();
+    let out = d.path().join("beat");
+    let r = cli(["synth", "--speech", s(&src), "--fold-speakers", "1", "--out", s(&out)]);
+    ok(&r);
+    assert!(r.stdout.contains("wrote 2 takes") && r.stdout.contains("1 skipped"), "{}", r.stdout);
+    assert!(r.stderr.contains("b.wav"), "{}", r.stderr);
+    // both voices on speaker 1, in BEAT's layout: every part, readable by index
+    let r = cli(["index", s(&out)]);
+    ok(&r);
+    for part in ["bvh", "json", "wav", "TextGrid", "csv", "txt"] {
+        assert!(
+            out.join(format!("1/1_wayne_0_2_2.{part}")).is_file() && out.join(format!("1/1_wayne_0_119_119.{part}")).is_file(),
+            "{part}"
+        );
+    }
+    // --fold-speakers without --speech, and a folder that is not a speaker id, are refused
+    let r = cli(["synth", "--fold-speakers", "2", "--out", s(&out)]);
+    assert!(r.code == 2 && r.stderr.contains("--speech <SRC>"), "a usage error: {}", r.stderr);
+    std::fs::create_dir_all(src.join("voices")).unwrap();
+    fails(&cli(["synth", "--speech", s(&src), "--out", s(&d.path().join("b2"))]), &["\"voices\"", "speaker"]);
+}
+
+#[test]
 fn lipsync_scores_faces_against_phone_tiers() {
     let f = fixture();
     let d = tmp();
