@@ -717,4 +717,47 @@ mod tests {
         let e = write_arkit_csv(&p, &a, Some(&head[..3])).unwrap_err().to_string();
         assert!(e.contains("face.csv") && e.contains("3 head rotations"), "{e}");
     }
+
+    #[test]
+    fn mutated_face_json_and_csv_never_panic_and_errors_name_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut anim = FaceAnim::zeros(&ARKIT_51, 12, 60.0);
+        for (k, w) in anim.weights.iter_mut().enumerate() {
+            *w = (k % 7) as f32 * 0.1;
+        }
+        let n = unigesture_testkit::fuzz::cases(200);
+        let json_path = dir.path().join("mutated.json");
+        let valid = beat_json_string(&anim).unwrap();
+        let (ok, bad) = unigesture_testkit::fuzz::never_panics(valid.as_bytes(), 2, n, |bytes| match parse_beat_json(bytes, &json_path) {
+            Ok((a, _)) => {
+                assert!(a.weights.iter().all(|w| w.is_finite()), "a non-finite weight was accepted");
+                true
+            }
+            Err(e) => {
+                assert!(e.to_string().contains("mutated.json"), "{e}");
+                false
+            }
+        });
+        eprintln!("face JSON: {n} mutated files, {ok} read, {bad} refused");
+        assert!(ok > 0 && bad > 0);
+        let csv_path = dir.path().join("mutated.csv");
+        let valid_csv = dir.path().join("valid.csv");
+        write_arkit_csv(&valid_csv, &anim, None).unwrap();
+        let valid = std::fs::read(&valid_csv).unwrap();
+        let (ok, bad) = unigesture_testkit::fuzz::never_panics(&valid, 3, n, |bytes| {
+            std::fs::write(&csv_path, bytes).unwrap();
+            match read_arkit_csv(&csv_path, 60.0) {
+                Ok((a, _)) => {
+                    assert!(a.weights.iter().all(|w| w.is_finite()) && a.fps.is_finite() && a.fps > 0.0, "non-finite values accepted");
+                    true
+                }
+                Err(e) => {
+                    assert!(e.to_string().contains("mutated.csv"), "{e}");
+                    false
+                }
+            }
+        });
+        eprintln!("ARKit CSV: {n} mutated files, {ok} read, {bad} refused");
+        assert!(ok > 0 && bad > 0);
+    }
 }

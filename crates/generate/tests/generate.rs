@@ -411,3 +411,40 @@ fn the_distilled_sampler_runs_the_student_and_needs_one() {
     assert_eq!(unigesture_generate::sampler_name(&Sampler::Distilled), "distilled");
     assert_eq!(unigesture_generate::sampler_name(&Sampler::Ddim { steps: 2, eta: 0.0, spacing: Spacing::Trailing }), "ddim-2-trailing");
 }
+
+#[test]
+fn mutated_bundle_files_never_panic_and_errors_name_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("bundle");
+    embedded::write_bundle_to(&dir).unwrap();
+    let n = unigesture_testkit::fuzz::cases(24);
+    for (k, part) in
+        ["bundle.json", "face/config.json", "body/config.json", "vqvae/config.json", "stats/face.json", "body/model.safetensors"]
+            .into_iter()
+            .enumerate()
+    {
+        let path = dir.join(part);
+        let valid = std::fs::read(&path).unwrap();
+        let (ok, bad) = unigesture_testkit::fuzz::never_panics(&valid, 10 + k as u64, n, |bytes| {
+            std::fs::write(&path, bytes).unwrap();
+            match Bundle::load(&dir, &burn::prelude::Device::flex()) {
+                Ok(_) => true,
+                Err(e) => {
+                    let msg = e.to_string();
+                    assert!(msg.contains(part) || msg.contains(dir.to_str().unwrap()), "{part}: {msg}");
+                    false
+                }
+            }
+        });
+        std::fs::write(&path, &valid).unwrap();
+        eprintln!("{part}: {n} mutated files, {ok} loaded, {bad} refused");
+        assert!(bad > 0, "{part}: every mutation loaded");
+    }
+    Bundle::load(&dir, &burn::prelude::Device::flex()).unwrap();
+    // a width of billions is refused before anything is allocated, naming the field
+    let cfg = dir.join("body/config.json");
+    let good = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(&cfg, good.replace("\"ff_dim\": 64", "\"ff_dim\": 4000000000")).unwrap();
+    let e = Bundle::load(&dir, &burn::prelude::Device::flex()).map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("body/config.json") && e.contains("ff_dim 4000000000"), "{e}");
+}

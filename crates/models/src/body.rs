@@ -199,7 +199,7 @@ impl BodyDenoiserConfig {
     /// Checks the widths fit together.
     pub fn validate(&self) -> Result<(), BodyModelError> {
         let bad = |m: String| Err(BodyModelError::Invalid(m));
-        if self.n_heads * self.head_dim != self.latent_dim {
+        if self.n_heads.checked_mul(self.head_dim) != Some(self.latent_dim) {
             return bad(format!("n_heads {} × head_dim {} != latent_dim {}", self.n_heads, self.head_dim, self.latent_dim));
         }
         if !self.head_dim.is_multiple_of(2) || !self.latent_dim.is_multiple_of(2) {
@@ -223,6 +223,43 @@ impl BodyDenoiserConfig {
         if !(0.0..1.0).contains(&self.dropout) || !(0.0..=1.0).contains(&self.cond_mask_prob) || !(0.0..1.0).contains(&self.audio_drop()) {
             return bad("dropout must be in [0, 1), cond_mask_prob in [0, 1] and audio_mask_prob in [0, 1)".into());
         }
+        // Sizes a network on one machine can hold, checked before anything is allocated (a
+        // config file that names a width of billions is refused, not attempted).
+        let widths = [
+            ("pose_dim", self.pose_dim),
+            ("audio_dim", self.audio_dim),
+            ("latent_dim", self.latent_dim),
+            ("style_dim", self.style_dim),
+            ("audio_latent_dim", self.audio_latent_dim),
+            ("head_dim", self.head_dim),
+            ("ff_dim", self.ff_dim),
+            ("n_styles", self.n_styles),
+            ("chunk_len", self.chunk_len),
+            ("mem_len", self.mem_len),
+            ("local_window", self.local_window),
+        ];
+        for (name, v) in widths {
+            if v > crate::strict::MAX_WIDTH {
+                return bad(format!("{name} {v} is beyond {} (no network of that size fits a machine)", crate::strict::MAX_WIDTH));
+            }
+        }
+        if self.chunk_len + self.mem_len > 8192 {
+            return bad(format!(
+                "chunk_len {} + mem_len {} beyond 8192 frames (the attention's masks are that squared)",
+                self.chunk_len, self.mem_len
+            ));
+        }
+        if self.n_heads > 1024 || self.n_layers > 1024 || self.diffusion_steps > 1_000_000 {
+            return bad(format!(
+                "n_heads {}, n_layers {} or diffusion_steps {} beyond 1024, 1024 and 1000000",
+                self.n_heads, self.n_layers, self.diffusion_steps
+            ));
+        }
+        let (c, f) = (self.latent_dim as u128, self.ff_dim as u128);
+        let params = (self.pose_dim as u128 + self.audio_dim as u128 + self.n_styles as u128) * c
+            + self.audio_dim as u128 * self.audio_latent_dim as u128
+            + self.n_layers as u128 * (4 * c * c + 2 * c * f);
+        crate::strict::check_params(params).map_err(BodyModelError::Invalid)?;
         Ok(())
     }
 

@@ -143,6 +143,20 @@ impl FaceGeneratorConfig {
         if !(0.0..1.0).contains(&self.dropout) {
             return bad("dropout must be in [0, 1)");
         }
+        let sizes =
+            [self.audio_dim, self.n_styles, self.n_emotions, self.n_heads, self.head_dim, self.tcn_channels, self.tcn_kernel, self.out_dim];
+        if sizes.iter().chain(&self.tcn_dilations).any(|&v| v > crate::strict::MAX_WIDTH) || self.tcn_dilations.len() > 1024 {
+            return bad(&format!(
+                "a width, count or dilation beyond {} (no network of that size fits a machine)",
+                crate::strict::MAX_WIDTH
+            ));
+        }
+        let (d, c) = (self.d_model() as u128, self.tcn_channels as u128);
+        let params = (self.audio_dim as u128 + self.style_width() as u128) * d
+            + 4 * d * d
+            + self.tcn_dilations.len() as u128 * 2 * self.tcn_kernel as u128 * c * d.max(c)
+            + c * self.out_dim as u128;
+        crate::strict::check_params(params).map_err(|m| ModelError::Config(format!("face generator: {m}")))?;
         Ok(())
     }
 

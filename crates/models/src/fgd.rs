@@ -82,6 +82,20 @@ impl FgdConfig {
         if self.window < 4 {
             return Err(ModelError::Config(format!("FGD autoencoder: window must be at least 4 frames, got {}", self.window)));
         }
+        let sizes = [self.n_joints, self.window, self.channels[0], self.channels[1], self.hidden, self.latent];
+        if sizes.iter().any(|&v| v > crate::strict::MAX_WIDTH) {
+            return Err(ModelError::Config(format!(
+                "FGD autoencoder: a size beyond {} (no network of that size fits a machine)",
+                crate::strict::MAX_WIDTH
+            )));
+        }
+        let [c1, c2] = self.channels.map(|c| c as u128);
+        let params = self.input_dim() as u128 * c1 * 8
+            + c1 * c2 * 8
+            + c2 * c2 * 8
+            + self.window as u128 * c2 * self.hidden as u128
+            + self.hidden as u128 * self.latent as u128 * 2;
+        crate::strict::check_params(params).map_err(|m| ModelError::Config(format!("FGD autoencoder: {m}")))?;
         Ok(())
     }
 

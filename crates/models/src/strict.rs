@@ -9,6 +9,22 @@
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 
+/// The largest width, length or count a network config may name (checked before a network is
+/// built, so that a corrupt or mistyped config is refused instead of allocating terabytes).
+pub const MAX_WIDTH: usize = 1 << 16;
+
+/// The most parameters a network config may imply: 2^31 (8 GiB of f32).
+pub const MAX_PARAMS: u128 = 1 << 31;
+
+/// `Err` naming the count when `params` (a config's estimate of its weights) exceeds [`MAX_PARAMS`].
+pub fn check_params(params: u128) -> Result<(), String> {
+    if params > MAX_PARAMS {
+        Err(format!("the config's sizes make about {params} parameters, beyond {MAX_PARAMS} (8 GiB of f32)"))
+    } else {
+        Ok(())
+    }
+}
+
 /// Why a config could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum StrictError {

@@ -237,6 +237,18 @@ impl VqVaeConfig {
                 return bad("smooth L1 beta must be finite and positive");
             }
         }
+        let sizes = [self.face_dim, self.body_dim, self.channels, self.downsample, self.res_blocks, self.code_dim, self.n_pos, self.n_neg];
+        if sizes.iter().any(|&v| v > crate::strict::MAX_WIDTH) || self.codebook_size > 1 << 20 {
+            return bad(&format!(
+                "a width or count beyond {} (codebook_size beyond 2^20): no network of that size fits a machine",
+                crate::strict::MAX_WIDTH
+            ));
+        }
+        let c = self.channels as u128;
+        let params = (self.face_dim as u128 + self.body_dim as u128) * c * 8
+            + (self.res_blocks as u128 + 2) * 16 * c * c
+            + 2 * self.codebook_size as u128 * self.code_dim as u128;
+        crate::strict::check_params(params).map_err(|m| ModelError::Config(format!("VQ-VAE: {m}")))?;
         Ok(())
     }
 

@@ -74,3 +74,26 @@ fn corrupt_files_are_errors_with_path_and_line() {
     let msg = Bvh::read(dir.path().join("nope.bvh")).unwrap_err().to_string();
     assert!(msg.contains("nope.bvh"), "{msg}");
 }
+
+#[test]
+fn mutated_bvh_files_never_panic_and_errors_name_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("mutated.bvh");
+    let valid = beat_text(8, 8);
+    let n = unigesture_testkit::fuzz::cases(300);
+    let (ok, bad) = unigesture_testkit::fuzz::never_panics(valid.as_bytes(), 1, n, |bytes| {
+        std::fs::write(&p, bytes).unwrap();
+        match Bvh::read(&p) {
+            Ok((b, _)) => {
+                assert!(b.motion.iter().all(|v| v.is_finite()), "a non-finite channel value was accepted");
+                true
+            }
+            Err(e) => {
+                assert!(e.to_string().contains("mutated.bvh"), "{e}");
+                false
+            }
+        }
+    });
+    eprintln!("BVH: {n} mutated files, {ok} read, {bad} refused");
+    assert!(ok > 0 && bad > 0, "{ok} read, {bad} refused");
+}

@@ -13,6 +13,8 @@
 
 #![forbid(unsafe_code)]
 
+pub mod fuzz;
+
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::Command;
