@@ -303,6 +303,32 @@ mod tests {
     }
 
     #[test]
+    fn pcm_streams_of_any_bytes_end_cleanly() {
+        // odd lengths, a half sample at the end, random bytes, any of the accepted rates and
+        // channel counts: every stream ends, each block finite, nothing panics
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for case in 0..40 {
+            let len = (next() % 20_000) as usize;
+            let bytes: Vec<u8> = (0..len).map(|_| next() as u8).collect();
+            let rate = [8_000u32, 11_025, 16_000, 44_100, 48_000, 96_000][case % 6];
+            let channels = 1 + case % 5;
+            let rx = pcm_reader(std::io::Cursor::new(bytes), rate, channels, "stdin").unwrap();
+            for block in rx {
+                match block {
+                    Ok(b) => assert!(b.samples.iter().all(|v| v.is_finite()), "case {case}"),
+                    Err(e) => assert!(e.to_string().contains("stdin"), "case {case}: {e}"),
+                }
+            }
+        }
+    }
+
+    #[test]
     fn pcm_reader_mixes_channels_and_resamples_to_16k() {
         let left = tone(48_000, 1.0, 300.0);
         let mut bytes = Vec::new();

@@ -243,6 +243,45 @@ mod tests {
     }
 
     #[test]
+    fn mutated_training_configs_never_panic_and_errors_name_the_file() {
+        use crate::tasks::body::BodyTrainConfig;
+        let dir = tempfile::tempdir().unwrap();
+        let n = unigesture_testkit::fuzz::cases(200);
+        for (k, (name, text)) in [
+            ("body.json", serde_json::to_string_pretty(&BodyTrainConfig::resolve(&ConfigSource::Tiny, &info()).unwrap()).unwrap()),
+            ("face.toml", toml::to_string(&FaceTrainConfig::resolve(&ConfigSource::Tiny, &info()).unwrap()).unwrap()),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let p = dir.path().join(name);
+            std::fs::write(&p, &text).unwrap();
+            if k == 0 {
+                BodyTrainConfig::resolve(&ConfigSource::File(p.clone()), &info()).unwrap();
+            } else {
+                FaceTrainConfig::resolve(&ConfigSource::File(p.clone()), &info()).unwrap();
+            }
+            let (ok, bad) = unigesture_testkit::fuzz::never_panics(text.as_bytes(), 20 + k as u64, n, |bytes| {
+                std::fs::write(&p, bytes).unwrap();
+                let r = if k == 0 {
+                    BodyTrainConfig::resolve(&ConfigSource::File(p.clone()), &info()).map(|_| ())
+                } else {
+                    FaceTrainConfig::resolve(&ConfigSource::File(p.clone()), &info()).map(|_| ())
+                };
+                match r {
+                    Ok(()) => true,
+                    Err(e) => {
+                        assert!(e.to_string().contains(name), "{e}");
+                        false
+                    }
+                }
+            });
+            eprintln!("{name}: {n} mutated files, {ok} accepted, {bad} refused");
+            assert!(bad > 0);
+        }
+    }
+
+    #[test]
     fn vq_window_must_fit_the_downsampling() {
         let dir = tempfile::tempdir().unwrap();
         let mut c = VqTrainConfig::resolve(&ConfigSource::Tiny, &info()).unwrap();

@@ -244,8 +244,8 @@ pub fn train<T: Task>(
 ) -> Result<Outcome<T::Model>> {
     let _guard = backend_rng_lock();
     optim_cfg.validate("training config", "optim")?;
-    if cfg.batch == 0 {
-        return Err(TrainError::config("training config", "batch must be at least 1"));
+    if cfg.batch == 0 || cfg.batch > 65_536 {
+        return Err(TrainError::config("training config", format!("loop.batch must be 1 to 65536, got {}", cfg.batch)));
     }
     if let Some(d) = cfg.ema_decay.filter(|d| !(0.0..1.0).contains(d)) {
         return Err(TrainError::config("training config", format!("train.ema_decay must be in [0, 1), got {d}")));
