@@ -112,9 +112,11 @@ impl Drop for AtomicFile {
 }
 
 /// A folder being written; it replaces its destination only on [`AtomicDir::commit`], so a
-/// failure or a kill at any point leaves what was there before whole. Written beside the
+/// failure, or a kill before the commit, leaves what was there before whole. Written beside the
 /// destination (`.NAME.partial-PID-N`, the same file system, so the renames are atomic);
-/// dropped without commit, the partial folder is removed.
+/// dropped without commit, the partial folder is removed. The commit is two renames (the old
+/// folder aside, the new one in): a kill between them leaves the old one whole beside the
+/// destination, as `.NAME.partial-PID-N.old`.
 pub struct AtomicDir {
     dest: PathBuf,
     staging: PathBuf,

@@ -5,6 +5,9 @@
 //! `#[serde(flatten)]` and names no suggestion), so the file is deserialised through
 //! `serde_ignored`, which reports every key the type ignored; the known keys at that place are
 //! read back from the deserialised value itself.
+//!
+//! The bounds on a network config's sizes ([`MAX_WIDTH`], [`MAX_PARAMS`]) live here too: every
+//! part's `validate` checks them before anything is allocated.
 
 use serde::de::DeserializeOwned;
 use serde::Serialize;
