@@ -45,6 +45,18 @@ def align(decoder, raw, words):
     return decoder.get_alignment()
 
 
+def intervals(alignment, t):
+    """The alignment's words and phones as (start, end, label), times `t(frame)`; pauses and
+    fillers are empty labels, alternative pronunciations' "(2)" suffixes dropped."""
+    word_iv, phone_iv = [], []
+    for wd in alignment:
+        name = re.sub(r"\(\d+\)$", "", wd.name)
+        word_iv.append((t(wd.start), t(wd.start + wd.duration), "" if name.startswith(("<", "[")) else name))
+        for p in wd:
+            phone_iv.append((t(p.start), t(p.start + p.duration), "" if p.name in ("SIL", "+NSN+", "+SPN+") else p.name))
+    return word_iv, phone_iv
+
+
 def main():
     if len(sys.argv) != 4:
         sys.exit(__doc__)
@@ -78,14 +90,7 @@ def main():
             continue
         xmax = round(n / 16000, 3)
         t = lambda f: min(round(f / frate, 3), xmax)
-        word_iv, phone_iv = [], []
-        for wd in alignment:
-            a, b = t(wd.start), t(wd.start + wd.duration)
-            name = re.sub(r"\(\d+\)$", "", wd.name)
-            word_iv.append((a, b, "" if name.startswith("<") or name.startswith("[") else name))
-            for p in wd:
-                pa, pb = t(p.start), t(p.start + p.duration)
-                phone_iv.append((pa, pb, "" if p.name in ("SIL", "+NSN+", "+SPN+") else p.name))
+        word_iv, phone_iv = intervals(alignment, t)
         for iv in (word_iv, phone_iv):
             if iv and iv[-1][1] < xmax:
                 iv.append((iv[-1][1], xmax, ""))

@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from align_phones import align, textgrid  # noqa: E402
+from align_phones import align, intervals, textgrid  # noqa: E402
 
 SR = 16000
 SPEAKERS = 30
@@ -227,12 +227,7 @@ def recording(job):
             n = len(x)
             dur = n / SR
             t = lambda fr: t0 + min(fr / frate, dur)
-            wiv, piv = [], []
-            for wd in al:
-                wn = re.sub(r"\(\d+\)$", "", wd.name)
-                wiv.append((t(wd.start), t(wd.start + wd.duration), "" if wn.startswith(("<", "[")) else wn))
-                for p in wd:
-                    piv.append((t(p.start), t(p.start + p.duration), "" if p.name in ("SIL", "+NSN+", "+SPN+") else p.name))
+            wiv, piv = intervals(al, t)
             if not any(w for _, _, w in wiv):
                 skipped.append(f"{text!r}: the alignment holds no word")
                 continue

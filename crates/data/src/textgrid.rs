@@ -395,6 +395,19 @@ impl Reader<'_> {
     }
 }
 
+/// ARPAbet's vowels (CMUdict's, stress digits dropped): the syllable nuclei of a phone tier.
+pub const ARPABET_VOWELS: [&str; 15] = ["AA", "AE", "AH", "AO", "AW", "AY", "EH", "ER", "EY", "IH", "IY", "OW", "OY", "UH", "UW"];
+
+/// A phone tier's label as read: trimmed, upper case, stress digits dropped; `None` for a pause
+/// (empty, or `sil`, `sp`, `spn`, and pocketsphinx's `<sil>`, `+NSN+`, `+SPN+`).
+pub fn phone_label(text: &str) -> Option<String> {
+    let t = text.trim().trim_end_matches(|c: char| c.is_ascii_digit()).to_ascii_uppercase();
+    match t.as_str() {
+        "" | "SIL" | "SP" | "SPN" | "<SIL>" | "+NSN+" | "+SPN+" => None,
+        _ => Some(t),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -455,6 +468,15 @@ mod tests {
         let words_only = parse(&SHORT.replace("\"phones\"", "\"words\"")).unwrap();
         let e = words_only.phones(Path::new("w.TextGrid")).unwrap_err().to_string();
         assert!(e.contains("w.TextGrid") && e.contains("no phone tier") && e.contains("words"), "{e}");
+    }
+
+    #[test]
+    fn labels_drop_stress_and_pauses() {
+        assert_eq!(phone_label("AA1").as_deref(), Some("AA"));
+        assert_eq!(phone_label("m"), Some("M".into()));
+        for p in ["", " ", "sil", "SP", "spn", "<sil>", "+NSN+"] {
+            assert_eq!(phone_label(p), None, "{p}");
+        }
     }
 
     #[test]

@@ -35,7 +35,7 @@
 
 use serde::Serialize;
 use unigesture_audio::Waveform;
-use unigesture_data::textgrid::Interval;
+use unigesture_data::textgrid::{phone_label, Interval, ARPABET_VOWELS};
 use unigesture_face::{FaceAnim, ARKIT_51};
 
 const BILABIALS: [&str; 3] = ["P", "B", "M"];
@@ -43,7 +43,6 @@ const OPEN_VOWELS: [&str; 6] = ["AA", "AE", "AH", "AO", "AW", "AY"];
 const CLOSE_VOWELS: [&str; 4] = ["IY", "IH", "UW", "UH"];
 const ROUNDED_VOWELS: [&str; 5] = ["UW", "UH", "OW", "OY", "AO"];
 const SPREAD_VOWELS: [&str; 5] = ["IY", "IH", "EY", "EH", "AE"];
-const VOWELS: [&str; 15] = ["AA", "AE", "AH", "AO", "AW", "AY", "EH", "ER", "EY", "IH", "IY", "OW", "OY", "UH", "UW"];
 
 /// The 20 ms a bilabial's window is widened by on each side.
 const CLOSURE_SLACK_S: f64 = 0.02;
@@ -65,15 +64,6 @@ pub enum LipSyncError {
     Empty { take: String, frames: usize, fps: f64 },
     #[error("{take}: the face holds a non-finite weight (frame {frame}, {name})")]
     NonFinite { take: String, frame: usize, name: String },
-}
-
-/// A phone label as the scores read it: upper case, stress digits removed; `None` for a pause.
-pub fn phone_label(text: &str) -> Option<String> {
-    let t = text.trim().trim_end_matches(|c: char| c.is_ascii_digit()).to_ascii_uppercase();
-    match t.as_str() {
-        "" | "SIL" | "SP" | "SPN" | "<SIL>" | "+NSN+" | "+SPN+" => None,
-        _ => Some(t),
-    }
 }
 
 /// What one take contributes to the pooled scores.
@@ -190,7 +180,7 @@ pub fn take_tokens(take: &str, face: &FaceAnim, phones: &[Interval]) -> Result<T
     let mut t = TakeTokens { seconds: face.duration(), ..Default::default() };
 
     let vowel_peak_ap: Vec<Option<f64>> =
-        (0..phones.len()).map(|k| is(k, &VOWELS).then(|| ch.peak(phones[k].xmin, phones[k].xmax, Channels::aperture))).collect();
+        (0..phones.len()).map(|k| is(k, &ARPABET_VOWELS).then(|| ch.peak(phones[k].xmin, phones[k].xmax, Channels::aperture))).collect();
     for k in 0..phones.len() {
         let p = &phones[k];
         if is(k, &BILABIALS) {
@@ -495,14 +485,5 @@ mod tests {
         let jaw = f.index_of("jawOpen").unwrap();
         assert!(f.frame(15)[jaw] > 0.5 && f.frame(45)[jaw] == 0.0);
         assert_eq!(f.weights.iter().enumerate().filter(|(i, w)| i % 51 != jaw && **w != 0.0).count(), 0);
-    }
-
-    #[test]
-    fn labels_drop_stress_and_pauses() {
-        assert_eq!(phone_label("AA1").as_deref(), Some("AA"));
-        assert_eq!(phone_label("m"), Some("M".into()));
-        for p in ["", " ", "sil", "SP", "spn", "<sil>"] {
-            assert_eq!(phone_label(p), None, "{p}");
-        }
     }
 }

@@ -26,18 +26,15 @@ use super::rng::Rng;
 use super::visemes::{face_from_phones, vowel_loudness};
 use super::{speaker_manner, write_take, SynthRules, SynthTake};
 use crate::beat::{fnv1a64, Emotion, TakeId, SPEAKERS};
-use crate::textgrid::{read_textgrid, Interval, TextGrid};
+use crate::textgrid::{phone_label, read_textgrid, Interval, TextGrid};
 use crate::DataError;
 
 /// A pause at least this long ends a phrase.
 const PHRASE_PAUSE_S: f64 = 0.15;
 
+/// The label the body reads: [`phone_label`], "" for a pause.
 fn label_of(text: &str) -> String {
-    text.trim().trim_end_matches(|c: char| c.is_ascii_digit()).to_ascii_uppercase()
-}
-
-fn is_pause(label: &str) -> bool {
-    matches!(label, "" | "SIL" | "SP" | "SPN" | "<SIL>" | "+NSN+" | "+SPN+")
+    phone_label(text).unwrap_or_default()
 }
 
 fn nearest_vowel(label: &str) -> Vowel {
@@ -80,7 +77,7 @@ pub fn plan_from_phones(
     let mut phrases: Vec<Phrase> = Vec::new();
     let mut open: Option<f64> = None;
     for (p, l) in phones.iter().zip(&labels) {
-        if is_pause(l) {
+        if l.is_empty() {
             if p.xmax - p.xmin >= PHRASE_PAUSE_S {
                 if let Some(s) = open.take() {
                     phrases.push(Phrase { start: s, end: p.xmin });
@@ -134,7 +131,7 @@ pub fn plan_from_phones(
                     word: word_of(p.xmin),
                 });
             }
-            None if is_pause(l) => onset = None,
+            None if l.is_empty() => onset = None,
             None => {
                 onset.get_or_insert((p.xmin, nearest_consonant(l)));
             }

@@ -43,7 +43,7 @@
 //!   (σ 0.01, 250 ms) on every channel, weights clamped to [0, 1].
 
 use super::rng::Rng;
-use crate::textgrid::Interval;
+use crate::textgrid::{phone_label, Interval, ARPABET_VOWELS};
 use unigesture_audio::Waveform;
 use unigesture_face::eyes::{eyes_for_audio, EyeChannels};
 use unigesture_face::{FaceAnim, ARKIT_51};
@@ -182,8 +182,6 @@ fn diphthong(phone: &str) -> Option<(&'static str, &'static str)> {
     }
 }
 
-pub const VOWELS: [&str; 15] = ["AA", "AE", "AH", "AO", "AW", "AY", "EH", "ER", "EY", "IH", "IY", "OW", "OY", "UH", "UW"];
-
 /// Dominance strength of a phone for a channel group (module doc).
 fn strength(phone: &str, g: Group) -> f64 {
     match (phone, g) {
@@ -204,7 +202,7 @@ fn strength(phone: &str, g: Group) -> f64 {
 /// Decay time of a phone's dominance outside its interval, after it and before it (module doc):
 /// consonants let go faster than vowels, rounding is anticipated longest.
 fn decay(phone: &str, g: Group) -> (f64, f64) {
-    let vowel = VOWELS.contains(&phone) || phone.is_empty();
+    let vowel = ARPABET_VOWELS.contains(&phone) || phone.is_empty();
     match (vowel, g) {
         (_, Group::Rounding) => (0.07, 0.12),
         (true, _) => (0.07, 0.09),
@@ -233,12 +231,9 @@ struct Seg {
     to: Vec<f32>,
 }
 
+/// The label the face reads: [`phone_label`], "" for a pause.
 fn label_of(text: &str) -> String {
-    let t = text.trim().trim_end_matches(|c: char| c.is_ascii_digit()).to_ascii_uppercase();
-    match t.as_str() {
-        "SIL" | "SP" | "SPN" | "<SIL>" | "+NSN+" | "+SPN+" => String::new(),
-        _ => t,
-    }
+    phone_label(text).unwrap_or_default()
 }
 
 fn rms(wav: &Waveform, a: f64, b: f64) -> f64 {
@@ -253,7 +248,7 @@ fn rms(wav: &Waveform, a: f64, b: f64) -> f64 {
 /// The vowels' loudness over the take's loudest vowel (1 for the loudest), by phone index.
 pub fn vowel_loudness(phones: &[Interval], wav: &Waveform) -> Vec<Option<f64>> {
     let r: Vec<Option<f64>> =
-        phones.iter().map(|p| VOWELS.contains(&label_of(&p.text).as_str()).then(|| rms(wav, p.xmin, p.xmax))).collect();
+        phones.iter().map(|p| ARPABET_VOWELS.contains(&label_of(&p.text).as_str()).then(|| rms(wav, p.xmin, p.xmax))).collect();
     let max = r.iter().flatten().fold(0.0f64, |m, &v| m.max(v)).max(1e-9);
     r.into_iter().map(|v| v.map(|v| v / max)).collect()
 }
